@@ -1,0 +1,41 @@
+# Deformation Morph: `make demo` and `make test` set everything up themselves.
+#
+#   make test               the suite on Blender 5.0 (bpy 5.0.1 from PyPI)
+#   make demo               build, keyframe and render the demo rig into out/
+#   make bench              the benchmarks (figures beside reference runs)
+
+BLENDER ?= 5.0
+PYTHON ?= python3.11
+VENV ?= .venv/$(BLENDER)
+PY := $(VENV)/bin/python
+REQ := requirements/blender-$(BLENDER).txt
+STAMP := $(VENV)/.installed
+
+.PHONY: test demo bench venv clean
+
+venv: $(STAMP)
+
+# The venv is made when missing or when its requirements change. A .pth file
+# puts a link named after the extension id on sys.path, so `deformation_morph`
+# imports from this checkout whatever the checkout's folder is called.
+$(STAMP): $(REQ) requirements/bench.txt
+	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) on PATH"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r $(REQ) -r requirements/bench.txt
+	mkdir -p $(VENV)/src
+	ln -sfn $(CURDIR) $(VENV)/src/deformation_morph
+	$(PY) -c "import site,sys; open(site.getsitepackages()[0]+'/deformation_morph_src.pth','w').write(sys.argv[1]+'\n')" $(abspath $(VENV))/src
+	touch $@
+
+test: $(STAMP)
+	$(PY) -m pytest -q tests
+
+demo: $(STAMP)
+	$(PY) scripts/demo.py --out out
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_morph.py
+
+clean:
+	rm -rf out dist .pytest_cache

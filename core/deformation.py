@@ -1,0 +1,225 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Per-triangle 3x3 deformation matrices between meshes in correspondence.
+
+For triangle k with corners v1, v2, v3 the edge matrix is
+``E_k = [v2 - v1, v3 - v1]`` (3x2). A deformation matrix ``Q_k`` maps the
+template's edges onto the model's: ``Q_k E_k ~= Ê_k`` (the paper's eq. 1).
+Six equations fix six of its nine entries; the rest come either from
+
+* Sumner & Popović's fourth vertex along the scaled normal, which makes
+  ``Q_k = Ê⁺_k (E⁺_k)⁻¹`` exact and closed-form (:func:`normal_frame_matrices`), or
+* the paper's smoothness regularisation over adjacent triangles, a sparse
+  least-squares problem solved for the whole mesh or per part
+  (:func:`smooth_matrices`).
+"""
+
+import numpy as np
+import scipy.sparse as sp
+
+from .mesh import face_adjacency
+from .solve import factorize
+
+__all__ = [
+    "edge_matrices",
+    "normal_frames",
+    "invert_frames",
+    "normal_frame_matrices",
+    "smooth_matrices",
+    "deformation_matrices",
+    "apply_matrices",
+]
+
+
+def edge_matrices(V, F):
+    """Edge matrices ``[v2 - v1, v3 - v1]`` as columns.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    E : (m, 3, 2) float64 array
+    """
+    V = np.asarray(V, dtype=np.float64)
+    v1 = V[F[:, 0]]
+    return np.stack([V[F[:, 1]] - v1, V[F[:, 2]] - v1], axis=2)
+
+
+def normal_frames(V, F):
+    """Edge matrices completed by Sumner's scaled normal.
+
+    The third column is ``c / sqrt(|c|)`` with ``c = (v2-v1) x (v3-v1)``: a
+    normal whose length grows like an edge length, so a uniform scale of the
+    triangle scales it too.
+
+    Returns
+    -------
+    X : (m, 3, 3) float64 array
+    """
+    E = edge_matrices(V, F)
+    c = np.cross(E[:, :, 0], E[:, :, 1])
+    length = np.sqrt(np.linalg.norm(c, axis=1, keepdims=True))
+    n = np.divide(c, length, out=np.zeros_like(c), where=length > 0)
+    return np.concatenate([E, n[:, :, None]], axis=2)
+
+
+def invert_frames(X, rcond=1e-10):
+    """Inverse of each 3x3 frame; the pseudo-inverse where one is singular.
+
+    A degenerate triangle (zero area, or two corners equal) has a singular
+    frame. Its pseudo-inverse still maps what edges it has, so matrices built
+    from it stay finite instead of turning into NaN or 1e16.
+
+    Parameters
+    ----------
+    X : (m, 3, 3) float array
+    rcond : float
+        A frame whose smallest singular value is below ``rcond`` times its
+        largest is treated as singular.
+
+    Returns
+    -------
+    Xinv : (m, 3, 3) float64 array
+    """
+    X = np.asarray(X, dtype=np.float64)
+    s = np.linalg.svd(X, compute_uv=False)
+    singular = s[:, 2] <= rcond * np.maximum(s[:, 0], 1e-300)
+    Xinv = np.empty_like(X)
+    ok = ~singular
+    if ok.any():
+        Xinv[ok] = np.linalg.inv(X[ok])
+    if singular.any():
+        Xinv[singular] = np.linalg.pinv(X[singular], rcond=rcond)
+    return Xinv
+
+
+def normal_frame_matrices(V_source, V_target, F):
+    """Sumner & Popović's closed-form deformation matrices.
+
+    Parameters
+    ----------
+    V_source, V_target : (n, 3) float arrays
+        Two meshes in correspondence (same vertex order).
+    F : (m, 3) int array
+        Their shared triangles.
+
+    Returns
+    -------
+    Q : (m, 3, 3) float64 array
+        ``Q[k] @ edge_matrices(V_source, F)[k] == edge_matrices(V_target, F)[k]``
+        exactly for non-degenerate source triangles; finite always.
+    """
+    return normal_frames(V_target, F) @ invert_frames(normal_frames(V_source, F))
+
+
+def _face_laplacian(pairs, m, weights=None):
+    """Graph Laplacian (m, m) of the face-adjacency pairs."""
+    if weights is None:
+        weights = np.ones(len(pairs))
+    i, j = pairs[:, 0], pairs[:, 1]
+    W = sp.coo_matrix((np.r_[weights, weights], (np.r_[i, j], np.r_[j, i])), shape=(m, m))
+    degree = np.asarray(W.sum(axis=1)).ravel()
+    return (sp.diags(degree) - W).tocsr()
+
+
+def smooth_matrices(V_source, V_target, F, w_s=1.0, face_parts=None, pairs=None,
+                    anchor_weight=1e-6, backend=None):
+    """The paper's eq. 1: matrices that fit the edges and vary smoothly.
+
+    Minimises ``sum_k ||Q_k E_k - Ê_k||² / s² + w_s sum_{k~j} ||Q_k - Q_j||²``
+    where ``s²`` is the mean squared edge length of the source (so ``w_s``
+    means the same at any scale) and ``k~j`` runs over triangles sharing an
+    edge, within one part when ``face_parts`` is given. A faint pull of weight
+    ``anchor_weight`` towards :func:`normal_frame_matrices` fixes the one
+    direction the edges leave free on a flat patch.
+
+    The three rows of Q are independent problems with one matrix, so this is
+    a single factorisation of a (3m, 3m) SPD matrix and one 3-column solve.
+
+    Parameters
+    ----------
+    V_source, V_target : (n, 3) float arrays
+    F : (m, 3) int array
+    w_s : float
+        Smoothness weight (> 0).
+    face_parts : (m,) int array, optional
+        Part label per triangle; smoothness then does not cross parts, which
+        is the paper's "separately for each rigid part".
+    pairs : (p, 2) int array, optional
+        Precomputed :func:`face_adjacency` of F.
+    anchor_weight : float
+    backend : str, optional
+        Solver back-end, see :mod:`core.solve`.
+
+    Returns
+    -------
+    Q : (m, 3, 3) float64 array
+    """
+    if w_s <= 0:
+        raise ValueError("smoothness weight w_s must be positive; use normal_frame_matrices "
+                         "for the unregularised closed form")
+    F = np.asarray(F)
+    m = len(F)
+    E = edge_matrices(V_source, F)
+    Et = edge_matrices(V_target, F)
+    scale2 = max(float(np.mean(np.sum(E ** 2, axis=1))), 1e-300)
+    if pairs is None:
+        pairs = face_adjacency(F)
+    if face_parts is not None:
+        face_parts = np.asarray(face_parts)
+        pairs = pairs[face_parts[pairs[:, 0]] == face_parts[pairs[:, 1]]]
+    # Unknown layout: q[3k + c] is column c of row r of Q_k, one RHS column per r.
+    M = E @ E.transpose(0, 2, 1) / scale2  # (m, 3, 3) data-term blocks
+    rows = (3 * np.arange(m)[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
+    cols = rows.transpose(0, 2, 1)
+    blocks = sp.coo_matrix((M.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, 3 * m))
+    A = blocks + w_s * sp.kron(_face_laplacian(pairs, m), sp.identity(3)) \
+        + anchor_weight * sp.identity(3 * m)
+    Q0 = normal_frame_matrices(V_source, V_target, F)
+    # RHS for row r at block k: E_k Ê_k[r, :]^T / s² + anchor * Q0_k[r, :]^T.
+    rhs = np.einsum("kcj,krj->kcr", E, Et) / scale2 + anchor_weight * Q0.transpose(0, 2, 1)
+    X = factorize(A.tocsc(), backend).solve(rhs.reshape(3 * m, 3))
+    return X.reshape(m, 3, 3).transpose(0, 2, 1)
+
+
+def deformation_matrices(V_source, V_target, F, method="normal", **kwargs):
+    """Deformation matrices from ``V_source`` to ``V_target``.
+
+    Parameters
+    ----------
+    V_source, V_target : (n, 3) float arrays
+    F : (m, 3) int array
+    method : {"normal", "smooth"}
+        ``"normal"``: :func:`normal_frame_matrices`, exact on the edges, so a
+        model is reproduced exactly at full weight. ``"smooth"``:
+        :func:`smooth_matrices` (eq. 1), keyword arguments passed on.
+
+    Returns
+    -------
+    Q : (m, 3, 3) float64 array
+    """
+    if np.shape(V_source) != np.shape(V_target):
+        raise ValueError(f"meshes are not in correspondence: {np.shape(V_source)} vertices "
+                         f"against {np.shape(V_target)}")
+    if method == "normal":
+        return normal_frame_matrices(V_source, V_target, F)
+    if method == "smooth":
+        return smooth_matrices(V_source, V_target, F, **kwargs)
+    raise ValueError(f"unknown deformation method {method!r}")
+
+
+def apply_matrices(Q, E):
+    """Target edges ``Q_k E_k``.
+
+    Parameters
+    ----------
+    Q : (..., m, 3, 3) float array
+    E : (m, 3, 2) float array
+
+    Returns
+    -------
+    (..., m, 3, 2) float array
+    """
+    return Q @ E

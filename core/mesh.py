@@ -1,0 +1,333 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Triangle meshes as ``V`` (n, 3) float and ``F`` (m, 3) int arrays.
+
+Polygons are fan-triangulated so a polygon's triangles keep its vertex
+order; everything else here (edges, adjacency, components, areas, normals,
+checks) works on the triangles. Nothing in this module knows Blender.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+__all__ = [
+    "MeshError",
+    "MeshProblem",
+    "triangulate_polygons",
+    "edges",
+    "edge_face_counts",
+    "face_adjacency",
+    "vertex_components",
+    "face_components",
+    "face_areas",
+    "face_normals",
+    "vertex_normals",
+    "bounding_box_diagonal",
+    "used_vertices",
+    "check_mesh",
+    "require_valid",
+]
+
+
+class MeshError(ValueError):
+    """Input that the method cannot work on, with a message naming the mesh
+    and the problem."""
+
+
+@dataclass(frozen=True)
+class MeshProblem:
+    """One finding of :func:`check_mesh`.
+
+    ``severity`` is ``"error"`` for input nothing can be computed from
+    (non-finite coordinates, indices out of range, empty) and ``"warning"``
+    for input the method handles but a user should know about (degenerate
+    triangles, non-manifold edges, several pieces).
+    """
+
+    kind: str
+    severity: str
+    count: int
+    message: str
+    examples: tuple = field(default=())
+
+
+def triangulate_polygons(loop_vertices, loop_starts, loop_totals):
+    """Fan-triangulate polygons given the way Blender stores them.
+
+    Parameters
+    ----------
+    loop_vertices : (L,) int array
+        Vertex index of every polygon corner, polygons one after another.
+    loop_starts : (P,) int array
+        Index into ``loop_vertices`` of each polygon's first corner.
+    loop_totals : (P,) int array
+        Corner count of each polygon (3 or more).
+
+    Returns
+    -------
+    F : (m, 3) int64 array
+        Triangles ``(c0, c_j, c_j+1)`` for ``j = 1 .. total-2``, in polygon order.
+    face_polygon : (m,) int64 array
+        The polygon each triangle came from.
+    """
+    loop_vertices = np.asarray(loop_vertices, dtype=np.int64)
+    loop_starts = np.asarray(loop_starts, dtype=np.int64)
+    loop_totals = np.asarray(loop_totals, dtype=np.int64)
+    if np.any(loop_totals < 3):
+        bad = np.flatnonzero(loop_totals < 3)
+        raise MeshError(f"polygons {bad[:5].tolist()} have fewer than 3 corners")
+    per_poly = loop_totals - 2
+    face_polygon = np.repeat(np.arange(len(loop_totals)), per_poly)
+    # j runs 1 .. total-2 inside each polygon.
+    first_face = np.cumsum(per_poly) - per_poly
+    j = np.arange(len(face_polygon)) - np.repeat(first_face, per_poly) + 1
+    start = loop_starts[face_polygon]
+    F = np.stack(
+        [loop_vertices[start], loop_vertices[start + j], loop_vertices[start + j + 1]], axis=1
+    )
+    return F, face_polygon
+
+
+def edges(F):
+    """Unique undirected edges of a triangle mesh.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    E : (e, 2) int64 array
+        Edges with ``E[:, 0] < E[:, 1]``, sorted.
+    """
+    half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
+    return np.unique(np.sort(half, axis=1), axis=0)
+
+
+def _edge_keys(F):
+    """Sorted half-edges as (3m, 2) and the triangle each came from (3m,)."""
+    m = len(F)
+    half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
+    return np.sort(half, axis=1), np.tile(np.arange(m), 3)
+
+
+def edge_face_counts(F):
+    """How many triangles use each edge.
+
+    Returns
+    -------
+    E : (e, 2) int64 array
+        Unique edges.
+    counts : (e,) int64 array
+        1 on a boundary, 2 inside a manifold, more on non-manifold edges.
+    """
+    keys, _ = _edge_keys(F)
+    E, counts = np.unique(keys, axis=0, return_counts=True)
+    return E, counts
+
+
+def face_adjacency(F):
+    """Pairs of triangles that share an edge.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    pairs : (p, 2) int64 array
+        ``(i, j)`` with ``i < j``; on a non-manifold edge every pair of its
+        triangles is listed.
+    """
+    keys, tri = _edge_keys(F)
+    if len(keys) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    order = np.argsort(inverse, kind="stable")
+    inv_sorted, tri_sorted = inverse[order], tri[order]
+    # Runs of equal edge id: pair each member with every later member. Runs are
+    # 2 long on manifold meshes, so pair consecutive members, then the rest.
+    pairs = []
+    offset = 1
+    while True:
+        same = inv_sorted[offset:] == inv_sorted[:-offset] if offset < len(inv_sorted) else []
+        if not np.any(same):
+            break
+        idx = np.flatnonzero(same)
+        pairs.append(np.stack([tri_sorted[idx], tri_sorted[idx + offset]], axis=1))
+        offset += 1
+    if not pairs:
+        return np.zeros((0, 2), dtype=np.int64)
+    P = np.sort(np.concatenate(pairs), axis=1)
+    P = P[P[:, 0] != P[:, 1]]
+    return np.unique(P, axis=0)
+
+
+def vertex_components(F, n_vertices):
+    """Connected components of the vertex graph.
+
+    Returns
+    -------
+    count : int
+    labels : (n,) int array
+        Component of every vertex; a vertex in no triangle is a component of its own.
+    """
+    E = edges(F)
+    A = sp.coo_matrix(
+        (np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n_vertices, n_vertices)
+    )
+    return connected_components(A, directed=False)
+
+
+def face_components(F, n_vertices=None):
+    """Connected components of triangles (through shared vertices).
+
+    Returns
+    -------
+    count : int
+    labels : (m,) int array
+    """
+    n = int(F.max()) + 1 if n_vertices is None else n_vertices
+    count, vlabels = vertex_components(F, n)
+    used = np.unique(vlabels[F[:, 0]])
+    remap = np.full(count, -1)
+    remap[used] = np.arange(len(used))
+    return len(used), remap[vlabels[F[:, 0]]]
+
+
+def face_areas(V, F):
+    """Triangle areas, (m,)."""
+    return 0.5 * np.linalg.norm(_cross(V, F), axis=1)
+
+
+def _cross(V, F):
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def face_normals(V, F):
+    """Unit triangle normals, (m, 3); zero for degenerate triangles."""
+    c = _cross(V, F)
+    norm = np.linalg.norm(c, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(norm > 0, c / np.where(norm > 0, norm, 1), 0.0)
+
+
+def vertex_normals(V, F):
+    """Area-weighted unit vertex normals, (n, 3); zero where undefined."""
+    c = _cross(V, F)
+    N = np.zeros_like(V, dtype=np.float64)
+    for corner in range(3):
+        np.add.at(N, F[:, corner], c)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.where(norm > 0, N / np.where(norm > 0, norm, 1), 0.0)
+
+
+def used_vertices(F, n_vertices):
+    """Boolean mask (n,) of vertices referenced by some triangle."""
+    mask = np.zeros(n_vertices, dtype=bool)
+    mask[np.asarray(F).ravel()] = True
+    return mask
+
+
+def bounding_box_diagonal(V):
+    """Length of the axis-aligned bounding box diagonal of ``V`` (n, 3)."""
+    V = np.asarray(V)
+    if len(V) == 0:
+        return 0.0
+    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+
+
+def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
+    """Everything that is wrong or unusual about a triangle mesh.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    name : str
+        Used in every message, so the user knows which mesh is meant.
+    degenerate_tolerance : float
+        A triangle is degenerate when its area is below this share of the
+        squared bounding-box diagonal.
+
+    Returns
+    -------
+    problems : list of MeshProblem
+        Errors first, then warnings; empty for a clean mesh.
+    """
+    V = np.asarray(V)
+    F = np.asarray(F)
+    problems = []
+
+    def add(kind, severity, count, message, examples=()):
+        problems.append(
+            MeshProblem(kind, severity, int(count), f"{name}: {message}", tuple(examples))
+        )
+
+    if V.ndim != 2 or V.shape[1] != 3:
+        add("shape", "error", 1, f"vertices must be an (n, 3) array, got shape {V.shape}")
+        return problems
+    if len(V) == 0:
+        add("empty", "error", 1, "has no vertices")
+        return problems
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        add("empty", "error", 1, "has no triangles")
+        return problems
+    finite = np.isfinite(V).all(axis=1)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
+        add("non-finite", "error", len(bad),
+            f"{len(bad)} vertices have NaN or infinite coordinates (first: {bad[:5].tolist()})",
+            bad[:5].tolist())
+        return problems
+    if F.min() < 0 or F.max() >= len(V):
+        bad = np.flatnonzero((F < 0).any(axis=1) | (F >= len(V)).any(axis=1))
+        add("index", "error", len(bad),
+            f"{len(bad)} triangles use vertex indices outside 0..{len(V) - 1}", bad[:5].tolist())
+        return problems
+
+    repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    diag = bounding_box_diagonal(V[used_vertices(F, len(V))])
+    area = face_areas(V.astype(np.float64), F)
+    degenerate = repeated | (area <= degenerate_tolerance * max(diag, 1e-300) ** 2)
+    if degenerate.any():
+        bad = np.flatnonzero(degenerate)
+        add("degenerate", "warning", len(bad),
+            f"{len(bad)} degenerate (zero-area) triangles (first: {bad[:5].tolist()})",
+            bad[:5].tolist())
+    E, counts = edge_face_counts(F)
+    nonmanifold = counts > 2
+    if nonmanifold.any():
+        add("non-manifold", "warning", nonmanifold.sum(),
+            f"{int(nonmanifold.sum())} non-manifold edges (used by more than two triangles, "
+            f"first: {E[nonmanifold][:3].tolist()})", E[nonmanifold][:3].tolist())
+    boundary = counts == 1
+    if boundary.any():
+        add("boundary", "warning", boundary.sum(),
+            f"{int(boundary.sum())} boundary edges (the surface has holes or open borders)")
+    count, _ = face_components(F, len(V))
+    if count > 1:
+        add("components", "warning", count, f"{count} disconnected pieces")
+    loose = ~used_vertices(F, len(V))
+    if loose.any():
+        add("loose", "warning", loose.sum(), f"{int(loose.sum())} vertices in no triangle")
+    return problems
+
+
+def require_valid(V, F, name="mesh", forbid=()):
+    """Raise :class:`MeshError` for every error of :func:`check_mesh`, and for
+    the warning kinds listed in ``forbid``.
+
+    Returns
+    -------
+    warnings : list of MeshProblem
+        The remaining warnings, for the caller to report.
+    """
+    problems = check_mesh(V, F, name)
+    fatal = [p for p in problems if p.severity == "error" or p.kind in forbid]
+    if fatal:
+        raise MeshError("; ".join(p.message for p in fatal))
+    return [p for p in problems if p.severity == "warning"]
