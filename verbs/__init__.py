@@ -1,0 +1,1 @@
+"""One module per headless verb; see cli.py."""
