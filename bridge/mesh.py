@@ -1,0 +1,230 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Mesh objects to and from numpy arrays.
+
+Reads go through the attribute layers (``position``, ``.corner_vert``) and
+``polygons.foreach_get`` which Blender copies at memory speed; the triangles
+come from :func:`core.mesh.triangulate_polygons`, so Blender and the
+command line triangulate one mesh the same way. This module is also the one
+place where object transforms are handled (:func:`vertices_in_space_of`).
+"""
+
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+
+from ..core.mesh import triangulate_polygons
+
+__all__ = [
+    "MeshArrays",
+    "read_vertices",
+    "read_polygons",
+    "read_mesh",
+    "write_vertices",
+    "new_mesh_object",
+    "matrix_world",
+    "vertices_in_space_of",
+    "ensure_object_mode_data",
+]
+
+
+@dataclass
+class MeshArrays:
+    """A Blender mesh as arrays.
+
+    Attributes
+    ----------
+    V : (n, 3) float64 array
+        Vertex positions in the object's local frame.
+    F : (m, 3) int64 array
+        Fan triangles of the polygons.
+    face_polygon : (m,) int64 array
+        The polygon each triangle came from.
+    loop_vertices : (L,) int64 array
+        Vertex of every polygon corner.
+    loop_starts, loop_totals : (P,) int64 arrays
+        First corner and corner count of each polygon.
+    """
+
+    V: np.ndarray
+    F: np.ndarray
+    face_polygon: np.ndarray
+    loop_vertices: np.ndarray
+    loop_starts: np.ndarray
+    loop_totals: np.ndarray
+
+
+def _mesh_of(ob):
+    if ob is None or ob.type != 'MESH':
+        kind = "nothing" if ob is None else f"a {ob.type.lower()} object"
+        name = "" if ob is None else f"'{ob.name}' "
+        raise TypeError(f"{name}is {kind}, not a mesh object")
+    return ob.data
+
+
+def ensure_object_mode_data(ob):
+    """Flush Edit Mode changes of ``ob`` into its mesh, so reads see what the
+    user sees. A no-op outside Edit Mode."""
+    if ob is not None and ob.mode == 'EDIT':
+        ob.update_from_editmode()
+
+
+def _layer(me, name, domain):
+    """An attribute layer by name, or None (names like ``.corner_vert`` are
+    internal and always present on a mesh with corners)."""
+    layer = me.attributes.get(name)
+    if layer is not None and layer.domain == domain:
+        return layer
+    return None
+
+
+def read_vertices(ob):
+    """Local vertex positions of a mesh object.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+    """
+    me = _mesh_of(ob)
+    ensure_object_mode_data(ob)
+    n = len(me.vertices)
+    co = np.empty(3 * n, dtype=np.float32)
+    position = _layer(me, "position", 'POINT')
+    if position is not None:
+        position.data.foreach_get("vector", co)
+    else:
+        me.vertices.foreach_get("co", co)
+    return co.reshape(n, 3).astype(np.float64)
+
+
+def read_polygons(me):
+    """Polygon corners of a mesh datablock.
+
+    Returns
+    -------
+    loop_vertices : (L,) int64 array
+    loop_starts, loop_totals : (P,) int64 arrays
+    """
+    n_loops, n_polys = len(me.loops), len(me.polygons)
+    loop_vertices = np.empty(n_loops, dtype=np.int32)
+    corner_vert = _layer(me, ".corner_vert", 'CORNER')
+    if corner_vert is not None:
+        corner_vert.data.foreach_get("value", loop_vertices)
+    else:
+        me.loops.foreach_get("vertex_index", loop_vertices)
+    loop_starts = np.empty(n_polys, dtype=np.int32)
+    loop_totals = np.empty(n_polys, dtype=np.int32)
+    me.polygons.foreach_get("loop_start", loop_starts)
+    me.polygons.foreach_get("loop_total", loop_totals)
+    return (loop_vertices.astype(np.int64), loop_starts.astype(np.int64),
+            loop_totals.astype(np.int64))
+
+
+def read_mesh(ob):
+    """A mesh object's vertices and triangles, as it is now (also in Edit Mode).
+
+    Parameters
+    ----------
+    ob : bpy.types.Object
+        A mesh object.
+
+    Returns
+    -------
+    MeshArrays
+        ``V`` in the object's local frame; ``F`` the fan triangulation of its
+        polygons (vertex order kept) with ``face_polygon``.
+    """
+    V = read_vertices(ob)
+    loop_vertices, loop_starts, loop_totals = read_polygons(ob.data)
+    if len(loop_totals):
+        F, face_polygon = triangulate_polygons(loop_vertices, loop_starts, loop_totals)
+    else:
+        F = np.zeros((0, 3), dtype=np.int64)
+        face_polygon = np.zeros(0, dtype=np.int64)
+    return MeshArrays(V, F, face_polygon, loop_vertices, loop_starts, loop_totals)
+
+
+def write_vertices(me, V):
+    """Overwrite the vertex positions of a mesh datablock, (n, 3)."""
+    V = np.asarray(V, dtype=np.float32)
+    if V.shape != (len(me.vertices), 3):
+        raise ValueError(f"mesh '{me.name}' has {len(me.vertices)} vertices, got positions of "
+                         f"shape {V.shape}")
+    position = _layer(me, "position", 'POINT')
+    if position is not None:
+        position.data.foreach_set("vector", V.ravel())
+    else:
+        me.vertices.foreach_set("co", V.ravel())
+    me.update()
+
+
+def _as_polygons(polygons_or_F):
+    """(loop_vertices, loop_starts, loop_totals) from an (m, 3) array or a
+    list of vertex-index sequences."""
+    if isinstance(polygons_or_F, np.ndarray) and polygons_or_F.ndim == 2:
+        F = polygons_or_F.astype(np.int64)
+        k = F.shape[1]
+        return F.ravel(), k * np.arange(len(F), dtype=np.int64), np.full(len(F), k, np.int64)
+    totals = np.array([len(p) for p in polygons_or_F], dtype=np.int64)
+    loops = np.fromiter((int(i) for p in polygons_or_F for i in p), dtype=np.int64,
+                        count=int(totals.sum()))
+    return loops, np.cumsum(totals) - totals, totals
+
+
+def new_mesh_object(name, V, polygons_or_F, collection=None):
+    """Make a mesh object from arrays, linked into a collection.
+
+    Parameters
+    ----------
+    name : str
+        Name of the object and of its mesh.
+    V : (n, 3) float array
+    polygons_or_F : (m, k) int array or sequence of int sequences
+        Triangles / quads as an array, or polygons of any sizes.
+    collection : bpy.types.Collection, optional
+        Defaults to the scene's master collection.
+
+    Returns
+    -------
+    bpy.types.Object
+    """
+    V = np.asarray(V, dtype=np.float32).reshape(-1, 3)
+    loop_vertices, loop_starts, loop_totals = _as_polygons(polygons_or_F)
+    if len(loop_vertices) and (loop_vertices.min() < 0 or loop_vertices.max() >= len(V)):
+        raise ValueError(f"'{name}': polygon corners use vertex indices outside 0..{len(V) - 1}")
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(V))
+    me.loops.add(len(loop_vertices))
+    me.polygons.add(len(loop_totals))
+    me.attributes["position"].data.foreach_set("vector", V.ravel())
+    if len(loop_vertices):
+        me.attributes[".corner_vert"].data.foreach_set(
+            "value", loop_vertices.astype(np.int32))
+        me.polygons.foreach_set("loop_start", loop_starts.astype(np.int32))
+    # Edges are derived from the polygons; update() without them would leave
+    # the mesh edgeless, which modifiers and Edit Mode do not expect.
+    me.update(calc_edges=True)
+    ob = bpy.data.objects.new(name, me)
+    (collection or bpy.context.scene.collection).objects.link(ob)
+    return ob
+
+
+def matrix_world(ob):
+    """Object-to-world transform of ``ob`` as a (4, 4) float64 array."""
+    return np.array(ob.matrix_world, dtype=np.float64)
+
+
+def vertices_in_space_of(source_ob, target_ob):
+    """The vertices of ``source_ob`` expressed in the local frame of ``target_ob``.
+
+    This is the one place object transforms enter: a model object placed
+    anywhere in the scene is compared with the template in the template's
+    own coordinates.
+
+    Returns
+    -------
+    (n, 3) float64 array
+    """
+    V = read_vertices(source_ob)
+    M = np.linalg.inv(matrix_world(target_ob)) @ matrix_world(source_ob)
+    return V @ M[:3, :3].T + M[:3, 3]
