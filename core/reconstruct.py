@@ -118,8 +118,8 @@ class Reconstructor:
             target_edges = target_edges[None]
         k = target_edges.shape[0]
         reference = np.asarray(reference, dtype=np.float64)
-        reference = np.broadcast_to(reference, (k, self.n, 3)) if reference.ndim == 2 \
-            else reference
+        if reference.ndim == 2 and reference.shape == (self.n, 3):
+            reference = np.broadcast_to(reference, (k, self.n, 3))
         if target_edges.shape[1] != len(self.F):
             raise ValueError(f"{target_edges.shape[1]} triangles of edges for a mesh of "
                              f"{len(self.F)} triangles")

@@ -18,3 +18,34 @@ def shared_data(*parts):
         pytest.skip(f"shared research data not present at {path} "
                     "(the meshes are not redistributable, so they are not in the repository)")
     return path
+
+
+def uv_sphere(n_u=24, n_v=16, radius=1.0):
+    """A closed UV sphere: (V (n,3), F (m,3)); poles are single vertices."""
+    import numpy as np
+
+    u = np.linspace(0, 2 * np.pi, n_u, endpoint=False)
+    v = np.linspace(0, np.pi, n_v + 1)[1:-1]
+    U, W = np.meshgrid(u, v)
+    V = np.stack([np.cos(U) * np.sin(W), np.sin(U) * np.sin(W), np.cos(W)], -1).reshape(-1, 3)
+    V = np.vstack([V, [0, 0, 1], [0, 0, -1]]) * radius
+    top, bottom = len(V) - 2, len(V) - 1
+    i, j = np.meshgrid(np.arange(n_v - 2), np.arange(n_u), indexing="ij")
+    a, b = i * n_u + j, i * n_u + (j + 1) % n_u
+    c, d = a + n_u, b + n_u
+    quads = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
+                            np.stack([b, c, d], -1).reshape(-1, 3)])
+    ring = np.arange(n_u)
+    last = (n_v - 2) * n_u
+    caps = np.concatenate([np.stack([np.full(n_u, top), ring, (ring + 1) % n_u], -1),
+                           np.stack([np.full(n_u, bottom), last + (ring + 1) % n_u, last + ring], -1)])
+    return V, np.concatenate([quads, caps]).astype(np.int64)
+
+
+def bumpy(V, amount=0.3, seed=0):
+    """A smooth non-rigid deformation of V: anisotropic scale plus low-frequency waves."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    k = rng.normal(size=(3, 3))
+    return V * [1.3, 0.8, 1.1] + amount * np.sin(V @ k) + [0.5, -0.2, 0.1]

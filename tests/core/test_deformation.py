@@ -1,0 +1,85 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+import numpy as np
+import pytest
+
+from deformation_morph.core import deformation
+from dmtest import bumpy, uv_sphere
+
+
+@pytest.mark.parametrize("method", ["normal", "smooth"])
+def test_matrices_of_a_mesh_to_itself_are_identity(method):
+    V, F = uv_sphere()
+    Q = deformation.deformation_matrices(V, V, F, method)
+    assert np.abs(Q - np.eye(3)).max() < 1e-10
+
+
+def test_normal_frame_matrices_map_edges_exactly():
+    V, F = uv_sphere()
+    W = bumpy(V)
+    Q = deformation.normal_frame_matrices(V, W, F)
+    E, Et = deformation.edge_matrices(V, F), deformation.edge_matrices(W, F)
+    assert np.abs(Q @ E - Et).max() < 1e-12
+
+
+def test_rotation_and_uniform_scale_are_recovered():
+    V, F = uv_sphere()
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    Q = deformation.normal_frame_matrices(V, 2.5 * V @ R.T + 4.0, F)
+    assert np.abs(Q - 2.5 * R).max() < 1e-10
+
+
+def test_degenerate_triangles_give_finite_matrices():
+    V, F = uv_sphere(8, 6)
+    V = V.copy()
+    V[F[0, 1]] = V[F[0, 0]]          # a collapsed edge in the source
+    W = bumpy(V)
+    W[F[5]] = W[F[5, 0]]             # a triangle collapsed to a point in the target
+    for method in ("normal", "smooth"):
+        Q = deformation.deformation_matrices(V, W, F, method)
+        assert np.isfinite(Q).all()
+        assert np.abs(Q).max() < 1e3
+
+
+def test_smooth_matrices_fit_edges_and_vary_smoothly():
+    V, F = uv_sphere()
+    W = bumpy(V)
+    E, Et = deformation.edge_matrices(V, F), deformation.edge_matrices(W, F)
+    loose = deformation.smooth_matrices(V, W, F, w_s=1e-4)
+    stiff = deformation.smooth_matrices(V, W, F, w_s=10.0)
+    fit = lambda Q: np.linalg.norm(Q @ E - Et) / np.linalg.norm(Et)
+    from deformation_morph.core.mesh import face_adjacency
+    pairs = face_adjacency(F)
+    rough = lambda Q: np.linalg.norm(Q[pairs[:, 0]] - Q[pairs[:, 1]])
+    assert fit(loose) < 0.01
+    assert fit(stiff) > fit(loose)
+    assert rough(stiff) < rough(loose)
+
+
+def test_smooth_matrices_per_part_do_not_smooth_across_parts():
+    V, F = uv_sphere()
+    # the upper half rotates 90 degrees about z, the lower half stays
+    W = V.copy()
+    up = V[:, 2] > 0
+    W[up] = V[up] @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]]).T
+    parts = (V[F, 2].mean(axis=1) > 0).astype(int)
+    inside = np.all((V[F, 2] > 0) == (parts[:, None] == 1), axis=1)
+    Qw = deformation.smooth_matrices(V, W, F, w_s=50.0)
+    Qp = deformation.smooth_matrices(V, W, F, w_s=50.0, face_parts=parts)
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    err_parts = np.abs(Qp[inside & (parts == 1)] - R).max()
+    err_whole = np.abs(Qw[inside & (parts == 1)] - R).max()
+    assert err_parts < 0.05
+    assert err_whole > 2 * err_parts
+
+
+def test_mismatched_meshes_are_refused():
+    V, F = uv_sphere()
+    with pytest.raises(ValueError, match="correspondence"):
+        deformation.deformation_matrices(V, V[:-1], F)
+
+
+def test_smoothness_weight_must_be_positive():
+    V, F = uv_sphere(8, 6)
+    with pytest.raises(ValueError, match="positive"):
+        deformation.smooth_matrices(V, V, F, w_s=0)
