@@ -16,10 +16,6 @@ VERBS = ("morph",)
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 
-class BadInput(Exception):
-    """Input the user can fix: the message names the file and the problem."""
-
-
 def build_parser():
     parser = argparse.ArgumentParser(
         prog="dmorph", description="Morph and merge meshes through deformation matrices.")
@@ -37,6 +33,7 @@ def main(argv=None):
     """Run one verb; returns the process exit code."""
     from .core.meshfile import MeshFileError
     from .core.mesh import MeshError
+    from .verbs import BadInput
 
     parser = build_parser()
     args = parser.parse_args(argv)

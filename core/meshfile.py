@@ -87,6 +87,9 @@ def read_mesh(path):
         mesh = readers[suffix](path)
     except MeshFileError:
         raise
+    except StopIteration:
+        raise MeshFileError(f"{path}: ends before all the vertices and faces its header "
+                            "announces") from None
     except (ValueError, IndexError, struct.error, UnicodeDecodeError, OSError) as exc:
         raise MeshFileError(f"{path}: cannot be read as {suffix[1:].upper()}: {exc}") from exc
     if len(mesh.V) == 0:

@@ -42,7 +42,7 @@ def add_arguments(parser):
 
 def parse_weights(text, count):
     """'0.2,0.8' -> array; the count must match the models."""
-    from ..cli import BadInput
+    from . import BadInput
 
     try:
         weights = np.array([float(w) for w in text.split(",")])
@@ -56,7 +56,7 @@ def parse_weights(text, count):
 
 
 def run(args):
-    from ..cli import BadInput
+    from . import BadInput
     from ..core.mesh import require_valid
     from ..core.morph import morph
     from .meshio import load_mesh, save_mesh
