@@ -1,0 +1,69 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Every Blender API that differs between the versions we support (4.2 to 5.0).
+
+Nothing else in the extension checks ``bpy.app.version``.
+
+* Animation: Blender 4.4 introduced slotted actions and 5.0 removed
+  ``Action.fcurves``; F-curves of an ID now live in the channel bag of the
+  action slot the ID uses.
+"""
+
+import bpy
+
+__all__ = ["action_fcurves", "remove_fcurves", "rename_fcurves", "blender_version"]
+
+
+def _fcurve_owner(id_data):
+    """What holds the keyframe F-curves of ``id_data``: the action itself
+    (4.2/4.3), the channel bag of its slot (4.4+), or None."""
+    anim = id_data.animation_data
+    if anim is None or anim.action is None:
+        return None
+    action = anim.action
+    if not hasattr(action, "slots"):
+        return action  # before slotted actions: one F-curve list per action
+    slot = anim.action_slot
+    if slot is None:
+        return None
+    from bpy_extras.anim_utils import action_get_channelbag_for_slot
+
+    return action_get_channelbag_for_slot(action, slot)
+
+
+def action_fcurves(id_data):
+    """The keyframe F-curves animating ``id_data`` (a list, maybe empty)."""
+    owner = _fcurve_owner(id_data)
+    return [] if owner is None else list(owner.fcurves)
+
+
+def remove_fcurves(id_data, data_path):
+    """Remove the keyframe F-curves of ``id_data`` on ``data_path``.
+
+    Returns
+    -------
+    int
+        How many were removed.
+    """
+    owner = _fcurve_owner(id_data)
+    if owner is None:
+        return 0
+    doomed = [fc for fc in owner.fcurves if fc.data_path == data_path]
+    for fc in doomed:
+        owner.fcurves.remove(fc)
+    return len(doomed)
+
+
+def rename_fcurves(id_data, old_path, new_path):
+    """Point the keyframe F-curves of ``id_data`` on ``old_path`` at ``new_path``."""
+    owner = _fcurve_owner(id_data)
+    if owner is None:
+        return 0
+    moved = [fc for fc in owner.fcurves if fc.data_path == old_path]
+    for fc in moved:
+        fc.data_path = new_path
+    return len(moved)
+
+
+def blender_version():
+    """(major, minor, patch) of the running Blender."""
+    return tuple(bpy.app.version)

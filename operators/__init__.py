@@ -1,0 +1,26 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Operators, one module per concern, each with a ``classes`` tuple
+(the layout of Blender's own ``bl_operators``). They are thin: they read
+their context and call the plain functions of their module."""
+
+import importlib
+
+import bpy
+
+_MODULE_NAMES = ("sliders", "rig")
+_classes = []
+
+
+def register():
+    _classes.clear()
+    for name in _MODULE_NAMES:
+        module = importlib.import_module(f".{name}", __package__)
+        for cls in module.classes:
+            bpy.utils.register_class(cls)
+            _classes.append(cls)
+
+
+def unregister():
+    for cls in reversed(_classes):
+        bpy.utils.unregister_class(cls)
+    _classes.clear()

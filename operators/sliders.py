@@ -1,0 +1,127 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Adding and removing ω-sliders of a template object."""
+
+import bpy
+from bpy.props import StringProperty
+
+from ..bridge import compat, shape_keys
+from ..properties import ensure_slider_prop, rig_key_name, unique_slider_name
+
+__all__ = ["add_slider", "remove_slider", "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove"]
+
+
+def add_slider(ob, name="", model_key="", model_object=None):
+    """Append a slider to ``ob.dmorph.sliders`` with its value property.
+
+    Parameters
+    ----------
+    ob : bpy.types.Object
+        The template mesh object.
+    name : str
+        Wanted name; made unique (``Smile.001``). Empty: named after the model,
+        else "Slider".
+    model_key : str
+        A shape key of ``ob`` as model (kind SHAPE_KEY).
+    model_object : bpy.types.Object, optional
+        A mesh object as model (kind OBJECT); wins over ``model_key``.
+
+    Returns
+    -------
+    The new slider item (a ``DMORPH_PG_slider``).
+    """
+    settings = ob.dmorph
+    base = name or (model_object.name if model_object else model_key) or "Slider"
+    slider = settings.sliders.add()
+    # Sets prop_name via the rename callback only once a property exists, so
+    # give the item its final name before making the property.
+    slider.prop_name = ""
+    slider.name = unique_slider_name(ob, base.replace('"', "'"), ignore=slider)
+    if model_object is not None:
+        slider.model_kind = 'OBJECT'
+        slider.model_object = model_object
+    else:
+        slider.model_kind = 'SHAPE_KEY'
+        slider.model_key = model_key
+    ensure_slider_prop(ob, slider)
+    settings.active_slider = len(settings.sliders) - 1
+    return slider
+
+
+def remove_slider(ob, index):
+    """Remove a slider, its value property, its keyframes and its rig key.
+
+    Returns
+    -------
+    str
+        The removed slider's name.
+    """
+    settings = ob.dmorph
+    if not 0 <= index < len(settings.sliders):
+        raise IndexError(f"'{ob.name}' has no slider number {index}")
+    slider = settings.sliders[index]
+    name, prop = slider.name, slider.prop_name
+    if prop:
+        compat.remove_fcurves(ob, f'["{prop}"]')
+        if prop in ob.keys():
+            del ob[prop]
+    if ob.type == 'MESH':
+        key = rig_key_name(name)
+        shape_keys.remove_keys(ob, lambda n: n == key)
+    settings.sliders.remove(index)
+    settings.active_slider = min(settings.active_slider, max(len(settings.sliders) - 1, 0))
+    return name
+
+
+def _template(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'MESH' else None
+
+
+class DMORPH_OT_slider_add(bpy.types.Operator):
+    """Add an ω-slider to the template; its value is a keyframable custom property"""
+
+    bl_idname = "dmorph.slider_add"
+    bl_label = "Add Slider"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    name: StringProperty(name="Name", default="")
+    model_key: StringProperty(name="Shape Key", default="")
+
+    @classmethod
+    def poll(cls, context):
+        return _template(context) is not None
+
+    def execute(self, context):
+        ob = _template(context)
+        model_key = self.model_key
+        if not model_key:
+            # A sensible default: the active shape key when it is a user key.
+            active = ob.active_shape_key
+            basis = shape_keys.reference_key(ob)
+            if active is not None and active != basis and not active.name.startswith("dmorph:"):
+                model_key = active.name
+        slider = add_slider(ob, self.name, model_key=model_key)
+        self.report({'INFO'}, f"Added slider '{slider.name}' to '{ob.name}'")
+        return {'FINISHED'}
+
+
+class DMORPH_OT_slider_remove(bpy.types.Operator):
+    """Remove the active slider, its value property, keyframes and rig key"""
+
+    bl_idname = "dmorph.slider_remove"
+    bl_label = "Remove Slider"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        ob = _template(context)
+        return ob is not None and len(ob.dmorph.sliders) > 0
+
+    def execute(self, context):
+        ob = _template(context)
+        name = remove_slider(ob, ob.dmorph.active_slider)
+        self.report({'INFO'}, f"Removed slider '{name}' from '{ob.name}'")
+        return {'FINISHED'}
+
+
+classes = (DMORPH_OT_slider_add, DMORPH_OT_slider_remove)

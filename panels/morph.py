@@ -1,0 +1,104 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "Morph" tab of the 3D view sidebar: template, sliders, build, status.
+
+Slider values are drawn from the template's custom properties
+(``["dm_<name>"]``) so what the user drags and keyframes is exactly what the
+rig's drivers read.
+"""
+
+import bpy
+
+from ..properties import slider_prop_name
+
+
+def _template(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'MESH' else None
+
+
+def _draw_value(layout, ob, slider, text=""):
+    prop = slider.prop_name or slider_prop_name(slider.name)
+    if prop in ob.keys():
+        layout.prop(ob, f'["{prop}"]', text=text, slider=True)
+    else:
+        layout.label(text="(no value: build the rig)", icon='ERROR')
+
+
+class DMORPH_UL_sliders(bpy.types.UIList):
+    """Sliders of the template: name and value."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname,
+                  index=0, flt_flag=0):
+        ob = data.id_data
+        row = layout.row(align=True)
+        row.prop(item, "name", text="", emboss=False,
+                 icon='SHAPEKEY_DATA' if item.model_kind == 'SHAPE_KEY' else 'OBJECT_DATA')
+        _draw_value(row, ob, item)
+
+
+class VIEW3D_PT_dmorph(bpy.types.Panel):
+    """Deformation-matrix morph of the active mesh object"""
+
+    bl_idname = "VIEW3D_PT_dmorph"
+    bl_label = "Deformation Morph"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Morph"
+
+    def draw(self, context):
+        layout = self.layout
+        ob = _template(context)
+        if ob is None:
+            layout.label(text="Select a mesh object (the template)", icon='INFO')
+            return
+        settings = ob.dmorph
+        layout.label(text=f"Template: {ob.name}", icon='MESH_DATA')
+        col = layout.column(align=True)
+        col.prop(settings, "method")
+        if settings.method == 'SMOOTH':
+            col.prop(settings, "w_s")
+
+        row = layout.row()
+        row.template_list("DMORPH_UL_sliders", "", settings, "sliders",
+                          settings, "active_slider", rows=4)
+        col = row.column(align=True)
+        col.operator("dmorph.slider_add", icon='ADD', text="")
+        col.operator("dmorph.slider_remove", icon='REMOVE', text="")
+
+        if 0 <= settings.active_slider < len(settings.sliders):
+            self._draw_slider(layout, ob, settings.sliders[settings.active_slider])
+
+        row = layout.row(align=True)
+        row.operator("dmorph.rig_build", icon='SHAPEKEY_DATA')
+        row.operator("dmorph.rig_clear", icon='X')
+        if settings.status:
+            icon = 'ERROR' if settings.status.startswith("Error") else 'INFO'
+            layout.label(text=settings.status, icon=icon)
+
+    @staticmethod
+    def _draw_slider(layout, ob, slider):
+        box = layout.box()
+        box.prop(slider, "name")
+        _draw_value(box, ob, slider, text="Value")
+        box.prop(slider, "model_kind", expand=True)
+        if slider.model_kind == 'SHAPE_KEY':
+            if ob.data.shape_keys is not None:
+                box.prop_search(slider, "model_key", ob.data.shape_keys, "key_blocks")
+            else:
+                box.label(text="The template has no shape keys", icon='ERROR')
+        else:
+            box.prop(slider, "model_object")
+        box.prop(slider, "field")
+        if slider.field == 'PART':
+            box.prop_search(slider, "part", ob, "vertex_groups")
+        elif slider.field == 'AXIS':
+            box.row().prop(slider, "axis", expand=True)
+            row = box.row(align=True)
+            row.prop(slider, "ramp_low")
+            row.prop(slider, "ramp_high")
+        row = box.row(align=True)
+        row.prop(slider, "minimum")
+        row.prop(slider, "maximum")
+
+
+classes = (DMORPH_UL_sliders, VIEW3D_PT_dmorph)

@@ -1,0 +1,201 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The rig's settings on the template object: ``Object.dmorph``.
+
+A slider's value ω is deliberately *not* a ``bpy.props`` property but a plain
+custom property ``ob["dm_<slider name>"]``: custom properties are ordinary
+ID data, so the rig's drivers and keyframes keep working (and the file keeps
+playing and rendering) on a machine where this extension is not installed.
+This module keeps that custom property in step with the slider item
+(creation, limits, renaming).
+"""
+
+import bpy
+from bpy.props import (
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+from bpy.types import PropertyGroup
+
+PROP_PREFIX = "dm_"
+RIG_KEY_PREFIX = "dmorph:"
+# Shape keys accept slider limits in [-10, 10].
+LIMIT = 10.0
+
+
+def slider_prop_name(name):
+    """Custom property that holds the value of the slider called ``name``."""
+    return PROP_PREFIX + name
+
+
+def rig_key_name(name):
+    """Shape key the rig writes for the slider called ``name``."""
+    return RIG_KEY_PREFIX + name
+
+
+def _clean_name(name):
+    # Quotes and backslashes would break the '["dm_..."]' data paths.
+    name = name.replace('"', "'").replace("\\", "/").strip()
+    return name or "Slider"
+
+
+def unique_slider_name(ob, base, ignore=None):
+    """``base``, or ``base.001`` etc. if another slider of ``ob`` has that name."""
+    taken = {s.name for s in ob.dmorph.sliders if s != ignore}
+    if base not in taken:
+        return base
+    stem, _, suffix = base.rpartition(".")
+    if not (stem and suffix.isdigit()):
+        stem = base
+    k = 1
+    while f"{stem}.{k:03d}" in taken:
+        k += 1
+    return f"{stem}.{k:03d}"
+
+
+def ensure_slider_prop(ob, slider):
+    """Make sure the slider's custom property exists with the slider's limits.
+
+    Returns
+    -------
+    str
+        The property name, e.g. ``"dm_Smile"``.
+    """
+    key = slider_prop_name(slider.name)
+    if key not in ob.keys():
+        ob[key] = 0.0
+    elif not isinstance(ob[key], float):
+        ob[key] = float(ob[key])
+    lo, hi = slider.minimum, slider.maximum
+    ob.id_properties_ui(key).update(
+        min=lo, max=hi, soft_min=lo, soft_max=hi, default=0.0,
+        description=f"Deformation Morph slider '{slider.name}' (ω)")
+    if not lo <= ob[key] <= hi:
+        ob[key] = min(max(ob[key], lo), hi)
+    if slider.prop_name != key:
+        slider.prop_name = key
+    return key
+
+
+def _rename_slider(slider, context):
+    """Carry the custom property, its keyframes and the rig key over to a new name."""
+    ob = slider.id_data
+    clean = unique_slider_name(ob, _clean_name(slider.name), ignore=slider)
+    if clean != slider.name:
+        slider.name = clean  # runs this callback again with the clean name
+        return
+    old, new = slider.prop_name, slider_prop_name(slider.name)
+    if not old or old == new:
+        return
+    from .bridge import compat
+
+    if old in ob.keys():
+        value = ob[old]
+        del ob[old]
+        ob[new] = value
+    slider.prop_name = new
+    ensure_slider_prop(ob, slider)
+    compat.rename_fcurves(ob, f'["{old}"]', f'["{new}"]')
+    old_name = old[len(PROP_PREFIX):]
+    keys = ob.data.shape_keys if ob.type == 'MESH' else None
+    if keys is None:
+        return
+    block = keys.key_blocks.get(rig_key_name(old_name))
+    if block is not None:
+        # Renaming a key block also re-paths the drivers on it.
+        block.name = rig_key_name(slider.name)
+    if keys.animation_data is not None:
+        for fc in keys.animation_data.drivers:
+            for var in fc.driver.variables:
+                for target in var.targets:
+                    if target.id == ob and target.data_path == f'["{old}"]':
+                        target.data_path = f'["{new}"]'
+
+
+def _update_limits(slider, context):
+    ob = slider.id_data
+    if slider.prop_name:
+        ensure_slider_prop(ob, slider)
+    keys = ob.data.shape_keys if ob.type == 'MESH' else None
+    block = keys.key_blocks.get(rig_key_name(slider.name)) if keys else None
+    if block is not None and slider.minimum < slider.maximum:
+        block.slider_min, block.slider_max = -LIMIT, LIMIT
+        block.slider_min, block.slider_max = slider.minimum, slider.maximum
+
+
+def _poll_model_object(slider, ob):
+    return ob.type == 'MESH' and ob != slider.id_data
+
+
+class DMORPH_PG_slider(PropertyGroup):
+    """One ω-slider: a unified model blended into the template over a field."""
+
+    name: StringProperty(name="Name", default="Slider", update=_rename_slider)
+    prop_name: StringProperty(
+        name="Value Property", options={'HIDDEN'},
+        description="Custom property of the template that holds this slider's value")
+    model_kind: EnumProperty(
+        name="Model",
+        items=[('SHAPE_KEY', "Shape Key", "A shape key of the template"),
+               ('OBJECT', "Object", "Another mesh object with the same vertex count and order")],
+        default='SHAPE_KEY')
+    model_key: StringProperty(name="Shape Key", description="Shape key of the template used as model")
+    model_object: PointerProperty(
+        name="Object", type=bpy.types.Object, poll=_poll_model_object,
+        description="Mesh object in correspondence with the template")
+    field: EnumProperty(
+        name="Field",
+        items=[('WHOLE', "Whole Mesh", "The same ω everywhere"),
+               ('PART', "Part", "ω painted as a vertex group (part.*) of the template"),
+               ('AXIS', "Axis Ramp", "ω rising with height along an axis")],
+        default='WHOLE')
+    part: StringProperty(name="Part", description="Vertex group of the template, e.g. part.head")
+    axis: EnumProperty(
+        name="Axis", items=[('X', "X", ""), ('Y', "Y", ""), ('Z', "Z", "")], default='Z')
+    ramp_low: FloatProperty(
+        name="Ramp Start", min=0.0, max=1.0, default=0.0, subtype='FACTOR',
+        description="Height (share of the extent along the axis) where ω starts to rise")
+    ramp_high: FloatProperty(
+        name="Ramp End", min=0.0, max=1.0, default=1.0, subtype='FACTOR',
+        description="Height (share of the extent along the axis) where ω reaches 1")
+    minimum: FloatProperty(
+        name="Min", min=-LIMIT, max=LIMIT, default=0.0, update=_update_limits,
+        description="Lowest slider value (below 0 extrapolates away from the model)")
+    maximum: FloatProperty(
+        name="Max", min=-LIMIT, max=LIMIT, default=1.0, update=_update_limits,
+        description="Highest slider value (above 1 extrapolates past the model)")
+
+
+class DMORPH_PG_template(PropertyGroup):
+    """Deformation Morph settings of a template mesh object."""
+
+    sliders: CollectionProperty(type=DMORPH_PG_slider)
+    active_slider: IntProperty(name="Active Slider", default=0, min=0)
+    method: EnumProperty(
+        name="Method",
+        items=[('NORMAL', "Normal Frames", "Sumner's closed form: each model at ω = 1 is "
+                                           "reproduced exactly"),
+               ('SMOOTH', "Smooth", "Regularised least squares (eq. 1) with smoothness w_s")],
+        default='NORMAL')
+    w_s: FloatProperty(
+        name="Smoothness", min=1e-6, default=1.0, soft_max=100.0,
+        description="Weight w_s of the smoothness term of eq. 1")
+    status: StringProperty(name="Status", default="")
+
+
+classes = (DMORPH_PG_slider, DMORPH_PG_template)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+    bpy.types.Object.dmorph = PointerProperty(type=DMORPH_PG_template)
+
+
+def unregister():
+    del bpy.types.Object.dmorph
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)
