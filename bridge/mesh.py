@@ -196,7 +196,8 @@ def new_mesh_object(name, V, polygons_or_F, collection=None):
     me.vertices.add(len(V))
     me.loops.add(len(loop_vertices))
     me.polygons.add(len(loop_totals))
-    me.attributes["position"].data.foreach_set("vector", V.ravel())
+    if len(V):
+        me.attributes["position"].data.foreach_set("vector", V.ravel())
     if len(loop_vertices):
         me.attributes[".corner_vert"].data.foreach_set(
             "value", loop_vertices.astype(np.int32))
@@ -227,4 +228,6 @@ def vertices_in_space_of(source_ob, target_ob):
     """
     V = read_vertices(source_ob)
     M = np.linalg.inv(matrix_world(target_ob)) @ matrix_world(source_ob)
-    return V @ M[:3, :3].T + M[:3, 3]
+    # Non-finite input stays non-finite; callers check and name the object.
+    with np.errstate(invalid="ignore", over="ignore"):
+        return V @ M[:3, :3].T + M[:3, 3]
