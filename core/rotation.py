@@ -1,0 +1,297 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Rotations for the pose-aware blends (DESIGN §3.5): polar decomposition,
+quaternions, slerp, Kabsch/Procrustes and sign-consistent quaternion fields.
+
+Quaternions are ``(w, x, y, z)`` with ``w`` first, so the identity is
+``[1, 0, 0, 0]`` as in the paper. Every function is batched over leading
+axes and works on float64.
+"""
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+__all__ = [
+    "polar",
+    "matrix_to_quaternion",
+    "quaternion_to_matrix",
+    "quaternion_power",
+    "slerp",
+    "rotation_angle",
+    "kabsch",
+    "consistent_quaternions",
+]
+
+IDENTITY_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def polar(Q):
+    """Polar decomposition ``Q = R S`` with ``R`` a proper rotation.
+
+    Through the SVD ``Q = U Σ Vᵀ``: ``R = U D Vᵀ`` and ``S = V D Σ Vᵀ`` with
+    ``D = diag(1, 1, det(U Vᵀ))``. ``R`` is the rotation closest to ``Q``;
+    ``S`` is symmetric, positive semi-definite when ``det Q >= 0`` and with
+    one negative eigenvalue for a reflecting ``Q`` (det-corrected, so ``R``
+    never reflects).
+
+    Parameters
+    ----------
+    Q : (..., 3, 3) float array
+
+    Returns
+    -------
+    R : (..., 3, 3) float64 array
+        Orthonormal, ``det R = +1``.
+    S : (..., 3, 3) float64 array
+        Symmetric, ``R @ S == Q`` to round-off.
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    U, sigma, Vt = np.linalg.svd(Q)
+    d = np.sign(np.linalg.det(U @ Vt))
+    d = np.where(d == 0, 1.0, d)
+    U = U.copy()
+    U[..., :, 2] *= d[..., None]
+    sigma = sigma.copy()
+    sigma[..., 2] *= d
+    R = U @ Vt
+    S = np.swapaxes(Vt, -1, -2) @ (sigma[..., :, None] * Vt)
+    S = 0.5 * (S + np.swapaxes(S, -1, -2))
+    return R, S
+
+
+def matrix_to_quaternion(R):
+    """Unit quaternions of rotation matrices, robust near every angle.
+
+    Shepperd's method: of the four candidate formulas (from the trace and
+    from each diagonal entry) each matrix uses the one with the largest
+    square root, so no division by a small number happens even at 180°.
+    The sign is chosen with ``w >= 0`` (the shortest arc from the identity).
+
+    Parameters
+    ----------
+    R : (..., 3, 3) float array
+        Rotation matrices (orthonormal, det +1).
+
+    Returns
+    -------
+    q : (..., 4) float64 array
+    """
+    R = np.asarray(R, dtype=np.float64)
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    # 4 * (component)^2 for w, x, y, z.
+    cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22,
+                     1 - m00 + m11 - m22, 1 - m00 - m11 + m22], axis=1)
+    pick = np.argmax(cand, axis=1)
+    big = 0.5 * np.sqrt(np.maximum(cand[np.arange(len(R)), pick], 1e-300))
+    q = np.empty((len(R), 4))
+    r21_12 = R[:, 2, 1] - R[:, 1, 2]
+    r02_20 = R[:, 0, 2] - R[:, 2, 0]
+    r10_01 = R[:, 1, 0] - R[:, 0, 1]
+    r10p01 = R[:, 1, 0] + R[:, 0, 1]
+    r02p20 = R[:, 0, 2] + R[:, 2, 0]
+    r21p12 = R[:, 2, 1] + R[:, 1, 2]
+    f = 0.25 / big
+    rows = [
+        np.stack([big, r21_12 * f, r02_20 * f, r10_01 * f], axis=1),
+        np.stack([r21_12 * f, big, r10p01 * f, r02p20 * f], axis=1),
+        np.stack([r02_20 * f, r10p01 * f, big, r21p12 * f], axis=1),
+        np.stack([r10_01 * f, r02p20 * f, r21p12 * f, big], axis=1),
+    ]
+    for k in range(4):
+        sel = pick == k
+        q[sel] = rows[k][sel]
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(shape + (4,))
+
+
+def quaternion_to_matrix(q):
+    """Rotation matrices of quaternions (normalised first).
+
+    Parameters
+    ----------
+    q : (..., 4) float array, ``(w, x, y, z)``
+
+    Returns
+    -------
+    R : (..., 3, 3) float64 array
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    R = np.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+    ], axis=-1)
+    return R.reshape(q.shape[:-1] + (3, 3))
+
+
+def _quaternion_multiply(a, b):
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def quaternion_power(q, t):
+    """``q^t``: the rotation of ``q`` followed a share ``t`` of the way from
+    the identity, along the arc ``q`` itself encodes (no sign flip).
+
+    With ``w >= 0`` this is the shortest arc; a quaternion with ``w < 0``
+    (set by :func:`consistent_quaternions`) goes the long way round, more
+    than 180°, on purpose.
+
+    Parameters
+    ----------
+    q : (..., 4) float array
+    t : float or array broadcasting against ``q[..., 0]``
+
+    Returns
+    -------
+    (..., 4) float64 array
+    """
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    t = np.asarray(t, dtype=np.float64)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    half = np.arctan2(s, q[..., 0])  # in [0, pi]
+    axis = np.divide(v, s[..., None], out=np.zeros_like(v), where=s[..., None] > 1e-300)
+    th = t * half
+    w = np.cos(th)
+    xyz = np.sin(th)[..., None] * axis
+    return np.concatenate([w[..., None], xyz], axis=-1)
+
+
+def slerp(q0, q1, t, shortest=True):
+    """Spherical linear interpolation ``q0 → q1``.
+
+    Parameters
+    ----------
+    q0, q1 : (..., 4) float arrays
+    t : float or array broadcasting against the batch shape
+    shortest : bool
+        Flip ``q1`` where ``q0·q1 < 0`` so the arc is the shorter one
+        (``q`` and ``-q`` are the same rotation).
+
+    Returns
+    -------
+    (..., 4) float64 array
+        ``q0`` at ``t = 0``, ``±q1`` at ``t = 1``; unit length.
+    """
+    q0 = np.asarray(q0, dtype=np.float64)
+    q1 = np.asarray(q1, dtype=np.float64)
+    q0 = q0 / np.linalg.norm(q0, axis=-1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=-1, keepdims=True)
+    if shortest:
+        q1 = np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -q1, q1)
+    # q0⁻¹ q1 is the relative rotation; q0 (q0⁻¹ q1)^t is the slerp and is
+    # stable at tiny angles, where the textbook sin-ratio form divides by ~0.
+    q0_conj = q0 * np.array([1.0, -1.0, -1.0, -1.0])
+    rel = _quaternion_multiply(q0_conj, q1)
+    return _quaternion_multiply(q0, quaternion_power(rel, t))
+
+
+def rotation_angle(R):
+    """Angle in radians of rotation matrices, (...,), in [0, pi]."""
+    R = np.asarray(R, dtype=np.float64)
+    c = (np.trace(R, axis1=-2, axis2=-1) - 1) / 2
+    s = 0.5 * np.linalg.norm(np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                                       R[..., 1, 0] - R[..., 0, 1]], axis=-1), axis=-1)
+    return np.arctan2(s, c)
+
+
+def kabsch(P, Q, weights=None):
+    """Rigid motion best mapping point set ``P`` onto ``Q`` (Kabsch/Procrustes).
+
+    Minimises ``sum_i w_i ||R p_i + t - q_i||²`` over rotations ``R`` (no
+    reflection) and translations ``t``.
+
+    Parameters
+    ----------
+    P, Q : (k, 3) float arrays
+        Corresponding points (row i of one matches row i of the other).
+    weights : (k,) float array, optional
+        Non-negative; uniform when omitted.
+
+    Returns
+    -------
+    R : (3, 3) float64 array
+    t : (3,) float64 array
+    """
+    P = np.asarray(P, dtype=np.float64)
+    Q = np.asarray(Q, dtype=np.float64)
+    if P.shape != Q.shape or P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"kabsch needs two (k, 3) point sets of one shape, got {P.shape} "
+                         f"and {Q.shape}")
+    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=np.float64)
+    total = w.sum()
+    if len(P) == 0 or total <= 0:
+        raise ValueError("kabsch needs at least one point with positive weight")
+    cp = (w @ P) / total
+    cq = (w @ Q) / total
+    H = (P - cp).T @ (w[:, None] * (Q - cq))  # sum w p qᵀ
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ np.diag([1.0, 1.0, d]) @ U.T
+    return R, cq - R @ cp
+
+
+def consistent_quaternions(q, pairs, weights=None):
+    """Choose each quaternion's sign so neighbours agree.
+
+    ``q`` and ``-q`` are one rotation, but ``q^t`` differs: near 180° two
+    neighbouring triangles can pick opposite arcs and tear apart when
+    interpolated. A breadth-first tree over the adjacency flips every node
+    to agree (``q_i·q_parent >= 0``) with its parent; each connected piece
+    then takes the overall sign under which most of it (by ``weights``) has
+    ``w >= 0``, so a part turning by less than 180° keeps the short arc.
+
+    The signs along the tree come from pointer jumping (log(depth) numpy
+    steps), not a per-node Python loop.
+
+    Parameters
+    ----------
+    q : (m, 4) float array
+    pairs : (p, 2) int array
+        Neighbouring items, e.g. :func:`core.mesh.face_adjacency`.
+    weights : (m,) float array, optional
+        Importance for the per-piece sign vote (e.g. triangle areas).
+
+    Returns
+    -------
+    (m, 4) float64 array
+        ``q`` with some rows negated.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    m = len(q)
+    if m == 0:
+        return q.copy()
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    G = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m)).tocsr()
+    G = G + G.T
+    n_comp, labels = connected_components(G, directed=False)
+    parent = np.arange(m)
+    _, roots = np.unique(labels, return_index=True)
+    for root in roots:
+        order, pred = breadth_first_order(G, int(root), directed=False, return_predecessors=True)
+        parent[order[1:]] = pred[order[1:]]
+    # Relative sign of each node to its parent, then the product along the
+    # path to the root by pointer jumping.
+    rel = np.where(np.sum(q * q[parent], axis=1) < 0, -1.0, 1.0)
+    acc, ptr = rel.copy(), parent.copy()
+    # Invariant: acc[i] is the product of rel over the path i -> ptr[i]
+    # (ptr[i] excluded); only roots point at themselves, and their rel is 1.
+    while np.any(ptr != ptr[ptr]):
+        acc, ptr = acc * acc[ptr], ptr[ptr]
+    sign = acc
+    out = q * sign[:, None]
+    w = np.ones(m) if weights is None else np.asarray(weights, dtype=np.float64)
+    vote = np.bincount(labels, weights=w * np.sign(out[:, 0]), minlength=n_comp)
+    out *= np.where(vote < 0, -1.0, 1.0)[labels][:, None]
+    return out
