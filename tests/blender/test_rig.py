@@ -320,3 +320,35 @@ def test_panel_and_list_are_registered(ext):
     assert bpy.types.VIEW3D_PT_dmorph.is_registered
     assert bpy.types.VIEW3D_PT_dmorph.bl_category == "Morph"
     assert bpy.types.DMORPH_UL_sliders.is_registered
+
+
+def test_build_from_edit_mode_keeps_the_rig(ext, rigged):
+    ob, data = rigged
+    _, keys, rig, sliders = modules(ext)
+    sliders.add_slider(ob, model_key="Bent")
+    bpy.context.view_layer.objects.active = ob
+    bpy.ops.object.mode_set(mode='EDIT')
+    with pytest.raises(rig.RigError, match="'Template' is in Edit Mode"):
+        rig.build_rig(ob)  # the plain function refuses; the operator handles it
+    assert bpy.ops.dmorph.rig_build() == {'FINISHED'}
+    assert ob.mode == 'EDIT'
+    bpy.ops.object.mode_set(mode='OBJECT')  # leaving Edit Mode must not drop the key
+    assert "dmorph:Bent" in keys.key_names(ob)
+    set_value(ob, "dm_Bent", 1.0)
+    M = keys.read_key(ob, "Bent")
+    assert relative_error(evaluated_vertices(ob), M, remove_translation=True) < 1e-6
+
+
+def test_model_matrices_equal_core_per_model(ext, rigged):
+    ob, data = rigged
+    _, keys, rig, _ = modules(ext)
+    from deformation_morph.core.deformation import deformation_matrices
+
+    M = models_of(ext, ob, "Bent", "Twist", "Bent")  # a model used twice
+    for method, options in (("normal", {}), ("smooth", {"w_s": 2.0})):
+        Q = rig.model_matrices(data.V, data.F, M, method, **options)
+        assert Q.shape == (3, len(data.F), 3, 3)
+        for s in range(3):
+            expected = deformation_matrices(data.V, M[s], data.F, method, **options)
+            assert np.allclose(Q[s], expected, rtol=0, atol=1e-12), (method, s)
+        assert np.array_equal(Q[0], Q[2]) and not np.allclose(Q[0], Q[1])
