@@ -6,6 +6,14 @@ Nothing else in the extension checks ``bpy.app.version``.
 * Animation: Blender 4.4 introduced slotted actions and 5.0 removed
   ``Action.fcurves``; F-curves of an ID now live in the channel bag of the
   action slot the ID uses.
+
+Differences handled without a branch, noted here so nobody adds one:
+
+* A new ``ShapeKey`` starts at value 1.0 in 5.0 (0.0 in 4.2);
+  ``shape_keys.write_key`` sets 0 on every key it creates.
+* In 4.2 ``bpy.props`` data of an ID is stored among its custom
+  properties (``ob.keys()`` lists ``"dmorph"``); in 5.0 it is separate. Code
+  that looks at custom properties only looks at the ``dm_*`` slider values.
 """
 
 import bpy

@@ -47,7 +47,9 @@ def state(ob):
             keys[kb.name] = k.tobytes()
     drivers = ([fc.data_path for fc in me.shape_keys.animation_data.drivers]
                if me.shape_keys is not None and me.shape_keys.animation_data else [])
-    return co.tobytes(), keys, drivers, sorted(ob.keys())
+    # The slider values; ob.keys() also lists the bpy.props group in 4.2.
+    values = sorted((k, ob[k]) for k in ob.keys() if k.startswith("dm_"))
+    return co.tobytes(), keys, drivers, values
 
 
 def template_with_rig(api, name="Horse"):
