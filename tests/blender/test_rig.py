@@ -322,6 +322,26 @@ def test_panel_and_list_are_registered(ext):
     assert bpy.types.DMORPH_UL_sliders.is_registered
 
 
+def test_panel_names_only_existing_properties_and_operators(ext):
+    # Panels cannot be drawn headless; this at least catches a misspelt
+    # property or operator, which Blender would only show as a drawing error.
+    import pathlib
+    import re
+
+    source = (pathlib.Path(ext.__file__).parent / "panels" / "morph.py").read_text()
+    from importlib import import_module
+
+    properties = import_module(f"{RIG}.properties")
+    known = {p.identifier for cls in properties.classes for p in cls.bl_rna.properties}
+    used = set(re.findall(r'\.prop(?:_search)?\((?:slider|settings|item), "(\w+)"', source))
+    used |= set(re.findall(r'template_list\([^)]*settings, "(\w+)"', source))
+    assert len(used) >= 12 and used <= known, used - known
+    for idname in re.findall(r'\.operator\("(dmorph\.\w+)"', source):
+        category, name = idname.split(".")
+        assert getattr(getattr(bpy.ops, category), name).poll is not None
+        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
+
+
 def test_build_from_edit_mode_keeps_the_rig(ext, rigged):
     ob, data = rigged
     _, keys, rig, sliders = modules(ext)
@@ -352,3 +372,30 @@ def test_model_matrices_equal_core_per_model(ext, rigged):
             expected = deformation_matrices(data.V, M[s], data.F, method, **options)
             assert np.allclose(Q[s], expected, rtol=0, atol=1e-12), (method, s)
         assert np.array_equal(Q[0], Q[2]) and not np.allclose(Q[0], Q[1])
+
+
+def test_names_stay_unique_and_limits_follow(ext, rigged):
+    ob, _ = rigged
+    _, keys, rig, sliders = modules(ext)
+    a = sliders.add_slider(ob, model_key="Bent")
+    b = sliders.add_slider(ob, model_key="Twist")
+    b.name = "Bent"  # taken: gets a suffix, and the property follows
+    assert b.name == "Bent.001" and b.prop_name == "dm_Bent.001"
+    assert {"dm_Bent", "dm_Bent.001"} <= set(ob.keys()) and "dm_Twist" not in ob.keys()
+    bpy.ops.dmorph.rig_build()
+    a.minimum, a.maximum = -0.5, 1.5
+    block = ob.data.shape_keys.key_blocks["dmorph:Bent"]
+    assert (block.slider_min, block.slider_max) == (-0.5, 1.5)
+    ui = ob.id_properties_ui("dm_Bent").as_dict()
+    assert (ui["min"], ui["max"], ui["soft_min"], ui["soft_max"]) == (-0.5, 1.5, -0.5, 1.5)
+    # Removing a slider takes its value, keyframes and key with it.
+    ob["dm_Bent.001"] = 0.5
+    ob.keyframe_insert('["dm_Bent.001"]', frame=3)
+    ob.keyframe_insert('["dm_Bent"]', frame=3)
+    sliders.remove_slider(ob, 1)
+    from importlib import import_module
+
+    compat = import_module(f"{RIG}.bridge.compat")
+    assert [fc.data_path for fc in compat.action_fcurves(ob)] == ['["dm_Bent"]']
+    assert "dm_Bent.001" not in ob.keys()
+    assert keys.key_names(ob) == ["Basis", "Bent", "Twist", "dmorph:Bent"]
