@@ -39,3 +39,10 @@ bench: $(STAMP)
 
 clean:
 	rm -rf out dist .pytest_cache
+
+# Extension zips, one per platform with its own wheels (scipy, cholespy; cp311
+# and cp313), validated and listed-checked, into dist/. Wheels are downloaded
+# with pip into wheels/ (git-ignored) the first time.
+.PHONY: extension
+extension: $(STAMP)
+	$(PY) scripts/build_extension.py build --out dist
