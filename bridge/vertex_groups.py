@@ -2,11 +2,19 @@
 """Vertex group weights to and from numpy.
 
 Blender has no bulk read for vertex groups: the weights live in per-vertex
-lists (``MeshVertex.groups``). Measured on a 100,489-vertex grid with two
-groups (bpy 5.0.1, this machine): one pass over ``vertices`` reading each
-vertex's ``groups`` takes about 80 ms, while ``VertexGroup.weight(i)`` per
-vertex is slower because vertices outside the group raise. So reads do the
-one pass; writes call ``VertexGroup.add`` once per distinct weight.
+lists (``MeshVertex.groups``). Measured on a 100,489-vertex grid with a
+second, overlapping group (bpy 5.0.1, this machine, one run each):
+
+=====================  ==========  ==========  ==========
+group holds            1 % verts   50 % verts  all verts
+=====================  ==========  ==========  ==========
+one pass over groups   57 ms       66 ms       76 ms
+``weight(i)`` per vert 87 ms       56 ms       26 ms
+=====================  ==========  ==========  ==========
+
+``weight(i)`` raises for vertices outside the group, so its cost depends on
+the painting; the one pass is steady and is what :func:`read_weights` does.
+Writes call ``VertexGroup.add`` once per distinct weight.
 """
 
 import numpy as np
