@@ -7,7 +7,7 @@ from bpy.props import StringProperty
 from ..bridge import compat, shape_keys
 from ..properties import ensure_slider_prop, rig_key_name, unique_slider_name
 
-__all__ = ["add_slider", "remove_slider", "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove"]
+__all__ = ["add_slider", "remove_slider", "set_slider_value", "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove"]
 
 
 def add_slider(ob, name="", model_key="", model_object=None):
@@ -70,6 +70,21 @@ def remove_slider(ob, index):
     settings.sliders.remove(index)
     settings.active_slider = min(settings.active_slider, max(len(settings.sliders) - 1, 0))
     return name
+
+
+def set_slider_value(ob, name, value):
+    """Set slider ``name`` of ``ob`` to ``value`` from a script.
+
+    The UI tags the object when a property is dragged; a plain Python
+    assignment to a custom property tags nothing, so the rig's drivers would
+    not re-evaluate until something else changed. This assigns and tags.
+    """
+    slider = ob.dmorph.sliders.get(name)
+    if slider is None:
+        raise KeyError(f"'{ob.name}' has no slider '{name}'")
+    prop = ensure_slider_prop(ob, slider)
+    ob[prop] = min(max(float(value), slider.minimum), slider.maximum)
+    ob.update_tag()
 
 
 def _template(context):

@@ -116,8 +116,9 @@ def test_two_sliders_at_once(ext, rigged):
     sliders.add_slider(ob, model_key="Bent")
     sliders.add_slider(ob, model_key="Twist")
     bpy.ops.dmorph.rig_build()
-    set_value(ob, "dm_Bent", 0.3)
-    set_value(ob, "dm_Twist", 0.6)
+    sliders.set_slider_value(ob, "Bent", 0.3)
+    sliders.set_slider_value(ob, "Twist", 0.6)
+    assert (ob["dm_Bent"], ob["dm_Twist"]) == (0.3, 0.6)
     X = evaluated_vertices(ob)
     expected = core_morph.morph(data.V, data.F, models_of(ext, ob, "Bent", "Twist"), [0.3, 0.6])
     assert relative_error(X, expected) < 1e-6
