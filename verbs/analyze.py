@@ -17,7 +17,8 @@ paper's Q as is. Each model is scaled to the template's surface area first
 Written to OUT: distances.csv (square table; header row and first column
 are the models' names, their file stems), beta.csv, groups.csv,
 distance_bars.png (distances to --reference, Fig. 3a), beta_scatter.png
-(Fig. 3b), report.json; with correspondence also unified/NAME.ply.
+(Fig. 3b), report.json; with correspondence also unified/NAME.ply (the
+wrapped template, placed like the template, at the target's size).
 
 examples:
   dmorph analyze --template horse.off --out result cat.off:cat.pairs dog.off:dog.pairs
@@ -126,8 +127,10 @@ def wrap_model(template, F, mesh_spec, pairs_path, log=None):
     Returns
     -------
     V : (n, 3) float64 array
-        The unified model, in the template's frame (the markers' similarity
-        undone, so the global placement of the target does not enter).
+        The unified model at the target's size, placed like the template:
+        the rotation and translation of the markers' similarity are undone
+        (so where the target stands does not enter the matrix descriptor),
+        its scale is kept (so ``--scale none`` compares real sizes).
     report : dict
     """
     from . import BadInput
@@ -146,7 +149,8 @@ def wrap_model(template, F, mesh_spec, pairs_path, log=None):
         log(f"wrapping the template onto {mesh_spec} with {len(markers)} marker pairs…")
     result = correspond.correspond(template.V, F, target.V, F_target, markers,
                                    name="template", target_name=mesh_spec)
-    return result.in_template_frame(), dict(result.report)
+    _, R, t = result.similarity
+    return (result.vertices - t) @ R, dict(result.report)
 
 
 def _write_square_csv(path, names, matrix):
