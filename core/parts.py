@@ -1,0 +1,737 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Part-aware morphs: pose and shape apart (eq. 8), the per-triangle
+rotation-aware mode, size, merging, and the sampler a rig needs.
+
+All of it produces per-triangle 3x3 matrices relative to the template; one
+reconstruction (:func:`core.reconstruct.reconstructor_for`) turns them into
+vertices: ``X = solve(Q @ E_template, reference)``.
+
+* Linear (eq. 2): ``Q(ω) = I + ω (Q - I)``. Collapses a part that turns.
+* Pose-separated (eq. 8): a rigid part's rotation ``R`` (Procrustes between
+  the part on the template and on the model) is taken out of its matrices,
+  ``Q' = Rᵀ Q``; the shape is blended linearly, ``I + ω (Q' - I)``, and
+  rotated by ``q(ω) = slerp(identity, R, ω)``. Across a conjunction the
+  rotation itself is ramped, so each face has its own ``R_face``; since
+  ``R_face Q' = Q`` for any ``R_face``, both ends are reproduced exactly.
+* Per-triangle: polar ``Q = R S`` per triangle, ``R`` slerped from the
+  identity with signs made consistent across neighbours, ``S`` blended
+  linearly (Alexa-style as-rigid-as-possible interpolation). Needs no parts.
+
+The rotation-aware modes are not linear in ω, so a rig samples them
+(:func:`sample_slider`) and plays the samples as in-between shape keys
+driven by piecewise-linear hat functions of the slider.
+"""
+
+import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from .deformation import deformation_matrices, edge_matrices
+from .mesh import face_adjacency, face_areas, used_vertices, vertex_components
+from .morph import vertex_weights_from_faces
+from .reconstruct import edge_operator, reconstructor_for
+from .solve import factorize
+from .rotation import (consistent_quaternions, kabsch, matrix_to_quaternion, polar,
+                       quaternion_power, quaternion_to_matrix)
+
+__all__ = [
+    "part_rotations",
+    "face_rotation_field",
+    "RotationAwareBlend",
+    "pose_separated_blend",
+    "per_triangle_blend",
+    "linear_matrices",
+    "scale_factors",
+    "scale_matrices",
+    "merge_matrices",
+    "Morpher",
+    "merge",
+    "resize_part",
+    "hold_translation",
+    "PinnedReconstructor",
+    "pinned_reconstructor_for",
+    "SampledSlider",
+    "sample_slider",
+]
+
+_I = np.eye(3)
+
+
+def part_rotations(V_template, V_model, vertex_weights, core_only=True):
+    """Rotation of each rigid part from the template to the model (Kabsch).
+
+    Parameters
+    ----------
+    V_template, V_model : (n, 3) float arrays
+        In correspondence.
+    vertex_weights : (p, n) float array
+        Each part's vertex weights (a painted group or its ramp).
+    core_only : bool
+        Fit on each part's core only (vertices of weight 1) when it has
+        one, so a bending conjunction does not bias the part's rotation;
+        otherwise (or without a core) the fit is weighted by the weights.
+
+    Returns
+    -------
+    R : (p, 3, 3) float64 array
+        ``R[p] (x - c_template) ≈ (x' - c_model)`` over part p.
+    """
+    W = np.atleast_2d(np.asarray(vertex_weights, dtype=np.float64))
+    out = np.empty((len(W), 3, 3))
+    for p, w in enumerate(W):
+        sel = w >= 1.0 - 1e-9 if core_only and np.any(w >= 1.0 - 1e-9) else w > 0
+        if not sel.any():
+            raise ValueError(f"part {p} has no vertex with positive weight")
+        out[p], _ = kabsch(np.asarray(V_template)[sel], np.asarray(V_model)[sel], w[sel])
+    return out
+
+
+def face_rotation_field(R_parts, face_weights):
+    """Per-face rotation ramped between the parts' rotations.
+
+    Each face's quaternion is the normalised weighted sum of its parts'
+    quaternions (all on the ``w >= 0`` side, so the arcs are the short ones
+    from the identity); what the weights leave (``1 - sum``) goes to the
+    identity, i.e. to the parts that do not turn.
+
+    Parameters
+    ----------
+    R_parts : (p, 3, 3) float array
+    face_weights : (p, m) float array
+        Non-negative, summing to at most 1 per face (e.g. the rows of
+        :func:`core.regions.conjunction_weights` for the rigid parts).
+
+    Returns
+    -------
+    q : (m, 4) float64 array
+    """
+    Wf = np.atleast_2d(np.asarray(face_weights, dtype=np.float64))
+    qp = matrix_to_quaternion(np.asarray(R_parts, dtype=np.float64).reshape(-1, 3, 3))
+    rest = np.clip(1.0 - Wf.sum(axis=0), 0.0, None)
+    q = Wf.T @ qp + rest[:, None] * np.array([1.0, 0.0, 0.0, 0.0])
+    norm = np.linalg.norm(q, axis=1, keepdims=True)
+    # Opposite rotations weighted equally cancel; fall back to the identity.
+    return np.where(norm > 1e-12, q / np.maximum(norm, 1e-300), [1.0, 0.0, 0.0, 0.0])
+
+
+def _omega_grid(omega, field, m):
+    """Values (k,) times a per-face field (m,) -> (k, m), and whether the
+    input was a single value."""
+    omega = np.asarray(omega, dtype=np.float64)
+    single = omega.ndim == 0
+    values = np.atleast_1d(omega)
+    if values.ndim != 1:
+        raise ValueError(f"ω must be a value or a 1-d array of values, got shape {omega.shape}")
+    f = np.ones(m) if field is None else np.asarray(field, dtype=np.float64)
+    if f.shape != (m,):
+        raise ValueError(f"ω field has shape {f.shape}, expected ({m},)")
+    return values[:, None] * f[None, :], single
+
+
+class RotationAwareBlend:
+    """Matrices ``Q = R_face S`` split into a rotation field and a shape field,
+    blended as ``q_face^ω (I + ω (S - I))``.
+
+    Build with :func:`pose_separated_blend` or :func:`per_triangle_blend`.
+
+    Parameters
+    ----------
+    q : (m, 4) float array
+        Per-face rotation as a quaternion; its sign picks the arc.
+    S : (m, 3, 3) float array
+        Per-face shape with the rotation taken out.
+    """
+
+    def __init__(self, q, S):
+        self.q = np.asarray(q, dtype=np.float64)
+        self.S = np.asarray(S, dtype=np.float64)
+        if self.q.shape != (len(self.S), 4) or self.S.shape[1:] != (3, 3):
+            raise ValueError(f"rotation field {self.q.shape} and shape field {self.S.shape} "
+                             "do not fit one mesh")
+
+    @property
+    def n_faces(self):
+        return len(self.S)
+
+    def matrices(self, omega, field=None):
+        """Blended matrices.
+
+        Parameters
+        ----------
+        omega : float or (k,) float array
+            Slider values (0 gives the identity, 1 the model's matrices).
+        field : (m,) float array, optional
+            The slider's spatial extent (its part's ramp); the effective
+            weight of face j is ``omega * field[j]``.
+
+        Returns
+        -------
+        (m, 3, 3) or (k, m, 3, 3) float64 array
+        """
+        W, single = _omega_grid(omega, field, self.n_faces)
+        R = quaternion_to_matrix(quaternion_power(self.q[None], W))  # (k, m, 3, 3)
+        shape = _I + W[:, :, None, None] * (self.S[None] - _I)
+        out = R @ shape
+        return out[0] if single else out
+
+
+def pose_separated_blend(Q, q_faces):
+    """Eq. 8 with a given per-face rotation field.
+
+    Parameters
+    ----------
+    Q : (m, 3, 3) float array
+        Model matrices relative to the template.
+    q_faces : (m, 4) float array
+        Rotation of each face's part (:func:`face_rotation_field`).
+
+    Returns
+    -------
+    RotationAwareBlend
+        With ``S = R_faceᵀ Q`` (the shape change with the pose taken out).
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    R = quaternion_to_matrix(q_faces)
+    return RotationAwareBlend(q_faces, np.swapaxes(R, -1, -2) @ Q)
+
+
+def per_triangle_blend(Q, F, areas=None, pairs=None):
+    """The per-triangle rotation-aware mode: polar ``Q = R S`` per face, with
+    quaternion signs made consistent over the face adjacency.
+
+    Parameters
+    ----------
+    Q : (m, 3, 3) float array
+    F : (m, 3) int array
+    areas : (m,) float array, optional
+        Weights of the per-piece sign vote (template triangle areas are best).
+    pairs : (p, 2) int array, optional
+        Precomputed :func:`core.mesh.face_adjacency`.
+
+    Returns
+    -------
+    RotationAwareBlend
+    """
+    R, S = polar(Q)
+    q = matrix_to_quaternion(R)
+    if pairs is None:
+        pairs = face_adjacency(np.asarray(F))
+    return RotationAwareBlend(consistent_quaternions(q, pairs, areas), S)
+
+
+def linear_matrices(Q, omega, field=None):
+    """Eq. 2 against the template: ``I + ω field (Q - I)``, (m,3,3) or (k,m,3,3)."""
+    Q = np.asarray(Q, dtype=np.float64)
+    W, single = _omega_grid(omega, field, len(Q))
+    out = _I + W[:, :, None, None] * (Q[None] - _I)
+    return out[0] if single else out
+
+
+def scale_factors(weights, s, mode="power"):
+    """Size factor per face from a ramp weight: ``s^w`` or ``1 + (s-1) w``.
+
+    ``"power"`` interpolates the scale geometrically, so a neck running from
+    scale 1 to ``s`` changes by the same ratio per step whether ``s`` is
+    small or big; ``"linear"`` is the plain blend.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if s <= 0:
+        raise ValueError(f"size factor must be positive, got {s}")
+    if mode == "power":
+        return np.power(float(s), w)
+    if mode == "linear":
+        return 1.0 + (float(s) - 1.0) * w
+    raise ValueError(f"unknown scale mode {mode!r}: use 'power' or 'linear'")
+
+
+def scale_matrices(Q, weights, s, mode="power"):
+    """``Q ↦ factor Q`` per face (:func:`scale_factors`), (m, 3, 3)."""
+    return np.asarray(Q, dtype=np.float64) * scale_factors(weights, s, mode)[:, None, None]
+
+
+def merge_matrices(Q_models, face_weights, mode="linear"):
+    """Each face's matrix from the models' by its part weights.
+
+    Parameters
+    ----------
+    Q_models : (k, m, 3, 3) float array
+        Matrices of k models relative to the template (identity for the
+        template itself).
+    face_weights : (k, m) float array
+        Per-face share of each model: 1 where a part takes that model, a
+        ramp across conjunctions; columns should sum to 1.
+    mode : {"linear", "polar"}
+        ``"linear"``: eq. 2, ``sum_k w_k Q_k``. ``"polar"``: rotations and
+        stretches apart, ``nlerp(q_k; w) · sum_k w_k S_k``, for models whose
+        parts differ in pose (quaternions aligned to each face's heaviest
+        model first).
+
+    Returns
+    -------
+    (m, 3, 3) float64 array
+    """
+    Qm = np.asarray(Q_models, dtype=np.float64)
+    W = np.asarray(face_weights, dtype=np.float64)
+    if W.shape != Qm.shape[:2]:
+        raise ValueError(f"face weights of shape {W.shape} for {Qm.shape[0]} models of "
+                         f"{Qm.shape[1]} faces")
+    if mode == "linear":
+        return np.einsum("km,kmij->mij", W, Qm)
+    if mode != "polar":
+        raise ValueError(f"unknown merge mode {mode!r}: use 'linear' or 'polar'")
+    R, S = polar(Qm)
+    q = matrix_to_quaternion(R)  # (k, m, 4)
+    lead = q[np.argmax(W, axis=0), np.arange(W.shape[1])]
+    q = np.where(np.sum(q * lead[None], axis=-1, keepdims=True) < 0, -q, q)
+    qb = np.einsum("km,kmi->mi", W, q)
+    qb /= np.maximum(np.linalg.norm(qb, axis=1, keepdims=True), 1e-300)
+    return quaternion_to_matrix(qb) @ np.einsum("km,kmij->mij", W, S)
+
+
+def hold_translation(X, reference, weights):
+    """Shift shapes so the weighted centroid of ``X`` sits on the reference's.
+
+    The reconstruction is exact up to a translation, so this changes no
+    shape; it only says which vertices stay put (e.g. the body while the
+    head grows).
+
+    Parameters
+    ----------
+    X : (n, 3) or (k, n, 3) float array
+    reference : (n, 3) or (k, n, 3) float array
+    weights : (n,) float array
+
+    Returns
+    -------
+    float64 array of X's shape
+    """
+    X = np.asarray(X, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.sum() <= 0:
+        raise ValueError("hold weights are all zero")
+    w = w / w.sum()
+    shift = np.einsum("n,...ni->...i", w, np.asarray(reference, dtype=np.float64) - X)
+    return X + shift[..., None, :]
+
+
+class PinnedReconstructor:
+    """Eq. 3 with some vertices held exactly where they are (Dirichlet).
+
+    :class:`core.reconstruct.Reconstructor` only fixes a translation, so the
+    least-squares error of incompatible edges (a neck ramping from scale 1 to
+    2) spreads over the whole mesh. A size slider means "the body stays":
+    with the body's vertices fixed, ``L_ff x_f = (Dᵀe)_f - L_fc x_c`` puts all
+    of that error where the edges change. A component with no fixed vertex
+    is solved as usual (anchor pinned, centroid placed on the reference).
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+    n_vertices : int
+    fixed : (n,) bool array
+        Vertices whose positions come from the reference.
+    backend : str, optional
+    """
+
+    def __init__(self, F, n_vertices, fixed, backend=None):
+        self.F = np.asarray(F, dtype=np.int64)
+        self.n = int(n_vertices)
+        fixed = np.asarray(fixed, dtype=bool)
+        if fixed.shape != (self.n,):
+            raise ValueError(f"fixed mask covers {fixed.shape} vertices, the mesh has {self.n}")
+        self.D = edge_operator(self.F, self.n)
+        used = used_vertices(self.F, self.n)
+        _, labels = vertex_components(self.F, self.n)
+        pinned = fixed & used
+        # Components with nothing fixed get their first vertex pinned (a gauge).
+        free_comps = np.setdiff1d(np.unique(labels[used]), np.unique(labels[pinned]))
+        self.gauge = np.array([np.flatnonzero(used & (labels == c))[0] for c in free_comps],
+                              dtype=np.int64)
+        self.gauge_labels = labels
+        self.gauge_components = free_comps
+        held = pinned.copy()
+        held[self.gauge] = True
+        self.fixed = pinned
+        self.held = held
+        self.used = used
+        self.free = np.flatnonzero(used & ~held)
+        self.held_idx = np.flatnonzero(held)
+        L = (self.D.T @ self.D).tocsr()
+        self.L_fh = L[self.free][:, self.held_idx]
+        self.factor = factorize(L[self.free][:, self.free].tocsc(), backend)
+
+    def solve(self, target_edges, reference):
+        """Vertices matching ``target_edges`` with the fixed ones at ``reference``.
+
+        Parameters
+        ----------
+        target_edges : (m, 3, 2) or (k, m, 3, 2) float array
+        reference : (n, 3) or (k, n, 3) float array
+
+        Returns
+        -------
+        (n, 3) or (k, n, 3) float64 array
+        """
+        E = np.asarray(target_edges, dtype=np.float64)
+        single = E.ndim == 3
+        E = E[None] if single else E
+        k, m = E.shape[:2]
+        ref = np.asarray(reference, dtype=np.float64)
+        ref = np.broadcast_to(ref, (k, self.n, 3)) if ref.ndim == 2 else ref
+        e = E.transpose(1, 3, 2, 0).reshape(2 * m, 3 * k)
+        B = self.D.T @ e  # (n, 3k)
+        Xh = np.where(self.fixed[self.held_idx, None, None],
+                      ref[:, self.held_idx].transpose(1, 2, 0), 0.0).reshape(-1, 3 * k)
+        X = np.zeros((self.n, 3 * k))
+        X[self.held_idx] = Xh
+        X[self.free] = self.factor.solve(B[self.free] - self.L_fh @ Xh)
+        X = X.reshape(self.n, 3, k).transpose(2, 0, 1).copy()
+        for c in self.gauge_components:
+            comp = self.used & (self.gauge_labels == c)
+            X[:, comp] += (ref[:, comp].mean(axis=1) - X[:, comp].mean(axis=1))[:, None, :]
+        X[:, ~self.used] = ref[:, ~self.used]
+        return X[0] if single else X
+
+
+_PINNED_CACHE = OrderedDict()
+
+
+def pinned_reconstructor_for(F, n_vertices, fixed, backend=None):
+    """A cached :class:`PinnedReconstructor` (one factorisation per topology
+    and fixed set)."""
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    fixed = np.ascontiguousarray(fixed, dtype=bool)
+    key = (hashlib.blake2b(F.tobytes() + fixed.tobytes(), digest_size=16).hexdigest(),
+           int(n_vertices), backend)
+    if key in _PINNED_CACHE:
+        _PINNED_CACHE.move_to_end(key)
+        return _PINNED_CACHE[key]
+    rec = PinnedReconstructor(F, n_vertices, fixed, backend)
+    _PINNED_CACHE[key] = rec
+    while len(_PINNED_CACHE) > 8:
+        _PINNED_CACHE.popitem(last=False)
+    return rec
+
+
+class Morpher:
+    """Everything fixed about one template and one model, ready to turn
+    blended matrices into vertices many times.
+
+    Parameters
+    ----------
+    V_template : (n, 3) float array
+    F : (m, 3) int array
+    V_model : (n, 3) float array, optional
+        The model the slider goes to (it sets the reference translation).
+    Q : (m, 3, 3) float array, optional
+        Model matrices; computed with :func:`core.deformation.deformation_matrices`
+        (``method``) when not given.
+    method : str
+        Deformation-matrix method when ``Q`` is computed.
+    backend : str, optional
+        Solver back-end.
+    """
+
+    def __init__(self, V_template, F, V_model=None, Q=None, method="normal", backend=None):
+        self.V = np.asarray(V_template, dtype=np.float64)
+        self.F = np.asarray(F, dtype=np.int64)
+        self.n, self.m = len(self.V), len(self.F)
+        self.model = None if V_model is None else np.asarray(V_model, dtype=np.float64)
+        if Q is None and self.model is not None:
+            Q = deformation_matrices(self.V, self.model, self.F, method)
+        self.Q = None if Q is None else np.asarray(Q, dtype=np.float64)
+        self.E = edge_matrices(self.V, self.F)
+        self.backend = backend
+        self.reconstructor = reconstructor_for(self.F, self.n, backend)
+        self._pairs = None
+
+    @property
+    def pairs(self):
+        if self._pairs is None:
+            self._pairs = face_adjacency(self.F)
+        return self._pairs
+
+    def reference(self, omega, field=None):
+        """Where the reconstruction puts each component's centroid: the
+        vertex-wise linear blend template → model, (k, n, 3)."""
+        values = np.atleast_1d(np.asarray(omega, dtype=np.float64))
+        if self.model is None:
+            return np.broadcast_to(self.V, (len(values), self.n, 3))
+        fv = np.ones(self.n) if field is None else vertex_weights_from_faces(
+            self.F, self.n, np.asarray(field, dtype=np.float64)[None])[0]
+        return self.V + values[:, None, None] * fv[None, :, None] * (self.model - self.V)
+
+    def solve(self, Q_blend, reference=None, hold_weights=None, fixed=None):
+        """Vertices from blended matrices.
+
+        Parameters
+        ----------
+        Q_blend : (m, 3, 3) or (k, m, 3, 3) float array
+        reference : (n, 3) or (k, n, 3) float array, optional
+            Centroid placement (the template when omitted).
+        hold_weights : (n,) float array, optional
+            After the solve, translate so these vertices' weighted centroid
+            matches the reference (:func:`hold_translation`).
+        fixed : (n,) bool array, optional
+            Vertices held exactly at the reference (:class:`PinnedReconstructor`).
+
+        Returns
+        -------
+        (n, 3) or (k, n, 3) float64 array
+        """
+        Q_blend = np.asarray(Q_blend, dtype=np.float64)
+        single = Q_blend.ndim == 3
+        Qb = Q_blend[None] if single else Q_blend
+        ref = self.V if reference is None else np.asarray(reference, dtype=np.float64)
+        if ref.ndim == 2:
+            ref = np.broadcast_to(ref, (len(Qb), self.n, 3))
+        if fixed is not None and np.any(fixed):
+            X = pinned_reconstructor_for(self.F, self.n, fixed, self.backend).solve(Qb @ self.E, ref)
+            return X[0] if single else X
+        X = self.reconstructor.solve(Qb @ self.E, ref)
+        if hold_weights is not None:
+            X = hold_translation(X, ref, hold_weights)
+        return X[0] if single else X
+
+    def blend_function(self, mode="linear", field=None, rotation_weights=None,
+                       rotation_parts=None, hold_weights=None, fixed=None):
+        """A slider's ``f(ω) -> vertices`` for :func:`sample_slider`.
+
+        Parameters
+        ----------
+        mode : {"linear", "pose", "triangle"}
+            Linear (eq. 2), pose-separated (eq. 8) or per-triangle rigid.
+        field : (m,) float array, optional
+            The slider's spatial extent (1 everywhere when omitted).
+        rotation_weights : (p, n) float array
+            For ``"pose"``: vertex weights of the rigid parts whose rotation is
+            taken out, ramped across their conjunctions: they spread each part's
+            rotation over the faces. Faces outside them keep the identity.
+        rotation_parts : (p, n) float array, optional
+            The painted rigid parts the rotations are fitted on (Procrustes);
+            ``rotation_weights`` when omitted.
+        hold_weights : (n,) float array, optional
+            Vertices whose centroid stays in place (see :meth:`solve`).
+        fixed : (n,) bool array, optional
+            Vertices held exactly at the reference (see :meth:`solve`).
+
+        Returns
+        -------
+        callable
+            ``f(omega)`` with ``omega`` a value or (k,) array, returning
+            (n, 3) or (k, n, 3); k values are solved in one batched solve.
+        """
+        if self.Q is None:
+            raise ValueError("the Morpher has no model matrices to blend")
+        if mode == "linear":
+            def matrices(omega):
+                return linear_matrices(self.Q, omega, field)
+        elif mode == "pose":
+            if rotation_weights is None:
+                raise ValueError("pose-separated mode needs the rigid parts' vertex weights")
+            Wv = np.atleast_2d(np.asarray(rotation_weights, dtype=np.float64))
+            fit = Wv if rotation_parts is None else np.atleast_2d(
+                np.asarray(rotation_parts, dtype=np.float64))
+            R_parts = part_rotations(self.V, self.model, fit)
+            q = face_rotation_field(R_parts, Wv[:, self.F].mean(axis=2))
+            blend = pose_separated_blend(self.Q, q)
+
+            def matrices(omega):
+                return blend.matrices(omega, field)
+        elif mode == "triangle":
+            blend = per_triangle_blend(self.Q, self.F, face_areas(self.V, self.F), self.pairs)
+
+            def matrices(omega):
+                return blend.matrices(omega, field)
+        else:
+            raise ValueError(f"unknown slider mode {mode!r}: use 'linear', 'pose' or 'triangle'")
+
+        def f(omega):
+            single = np.ndim(omega) == 0
+            Qb = matrices(np.atleast_1d(omega))
+            X = self.solve(Qb, self.reference(np.atleast_1d(omega), field), hold_weights, fixed)
+            return X[0] if single else X
+
+        return f
+
+
+def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="normal",
+          hold_weights=None, backend=None):
+    """Merge any number of models: each part from its model, ramps between.
+
+    Parameters
+    ----------
+    V_template : (n, 3) float array
+    F : (m, 3) int array
+    models : (k, n, 3) float array
+        Unified models (the template may be one of them).
+    weights : (k, n) float array
+        Per-vertex share of each model (e.g. :func:`core.regions.conjunction_weights`
+        with one part per model); columns sum to 1. Faces take their corners' mean.
+    mode : {"linear", "polar"}
+        See :func:`merge_matrices`.
+    Q_models : (k, m, 3, 3) float array, optional
+        Precomputed matrices of the models.
+    method : str
+        Deformation-matrix method when ``Q_models`` is computed.
+    hold_weights : (n,) float array, optional
+        Vertices whose weighted centroid is placed on the reference.
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+        One reconstruction; the centroid is the vertex-wise weighted blend
+        of the models'.
+    """
+    V = np.asarray(V_template, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    models = np.asarray(models, dtype=np.float64)
+    W = np.asarray(weights, dtype=np.float64)
+    if W.shape != models.shape[:2]:
+        raise ValueError(f"merge weights of shape {W.shape} for {len(models)} models of "
+                         f"{models.shape[1]} vertices")
+    if Q_models is None:
+        Q_models = np.stack([deformation_matrices(V, M, F, method) for M in models])
+    Qb = merge_matrices(Q_models, W[:, F].mean(axis=2), mode)
+    reference = np.einsum("kn,kni->ni", W, models)
+    morpher = Morpher(V, F, backend=backend)
+    return morpher.solve(Qb, reference, hold_weights)
+
+
+def resize_part(V, F, vertex_weights, s, mode="power", Q=None, hold="fixed", backend=None):
+    """A part made ``s`` times bigger through its ramp (DESIGN §3.7).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+        The shape to resize (the template or any morph of it).
+    F : (m, 3) int array
+    vertex_weights : (n,) float array
+        The part's weight, 1 inside it, a ramp across its conjunction.
+    s : float
+        Size factor (> 0).
+    mode : {"power", "linear"}
+        See :func:`scale_factors`.
+    Q : (m, 3, 3) float array, optional
+        Matrices to scale, relative to ``V`` (identity: resize ``V`` itself).
+    hold : {"fixed", "centroid"}
+        ``"fixed"``: vertices of weight 0 stay exactly where they are and
+        the neck takes all the change. ``"centroid"``: plain eq. 3, then the
+        weight-0 vertices' centroid is put back; the least-squares error
+        of the ramp then spreads into the body too (about 1% of the
+        diagonal on a made creature at s = 2).
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    w = np.clip(np.asarray(vertex_weights, dtype=np.float64), 0.0, 1.0)
+    Q = np.broadcast_to(_I, (len(F), 3, 3)) if Q is None else Q
+    Qs = scale_matrices(Q, w[F].mean(axis=1), s, mode)
+    morpher = Morpher(V, F, backend=backend)
+    rest = w <= 0
+    if not rest.any():
+        return morpher.solve(Qs, V)
+    if hold == "fixed":
+        return morpher.solve(Qs, V, fixed=rest)
+    if hold == "centroid":
+        return morpher.solve(Qs, V, hold_weights=rest.astype(np.float64))
+    raise ValueError(f"unknown hold {hold!r}: use 'fixed' or 'centroid'")
+
+
+@dataclass
+class SampledSlider:
+    """A non-linear slider sampled at values ``omegas``, played as in-between
+    shapes whose weights are piecewise-linear hat functions of the slider.
+
+    ``x(ω) = sum_j h_j(ω) shapes[j]`` with ``h_j`` 1 at ``omegas[j]``, 0 at the
+    neighbouring samples, linear between and constant beyond the ends: the
+    exact shape at every sample, linear interpolation between.
+
+    Attributes
+    ----------
+    omegas : (N,) float array, increasing
+    shapes : (N, n, 3) float array
+    """
+
+    omegas: np.ndarray
+    shapes: np.ndarray
+
+    def key_weights(self, omega):
+        """Hat weights of the N samples at slider value(s) ``omega``.
+
+        Returns
+        -------
+        (N,) or (len(omega), N) float64 array
+            Non-negative, summing to 1 (at most two non-zero).
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=np.float64))
+        N = len(self.omegas)
+        eye = np.eye(N)
+        out = np.stack([np.interp(w, self.omegas, eye[j]) for j in range(N)], axis=1)
+        return out[0] if np.ndim(omega) == 0 else out
+
+    def keyframes(self):
+        """Breakpoints ``(ω, weight)`` of each sample's hat: the keyframes of
+        a driver F-curve with linear interpolation and constant extrapolation.
+
+        Returns
+        -------
+        list of N (b, 2) float64 arrays
+        """
+        om = np.asarray(self.omegas, dtype=np.float64)
+        N = len(om)
+        out = []
+        for j in range(N):
+            pts = []
+            if j > 0:
+                pts.append((om[j - 1], 0.0))
+            pts.append((om[j], 1.0))
+            if j < N - 1:
+                pts.append((om[j + 1], 0.0))
+            out.append(np.array(pts))
+        return out
+
+    def deltas(self, basis):
+        """Shape-key offsets ``shapes - basis``, (N, n, 3). Since the hat
+        weights sum to one, ``basis + sum_j h_j(ω) deltas[j]`` equals
+        :meth:`evaluate`."""
+        return self.shapes - np.asarray(basis, dtype=np.float64)
+
+    def evaluate(self, omega, basis=None):
+        """The played shape at ``omega`` (what Blender's shape-key mix gives)."""
+        h = self.key_weights(omega)
+        if basis is None:
+            return np.einsum("...j,jni->...ni", h, self.shapes)
+        basis = np.asarray(basis, dtype=np.float64)
+        return basis + np.einsum("...j,jni->...ni", h, self.shapes - basis)
+
+
+def sample_slider(blend, n_samples, low=0.0, high=1.0, batched=True):
+    """Sample a slider's blend function at N evenly spaced values.
+
+    Parameters
+    ----------
+    blend : callable
+        ``f(omega) -> vertices``; with ``batched`` it takes a (N,) array and
+        returns (N, n, 3) (e.g. :meth:`Morpher.blend_function`), else one value.
+    n_samples : int
+        N >= 2, both ends included.
+    low, high : float
+        The slider's range.
+
+    Returns
+    -------
+    SampledSlider
+    """
+    if n_samples < 2:
+        raise ValueError("a sampled slider needs at least 2 samples (both ends)")
+    if not high > low:
+        raise ValueError(f"slider range must increase, got {low}..{high}")
+    omegas = np.linspace(low, high, int(n_samples))
+    shapes = blend(omegas) if batched else np.stack([blend(float(w)) for w in omegas])
+    return SampledSlider(omegas, np.asarray(shapes, dtype=np.float64))

@@ -1,0 +1,368 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+import numpy as np
+import pytest
+
+from deformation_morph.core import mesh, parts, regions, rotation
+from deformation_morph.core.meshfile import read_mesh
+from dmtest import shared_data
+
+
+# ---------------------------------------------------------------- made meshes
+
+def tube(n_around=24, n_along=65, radius=0.2, length=3.2):
+    """Open tube along z, (V, F)."""
+    t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    z = np.linspace(0, length, n_along)
+    V = np.stack([np.tile(radius * np.cos(t), n_along), np.tile(radius * np.sin(t), n_along),
+                  np.repeat(z, n_around)], 1)
+    i = np.arange(n_along - 1)[:, None] * n_around
+    j = np.arange(n_around)[None]
+    a, b = (i + j).ravel(), (i + (j + 1) % n_around).ravel()
+    return V, np.concatenate([np.stack([a, b, b + n_around], 1),
+                              np.stack([a, b + n_around, a + n_around], 1)])
+
+
+def bend(V, z0, rho, theta):
+    """Bend a z-tube at height z0 round an arc of radius rho by angle theta
+    (about the x axis); above the arc the tube is carried rigidly."""
+    y, z = V[:, 1], V[:, 2]
+    s, L = z - z0, rho * theta
+    out = V.copy()
+    arc = (s > 0) & (s <= L)
+    phi = s[arc] / rho
+    out[arc, 1] = -rho + (rho + y[arc]) * np.cos(phi)
+    out[arc, 2] = z0 + (rho + y[arc]) * np.sin(phi)
+    end = s > L
+    r = s[end] - L
+    out[end, 1] = -rho + (rho + y[end]) * np.cos(theta) - r * np.sin(theta)
+    out[end, 2] = z0 + (rho + y[end]) * np.sin(theta) + r * np.cos(theta)
+    return out
+
+
+def bent_tube_pair(degrees=120.0, z0=1.4, rho=0.4):
+    """A straight tube and the same tube with its end part turned about a
+    joint; parts base / end and the joint as conjunction (vertex masks)."""
+    V, F = tube()
+    theta = np.radians(degrees)
+    M = bend(V, z0, rho, theta)
+    z = V[:, 2]
+    base = z < z0 - 1e-9
+    end = z > z0 + rho * theta + 1e-9
+    return V, F, M, base, end, ~base & ~end
+
+
+def revolve(r, z, n_around=40):
+    """Closed surface of revolution about z from a profile running pole to pole."""
+    t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    rr, zz = r[1:-1], z[1:-1]
+    V = np.stack([np.outer(rr, np.cos(t)).ravel(), np.outer(rr, np.sin(t)).ravel(),
+                  np.repeat(zz, n_around)], 1)
+    V = np.vstack([[0, 0, z[0]], V, [0, 0, z[-1]]])
+    idx = 1 + np.arange(len(rr) * n_around).reshape(len(rr), n_around)
+    j = np.arange(n_around)
+    faces = [np.stack([np.zeros(n_around, int), idx[0, (j + 1) % n_around], idx[0, j]], 1)]
+    for k in range(len(rr) - 1):
+        a, b = idx[k, j], idx[k, (j + 1) % n_around]
+        c, d = idx[k + 1, j], idx[k + 1, (j + 1) % n_around]
+        faces += [np.stack([a, b, d], 1), np.stack([a, d, c], 1)]
+    faces.append(np.stack([np.full(n_around, len(V) - 1), idx[-1, j], idx[-1, (j + 1) % n_around]], 1))
+    return V, np.concatenate(faces)
+
+
+def creature(n_profile=90, n_around=40):
+    """A two-part creature: a capsule body (radius 0.5, z 0..1.7), shoulders
+    narrowing to a neck (radius 0.2), a spherical head (radius 0.45) on top.
+    Parts head (z > 2.45) and body (z < 1.9), the neck between as conjunction."""
+    pts = []
+    a = np.linspace(-np.pi / 2, 0, 60)
+    pts += list(zip(0.5 * np.cos(a), 0.5 + 0.5 * np.sin(a)))
+    pts += [(0.5, z) for z in np.linspace(0.5, 1.7, 60)[1:]]
+    pts += [(0.2 + 0.15 * (1 + np.cos(np.pi * (z - 1.7) / 0.5)), z) for z in np.linspace(1.7, 2.2, 60)[1:]]
+    pts += [(0.2, z) for z in np.linspace(2.2, 2.35, 20)[1:]]
+    c = 2.35 + np.sqrt(0.45 ** 2 - 0.2 ** 2)
+    a = np.linspace(np.arcsin((2.35 - c) / 0.45), np.pi / 2, 80)[1:]
+    pts += list(zip(0.45 * np.cos(a), c + 0.45 * np.sin(a)))
+    P = np.array(pts)
+    s = np.r_[0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    u = np.linspace(0, s[-1], n_profile)  # even spacing along the profile
+    r, z = np.interp(u, s, P[:, 0]), np.interp(u, s, P[:, 1])
+    r[0] = r[-1] = 0.0
+    V, F = revolve(r, z, n_around)
+    head, body = V[:, 2] > 2.45, V[:, 2] < 1.9
+    return V, F, head, body, ~head & ~body
+
+
+def smoothstep(x, a, b):
+    t = np.clip((x - a) / (b - a), 0, 1)
+    return t * t * (3 - 2 * t)
+
+
+def flipped(X, F, reference_normals):
+    """Triangles whose normal turned by more than 90° from the reference."""
+    return int((np.sum(mesh.face_normals(X, F) * reference_normals, axis=1) <= 0).sum())
+
+
+# ---------------------------------------------------------------- eq. 8 pieces
+
+def test_pose_separated_blend_reproduces_both_ends_and_rotates_a_rigid_part():
+    V, F, M, base, end, conj = bent_tube_pair(120)
+    morpher = parts.Morpher(V, F, M)
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end * 1.0}, [conj])
+    R = parts.part_rotations(V, M, end[None] * 1.0)[0]
+    assert rotation.rotation_angle(R) == pytest.approx(np.radians(120), abs=1e-9)
+    q = parts.face_rotation_field(R[None], Wf[1:2])
+    blend = parts.pose_separated_blend(morpher.Q, q)
+    assert np.abs(blend.matrices(0.0) - np.eye(3)).max() < 1e-12
+    assert np.abs(blend.matrices(1.0) - morpher.Q).max() < 1e-12
+    # On the rigid part Q = R exactly, so at ω the matrices are slerp(I, R, ω).
+    Qh = blend.matrices(np.array([0.25, 0.5]))
+    endf = end[F].all(axis=1)
+    for w, Qw in zip((0.25, 0.5), Qh):
+        angle = rotation.rotation_angle(Qw[endf])
+        assert np.abs(angle - np.radians(120) * w).max() < 1e-9
+    # Halfway between the identity and the part's rotation in the joint's ramp.
+    half = parts.face_rotation_field(R[None], np.array([[0.5]]))
+    assert rotation.rotation_angle(rotation.quaternion_to_matrix(half))[0] == pytest.approx(
+        np.radians(60), abs=1e-9)
+
+
+def test_linear_and_rotation_aware_modes_agree_where_nothing_turns():
+    V, F, _, _, _ = creature(40, 16)
+    A = V * [1.2, 0.9, 1.1] + 0.05 * np.sin(3 * V)
+    morpher = parts.Morpher(V, F, A)
+    lin = morpher.blend_function("linear")(0.4)
+    tri = morpher.blend_function("triangle")(0.4)
+    # Small rotations only: the modes differ at second order, not more.
+    assert np.abs(lin - tri).max() < 0.02 * mesh.bounding_box_diagonal(V)
+    for mode in ("linear", "triangle"):
+        f = morpher.blend_function(mode)
+        assert np.abs(f(1.0) - A).max() < 1e-9 and np.abs(f(0.0) - V).max() < 1e-9
+
+
+# ---------------------------------------------------------------- collapse
+
+def part_area_report(X, F, faces, A_template, A_mean):
+    a = mesh.face_areas(X, F)[faces]
+    return a.sum() / A_mean, float((a / A_template).min())
+
+
+def test_collapse_rotation_aware_modes_keep_the_turning_part_whole():
+    V, F, M, base, end, conj = bent_tube_pair(120)
+    _, Wv, _ = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end * 1.0}, [conj])
+    morpher = parts.Morpher(V, F, M)
+    endf = end[F].all(axis=1)
+    A0 = mesh.face_areas(V, F)[endf]
+    A_mean = 0.5 * (A0.sum() + mesh.face_areas(M, F)[endf].sum())
+    out = {}
+    print("\nend part of a tube bent 120° at a joint, at ω = 0.5:")
+    for mode in ("linear", "pose", "triangle"):
+        f = morpher.blend_function(mode, rotation_weights=Wv[1:2], rotation_parts=end[None] * 1.0,
+                                   hold_weights=base * 1.0)
+        X = f(0.5)
+        out[mode] = part_area_report(X, F, endf, A0, A_mean)
+        print(f"  {mode:9s} area / mean of the ends {out[mode][0]:.4f}, "
+              f"smallest triangle area ratio {out[mode][1]:.4f}")
+        assert np.abs(f(1.0) - M).max() < 1e-9
+    for mode in ("pose", "triangle"):
+        assert abs(out[mode][0] - 1) < 0.05 and out[mode][1] > 0.9
+    assert out["linear"][0] < 0.95 and out["linear"][1] < 0.9
+
+
+def test_per_triangle_signs_matter_at_a_half_turn():
+    # At 180° the shortest arc of each triangle is a coin toss; without
+    # consistent signs neighbours turn opposite ways and the tube collapses.
+    V, F, M, base, end, conj = bent_tube_pair(180)
+    morpher = parts.Morpher(V, F, M)
+    endf = end[F].all(axis=1)
+    A0 = mesh.face_areas(V, F)[endf]
+    X = morpher.blend_function("triangle")(0.5)
+    good = mesh.face_areas(X, F)[endf].sum() / A0.sum()
+    R, S = rotation.polar(morpher.Q)
+    naive = parts.RotationAwareBlend(rotation.matrix_to_quaternion(R), S)
+    Xn = morpher.solve(naive.matrices(0.5), morpher.reference(0.5)[0])
+    bad = mesh.face_areas(Xn, F)[endf].sum() / A0.sum()
+    print(f"\n180° bend at ω = 0.5, end part area ratio: consistent signs {good:.4f}, "
+          f"independent shortest arcs {bad:.4f}")
+    assert abs(good - 1) < 0.05
+    assert bad < 0.9
+
+
+def test_collapse_on_scape_arm_poses():
+    data = shared_data("scape")
+    T = read_mesh(data / "mesh000.off")
+    F = T.triangles()[0]
+    V0 = T.V
+    # The pose whose right forearm (elbow landmark 13 to finger tip 11) turns most.
+    best = None
+    for k in range(1, 10):
+        Vk = read_mesh(data / f"mesh{k:03d}.off").V
+        a0, ak = V0[11] - V0[13], Vk[11] - Vk[13]
+        ang = np.degrees(np.arccos(np.clip(a0 @ ak / np.linalg.norm(a0) / np.linalg.norm(ak), -1, 1)))
+        if best is None or ang > best[0]:
+            best = (ang, k, Vk)
+    ang, k, V1 = best
+    if ang < 60:
+        pytest.skip(f"no SCAPE pose here turns the forearm by 60° or more (best {ang:.0f}°)")
+    # The forearm: vertices nearer the finger tip than the elbow is, on the template.
+    d_tip = np.linalg.norm(V0 - V0[11], axis=1)
+    arm = d_tip < 0.9 * np.linalg.norm(V0[13] - V0[11])
+    armf = arm[F].all(axis=1)
+    A0 = mesh.face_areas(V0, F)[armf]
+    A_mean = 0.5 * (A0.sum() + mesh.face_areas(V1, F)[armf].sum())
+    morpher = parts.Morpher(V0, F, V1)
+    print(f"\nSCAPE mesh000 -> mesh{k:03d}, forearm turns {ang:.0f}°; at ω = 0.5:")
+    out = {}
+    for mode in ("linear", "triangle"):
+        X = morpher.blend_function(mode)(0.5)
+        out[mode] = part_area_report(X, F, armf, A0, A_mean)
+        print(f"  {mode:9s} forearm area / mean of the ends {out[mode][0]:.4f}, "
+              f"smallest triangle area ratio {out[mode][1]:.4f}")
+    assert abs(out["triangle"][0] - 1) < 0.05
+    assert out["linear"][0] < out["triangle"][0]
+
+
+# ---------------------------------------------------------------- size
+
+def test_size_head_scales_body_stays_neck_does_not_flip():
+    V, F, head, body, neck = creature()
+    _, Wv, _ = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
+    diag = mesh.bounding_box_diagonal(V)
+    n0 = mesh.face_normals(V, F)
+    neckf = ~head[F].all(axis=1) & ~body[F].all(axis=1)
+    ext0 = np.ptp(V[head], axis=0)
+    print()
+    for s in (0.5, 2.0):
+        for hold in ("fixed", "centroid"):
+            X = parts.resize_part(V, F, Wv[1], s, hold=hold)
+            ratio = np.ptp(X[head], axis=0) / ext0 / s
+            moved = np.linalg.norm(X[body] - V[body], axis=1).max() / diag
+            flips = flipped(X[None][0], F, n0)
+            print(f"s = {s}, hold {hold:8s}: head extent / (s · template) {np.round(ratio, 4)}, "
+                  f"body moves {moved:.2e} of the diagonal, flipped triangles {flips}")
+            assert np.abs(ratio - 1).max() < 0.02
+            assert flipped(X, F[neckf], n0[neckf]) == 0
+            if hold == "fixed":
+                assert moved < 0.005
+        # The head is a scaled copy of itself, up to what the neck's ramp
+        # pushes into its lowest rings.
+        X = parts.resize_part(V, F, Wv[1], s)
+        Y = (X[head] - X[head].mean(0)) / s + V[head].mean(0)
+        R, t = rotation.kabsch(Y, V[head])
+        shape_err = np.linalg.norm(Y @ R.T + t - V[head], axis=1).max() / diag
+        print(f"s = {s}: head shape, scaled back and aligned, within {shape_err:.4f} of the diagonal")
+        assert shape_err < 0.02
+
+
+def test_size_ramp_modes():
+    w = np.array([0.0, 0.5, 1.0])
+    assert np.allclose(parts.scale_factors(w, 4.0, "power"), [1, 2, 4])
+    assert np.allclose(parts.scale_factors(w, 4.0, "linear"), [1, 2.5, 4])
+    with pytest.raises(ValueError):
+        parts.scale_factors(w, -1.0)
+
+
+def test_pinned_reconstruction_holds_the_fixed_vertices_exactly():
+    V, F, head, body, neck = creature(40, 16)
+    W = V * [1.3, 1.0, 0.8] + 0.1 * np.sin(2 * V)
+    morpher = parts.Morpher(V, F, W)
+    X = morpher.solve(morpher.Q, W, fixed=body)
+    assert np.abs(X - W).max() < 1e-9  # compatible edges: the exact model
+    Y = morpher.solve(np.eye(3) * 1.5 + 0 * morpher.Q, V, fixed=body)
+    assert np.abs(Y[body] - V[body]).max() < 1e-12
+
+
+# ---------------------------------------------------------------- merge
+
+def creature_models(V):
+    """Two made models of the creature: A with a long, snouted, raised head
+    on a slim body; B with a fat body and a small head."""
+    z = V[:, 2]
+    h = smoothstep(z, 2.0, 2.5)
+    A = V.copy()
+    A[:, 0] *= 1 - 0.2 * (1 - h) + 0.15 * h
+    A[:, 1] = A[:, 1] * (1 + 0.5 * h) + 0.4 * h * np.clip(z - 2.3, 0, None)
+    A[:, 2] += 0.3 * h * (z - 2.3)
+    B = V.copy()
+    B[:, :2] *= (1 + 0.35 * (1 - h) * np.sin(np.clip(z, 0, 1.9) / 1.9 * np.pi) ** 0.5 - 0.2 * h)[:, None]
+    return A, B
+
+
+@pytest.mark.parametrize("mode", ["linear", "polar"])
+def test_merge_takes_each_part_from_its_model(mode):
+    V, F, head, body, neck = creature()
+    A, B = creature_models(V)
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
+    X = parts.merge(V, F, np.stack([B, A]), Wv, mode=mode)
+    print()
+    for name, sel, M in (("head", head, A), ("body", body, B)):
+        R, t = rotation.kabsch(X[sel], M[sel])
+        err = np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max() / mesh.bounding_box_diagonal(M)
+        print(f"merge ({mode}): {name} against its model after rigid alignment: "
+              f"{err:.4f} of the diagonal")
+        assert err < 0.01
+    source_normals = np.where((Wf[1] > 0.5)[:, None], mesh.face_normals(A, F), mesh.face_normals(B, F))
+    assert flipped(X, F, source_normals) == 0
+
+
+def test_merge_three_models_by_parts():
+    V, F, head, body, neck = creature(60, 24)
+    A, B = creature_models(V)
+    C = V * [1.0, 1.0, 1.0] + [0, 0, 0]
+    # Three parts: the upper body from the template itself.
+    upper = body & (V[:, 2] > 1.0)
+    lower = body & ~upper
+    parts_w = {"lower": lower * 1.0, "upper": upper * 1.0, "head": head * 1.0}
+    seam = (V[:, 2] > 0.85) & (V[:, 2] < 1.15)
+    names, Wv, Wf = regions.conjunction_weights(
+        V, F, {k: np.where(seam | neck, 0, w) for k, w in parts_w.items()}, [seam, neck])
+    assert np.allclose(Wv.sum(axis=0), 1)
+    X = parts.merge(V, F, np.stack([B, C, A]), Wv)
+    for sel, M in ((head, A), (lower & (V[:, 2] < 0.7), B)):
+        R, t = rotation.kabsch(X[sel], M[sel])
+        assert np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max() < 0.01 * mesh.bounding_box_diagonal(M)
+
+
+# ---------------------------------------------------------------- sampler
+
+def test_sampler_reproduces_the_direct_solve_at_samples_and_converges_between():
+    V, F, M, base, end, conj = bent_tube_pair(120)
+    _, Wv, _ = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end * 1.0}, [conj])
+    morpher = parts.Morpher(V, F, M)
+    f = morpher.blend_function("pose", rotation_weights=Wv[1:2], rotation_parts=end[None] * 1.0,
+                               hold_weights=base * 1.0)
+    diag = mesh.bounding_box_diagonal(V)
+    fine = np.linspace(0, 1, 101)
+    direct = f(fine)
+    errors = []
+    print("\npose-separated slider, tube bent 120°: hat-weighted in-betweens against the direct solve")
+    for N in (2, 3, 5, 9, 17):
+        slider = parts.sample_slider(f, N)
+        # At every sample: the shape-key mix (basis + hat-weighted deltas) is the solve.
+        at_samples = slider.evaluate(slider.omegas, basis=V)
+        exact = f(slider.omegas)
+        assert np.abs(at_samples - exact).max() < 1e-6 * diag
+        h = slider.key_weights(slider.omegas)
+        assert np.allclose(h, np.eye(N))
+        between = np.abs(slider.evaluate(fine, basis=V) - direct).max() / diag
+        errors.append(between)
+        print(f"  N = {N:2d}: largest error between samples {between:.2e} of the diagonal")
+    assert all(b < a for a, b in zip(errors, errors[1:]))
+    assert errors[-1] < 0.2 * errors[1]
+
+
+def test_hat_weights_and_keyframes():
+    slider = parts.SampledSlider(np.array([0.0, 0.5, 1.0]), np.zeros((3, 1, 3)))
+    w = slider.key_weights(np.array([-1.0, 0.0, 0.25, 0.5, 0.9, 2.0]))
+    assert np.allclose(w.sum(axis=1), 1) and (w >= 0).all()
+    assert np.allclose(w[2], [0.5, 0.5, 0]) and np.allclose(w[4], [0, 0.2, 0.8])
+    assert np.allclose(w[0], [1, 0, 0]) and np.allclose(w[5], [0, 0, 1])  # constant beyond the ends
+    keys = slider.keyframes()
+    assert keys[0].tolist() == [[0.0, 1.0], [0.5, 0.0]]
+    assert keys[1].tolist() == [[0.0, 0.0], [0.5, 1.0], [1.0, 0.0]]
+    assert keys[2].tolist() == [[0.5, 0.0], [1.0, 1.0]]
+    # The keyframes, read as a linear F-curve with constant extrapolation, are the weights.
+    for j, k in enumerate(keys):
+        x = np.array([-1.0, 0.0, 0.25, 0.5, 0.9, 2.0])
+        assert np.allclose(np.interp(x, k[:, 0], k[:, 1]), w[:, j])
+    with pytest.raises(ValueError):
+        parts.sample_slider(lambda w: w, 1)
