@@ -1,0 +1,285 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The extension package: the manifest's wheel list, the built zip, and an
+install from the zip into a clean bpy whose Python has no scipy.
+
+The install test builds the linux zip (scripts/build_extension.py; pip
+downloads the linux wheels into wheels/ the first time), makes a venv that
+sees only bpy, numpy and bpy's own dependencies, and runs
+tests/package/install_child.py there with BLENDER_USER_RESOURCES in a temp
+folder.
+"""
+
+import importlib.metadata
+import importlib.util
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+import zipfile
+
+import pytest
+
+from dmtest import REPO
+
+HERE = pathlib.Path(__file__).resolve().parent
+PLATFORM = "linux-x64"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("build_extension", REPO / "scripts" / "build_extension.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def be():
+    return load_script()
+
+
+@pytest.fixture(scope="module")
+def bext(be):
+    return be.load_blender_ext(be.find_blender_ext())
+
+
+# ---------------------------------------------------------------------------
+# The manifest's wheels (offline, whatever wheels/ holds)
+
+def test_manifest_wheels_match_the_requirements(be, bext):
+    """Each (requirement, platform, Python) has exactly one listed wheel (an
+    optional one may have none), and every listed wheel is one of those."""
+    listed = be.manifest_wheels(be.read_manifest())
+    used = set()
+    for name, version, optional in be.read_requirements():
+        for platform in be.PLATFORMS:
+            for python in be.PYTHONS:
+                suits = [f for f in listed if be.wheel_suits(bext, f, name, version, platform, python)]
+                assert len(suits) <= 1, (name, platform, python, suits)
+                assert suits or optional, f"no {name}=={version} wheel listed for {platform} / {python}"
+                used.update(suits)
+    assert sorted(used) == sorted(listed), f"listed but wanted by nothing: {set(listed) - used}"
+    assert sorted(be.read_manifest()["platforms"]) == sorted(be.PLATFORMS)
+    assert not any(f.startswith("numpy-") for f in listed)
+
+
+def test_requirements_pin_the_test_venv_scipy(be):
+    """The bundled scipy is the one the suite runs with (requirements/blender-*.txt)."""
+    pins = {be.normal_name(n): v for n, v, _ in be.read_requirements()}
+    assert pins["scipy"] == importlib.metadata.version("scipy")
+
+
+def test_wheel_rules(be, bext):
+    linux311 = "scipy-1.15.3-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl"
+    assert be.wheel_suits(bext, linux311, "scipy", "1.15.3", "linux-x64", "3.11")
+    assert not be.wheel_suits(bext, linux311, "scipy", "1.15.3", "linux-x64", "3.13")
+    assert not be.wheel_suits(bext, linux311, "scipy", "1.15.3", "windows-x64", "3.11")
+    assert not be.wheel_suits(bext, linux311, "scipy", "1.16.0", "linux-x64", "3.11")
+    abi3 = "cholespy-2.2.0-cp312-abi3-win_amd64.whl"
+    assert be.wheel_suits(bext, abi3, "cholespy", "2.2.0", "windows-x64", "3.13")
+    assert not be.wheel_suits(bext, abi3, "cholespy", "2.2.0", "windows-x64", "3.11")
+    # Newer than the platform floor: Blender 4.2+ needs only glibc 2.28 / macOS 12 on arm64.
+    assert not be.wheel_suits(bext, "scipy-1.15.3-cp311-cp311-manylinux_2_34_x86_64.whl",
+                              "scipy", "1.15.3", "linux-x64", "3.11")
+    assert not be.wheel_suits(bext, "scipy-1.15.3-cp311-cp311-macosx_14_0_arm64.whl",
+                              "scipy", "1.15.3", "macos-arm64", "3.11")
+
+
+def test_out_of_sync_manifest_fails_loudly(be, bext, tmp_path):
+    """A manifest listing a wheel nobody wants, or missing one, stops the build."""
+    manifest = be.read_manifest()
+    listed = be.manifest_wheels(manifest)
+    with pytest.raises(be.BuildError, match="wanted but not listed"):
+        be.check_manifest(bext, manifest, sorted(be.PLATFORMS), listed + ["scipy-9.9.9-cp311-cp311-win_amd64.whl"])
+    with pytest.raises(be.BuildError, match="listed but not wanted"):
+        be.check_manifest(bext, manifest, sorted(be.PLATFORMS), listed[1:])
+    # Everything in sync but the files absent (a fresh checkout).
+    (tmp_path / be.WHEELS_DIR).mkdir()
+    with pytest.raises(be.BuildError, match="missing from wheels/"):
+        be.check_manifest(bext, manifest, sorted(be.PLATFORMS), listed, repo=tmp_path)
+
+
+def test_write_manifest_round_trip(be, tmp_path):
+    (tmp_path / be.MANIFEST).write_text((REPO / be.MANIFEST).read_text())
+    before = be.read_manifest(tmp_path)
+    wanted = sorted(be.manifest_wheels(before))[:3]
+    be.write_manifest_wheels(wanted, repo=tmp_path)
+    after = be.read_manifest(tmp_path)
+    assert be.manifest_wheels(after) == wanted
+    assert {k: v for k, v in after.items() if k != "wheels"} == {k: v for k, v in before.items() if k != "wheels"}
+
+
+def test_offline_build_without_wheels_fails_loudly(be, tmp_path):
+    """A fresh checkout with no wheels/: --offline names the missing wheel."""
+    for name in (be.MANIFEST, "__init__.py"):
+        (tmp_path / name).write_text((REPO / name).read_text())
+    (tmp_path / "requirements").mkdir()
+    (tmp_path / be.REQUIREMENTS).write_text((REPO / be.REQUIREMENTS).read_text())
+    with pytest.raises(be.BuildError, match=r"no wheel of scipy==1\.15\.3 for linux-x64"):
+        be.build([PLATFORM], out=tmp_path / "dist", offline=True, repo=str(tmp_path))
+
+
+# ---------------------------------------------------------------------------
+# The linux zip
+
+@pytest.fixture(scope="module")
+def linux_zip(tmp_path_factory):
+    """Build the linux zip with the script, as `make extension` does (one platform)."""
+    out = tmp_path_factory.mktemp("dist")
+    report = out / "report.json"
+    t = time.perf_counter()
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "build",
+                           "--platform", PLATFORM, "--out", str(out), "--report", str(report)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"build failed:\n{proc.stdout}\n{proc.stderr}"
+    summary = json.loads(report.read_text())
+    summary["wall_seconds"] = time.perf_counter() - t
+    print(f"\nlinux zip: {summary['zips'][PLATFORM]['bytes'] / 1e6:.1f} MB, "
+          f"built in {summary['wall_seconds']:.1f} s")
+    return pathlib.Path(summary["zips"][PLATFORM]["path"]), summary
+
+
+def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
+    path, summary = linux_zip
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    tops = {n.split("/")[0] for n in names}
+    assert {"__init__.py", "blender_manifest.toml", "cli.py", "commands.py", "core", "verbs", "wheels"} <= tops
+    assert not tops & {"tests", "benchmarks", "scripts", "docs", "requirements", "dist", "out", "Makefile",
+                       "dmorph", "pytest.ini", ".venv", ".git", ".gitignore", "WORKING-TOGETHER.md"}
+    assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+    wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
+    assert wheels == sorted(summary["zips"][PLATFORM]["wheels"])
+    assert all("manylinux" in w for w in wheels)
+    assert {w.split("-")[0] for w in wheels} == {"scipy", "cholespy"}
+    assert {w.split("-")[2] for w in wheels} == {"cp311", "cp312", "cp313"}  # cholespy 3.13 is cp312-abi3
+    # Every .py of the add-on is in: nothing silently excluded.
+    for sub in ("core", "verbs", "bridge", "operators", "panels"):
+        for py in (REPO / sub).glob("*.py"):
+            assert f"{sub}/{py.name}" in names
+
+
+@pytest.fixture(scope="module")
+def minenv(tmp_path_factory):
+    """A venv that sees bpy, numpy and bpy's dependencies only (no scipy,
+    no cholespy, no link to this checkout): symlinks in one folder that a
+    .pth puts on sys.path."""
+    root = tmp_path_factory.mktemp("minenv")
+    subprocess.run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip",
+                    str(root / "venv")], check=True, timeout=120)
+    links = root / "links"
+    links.mkdir()
+    wanted, todo = set(), ["bpy"]
+    while todo:  # bpy's Requires-Dist closure, without extras
+        name = todo.pop()
+        key = name.lower().replace("-", "_")
+        if key in wanted:
+            continue
+        wanted.add(key)
+        dist = importlib.metadata.distribution(name)
+        for req in dist.requires or []:
+            if "extra ==" not in req:
+                todo.append(req.split(";")[0].split("[")[0].split("<")[0].split(">")[0].split("=")[0]
+                            .split("!")[0].split("~")[0].strip())
+    assert not wanted & {"scipy", "cholespy"}, wanted
+    for key in sorted(wanted):
+        dist = importlib.metadata.distribution(key)
+        base = pathlib.Path(dist.locate_file(""))
+        tops = {pathlib.PurePath(f).parts[0] for f in dist.files or []}
+        for top in tops:
+            if top in ("..", "__pycache__", "bin") or top.endswith(".pth"):
+                continue
+            src = base / top
+            if src.exists() and not (links / top).exists():
+                (links / top).symlink_to(src)
+    site = next((root / "venv" / "lib").glob("python3.*")) / "site-packages"
+    (site / "dmorph_minimal.pth").write_text(f"{links}\n")
+    return root / "venv" / "bin" / "python", sorted(wanted)
+
+
+def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
+    path, build_summary = linux_zip
+    python, dists = minenv
+    user = tmp_path / "user"
+    user.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "BLENDER_", "VIRTUAL_ENV"))}
+    env.update(BLENDER_USER_RESOURCES=str(user), PYTHONNOUSERSITE="1")
+    report_path = tmp_path / "report.json"
+    t = time.perf_counter()
+    proc = subprocess.run([str(python), "-s", str(HERE / "install_child.py"), str(path), str(report_path)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    wall = time.perf_counter() - t
+    assert proc.returncode == 0, f"child failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    r = json.loads(report_path.read_text())
+    if os.environ.get("DMORPH_SHOW_REPORT"):
+        print(json.dumps(r, indent=1))
+    print(f"\ninstall test: child {wall:.1f} s (install {r['seconds']['install']:.1f} s, rig "
+          f"{r['seconds']['rig']:.1f} s, correspondence {r['seconds']['correspondence']:.1f} s); "
+          f"zip build {build_summary['wall_seconds']:.1f} s")
+    for stage in ("before", "import_bpy", "install", "rig", "correspondence", "command"):
+        assert "error" not in (r[stage] if isinstance(r[stage], dict) else {}), f"{stage}:\n{r[stage]['error']}"
+
+    # The clean interpreter really had none of it.
+    assert r["before"] == {"scipy": False, "cholespy": False, "deformation_morph": False}, r["before"]
+    assert r["python"].startswith("3.11")
+
+    inst = r["install"]
+    assert inst["result"] == ["FINISHED"] and inst["enabled"]
+    site = pathlib.Path(inst["site_packages"]).resolve()
+    assert str(site).startswith(str(user.resolve()))
+    assert site.parts[-4:] == (".local", "lib", "python3.11", "site-packages")
+    # scipy and cholespy come from the bundled wheels, extracted by Blender.
+    assert pathlib.Path(inst["scipy_file"]).resolve().is_relative_to(site)
+    assert pathlib.Path(inst["cholespy_file"]).resolve().is_relative_to(site)
+    assert inst["scipy_version"] == "1.15.3"
+    assert inst["backend"] == "cholespy"
+    assert pathlib.Path(inst["module_file"]).resolve().is_relative_to(user.resolve())
+    # Only this Python's wheels were extracted.
+    extracted = sorted(p.name for p in site.glob("*.dist-info"))
+    assert extracted == ["cholespy-2.2.0.dist-info", "scipy-1.15.3.dist-info"], extracted
+
+    rig = r["rig"]
+    assert rig["slider_add"] == ["FINISHED"] and rig["rig_build"] == ["FINISHED"]
+    assert any(k.startswith("dmorph:") for k in rig["keys"]), rig["keys"]
+    assert rig["moved_rel"] > 1e-2  # the slider moved the mesh ...
+    assert rig["error_rel"] < 1e-5  # ... to where the morph core puts it
+
+    corr = r["correspondence"]
+    assert corr["finite"]
+    assert corr["report"]["mean_distance_rel"] < 0.01, corr["report"]
+
+    cmd = r["command"]
+    assert cmd == {"exit": 0, "help_exit": 0, "bad_exit": 2, "out_matches": True}, cmd
+
+
+def test_dev_enable_with_wheels_missing(tmp_path):
+    """A fresh checkout has no wheels/ yet: enabling the extension from a dev
+    repo (as tests/blender/conftest.py does, and as Blender's own
+    addon_enable operator does, which also syncs wheels) must still work;
+    Blender skips listed wheels whose files are absent."""
+    repo = tmp_path / "repo"
+    ext = repo / "deformation_morph"
+    ext.mkdir(parents=True)
+    for entry in REPO.iterdir():  # the checkout, minus wheels/
+        if entry.name not in ("wheels", ".git") and not entry.name.startswith(".venv"):
+            (ext / entry.name).symlink_to(entry)
+    script = f"""
+import os, sys, bpy, addon_utils
+bpy.context.preferences.extensions.repos.new(name="dev", module="dev", custom_directory={str(repo)!r})
+print("op", sorted(bpy.ops.preferences.addon_enable(module="bl_ext.dev.deformation_morph")))
+import bl_ext.dev.deformation_morph as m
+local = os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".local")
+print("enabled", "bl_ext.dev.deformation_morph" in {{a.module for a in bpy.context.preferences.addons}})
+print("local", os.path.exists(local) and sorted(os.listdir(local)))
+print("dmorph_ops", hasattr(bpy.types, "DMORPH_OT_rig_build"))
+"""
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
+    proc = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.splitlines() if line.startswith(
+        ("op ", "enabled ", "local ", "dmorph_ops ")))
+    assert lines["op"] == "['FINISHED']", proc.stdout + proc.stderr
+    assert lines["enabled"] == "True" and lines["dmorph_ops"] == "True", proc.stdout + proc.stderr
+    assert lines["local"] == "False", lines  # nothing to extract, nothing extracted
