@@ -24,6 +24,8 @@ near-isometric pose does not.
 Nothing here knows Blender.
 """
 
+import csv
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -46,6 +48,7 @@ __all__ = [
     "linkage",
     "grouping",
     "analyze",
+    "write_tables",
 ]
 
 DESCRIPTORS = ("matrix", "stretch")
@@ -492,3 +495,52 @@ def analyze(V_template, F, models, names=None, n_components=DEFAULT_COMPONENTS,
                     neighbours=nearest_neighbours(D)[:, 0], groups=grouping(Z, groups,
                                                                              group_distance),
                     linkage=Z)
+
+
+def _write_square_csv(path, names, matrix):
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", *names])
+        for name, row in zip(names, matrix):
+            w.writerow([name, *(f"{v:.9g}" for v in row)])
+
+
+def write_tables(directory, analysis, reference=0):
+    """The analysis as CSV files in ``directory`` (which must exist).
+
+    * ``distances.csv``: the square table, header row and first column the names;
+    * ``beta.csv``: one row per model, ``beta1..betaN``;
+    * ``groups.csv``: group, nearest model and the distances to it and to
+      ``reference``.
+
+    Parameters
+    ----------
+    directory : str
+    analysis : Analysis
+    reference : str or int
+        Model the last column of ``groups.csv`` measures from.
+
+    Returns
+    -------
+    dict
+        File name -> path written.
+    """
+    names = analysis.names
+    paths = {name: os.path.join(directory, name) for name in
+             ("distances.csv", "beta.csv", "groups.csv")}
+    _write_square_csv(paths["distances.csv"], names, analysis.distances)
+    with open(paths["beta.csv"], "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", *(f"beta{k + 1}" for k in range(analysis.beta.shape[1]))])
+        for name, row in zip(names, analysis.beta):
+            w.writerow([name, *(f"{v:.9g}" for v in row)])
+    ref = analysis.index(reference)
+    with open(paths["groups.csv"], "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["model", "group", "nearest", "distance_to_nearest",
+                    f"distance_to_{names[ref]}"])
+        for i, name in enumerate(names):
+            j = int(analysis.neighbours[i])
+            w.writerow([name, int(analysis.groups[i]), names[j],
+                        f"{analysis.distances[i, j]:.9g}", f"{analysis.distances[ref, i]:.9g}"])
+    return paths

@@ -28,6 +28,7 @@ __all__ = [
     "read_png",
     "distance_bar_chart",
     "beta_scatter_chart",
+    "analysis_charts",
     "PALETTE",
 ]
 
@@ -538,3 +539,27 @@ def beta_scatter_chart(path, beta, names, groups=None, explained_ratio=None, tit
                label(b) if b < n else "beta2 (none: 1 component)")
     canvas.save(path)
     return canvas
+
+
+def analysis_charts(directory, analysis, reference=0):
+    """Both figures of a :class:`core.analysis.Analysis` into ``directory``.
+
+    Returns
+    -------
+    dict
+        ``{"distance_bars.png": path, "beta_scatter.png": path}``
+    """
+    import os
+
+    ref = analysis.index(reference)
+    names = analysis.names
+    k = analysis.beta.shape[1]
+    paths = {"distance_bars.png": os.path.join(directory, "distance_bars.png"),
+             "beta_scatter.png": os.path.join(directory, "beta_scatter.png")}
+    distance_bar_chart(paths["distance_bars.png"], names, analysis.distances[ref], names[ref],
+                       analysis.groups,
+                       title=f"distance to {names[ref]} ({analysis.descriptor}, {k} components)")
+    beta_scatter_chart(paths["beta_scatter.png"], analysis.beta, names, analysis.groups,
+                       analysis.pca.explained_ratio,
+                       title=f"models in PCA space ({analysis.descriptor} descriptor)")
+    return paths

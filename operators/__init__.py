@@ -7,7 +7,7 @@ import importlib
 
 import bpy
 
-_MODULE_NAMES = ("sliders", "rig")
+_MODULE_NAMES = ("sliders", "rig", "analysis")
 _classes = []
 
 

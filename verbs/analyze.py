@@ -25,7 +25,6 @@ examples:
   dmorph analyze --template base.obj --out result a.obj b.obj c.obj --descriptor matrix --groups 2
 """
 
-import csv
 import json
 import os
 import sys
@@ -153,36 +152,6 @@ def wrap_model(template, F, mesh_spec, pairs_path, log=None):
     return (result.vertices - t) @ R, dict(result.report)
 
 
-def _write_square_csv(path, names, matrix):
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["model", *names])
-        for name, row in zip(names, matrix):
-            w.writerow([name, *(f"{v:.9g}" for v in row)])
-
-
-def write_tables(out, analysis, reference):
-    """distances.csv, beta.csv, groups.csv; returns their paths."""
-    names = analysis.names
-    paths = {name: os.path.join(out, name) for name in
-             ("distances.csv", "beta.csv", "groups.csv")}
-    _write_square_csv(paths["distances.csv"], names, analysis.distances)
-    with open(paths["beta.csv"], "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["model", *(f"beta{k + 1}" for k in range(analysis.pca.n_components))])
-        for name, row in zip(names, analysis.beta):
-            w.writerow([name, *(f"{v:.9g}" for v in row)])
-    ref = analysis.index(reference)
-    with open(paths["groups.csv"], "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(["model", "group", "nearest", "distance_to_nearest", f"distance_to_{names[ref]}"])
-        for i, name in enumerate(names):
-            j = int(analysis.neighbours[i])
-            w.writerow([name, int(analysis.groups[i]), names[j], f"{analysis.distances[i, j]:.9g}",
-                        f"{analysis.distances[ref, i]:.9g}"])
-    return paths
-
-
 def run(args):
     from . import BadInput
     from ..core import analysis as core_analysis
@@ -255,17 +224,9 @@ def run(args):
     for note in result.pca.notes:
         print(f"dmorph analyze: note: {note}", file=sys.stderr)
 
-    paths = write_tables(args.out, result, reference)
+    paths = core_analysis.write_tables(args.out, result, reference)
     ref = result.index(reference)
-    paths["distance_bars.png"] = os.path.join(args.out, "distance_bars.png")
-    chart.distance_bar_chart(paths["distance_bars.png"], names, result.distances[ref], reference,
-                             result.groups,
-                             title=f"distance to {reference} ({args.descriptor}, "
-                                   f"{result.pca.n_components} components)")
-    paths["beta_scatter.png"] = os.path.join(args.out, "beta_scatter.png")
-    chart.beta_scatter_chart(paths["beta_scatter.png"], result.beta, names, result.groups,
-                             result.pca.explained_ratio,
-                             title=f"models in PCA space ({args.descriptor} descriptor)")
+    paths.update(chart.analysis_charts(args.out, result, reference))
     seconds = time.perf_counter() - start
     report = {
         "template": args.template,
