@@ -26,6 +26,7 @@ __all__ = [
     "normal_frame_matrices",
     "smooth_matrices",
     "deformation_matrices",
+    "matrices_to_models",
     "apply_matrices",
 ]
 
@@ -208,6 +209,40 @@ def deformation_matrices(V_source, V_target, F, method="normal", **kwargs):
     if method == "smooth":
         return smooth_matrices(V_source, V_target, F, **kwargs)
     raise ValueError(f"unknown deformation method {method!r}")
+
+
+def matrices_to_models(V_source, models, F, method="normal", **kwargs):
+    """Deformation matrices from one template to each of many models.
+
+    The work shared by all models is done once: the template's normal frames
+    are inverted once (most of the cost for many models), and a model given
+    several times (one model in several parts) is computed once.
+
+    Parameters
+    ----------
+    V_source : (n, 3) float array
+    models : (s, n, 3) float array
+    F : (m, 3) int array
+    method, **kwargs
+        As for :func:`deformation_matrices`.
+
+    Returns
+    -------
+    Q : (s, m, 3, 3) float64 array
+    """
+    models = np.asarray(models, dtype=np.float64)
+    if models.ndim != 3 or models.shape[1:] != np.shape(V_source):
+        raise ValueError(f"models of shape {models.shape} are not in correspondence with "
+                         f"a template of shape {np.shape(V_source)}")
+    seen = {}
+    which = np.array([seen.setdefault(M.tobytes(), len(seen)) for M in models])
+    unique = models[np.unique(which, return_index=True)[1]]
+    if method == "normal":
+        source_inverse = invert_frames(normal_frames(V_source, F))
+        Q = np.stack([normal_frames(M, F) @ source_inverse for M in unique])
+    else:
+        Q = np.stack([deformation_matrices(V_source, M, F, method, **kwargs) for M in unique])
+    return Q[which]
 
 
 def apply_matrices(Q, E):

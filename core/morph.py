@@ -13,7 +13,7 @@ Two forms of one computation:
 import numpy as np
 
 from .blend import blend_matrices, normalization
-from .deformation import deformation_matrices, edge_matrices
+from .deformation import edge_matrices, matrices_to_models
 from .reconstruct import reconstructor_for
 
 __all__ = ["vertex_weights_from_faces", "morph", "slider_deltas"]
@@ -96,7 +96,7 @@ def morph(V_template, F, models, weights, method="normal", normalize=False, up="
     frame = normalization(V_template, up) if normalize else None
     T = frame.apply(V_template) if normalize else V_template
     Ms = np.stack([normalization(M, up).apply(M) for M in models]) if normalize else models
-    Q = np.stack([deformation_matrices(T, M, F, method, **method_options) for M in Ms])
+    Q = matrices_to_models(T, Ms, F, method, **method_options)
     # The template's own matrices are the identity; it takes what the models leave.
     Q_blend = blend_matrices(Q, W) + (1.0 - W.sum(axis=0))[:, None, None] * np.eye(3)
     Wv = vertex_weights_from_faces(F, n, W)
@@ -134,8 +134,7 @@ def slider_deltas(V_template, F, models, face_omegas, method="normal", hold="cen
     n = len(V_template)
     W = np.asarray(face_omegas, dtype=np.float64)
     if Q is None:
-        Q = np.stack([deformation_matrices(V_template, M, F, method, **method_options)
-                      for M in models])
+        Q = matrices_to_models(V_template, models, F, method, **method_options)
     E = edge_matrices(V_template, F)
     edges = W[:, :, None, None] * ((Q - np.eye(3)) @ E)
     Wv = vertex_weights_from_faces(F, n, W)

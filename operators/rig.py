@@ -22,12 +22,12 @@ import numpy as np
 from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
 from ..core import blend, morph
-from ..core.deformation import deformation_matrices, invert_frames, normal_frames
+from ..core.deformation import matrices_to_models
 from ..core.mesh import MeshError, require_valid
 from ..properties import RIG_KEY_PREFIX, ensure_slider_prop, rig_key_name
 
 __all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "build_rig",
-           "clear_rig", "is_rig_key", "model_matrices", "DMORPH_OT_rig_build", "DMORPH_OT_rig_clear"]
+           "clear_rig", "is_rig_key", "DMORPH_OT_rig_build", "DMORPH_OT_rig_clear"]
 
 # Warnings worth a user's attention; boundaries and several pieces are normal.
 WARN_KINDS = ("degenerate", "non-manifold")
@@ -167,26 +167,6 @@ def slider_inputs(ob, V, F):
     return np.stack(models), np.stack(fields)
 
 
-def model_matrices(V, F, models, method="normal", **options):
-    """Deformation matrices of every model, (s, m, 3, 3).
-
-    For normal frames the template's frames are inverted once for all models
-    (``core.deformation.normal_frame_matrices`` would invert them again per
-    model, which is most of a 20-slider build); a model used by several
-    sliders is computed once.
-    """
-    # Equal models share one entry: index of each model's first occurrence.
-    seen = {}
-    inverse = np.array([seen.setdefault(M.tobytes(), len(seen)) for M in models])
-    unique = models[np.unique(inverse, return_index=True)[1]]
-    if method == "normal":
-        template_inverse = invert_frames(normal_frames(V, F))
-        Q = np.stack([normal_frames(M, F) @ template_inverse for M in unique])
-    else:
-        Q = np.stack([deformation_matrices(V, M, F, method, **options) for M in unique])
-    return Q[inverse]
-
-
 def _driven_by(block, ob, prop):
     """(Re)make the AVERAGE driver that sets ``block.value`` from ``ob[prop]``."""
     block.driver_remove("value")
@@ -234,7 +214,7 @@ def build_rig(ob, backend=None):
     method = settings.method.lower()
     options = {"w_s": settings.w_s} if settings.method == 'SMOOTH' else {}
     try:
-        Q = model_matrices(V, F, models, method, **options)
+        Q = matrices_to_models(V, models, F, method, **options)
         deltas = morph.slider_deltas(V, F, models, fields, method=method, backend=backend, Q=Q)
     except (MeshError, ValueError, np.linalg.LinAlgError) as error:
         raise RigError(f"'{ob.name}': the morph could not be solved: {error}") from None

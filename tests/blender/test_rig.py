@@ -360,21 +360,6 @@ def test_build_from_edit_mode_keeps_the_rig(ext, rigged):
     assert relative_error(evaluated_vertices(ob), M, remove_translation=True) < 1e-6
 
 
-def test_model_matrices_equal_core_per_model(ext, rigged):
-    ob, data = rigged
-    _, keys, rig, _ = modules(ext)
-    from deformation_morph.core.deformation import deformation_matrices
-
-    M = models_of(ext, ob, "Bent", "Twist", "Bent")  # a model used twice
-    for method, options in (("normal", {}), ("smooth", {"w_s": 2.0})):
-        Q = rig.model_matrices(data.V, data.F, M, method, **options)
-        assert Q.shape == (3, len(data.F), 3, 3)
-        for s in range(3):
-            expected = deformation_matrices(data.V, M[s], data.F, method, **options)
-            assert np.allclose(Q[s], expected, rtol=0, atol=1e-12), (method, s)
-        assert np.array_equal(Q[0], Q[2]) and not np.allclose(Q[0], Q[1])
-
-
 def test_names_stay_unique_and_limits_follow(ext, rigged):
     ob, _ = rigged
     _, keys, rig, sliders = modules(ext)

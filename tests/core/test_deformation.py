@@ -83,3 +83,17 @@ def test_smoothness_weight_must_be_positive():
     V, F = uv_sphere(8, 6)
     with pytest.raises(ValueError, match="positive"):
         deformation.smooth_matrices(V, V, F, w_s=0)
+
+
+@pytest.mark.parametrize("method, options", [("normal", {}), ("smooth", {"w_s": 2.0})])
+def test_matrices_to_many_models_equal_one_at_a_time(method, options):
+    V, F = uv_sphere()
+    A, B = bumpy(V, seed=1), bumpy(V, seed=2)
+    Q = deformation.matrices_to_models(V, np.stack([A, B, A]), F, method, **options)
+    assert Q.shape == (3, len(F), 3, 3)
+    for k, M in enumerate((A, B, A)):
+        expected = deformation.deformation_matrices(V, M, F, method, **options)
+        assert np.abs(Q[k] - expected).max() < 1e-12
+    assert np.array_equal(Q[0], Q[2])
+    with pytest.raises(ValueError, match="correspondence"):
+        deformation.matrices_to_models(V, np.stack([A[:-1]]), F)
