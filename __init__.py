@@ -7,7 +7,7 @@ This file only registers. Blender modules are imported inside register(), so
 """
 
 # Registration order: properties before the operators and panels that use them.
-_MODULE_NAMES = ("properties", "operators", "panels")
+_MODULE_NAMES = ("properties", "operators", "panels", "commands")
 _modules = []
 
 
