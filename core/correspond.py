@@ -1,0 +1,626 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Marker-guided non-rigid ICP: wrap a template onto a target (eq. 9).
+
+The paper (Peng et al., §"Consensus Correspondence") and Sumner & Popović
+(2004, §5) find deformed template vertices ``x̂`` minimising
+
+    w_S E_S + w_I E_I + w_C E_C + w_M E_M
+
+over per-triangle affine maps ``T_k``, each made linear in the unknowns by
+Sumner's fourth vertex: triangle k gets an extra vertex along its scaled
+normal, so ``T_k = Ṽ_k V_k⁻¹`` with ``V_k = [v2-v1, v3-v1, v4-v1]`` of the
+template and ``Ṽ_k`` the same of the unknowns. The terms are
+
+* ``E_S = sum_k sum_{j~k} ||T_k - T_j||²``  neighbouring maps agree,
+* ``E_I = sum_k ||T_k - I||²``              maps stay near the identity,
+* ``E_C = sum_i ||x̂_i - c_i||²``           vertices reach their closest valid
+  target points (valid: normals within 90°), plus the same pull from every
+  target vertex on its nearest compatible template vertex (see ``reverse``),
+* ``E_M = sum_k ||x̂_{s_k} - m_k||²``        markers reach their partners
+  (a marker vertex has no closest-point term: it knows where it goes).
+
+Every coordinate is a separate least-squares problem with one matrix
+``A = G^T (w_S K + w_I I) G + diag(w_C c + w_M m)`` over the ``n + m``
+unknowns (vertices and normal vertices): only its diagonal changes between
+steps. So ``G^T K G`` and ``G^T G`` are built once, each weight level is
+factored once, and the further ICP iterations of that level (whose diagonal
+differs only where closest pairs changed) take a few conjugate-gradient
+sweeps preconditioned with that factor instead of a new factorisation.
+
+Frames and units: the template is first brought onto the target by the
+similarity that best maps its markers onto theirs, then lengths are measured
+in the aligned template's mean edge length. In that unit ``w_C = 1`` pulls a
+vertex to the surface about as hard as ``w_S = 1`` holds it to its
+neighbours, whatever the model's size or resolution, so one schedule serves
+a 400-vertex and a 30,000-vertex template alike. Results are given back in
+the target's frame; figures in the report are in target units or shares of
+the target's bounding-box diagonal.
+
+Nothing here knows Blender. Long runs report progress through a callback
+and can be cancelled through another; a cancelled run raises
+:class:`CorrespondenceCancelled` and returns nothing half-made.
+"""
+
+import re
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from .closest import SurfaceQuery
+from .deformation import invert_frames, normal_frames
+from .mesh import MeshError, bounding_box_diagonal, face_adjacency, face_normals, vertex_normals
+from .solve import factorize
+
+__all__ = [
+    "Phase",
+    "paper_schedule",
+    "default_schedule",
+    "CorrespondenceCancelled",
+    "Correspondence",
+    "similarity_from_markers",
+    "apply_similarity",
+    "check_markers",
+    "read_markers",
+    "correspond",
+]
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One weight level of the schedule.
+
+    Attributes
+    ----------
+    w_smooth, w_identity, w_closest, w_marker : float
+        ``w_S, w_I, w_C, w_M`` of eq. 9; lengths are measured in the unit
+        that :func:`correspond` is given (the template's mean edge length by
+        default).
+    iterations : int
+        Most ICP iterations (closest points found afresh, then one solve) at
+        this level; it stops earlier once vertices move less than the
+        correspondence's ``tolerance``. A level with ``w_closest == 0`` needs
+        no closest points and is solved once.
+    """
+
+    w_smooth: float = 1.0
+    w_identity: float = 0.001
+    w_closest: float = 0.0
+    w_marker: float = 10.0
+    iterations: int = 1
+
+
+def paper_schedule(w_identity=0.001, closest=(1.0, 50.0), steps=4, iterations=3,
+                   marker_first=10.0, marker_after=1.0):
+    """The paper's weight schedule.
+
+    First ``w_S = 1, w_C = 0, w_M = 10`` (markers lead), then ``w_C`` rising
+    from 1 to 50 in four steps with ``w_S = 1, w_M = 1``, closest points found
+    afresh after each solve. The paper does not give ``w_I``; 0.001 is
+    Sumner & Popović's. The steps of ``w_C`` are geometric (1, 3.7, 13.6, 50):
+    the weight spans more than an order of magnitude and each step should
+    tighten the fit by a similar factor.
+
+    Returns
+    -------
+    tuple of Phase
+    """
+    levels = np.geomspace(closest[0], closest[1], steps) if steps > 1 else [closest[1]]
+    return (Phase(1.0, w_identity, 0.0, marker_first, 1),) + tuple(
+        Phase(1.0, w_identity, float(w), marker_after, iterations) for w in levels)
+
+
+def default_schedule():
+    """The schedule :func:`correspond` uses when given none.
+
+    The paper's shape (markers first, then ``w_C`` rising with closest points
+    found afresh) with weights measured on the shared data, in the edge-length
+    units of :func:`correspond`: ``w_C`` from 0.1 to 10 in three levels of up
+    to four iterations. Against the paper's 1 to 50 in four levels of three,
+    it slides less along the surface (SCAPE pose-to-pose error 0.0069 against
+    0.0083 of the diagonal, FAUST person-to-person 0.0038 against 0.0060),
+    folds fewer triangles, and needs one factorisation less; the surface
+    distance it leaves is still about 0.0003 of the diagonal
+    (``benchmarks/bench_correspond.py`` prints these figures).
+
+    Returns
+    -------
+    tuple of Phase
+    """
+    return paper_schedule(closest=(0.1, 10.0), steps=3, iterations=4)
+
+
+class CorrespondenceCancelled(Exception):
+    """The run was cancelled through its ``cancel`` callback; nothing was made."""
+
+
+@dataclass
+class Correspondence:
+    """The template wrapped onto a target: a unified model and its report.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float64 array
+        The deformed template, template vertex order, in the target's frame.
+    closest_points : (n, 3) float64 array
+        Each vertex's closest valid point on the target (the vertex itself
+        where it has none).
+    closest_faces : (n,) int64 array
+        The target triangle of that point, -1 where none is valid.
+    distances : (n,) float64 array
+        Distance of each vertex to the target surface (no normal test).
+    similarity : (float, (3, 3) array, (3,) array)
+        ``(s, R, t)`` with ``s R v + t`` taking the template's frame to the
+        target's, as found from the markers before the non-rigid fit.
+    report : dict
+        Figures for a user, see :func:`correspond`.
+    log : list of dict
+        One entry per solve: phase, iteration, weights, seconds, movement.
+    """
+
+    vertices: np.ndarray
+    closest_points: np.ndarray
+    closest_faces: np.ndarray
+    distances: np.ndarray
+    similarity: tuple
+    report: dict
+    log: list = field(default_factory=list)
+
+    def in_template_frame(self):
+        """The deformed template mapped back by the inverse similarity, (n, 3)."""
+        s, R, t = self.similarity
+        return ((self.vertices - t) @ R) / s
+
+
+def similarity_from_markers(source, target, allow_reflection=False):
+    """Least-squares similarity ``target ≈ s R source + t`` (Umeyama 1991).
+
+    Parameters
+    ----------
+    source, target : (k, 3) float arrays
+        Matching points, k >= 3 and not all on one line.
+
+    Returns
+    -------
+    s : float
+    R : (3, 3) float64 array
+        A rotation (det +1) unless ``allow_reflection``.
+    t : (3,) float64 array
+    """
+    source = np.asarray(source, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    mu_s, mu_t = source.mean(axis=0), target.mean(axis=0)
+    a, b = source - mu_s, target - mu_t
+    var_s = np.sum(a ** 2) / len(a)
+    if len(a) < 3 or var_s <= 0:
+        raise MeshError("markers: need at least 3 markers that are not all at one point "
+                        "to align the template with the target")
+    U, S, Vt = np.linalg.svd(b.T @ a / len(a))
+    d = np.ones(3)
+    if not allow_reflection and np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        d[2] = -1.0
+    R = U @ np.diag(d) @ Vt
+    s = float(np.sum(S * d) / var_s)
+    t = mu_t - s * R @ mu_s
+    return s, R, t
+
+
+def apply_similarity(V, similarity):
+    """``s R v + t`` for every row of ``V`` (n, 3)."""
+    s, R, t = similarity
+    return s * np.asarray(V, dtype=np.float64) @ R.T + t
+
+
+def check_markers(markers, n_template, n_target, name="markers"):
+    """Validate marker pairs and return them as an (k, 2) int64 array.
+
+    Parameters
+    ----------
+    markers : (k, 2) int array-like
+        ``(template vertex, target vertex)`` per pair, 0-based.
+    n_template, n_target : int
+        Vertex counts, for the range check.
+    name : str
+        Where the markers came from, for messages.
+
+    Raises
+    ------
+    MeshError
+        Wrong shape, an index out of range, or a template vertex used twice
+        with different partners.
+    """
+    M = np.asarray(markers)
+    if M.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if M.ndim != 2 or M.shape[1] != 2:
+        raise MeshError(f"{name}: marker pairs must be an (k, 2) array, got shape {M.shape}")
+    if not np.issubdtype(M.dtype, np.integer):
+        if not np.all(np.equal(np.mod(M, 1), 0)):
+            raise MeshError(f"{name}: marker indices must be whole numbers")
+        M = M.astype(np.int64)
+    M = M.astype(np.int64)
+    for col, count, what in ((0, n_template, "template"), (1, n_target, "target")):
+        bad = np.flatnonzero((M[:, col] < 0) | (M[:, col] >= count))
+        if len(bad):
+            raise MeshError(f"{name}: pair {int(bad[0])} uses {what} vertex {int(M[bad[0], col])}, "
+                            f"outside 0..{count - 1} ({len(bad)} such pairs)")
+    M = np.unique(M, axis=0)
+    tmpl, counts = np.unique(M[:, 0], return_counts=True)
+    if np.any(counts > 1):
+        v = int(tmpl[counts > 1][0])
+        raise MeshError(f"{name}: template vertex {v} is paired with several target vertices "
+                        f"{M[M[:, 0] == v, 1].tolist()}")
+    return M
+
+
+_PAIR = re.compile(r"^\s*-?\s*[\"']?\s*(\d+)\s*[,:\s]\s*(\d+)\s*[\"']?\s*(?:#.*)?$")
+
+
+def read_markers(path):
+    """Read marker pairs from a text file.
+
+    Understands the formats of the shared data and of Sumner's code: one
+    ``a b``, ``a, b`` or ``a:b`` pair per line (YAML list items ``- "a:b"``
+    too), ``#`` comments, and a first line holding only the pair count
+    (``.cons``, ``.corr``), which is then checked. Lines that are not pairs
+    (YAML keys, paths) are skipped. Indices are 0-based, template first.
+
+    Returns
+    -------
+    (k, 2) int64 array
+    """
+    pairs, lines = [], []
+    try:
+        with open(path, "r", encoding="utf-8", errors="replace") as fh:
+            lines = fh.read().splitlines()
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read marker file: {exc.strerror or exc}") from exc
+    declared = None
+    for number, line in enumerate(lines):
+        text = line.split("#", 1)[0].strip()
+        if not text:
+            continue
+        if declared is None and not pairs and re.fullmatch(r"\d+", text):
+            declared = int(text)
+            continue
+        match = _PAIR.match(line)
+        if match:
+            pairs.append((int(match.group(1)), int(match.group(2))))
+    if not pairs:
+        raise MeshError(f"{path}: no marker pairs found (expected lines like '12 345')")
+    if declared is not None and declared != len(pairs):
+        raise MeshError(f"{path}: the first line says {declared} pairs, the file has {len(pairs)}")
+    return np.array(pairs, dtype=np.int64)
+
+
+def _transform_operator(F, n, Vinv):
+    """The sparse map from unknowns to per-triangle affine maps.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+    n : int
+        Template vertex count; normal vertex k is unknown ``n + k``.
+    Vinv : (m, 3, 3) float array
+        Inverse template frames.
+
+    Returns
+    -------
+    G : (3m, n + m) csr_matrix
+        ``(G @ y)[3k + c] = T_k[r, c]`` when ``y`` is coordinate r of the
+        unknowns.
+    """
+    m = len(F)
+    cols = np.column_stack([F, n + np.arange(m)])  # (m, 4): v1, v2, v3, v4
+    # T[r, c] = sum_j (y[v_{j+1}] - y[v1]) Vinv[j, c].
+    coef = np.concatenate([-Vinv.sum(axis=1)[:, None, :], Vinv], axis=1)  # (m, 4, 3)
+    rows = 3 * np.arange(m)[:, None, None] + np.arange(3)[None, None, :]
+    rows = np.broadcast_to(rows, (m, 4, 3))
+    cols = np.broadcast_to(cols[:, :, None], (m, 4, 3))
+    return sp.csr_matrix((coef.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, n + m))
+
+
+def _face_laplacian(pairs, m):
+    i, j = pairs[:, 0], pairs[:, 1]
+    W = sp.coo_matrix((np.ones(2 * len(pairs)), (np.r_[i, j], np.r_[j, i])), shape=(m, m)).tocsr()
+    return sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
+
+
+def _pcg(A, B, X0, precondition, tol, max_sweeps):
+    """Independent preconditioned conjugate-gradient solves ``A X = B``, one
+    per column, all advanced together.
+
+    Returns
+    -------
+    X : array like B
+    sweeps : int
+    converged : bool
+        Every column reached ``|r| <= tol |b|`` within ``max_sweeps``.
+    """
+    X = X0.copy()
+    R = B - A @ X
+    limit = tol * np.maximum(np.linalg.norm(B, axis=0), 1e-300)
+    Z = precondition(R)
+    P = Z.copy()
+    rz = np.sum(R * Z, axis=0)
+    for sweep in range(max_sweeps + 1):
+        if np.all(np.linalg.norm(R, axis=0) <= limit):
+            return X, sweep, True
+        if sweep == max_sweeps:
+            break
+        AP = A @ P
+        pap = np.sum(P * AP, axis=0)
+        alpha = rz / np.where(pap > 0, pap, 1.0)
+        X += P * alpha
+        R -= AP * alpha
+        Z = precondition(R)
+        rz_new = np.sum(R * Z, axis=0)
+        P = Z + P * (rz_new / np.where(rz > 0, rz, 1.0))
+        rz = rz_new
+    return X, max_sweeps, False
+
+
+def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
+               align="similarity", max_angle=90.0, max_distance=None, tolerance=1e-4,
+               match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
+               cg_sweeps=10, units="edge", progress=None, cancel=None, backend=None,
+               name="template", target_name="target"):
+    """Wrap the template onto the target (eq. 9).
+
+    Parameters
+    ----------
+    V_template : (n, 3) float array
+    F_template : (m, 3) int array
+    V_target : (p, 3) float array
+    F_target : (q, 3) int array
+    markers : (k, 2) int array
+        ``(template vertex, target vertex)`` pairs, 0-based. Three or more are
+        needed for ``align="similarity"``; every connected piece of the
+        template needs one unless closest points can hold it.
+    schedule : sequence of Phase, optional
+        Defaults to :func:`default_schedule`; :func:`paper_schedule` gives the
+        paper's own numbers.
+    align : {"similarity", "none"}
+        Bring the template onto the target first by the similarity of the
+        markers (Umeyama), or use it where it is.
+    max_angle : float
+        A closest pair is valid only when the normals differ by less than
+        this (degrees); the paper's 90.
+    max_distance : float, optional
+        Also reject closest pairs farther than this share of the target's
+        bounding-box diagonal.
+    tolerance : float
+        An ICP level stops when no vertex moved more than this share of the
+        diagonal in its last iteration.
+    match_tolerance : float
+        A vertex counts as matched in the report when it lies within this
+        share of the diagonal of the target surface.
+    neighbours : int
+        Candidate triangles per closest-point query, see :class:`SurfaceQuery`.
+    cg_tolerance : float
+        Relative residual at which the preconditioned conjugate gradients
+        stop. Each solve is one step of an iteration that finds closest points
+        afresh after it, so it need not be exact.
+    cg_sweeps : int
+        Most conjugate-gradient sweeps per solve after the first of a level.
+    reverse : float
+        Weight, relative to ``w_C``, of the pull of every target vertex on its
+        nearest compatible template vertex (each target vertex weighing
+        n/p). It brings extremities that the template-to-target closest
+        points leave short (ears, toes, a hump) onto the target. 0 turns it off.
+    progress : callable(fraction, message), optional
+        Told how far the run is, 0..1, after each solve.
+    cancel : callable() -> bool, optional
+        Asked before each solve; when it returns True the run stops with
+        :class:`CorrespondenceCancelled`.
+    units : {"edge", "diagonal"}
+        The length unit of the weights: the aligned template's mean edge
+        length (the default: ``w_C = 1`` then pulls a vertex to the surface
+        as hard as smoothness holds it to its neighbours, at any mesh
+        resolution) or the target's bounding-box diagonal.
+    backend : str, optional
+        Solver back-end, see :mod:`core.solve`.
+    name, target_name : str
+        Used in messages.
+
+    Returns
+    -------
+    Correspondence
+        ``report`` holds ``mean_distance``, ``max_distance`` (target units),
+        ``mean_distance_rel``, ``max_distance_rel`` (shares of the target's
+        bounding-box diagonal), ``matched`` (share of template vertices within
+        ``match_tolerance`` with a valid closest point), ``marker_mean``,
+        ``marker_max`` (marker residuals, target units), ``coverage_mean_rel``,
+        ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
+        the diagonal), ``flipped`` (share of triangles facing away from the
+        target surface at their centroid's closest point: folds), ``seconds``
+        and ``solves``.
+    """
+    t_start = time.perf_counter()
+    V_template = np.asarray(V_template, dtype=np.float64)
+    V_target = np.asarray(V_target, dtype=np.float64)
+    F_template = np.asarray(F_template, dtype=np.int64)
+    F_target = np.asarray(F_target, dtype=np.int64)
+    for V, F, label in ((V_template, F_template, name), (V_target, F_target, target_name)):
+        if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
+            raise MeshError(f"{label}: vertices must be a non-empty (n, 3) array, got {V.shape}")
+        if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+            raise MeshError(f"{label}: has no triangles")
+        if F.min() < 0 or F.max() >= len(V):
+            raise MeshError(f"{label}: triangles use vertex indices outside 0..{len(V) - 1}")
+        if not np.isfinite(V).all():
+            raise MeshError(f"{label}: has NaN or infinite vertex coordinates")
+    M = check_markers(markers, len(V_template), len(V_target), f"markers {name}->{target_name}")
+    schedule = tuple(default_schedule() if schedule is None else schedule)
+    if not schedule:
+        raise ValueError("the schedule has no phases")
+
+    # Frames: template -> target by the markers' similarity; lengths in the
+    # aligned template's mean edge length (see the module notes).
+    if align == "similarity":
+        similarity = similarity_from_markers(V_template[M[:, 0]], V_target[M[:, 1]])
+    elif align == "none":
+        similarity = (1.0, np.eye(3), np.zeros(3))
+    else:
+        raise ValueError(f"align must be 'similarity' or 'none', not {align!r}")
+    diag = bounding_box_diagonal(V_target)
+    if diag <= 0:
+        raise MeshError(f"{target_name}: all vertices are at one point")
+    centre = 0.5 * (V_target.min(axis=0) + V_target.max(axis=0))
+    aligned = apply_similarity(V_template, similarity)
+    if units == "edge":
+        E = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)], axis=2)
+        unit = float(E.mean())
+        if unit <= 0:
+            raise MeshError(f"{name}: all triangle edges have zero length")
+    elif units == "diagonal":
+        unit = diag
+    else:
+        raise ValueError(f"units must be 'edge' or 'diagonal', not {units!r}")
+    X0 = (aligned - centre) / unit
+    T = (V_target - centre) / unit
+    rel = unit / diag  # internal lengths -> shares of the target's diagonal
+    n, m = len(X0), len(F_template)
+
+    surface = SurfaceQuery(T, F_target, neighbours)
+    marker_positions = T[M[:, 1]]
+    is_marker = np.zeros(n, dtype=bool)
+    is_marker[M[:, 0]] = True
+
+    # Fixed parts of the system, built once.
+    frames = normal_frames(X0, F_template)
+    G = _transform_operator(F_template, n, invert_frames(frames))
+    pairs = face_adjacency(F_template)
+    K = sp.kron(_face_laplacian(pairs, m), sp.identity(3), format="csr")
+    GtKG = (G.T @ K @ G).tocsr()
+    GtG = (G.T @ G).tocsr()
+    identity_rhs = G.T @ np.tile(np.eye(3), (m, 1))  # (n+m, 3): G^T e_r per coordinate
+    # A faint pull to the current solution keeps A positive definite where a
+    # piece has neither marker nor closest points (translation is then free).
+    damping = 1e-9 * max(float(GtKG.diagonal().mean() + GtG.diagonal().mean()), 1e-12)
+
+    Y = np.vstack([X0, X0[F_template[:, 0]] + frames[:, :, 2]])  # (n+m, 3)
+    total_steps = sum(1 if ph.w_closest == 0 else max(1, ph.iterations) for ph in schedule)
+    log, step = [], 0
+    factor = factor_diag = None
+    closest = X0.copy()
+    valid = np.zeros(n, dtype=bool)
+    cfaces = np.full(n, -1, dtype=np.int64)
+
+    target_normals = vertex_normals(T, F_target)
+    reverse_share = n / len(T)
+
+    def reverse_pull(X, normals):
+        """Target vertices pulling their nearest compatible template vertex.
+
+        Returns per-vertex spring weights (n,) and weighted target sums (n, 3),
+        so the term stays on the diagonal of A. Each target vertex weighs
+        n/p, so both directions weigh alike whatever the vertex counts.
+        """
+        tree = cKDTree(X)
+        k = min(4, n)
+        _, near = tree.query(T, k=k)
+        near = near.reshape(len(T), k)
+        ok = np.einsum("ijk,ik->ij", normals[near], target_normals) > np.cos(np.radians(max_angle))
+        pick = np.argmax(ok, axis=1)
+        has = ok[np.arange(len(T)), pick]
+        j = near[np.arange(len(T)), pick][has]
+        weights = np.bincount(j, minlength=n) * reverse_share
+        sums = np.stack([np.bincount(j, weights=T[has, a], minlength=n) for a in range(3)], 1)
+        return weights, sums * reverse_share
+
+    def find_closest(X):
+        """Closest valid target points (n, 3), their faces (n,), validity (n,)
+        and the template's vertex normals (n, 3)."""
+        normals = vertex_normals(X, F_template)
+        pts, faces, dist = surface.query(X, normals, max_angle)
+        ok = faces >= 0
+        if max_distance is not None:
+            ok &= dist * rel <= max_distance
+        return pts, faces, ok, normals
+
+    for phase_index, phase in enumerate(schedule):
+        iterations = 1 if phase.w_closest == 0 else max(1, int(phase.iterations))
+        base = (phase.w_smooth * GtKG + phase.w_identity * GtG).tocsr()
+        for it in range(iterations):
+            if cancel is not None and cancel():
+                raise CorrespondenceCancelled(f"correspondence {name}->{target_name} cancelled")
+            t0 = time.perf_counter()
+            X = Y[:n]
+            diag_w = np.full(n + m, damping)
+            rhs = phase.w_identity * identity_rhs + damping * Y
+            if phase.w_closest > 0:
+                closest, cfaces, valid, template_normals = find_closest(X)
+                # A marker vertex knows where it goes: no closest point for it.
+                w = phase.w_closest * (valid & ~is_marker)
+                diag_w[:n] += w
+                rhs[:n] += w[:, None] * closest
+                if reverse > 0:
+                    rw, rsum = reverse_pull(X, template_normals)
+                    rw = phase.w_closest * reverse * rw * ~is_marker
+                    diag_w[:n] += rw
+                    rhs[:n] += phase.w_closest * reverse * rsum * ~is_marker[:, None]
+            if phase.w_marker > 0 and len(M):
+                np.add.at(diag_w, M[:, 0], phase.w_marker)
+                np.add.at(rhs, M[:, 0], phase.w_marker * marker_positions)
+            A = (base + sp.diags(diag_w)).tocsc()
+            sweeps = 0
+            if it == 0:
+                # A new level changes the whole diagonal: factor afresh.
+                factor, factor_diag = factorize(A, backend), diag_w
+                Y_new, how = factor.solve(rhs), "factor"
+            elif np.array_equal(diag_w, factor_diag):
+                Y_new, how = factor.solve(rhs), "reuse"
+            else:
+                # Later iterations of a level differ from the factored matrix
+                # only where closest pairs changed, so its factor is a good
+                # preconditioner. Each solve is one step of an iteration that
+                # finds closest points afresh after it: a few sweeps will do.
+                Y_new, sweeps, _ = _pcg(A, rhs, Y, factor.solve, cg_tolerance, cg_sweeps)
+                how = "pcg"
+            moved = float(np.max(np.linalg.norm(Y_new[:n] - Y[:n], axis=1)))
+            Y = Y_new
+            step += 1
+            log.append({"phase": phase_index, "iteration": it, "w_smooth": phase.w_smooth,
+                        "w_identity": phase.w_identity, "w_closest": phase.w_closest,
+                        "w_marker": phase.w_marker, "valid": float(valid.mean()),
+                        "moved_rel": moved * rel, "solver": how, "cg_sweeps": sweeps,
+                        "seconds": time.perf_counter() - t0})
+            if progress is not None:
+                progress(step / total_steps, f"phase {phase_index + 1}/{len(schedule)}, "
+                         f"iteration {it + 1}: moved {moved * rel:.2e} of the diagonal")
+            if phase.w_closest > 0 and moved * rel < tolerance:
+                break
+        step = sum(1 if ph.w_closest == 0 else max(1, ph.iterations)
+                   for ph in schedule[:phase_index + 1])
+
+    X = Y[:n]
+    closest, cfaces, valid, _ = find_closest(X)
+    dist = surface.distances(X)
+    wrapped = SurfaceQuery(X, F_template, neighbours)
+    coverage = wrapped.distances(T)
+    # Folded triangles: facing away from the target surface they lie on.
+    tri_normals = face_normals(X, F_template)
+    _, tri_faces, _ = surface.query(X[F_template].mean(axis=1))
+    flipped = float(np.mean(np.einsum("ij,ij->i", tri_normals,
+                                      surface.face_normals[tri_faces]) < 0))
+    marker_err = np.linalg.norm(X[M[:, 0]] - marker_positions, axis=1) if len(M) else np.zeros(1)
+
+    out = X * unit + centre
+    report = {
+        "template": name, "target": target_name,
+        "vertices": n, "triangles": m, "target_vertices": len(V_target),
+        "markers": int(len(M)),
+        "mean_distance": float(dist.mean() * unit), "max_distance": float(dist.max() * unit),
+        "mean_distance_rel": float(dist.mean() * rel), "max_distance_rel": float(dist.max() * rel),
+        "matched": float(np.mean(valid & (dist * rel <= match_tolerance))),
+        "marker_mean": float(marker_err.mean() * unit), "marker_max": float(marker_err.max() * unit),
+        "coverage_mean_rel": float(coverage.mean() * rel),
+        "coverage_max_rel": float(coverage.max() * rel),
+        "flipped": flipped, "target_diagonal": diag, "unit": unit,
+        "seconds": time.perf_counter() - t_start, "solves": len(log),
+    }
+    return Correspondence(out, closest * unit + centre, cfaces, dist * unit, similarity,
+                          report, log)
