@@ -92,9 +92,10 @@ def face_rotation_field(R_parts, face_weights):
     """Per-face rotation ramped between the parts' rotations.
 
     Each face's quaternion is the normalised weighted sum of its parts'
-    quaternions (all on the ``w >= 0`` side, so the arcs are the short ones
-    from the identity); what the weights leave (``1 - sum``) goes to the
-    identity, i.e. to the parts that do not turn.
+    quaternions (all on the hemisphere of the heaviest part, which takes the
+    short arc from the identity); what the weights leave (``1 - sum``) goes
+    to the identity, i.e. to the parts that do not turn. Give every part
+    (the body too) when the whole model is turned.
 
     Parameters
     ----------
@@ -109,6 +110,11 @@ def face_rotation_field(R_parts, face_weights):
     """
     Wf = np.atleast_2d(np.asarray(face_weights, dtype=np.float64))
     qp = matrix_to_quaternion(np.asarray(R_parts, dtype=np.float64).reshape(-1, 3, 3))
+    # Put every part on the heaviest part's hemisphere, so two parts that both
+    # turn by nearly 180° (a model standing the other way round) ramp into
+    # each other instead of cancelling; the heaviest keeps w >= 0 (short arc).
+    lead = qp[int(np.argmax(Wf.sum(axis=1)))]
+    qp = np.where((qp @ lead < 0)[:, None], -qp, qp)
     rest = np.clip(1.0 - Wf.sum(axis=0), 0.0, None)
     q = Wf.T @ qp + rest[:, None] * np.array([1.0, 0.0, 0.0, 0.0])
     norm = np.linalg.norm(q, axis=1, keepdims=True)

@@ -9,7 +9,7 @@ axes and works on float64.
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 
 __all__ = [
     "polar",
@@ -247,8 +247,9 @@ def consistent_quaternions(q, pairs, weights=None):
 
     ``q`` and ``-q`` are one rotation, but ``q^t`` differs: near 180° two
     neighbouring triangles can pick opposite arcs and tear apart when
-    interpolated. A breadth-first tree over the adjacency flips every node
-    to agree (``q_i·q_parent >= 0``) with its parent; each connected piece
+    interpolated. A breadth-first walk of a spanning tree of the adjacency
+    (the tree of most similar neighbours) flips every node to agree
+    (``q_i·q_parent >= 0``) with its parent; each connected piece
     then takes the overall sign under which most of it (by ``weights``) has
     ``w >= 0``, so a part turning by less than 180° keeps the short arc.
 
@@ -273,7 +274,12 @@ def consistent_quaternions(q, pairs, weights=None):
     if m == 0:
         return q.copy()
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    G = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m)).tocsr()
+    # Tree edges through the most similar neighbours first (a minimum spanning
+    # tree on 1 - |q_i·q_j|): a noisy item (a sliver triangle's rotation) then
+    # ends up as a leaf instead of passing a wrong sign on to a whole subtree.
+    cost = 1.0 - np.abs(np.sum(q[pairs[:, 0]] * q[pairs[:, 1]], axis=1)) + 1e-12
+    G = sp.coo_matrix((cost, (pairs[:, 0], pairs[:, 1])), shape=(m, m)).tocsr()
+    G = minimum_spanning_tree(G + G.T)
     G = G + G.T
     n_comp, labels = connected_components(G, directed=False)
     parent = np.arange(m)

@@ -187,38 +187,42 @@ def test_per_triangle_signs_matter_at_a_half_turn():
     assert bad < 0.9
 
 
-def test_collapse_on_scape_arm_poses():
+def test_collapse_on_scape_forearm_turning_165_degrees():
     data = shared_data("scape")
     T = read_mesh(data / "mesh000.off")
-    F = T.triangles()[0]
-    V0 = T.V
-    # The pose whose right forearm (elbow landmark 13 to finger tip 11) turns most.
-    best = None
-    for k in range(1, 10):
-        Vk = read_mesh(data / f"mesh{k:03d}.off").V
-        a0, ak = V0[11] - V0[13], Vk[11] - Vk[13]
-        ang = np.degrees(np.arccos(np.clip(a0 @ ak / np.linalg.norm(a0) / np.linalg.norm(ak), -1, 1)))
-        if best is None or ang > best[0]:
-            best = (ang, k, Vk)
-    ang, k, V1 = best
-    if ang < 60:
-        pytest.skip(f"no SCAPE pose here turns the forearm by 60° or more (best {ang:.0f}°)")
-    # The forearm: vertices nearer the finger tip than the elbow is, on the template.
-    d_tip = np.linalg.norm(V0 - V0[11], axis=1)
-    arm = d_tip < 0.9 * np.linalg.norm(V0[13] - V0[11])
+    V0, F = T.V, T.triangles()[0]
+    V1 = read_mesh(data / "mesh005.off").V
+    lm = np.loadtxt(data / "landmarks" / "1.pid", usecols=0).astype(np.int64)
+    # Forearm and hand: geodesically nearer the right middle finger (landmark
+    # 11) than 0.85 of the way to the outer right elbow (13); the elbow band
+    # is the conjunction; the rest is the body.
+    d_tip = regions.geodesic_distance(V0, F, [lm[11]])
+    reach = d_tip[lm[13]]
+    arm = d_tip < 0.85 * reach
+    elbow = (d_tip >= 0.85 * reach) & (d_tip <= 1.15 * reach)
+    body = ~arm & ~elbow
+    Rb, _ = rotation.kabsch(V0[body], V1[body])
+    Ra, _ = rotation.kabsch(V0[arm], V1[arm])
+    turn = np.degrees(rotation.rotation_angle(Rb.T @ Ra))
+    assert turn > 90, f"mesh005's forearm turns only {turn:.0f}° against the body"
+    _, Wv, _ = regions.conjunction_weights(V0, F, {"body": body * 1.0, "arm": arm * 1.0}, [elbow])
     armf = arm[F].all(axis=1)
     A0 = mesh.face_areas(V0, F)[armf]
     A_mean = 0.5 * (A0.sum() + mesh.face_areas(V1, F)[armf].sum())
     morpher = parts.Morpher(V0, F, V1)
-    print(f"\nSCAPE mesh000 -> mesh{k:03d}, forearm turns {ang:.0f}°; at ω = 0.5:")
+    print(f"\nSCAPE mesh000 -> mesh005, forearm turns {turn:.0f}° against the body; at ω = 0.5:")
     out = {}
-    for mode in ("linear", "triangle"):
-        X = morpher.blend_function(mode)(0.5)
+    for mode in ("linear", "pose", "triangle"):
+        f = morpher.blend_function(mode, rotation_weights=Wv,
+                                   rotation_parts=np.stack([body, arm]) * 1.0)
+        X = f(0.5)
         out[mode] = part_area_report(X, F, armf, A0, A_mean)
         print(f"  {mode:9s} forearm area / mean of the ends {out[mode][0]:.4f}, "
               f"smallest triangle area ratio {out[mode][1]:.4f}")
-    assert abs(out["triangle"][0] - 1) < 0.05
-    assert out["linear"][0] < out["triangle"][0]
+        assert np.abs(f(1.0) - V1).max() < 1e-6 * mesh.bounding_box_diagonal(V1)
+    for mode in ("pose", "triangle"):
+        assert abs(out[mode][0] - 1) < 0.05
+    assert out["linear"][0] < 0.95
 
 
 # ---------------------------------------------------------------- size

@@ -117,3 +117,23 @@ def test_consistent_quaternions_make_neighbours_agree():
     half = rotation.quaternion_to_matrix(rotation.quaternion_power(qc, 0.5))
     steps = rotation.rotation_angle(np.swapaxes(half[:-1], 1, 2) @ half[1:])
     assert steps.max() < np.radians(1.0)
+
+
+def test_consistent_signs_survive_noisy_items():
+    # A 30x30 grid of items turning smoothly from 150° to 210° about z, with
+    # 15% of them replaced by random rotations (a real mesh's slivers). The
+    # signs of all clean neighbours must still agree: a noisy item must not
+    # pass a flipped sign on to the items behind it.
+    n = 30
+    idx = np.arange(n * n).reshape(n, n)
+    pairs = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+                            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1)])
+    angles = np.radians(np.linspace(150, 210, n))[None].repeat(n, 0).ravel()
+    R = np.stack([axis_angle([0, 0, 1], a) for a in angles])
+    rng = np.random.default_rng(8)
+    noisy = rng.random(n * n) < 0.15
+    R[noisy] = random_rotations(noisy.sum(), seed=9)
+    qc = rotation.consistent_quaternions(rotation.matrix_to_quaternion(R), pairs)
+    clean = ~noisy[pairs[:, 0]] & ~noisy[pairs[:, 1]]
+    dots = np.sum(qc[pairs[clean, 0]] * qc[pairs[clean, 1]], axis=1)
+    assert (dots > 0).all()
