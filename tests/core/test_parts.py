@@ -370,3 +370,47 @@ def test_hat_weights_and_keyframes():
         assert np.allclose(np.interp(x, k[:, 0], k[:, 1]), w[:, j])
     with pytest.raises(ValueError):
         parts.sample_slider(lambda w: w, 1)
+
+
+def test_merge_on_sumner_horse_poses():
+    # Real meshes of one topology: the head of horse-01 on the body of
+    # horse-04 (the poses differ in the legs and body). Parts are painted
+    # geodesically from the ear markers (4054, 5267): head within 0.22, neck
+    # conjunction to 0.36, body beyond.
+    data = shared_data("sumner_deftransfer", "horse")
+    T = read_mesh(data / "horse-reference.obj")
+    V, F = T.V, T.triangles()[0]
+    d = regions.geodesic_distance(V, F, [4054, 5267])
+    head, neck, body = d < 0.22, (d >= 0.22) & (d <= 0.36), d > 0.36
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
+
+    def check(ka, kb, mode):
+        A = read_mesh(data / f"horse-{ka:02d}.obj").V
+        B = read_mesh(data / f"horse-{kb:02d}.obj").V
+        X = parts.merge(V, F, np.stack([B, A]), Wv, mode=mode)
+        errors, turns = [], []
+        for sel, M in ((head, A), (body, B)):
+            R, t = rotation.kabsch(X[sel], M[sel])
+            errors.append(np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
+                          / mesh.bounding_box_diagonal(M))
+            turns.append(R)
+        # Flipped: a face's normal, put in its source's frame by that part's
+        # rigid alignment, more than 90° from the source's normal.
+        lead_head = (Wf[1] > 0.5)[:, None]
+        nX = mesh.face_normals(X, F)
+        nX = np.where(lead_head, nX @ turns[0].T, nX @ turns[1].T)
+        src = np.where(lead_head, mesh.face_normals(A, F), mesh.face_normals(B, F))
+        return errors, int((np.sum(nX * src, axis=1) <= 0).sum())
+
+    print()
+    for mode in ("linear", "polar"):
+        (e_head, e_body), flips = check(1, 4, mode)
+        print(f"horse-01 head on horse-04 body ({mode}): head {e_head:.4f}, body {e_body:.4f} of "
+              f"the diagonal after rigid alignment; flipped triangles {flips}")
+        assert e_head < 0.01 and e_body < 0.01 and flips == 0
+    # Known limit, printed only: a head turned far sideways (horse-03) on
+    # another body makes the neck bend by least squares, and the parts next
+    # to it give a little (about 2.5% of the diagonal).
+    (e_head, e_body), flips = check(3, 5, "polar")
+    print(f"horse-03 head (turned sideways) on horse-05 body (polar): head {e_head:.4f}, "
+          f"body {e_body:.4f}; flipped {flips}")
