@@ -52,6 +52,8 @@ __all__ = [
     "hold_translation",
     "PinnedReconstructor",
     "pinned_reconstructor_for",
+    "hat_weights",
+    "hat_keyframes",
     "SampledSlider",
     "sample_slider",
 ]
@@ -535,6 +537,9 @@ class Morpher:
             def matrices(omega):
                 return linear_matrices(self.Q, omega, field)
         elif mode == "pose":
+            if self.model is None:
+                raise ValueError("pose-separated mode needs the model's vertices (V_model) for "
+                                 "the parts' Procrustes rotations")
             if rotation_weights is None:
                 raise ValueError("pose-separated mode needs the rigid parts' vertex weights")
             Wv = np.atleast_2d(np.asarray(rotation_weights, dtype=np.float64))
@@ -649,14 +654,70 @@ def resize_part(V, F, vertex_weights, s, mode="power", Q=None, hold="fixed", bac
     raise ValueError(f"unknown hold {hold!r}: use 'fixed' or 'centroid'")
 
 
+def hat_weights(omegas, omega):
+    """Piecewise-linear hat weights of samples at ``omegas`` for slider value(s) ``omega``.
+
+    Weight j is 1 at ``omegas[j]``, falls linearly to 0 at the neighbouring
+    samples and is constant beyond the ends (the first hat stays 1 below the
+    range, the last above it), so the weights always sum to 1.
+
+    Parameters
+    ----------
+    omegas : (N,) float array, strictly increasing
+    omega : float or (k,) float array
+
+    Returns
+    -------
+    (N,) or (k, N) float64 array
+    """
+    om = np.asarray(omegas, dtype=np.float64)
+    if om.ndim != 1 or len(om) < 1 or np.any(np.diff(om) <= 0):
+        raise ValueError("sample values must be a strictly increasing 1-d array")
+    w = np.atleast_1d(np.asarray(omega, dtype=np.float64))
+    eye = np.eye(len(om))
+    out = np.stack([np.interp(w, om, eye[j]) for j in range(len(om))], axis=1)
+    return out[0] if np.ndim(omega) == 0 else out
+
+
+def hat_keyframes(omegas):
+    """Breakpoints ``(ω, weight)`` of each sample's hat (:func:`hat_weights`):
+    the keyframes of a driver F-curve with linear interpolation and constant
+    extrapolation, which needs no Python expression (so no script auto-run).
+
+    Parameters
+    ----------
+    omegas : (N,) float array, strictly increasing
+
+    Returns
+    -------
+    list of N (b, 2) float64 arrays
+        Two points for the end samples, three for the inner ones.
+    """
+    om = np.asarray(omegas, dtype=np.float64)
+    if om.ndim != 1 or np.any(np.diff(om) <= 0):
+        raise ValueError("sample values must be a strictly increasing 1-d array")
+    out = []
+    for j in range(len(om)):
+        pts = []
+        if j > 0:
+            pts.append((om[j - 1], 0.0))
+        pts.append((om[j], 1.0))
+        if j < len(om) - 1:
+            pts.append((om[j + 1], 0.0))
+        out.append(np.array(pts))
+    return out
+
+
 @dataclass
 class SampledSlider:
     """A non-linear slider sampled at values ``omegas``, played as in-between
     shapes whose weights are piecewise-linear hat functions of the slider.
 
-    ``x(ω) = sum_j h_j(ω) shapes[j]`` with ``h_j`` 1 at ``omegas[j]``, 0 at the
-    neighbouring samples, linear between and constant beyond the ends: the
-    exact shape at every sample, linear interpolation between.
+    ``x(ω) = sum_j h_j(ω) shapes[j]`` with ``h_j`` from :func:`hat_weights`:
+    the exact shape at every sample, linear interpolation between. For a rig:
+    one shape key per sample with offsets :meth:`deltas` from the basis
+    (the sample at ω = 0 is usually the basis itself and can be left out),
+    each driven by the slider through :meth:`keyframes`.
 
     Attributes
     ----------
@@ -668,39 +729,13 @@ class SampledSlider:
     shapes: np.ndarray
 
     def key_weights(self, omega):
-        """Hat weights of the N samples at slider value(s) ``omega``.
-
-        Returns
-        -------
-        (N,) or (len(omega), N) float64 array
-            Non-negative, summing to 1 (at most two non-zero).
-        """
-        w = np.atleast_1d(np.asarray(omega, dtype=np.float64))
-        N = len(self.omegas)
-        eye = np.eye(N)
-        out = np.stack([np.interp(w, self.omegas, eye[j]) for j in range(N)], axis=1)
-        return out[0] if np.ndim(omega) == 0 else out
+        """Hat weights of the N samples at slider value(s) ``omega``,
+        (N,) or (len(omega), N); see :func:`hat_weights`."""
+        return hat_weights(self.omegas, omega)
 
     def keyframes(self):
-        """Breakpoints ``(ω, weight)`` of each sample's hat: the keyframes of
-        a driver F-curve with linear interpolation and constant extrapolation.
-
-        Returns
-        -------
-        list of N (b, 2) float64 arrays
-        """
-        om = np.asarray(self.omegas, dtype=np.float64)
-        N = len(om)
-        out = []
-        for j in range(N):
-            pts = []
-            if j > 0:
-                pts.append((om[j - 1], 0.0))
-            pts.append((om[j], 1.0))
-            if j < N - 1:
-                pts.append((om[j + 1], 0.0))
-            out.append(np.array(pts))
-        return out
+        """Driver F-curve keyframes per sample; see :func:`hat_keyframes`."""
+        return hat_keyframes(self.omegas)
 
     def deltas(self, basis):
         """Shape-key offsets ``shapes - basis``, (N, n, 3). Since the hat
@@ -709,7 +744,8 @@ class SampledSlider:
         return self.shapes - np.asarray(basis, dtype=np.float64)
 
     def evaluate(self, omega, basis=None):
-        """The played shape at ``omega`` (what Blender's shape-key mix gives)."""
+        """The played shape at ``omega`` (what Blender's shape-key mix gives
+        with ``basis`` as the basis key), (n, 3) or (k, n, 3)."""
         h = self.key_weights(omega)
         if basis is None:
             return np.einsum("...j,jni->...ni", h, self.shapes)

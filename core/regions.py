@@ -471,8 +471,8 @@ def conjunction_weights(V, F, part_weights, regions=(), method="dijkstra", time_
     outside = ~in_any & (labels >= 0)
     W[labels[outside], np.flatnonzero(outside)] = 1.0
     for r, mask in enumerate(masks):
-        rim = region_boundary(F, mask, n, np.where(in_any & ~mask, -1, labels) if len(masks) > 1
-                              else labels, p)
+        # Vertices of another conjunction are no part's boundary for this one.
+        rim = region_boundary(F, mask, n, np.where(in_any & ~mask, -1, labels), p)
         if not rim.any():
             raise ValueError(f"conjunction region {r} touches no part: it has no rim "
                              "next to a painted part")

@@ -414,3 +414,16 @@ def test_merge_on_sumner_horse_poses():
     (e_head, e_body), flips = check(3, 5, "polar")
     print(f"horse-03 head (turned sideways) on horse-05 body (polar): head {e_head:.4f}, "
           f"body {e_body:.4f}; flipped {flips}")
+
+
+def test_hat_functions_for_uneven_samples():
+    om = np.array([0.0, 0.2, 0.7, 1.0])
+    x = np.linspace(-0.5, 1.5, 41)
+    w = parts.hat_weights(om, x)
+    assert np.allclose(w.sum(axis=1), 1) and (w >= 0).all()
+    assert ((w > 0).sum(axis=1) <= 2).all()
+    assert np.allclose(parts.hat_weights(om, 0.45), [0, 0.5, 0.5, 0])
+    for j, k in enumerate(parts.hat_keyframes(om)):
+        assert np.allclose(np.interp(x, k[:, 0], k[:, 1]), w[:, j])
+    with pytest.raises(ValueError, match="increasing"):
+        parts.hat_weights([0.0, 0.0, 1.0], 0.5)
