@@ -427,3 +427,20 @@ def test_hat_functions_for_uneven_samples():
         assert np.allclose(np.interp(x, k[:, 0], k[:, 1]), w[:, j])
     with pytest.raises(ValueError, match="increasing"):
         parts.hat_weights([0.0, 0.0, 1.0], 0.5)
+
+
+def test_slider_field_limits_the_blend_to_its_part():
+    V, F, M, base, end, conj = bent_tube_pair(120)
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end * 1.0}, [conj])
+    morpher = parts.Morpher(V, F, M)
+    field = Wf[1]  # the slider acts on the end part, ramping in through the joint
+    for blend in (parts.per_triangle_blend(morpher.Q, F),
+                  parts.pose_separated_blend(morpher.Q, parts.face_rotation_field(
+                      parts.part_rotations(V, M, end[None] * 1.0), Wf[1:2]))):
+        Qs = blend.matrices(np.array([0.3, 1.0]), field)
+        off = field == 0
+        assert np.abs(Qs[:, off] - np.eye(3)).max() < 1e-12
+        full = field == 1
+        assert np.abs(Qs[1, full] - morpher.Q[full]).max() < 1e-12
+    with pytest.raises(ValueError, match="field"):
+        blend.matrices(0.5, np.ones(3))
