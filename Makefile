@@ -40,9 +40,10 @@ bench: $(STAMP)
 clean:
 	rm -rf out dist .pytest_cache
 
-# Extension zips, one per platform with its own wheels (scipy, cholespy; cp311
-# and cp313), validated and listed-checked, into dist/. Wheels are downloaded
-# with pip into wheels/ (git-ignored) the first time.
+# Extension zips into dist/, one per platform and Python with only its own
+# wheels (scipy, cholespy): *-py311-* for Blender 4.2-5.0, *-py313-* for 5.1+.
+# Each is validated and its file list checked. Wheels are downloaded with pip
+# into wheels/ (git-ignored) the first time.
 .PHONY: extension
 extension: $(STAMP)
 	$(PY) scripts/build_extension.py build --out dist

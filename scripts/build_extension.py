@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Build the extension zips with Blender's own extension CLI, one per platform,
-each carrying the wheels that platform needs.
+"""Build the extension zips with Blender's own extension CLI: per platform and
+per Python, each carrying only the wheels it needs.
 
-    python scripts/build_extension.py build                  # all platforms -> dist/
-    python scripts/build_extension.py build --platform linux-x64 --out DIR
+    python scripts/build_extension.py build                  # all zips -> dist/
+    python scripts/build_extension.py build --platform linux-x64 --python 3.11 --out DIR
     python scripts/build_extension.py wheels [--platform P] [--refresh] [--write-manifest]
     python scripts/build_extension.py check                  # offline: manifest, files
 
@@ -17,11 +17,22 @@ of ``PYTHONS``. The manifest's ``wheels = [...]`` list must name exactly those
 files: ``wheels --write-manifest`` writes it, every other command fails when
 it disagrees or when a listed file is missing.
 
-A full build runs ``blender_ext.py build --split-platforms --source-dir .``.
-A build for some platforms only (the install test's linux zip) builds from a
-staging copy of the source whose manifest lists only those platforms and their
-wheels, so the other platforms' wheels need not be downloaded. Every zip is
-then checked with ``blender_ext.py validate`` and by listing its files.
+Why one zip per Python, not one zip with cp311 and cp313 wheels: Blender 4.2
+(checked on bpy 4.2.0) extracts one wheel per package whatever its Python tag,
+the one whose file name sorts last, so a zip with both installs the cp313
+scipy and the cp312-abi3 cholespy into Python 3.11: scipy fails to import and
+the process segfaults. Blender 5.0 picks by Python tag and would cope. So:
+
+    <id>-<version>-py311-<platform>.zip   cp311 wheels, Blender 4.2 .. 5.1 (exclusive)
+    <id>-<version>-py313-<platform>.zip   cp313/abi3 wheels, Blender 5.1 and later
+
+Each is ``blender_ext.py build --split-platforms`` of a staging copy of the
+source whose manifest lists that Python's wheels and that Blender range (the
+source manifest keeps the full wheel list and is never changed by a build).
+``--combined`` builds the single zip per platform (``blender_ext.py build
+--split-platforms --source-dir .``) for Blender versions that filter wheels
+by Python. Every zip is checked with ``blender_ext.py validate`` and by
+listing its files.
 """
 
 import argparse
@@ -60,6 +71,8 @@ PLATFORMS = {
 }
 # CPython of Blender 4.2-5.0, and of Blender 5.1+.
 PYTHONS = ("3.11", "3.13")
+# The Blender releases built with each: (first, first not) as in the manifest.
+BLENDER_FOR_PYTHON = {"3.11": ("4.2.0", "5.1.0"), "3.13": ("5.1.0", None)}
 
 # Left out of every zip whatever [build] in the manifest says; checked on the
 # zip listing so a change of the exclude patterns cannot ship them by mistake.
@@ -203,7 +216,8 @@ def platform_compatible(bext, platform_tag, platform):
     for tag in platform_tag.split("."):
         if tag == "any":
             return True
-        if platform not in bext.blender_platforms_from_wheel_platform(tag):
+        # Blender's own mapping (present in the 4.2 and 5.0 CLI alike).
+        if not bext.blender_platform_compatible_with_wheel_platform(platform, tag):
             continue
         if target.startswith("manylinux"):
             v = _glibc(tag)
@@ -365,15 +379,64 @@ def check_manifest(bext, manifest, platforms, resolved, repo=REPO):
 # ---------------------------------------------------------------------------
 # Build and check
 
-def zip_name(manifest, platform):
-    return f"{manifest['id']}-{manifest['version']}-{platform.replace('-', '_')}.zip"
+def zip_name(manifest, platform, python=None):
+    """``deformation_morph-0.1.0-py311-linux_x64.zip`` (without ``python``:
+    the combined layout, ``deformation_morph-0.1.0-linux_x64.zip``)."""
+    stem = f"{manifest['id']}-{manifest['version']}"
+    if python:
+        stem += "-py" + python.replace(".", "")
+    return f"{stem}-{platform.replace('-', '_')}.zip"
 
 
-def stage_source(repo, dest, manifest_text, platforms, wheels):
-    """A copy of the source for a partial build: the manifest lists only
-    ``platforms`` and ``wheels``; the wheels are hard links (or copies).
-    The manifest's [build] excludes still decide what goes in the zip."""
-    skip = {".git", ".venv", WHEELS_DIR, "dist", "out", ".pytest_cache", MANIFEST}
+def _semver(text):
+    return tuple(int(x) for x in text.split("."))
+
+
+def blender_range(manifest, python):
+    """``(blender_version_min, blender_version_max or None)`` for a zip that
+    carries only ``python``'s wheels: the manifest's range narrowed to the
+    Blender releases built with that CPython."""
+    lo, hi = BLENDER_FOR_PYTHON[python]
+    lo = max(manifest["blender_version_min"], lo, key=_semver)
+    if manifest.get("blender_version_max"):
+        hi = min(manifest["blender_version_max"], hi, key=_semver) if hi else manifest["blender_version_max"]
+    if hi is not None and _semver(lo) >= _semver(hi):
+        raise BuildError(f"{MANIFEST}: Blender {manifest['blender_version_min']}"
+                         f"..{manifest.get('blender_version_max', '')} has no release with Python {python}")
+    return lo, hi
+
+
+def rewrite_manifest(text, platforms, wheels, version_min=None, version_max=None):
+    """The manifest text with ``platforms`` and ``wheels`` replaced and, when
+    given, the Blender version range; every other line kept."""
+    def sub(pattern, repl, text, what):
+        new, n = re.subn(pattern, lambda _: repl, text, count=1, flags=re.S | re.M)
+        if n != 1:
+            raise BuildError(f"{MANIFEST}: cannot find the top-level {what} to rewrite")
+        return new
+
+    text = sub(r"^platforms\s*=\s*\[.*?\]", "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]",
+               text, "platforms")
+    text = sub(r"^wheels\s*=\s*\[.*?^\]", format_wheels_block(wheels), text, "wheels")
+    if version_min:
+        text = sub(r'^blender_version_min\s*=\s*"[^"]*"', f'blender_version_min = "{version_min}"', text,
+                   "blender_version_min")
+    if version_max:
+        if re.search(r"^blender_version_max\s*=", text, re.M):
+            text = sub(r'^blender_version_max\s*=\s*"[^"]*"', f'blender_version_max = "{version_max}"', text,
+                       "blender_version_max")
+        else:
+            text = sub(r'^(blender_version_min\s*=\s*"[^"]*")',
+                       f'{re.search(r"^blender_version_min.*$", text, re.M).group(0)}\n'
+                       f'blender_version_max = "{version_max}"', text, "blender_version_min")
+    return text
+
+
+def stage_source(repo, dest, manifest_text, wheels):
+    """A copy of the source to build a variant from: ``manifest_text`` as its
+    manifest and only ``wheels`` in wheels/ (hard links, or copies). The
+    manifest's [build] excludes still decide what goes in the zip."""
+    skip = {".git", WHEELS_DIR, "dist", "out", ".pytest_cache", MANIFEST}
 
     def ignore(directory, names):
         if os.path.samefile(directory, repo):
@@ -388,20 +451,17 @@ def stage_source(repo, dest, manifest_text, platforms, wheels):
             os.link(src, dst)
         except OSError:
             shutil.copy2(src, dst)
-    text = re.sub(r"^platforms\s*=\s*\[.*?\]", "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]",
-                  manifest_text, count=1, flags=re.S | re.M)
-    text = re.sub(r"^wheels\s*=\s*\[.*?^\]", lambda _: format_wheels_block(wheels), text, count=1,
-                  flags=re.S | re.M)
     with open(os.path.join(dest, MANIFEST), "w", encoding="utf-8") as fh:
-        fh.write(text)
+        fh.write(manifest_text)
 
 
-def check_zip(bext, path, platform, expected_wheels):
-    """Fail unless the zip holds the add-on, exactly its platform's wheels,
-    and none of the development files."""
+def check_zip(path, platform, expected_wheels, version_min, version_max):
+    """Fail unless the zip holds the add-on, exactly the wanted wheels, the
+    wanted Blender range, and none of the development files."""
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
-        generated = tomllib.loads(zf.read(MANIFEST).decode("utf-8"))["build"]["generated"]
+        manifest = tomllib.loads(zf.read(MANIFEST).decode("utf-8"))
+    generated = manifest["build"]["generated"]
     problems = []
     for n in names:
         if n.startswith(FORBIDDEN_PREFIXES) or n in FORBIDDEN_NAMES or "__pycache__" in n or n.endswith(".pyc"):
@@ -416,23 +476,37 @@ def check_zip(bext, path, platform, expected_wheels):
         problems.append("a numpy wheel is in the zip")
     if generated.get("platforms") != [platform]:
         problems.append(f"[build.generated] platforms = {generated.get('platforms')}, expected [{platform!r}]")
+    if manifest.get("blender_version_min") != version_min or manifest.get("blender_version_max") != version_max:
+        problems.append(f"Blender range {manifest.get('blender_version_min')}..{manifest.get('blender_version_max')}"
+                        f" != wanted {version_min}..{version_max}")
     if problems:
         raise BuildError(f"{path}:\n" + "".join(f"  {p}\n" for p in problems))
     return names
 
 
-def build(platforms=None, out=None, offline=False, repo=REPO, report=None):
-    """Build, validate and check one zip per platform; returns a summary dict."""
+def build(platforms=None, pythons=None, out=None, offline=False, combined=False, repo=REPO, report=None):
+    """Build, validate and check the zips; returns a summary dict.
+
+    By default one zip per platform and per Python (``pythons``, default
+    PYTHONS), each holding only that Python's wheels and the Blender range
+    built with it. ``combined`` builds one zip per platform with every
+    Python's wheels instead (see the module docstring for why that is not
+    the default).
+    """
     t0 = time.perf_counter()
     platforms = sorted(platforms or PLATFORMS)
-    unknown = set(platforms) - set(PLATFORMS)
+    pythons = sorted(pythons or PYTHONS)
+    unknown = (set(platforms) - set(PLATFORMS)) | (set(pythons) - set(PYTHONS))
     if unknown:
-        raise BuildError(f"unknown platform(s) {sorted(unknown)}; known: {sorted(PLATFORMS)}")
+        raise BuildError(f"unknown platform(s)/Python(s) {sorted(unknown)}; known: {sorted(PLATFORMS)}, "
+                         f"{list(PYTHONS)}")
     out = os.path.abspath(out or os.path.join(repo, "dist"))
     cli = find_blender_ext()
     tags = find_valid_tags(cli)
     bext = load_blender_ext(cli)
     manifest = read_manifest(repo)
+    with open(os.path.join(repo, MANIFEST), encoding="utf-8") as fh:
+        manifest_text = fh.read()
 
     t_wheels = time.perf_counter()
     resolved, missing_optional = resolve_wheels(bext, platforms, offline=offline, repo=repo)
@@ -440,37 +514,57 @@ def build(platforms=None, out=None, offline=False, repo=REPO, report=None):
     listed = check_manifest(bext, manifest, platforms, resolved, repo)
 
     os.makedirs(out, exist_ok=True)
-    for p in platforms:  # a stale zip must never pass for a fresh one
-        stale = os.path.join(out, zip_name(manifest, p))
-        if os.path.exists(stale):
-            os.remove(stale)
     tag_args = [f"--valid-tags={tags}"] if tags else []
     run_cli(cli, "validate", *tag_args, repo)
 
-    t_build = time.perf_counter()
-    full = sorted(platforms) == sorted(PLATFORMS)
-    if full:
-        run_cli(cli, "build", "--split-platforms", "--source-dir", repo, "--output-dir", out, *tag_args)
+    # (python or None, wheels, blender min, blender max) per variant.
+    if combined:
+        log("warning: --combined zips carry cp311 and cp313 wheels; Blender 4.2.0 installs the cp313 ones "
+            "into Python 3.11 (broken scipy, segfault). Use them only for Blender versions that filter "
+            "wheels by Python (5.0 does).")
+        variants = [(None, listed, manifest["blender_version_min"], manifest.get("blender_version_max"))]
     else:
-        with tempfile.TemporaryDirectory(prefix="dmorph-stage-") as tmp:
-            stage = os.path.join(tmp, manifest["id"])
-            with open(os.path.join(repo, MANIFEST), encoding="utf-8") as fh:
-                stage_source(repo, stage, fh.read(), platforms, listed)
-            run_cli(cli, "build", "--split-platforms", "--source-dir", stage, "--output-dir", out, *tag_args)
+        variants = []
+        for python in pythons:
+            wheels = [f for f in listed if python_compatible(*parse_wheel(f)[2:4], python)]
+            variants.append((python, wheels, *blender_range(manifest, python)))
+
+    t_build = time.perf_counter()
+    zips = {}
+    for python, wheels, vmin, vmax in variants:
+        names = {p: os.path.join(out, zip_name(manifest, p, python)) for p in platforms}
+        for stale in names.values():  # a stale zip must never pass for a fresh one
+            if os.path.exists(stale):
+                os.remove(stale)
+        if combined and platforms == sorted(PLATFORMS):
+            # The plain `blender_ext.py build --split-platforms --source-dir .`.
+            run_cli(cli, "build", "--split-platforms", "--source-dir", repo, "--output-dir", out, *tag_args)
+        else:
+            text = rewrite_manifest(manifest_text, platforms, wheels,
+                                    vmin if python else None, vmax if python else None)
+            with tempfile.TemporaryDirectory(prefix="dmorph-stage-") as tmp:
+                stage = os.path.join(tmp, manifest["id"])
+                stage_source(repo, stage, text, wheels)
+                # With --split-platforms the platform goes before ".zip".
+                target = os.path.join(out, zip_name(manifest, "x", python)[:-len("-x.zip")] + ".zip")
+                run_cli(cli, "build", "--split-platforms", "--source-dir", stage,
+                        "--output-filepath", target, *tag_args)
+        for p, path in names.items():
+            if not os.path.isfile(path):
+                raise BuildError(f"blender_ext.py build did not write {path}")
+            run_cli(cli, "validate", *tag_args, path)
+            expected = wheels_for_platform(bext, wheels, p)
+            files = check_zip(path, p, expected, vmin, vmax)
+            zips[os.path.basename(path)] = {
+                "path": path, "platform": p, "python": python or "+".join(PYTHONS),
+                "blender": f"{vmin}..{vmax or ''}", "bytes": os.path.getsize(path), "files": len(files),
+                "wheels": expected}
     t_build = time.perf_counter() - t_build
 
-    zips = {}
-    for p in platforms:
-        path = os.path.join(out, zip_name(manifest, p))
-        if not os.path.isfile(path):
-            raise BuildError(f"blender_ext.py build did not write {path}")
-        run_cli(cli, "validate", *tag_args, path)
-        expected = wheels_for_platform(bext, listed, p)
-        names = check_zip(bext, path, p, expected)
-        zips[p] = {"path": path, "bytes": os.path.getsize(path), "files": len(names), "wheels": expected}
     summary = {
         "blender_ext": cli,
         "platforms": platforms,
+        "combined": combined,
         "zips": zips,
         "missing_optional": [list(m) for m in missing_optional],
         "seconds_wheels": round(t_wheels, 2),
@@ -484,9 +578,9 @@ def build(platforms=None, out=None, offline=False, repo=REPO, report=None):
 
 
 def print_summary(summary):
-    print(f"{'platform':<12} {'zip':<48} {'MB':>7}  wheels")
-    for p, z in summary["zips"].items():
-        print(f"{p:<12} {os.path.basename(z['path']):<48} {z['bytes'] / 1e6:7.2f}  "
+    print(f"{'zip':<52} {'Blender':<14} {'MB':>6}  wheels")
+    for name, z in summary["zips"].items():
+        print(f"{name:<52} {z['blender']:<14} {z['bytes'] / 1e6:6.2f}  "
               + ", ".join(w.split("-")[0] + "-" + w.split("-")[2] for w in z["wheels"]))
     for name, p, py in summary["missing_optional"]:
         print(f"note: {name} has no wheel for {p} / Python {py}; the solver falls back to scipy there")
@@ -500,6 +594,11 @@ def main(argv=None):
     b = sub.add_parser("build", help="build, validate and check the zips")
     b.add_argument("--platform", action="append", choices=sorted(PLATFORMS),
                    help="only this platform (repeatable); default all")
+    b.add_argument("--python", action="append", choices=list(PYTHONS),
+                   help="only the zips for this Python (repeatable); default all")
+    b.add_argument("--combined", action="store_true",
+                   help="one zip per platform with the wheels of every Python (breaks Blender 4.2.0, "
+                        "see the module docstring)")
     b.add_argument("--out", default=None, help="output folder (default dist/)")
     b.add_argument("--offline", action="store_true", help="never call pip; fail if a wheel is missing")
     b.add_argument("--report", default=None, help="write a JSON summary here")
@@ -512,7 +611,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         if args.command == "build":
-            print_summary(build(args.platform, args.out, args.offline, report=args.report))
+            print_summary(build(args.platform, args.python, args.out, args.offline, args.combined,
+                                report=args.report))
         else:
             bext = load_blender_ext(find_blender_ext())
             platforms = sorted((getattr(args, "platform", None) or PLATFORMS))

@@ -64,6 +64,38 @@ def test_manifest_wheels_match_the_requirements(be, bext):
     assert not any(f.startswith("numpy-") for f in listed)
 
 
+def _pip_tags(platform, python):
+    """The tags pip/packaging accept on an oldest supported system of each
+    platform (glibc 2.28, macOS 11 / 12 on arm64, as in PLATFORMS)."""
+    from packaging import tags
+
+    major, minor = (int(x) for x in python.split("."))
+    plats = {
+        "linux-x64": [f"manylinux_2_{y}_x86_64" for y in range(28, 16, -1)] + ["manylinux2014_x86_64"],
+        "windows-x64": ["win_amd64"],
+        "macos-x64": list(tags.mac_platforms((11, 0), "x86_64")),
+        "macos-arm64": list(tags.mac_platforms((12, 0), "arm64")),
+    }[platform]
+    return set(tags.cpython_tags((major, minor), abis=[f"cp{major}{minor}", "abi3", "none"], platforms=plats))
+
+
+def test_each_platform_zip_gets_one_loadable_wheel_per_package(be, bext):
+    """Independently of the script's rules: what Blender's --split-platforms
+    puts in each zip holds, for each Python, exactly one wheel per package
+    that pip's tag rules (packaging.tags) accept there."""
+    from packaging.utils import parse_wheel_filename
+
+    listed = be.manifest_wheels(be.read_manifest())
+    names = {be.normal_name(n) for n, _, _ in be.read_requirements()}
+    for platform in be.PLATFORMS:
+        in_zip = be.wheels_for_platform(bext, listed, platform)
+        for python in be.PYTHONS:
+            ok = _pip_tags(platform, python)
+            loadable = [f for f in in_zip if parse_wheel_filename(f)[3] & ok]
+            got = sorted(be.normal_name(parse_wheel_filename(f)[0]) for f in loadable)
+            assert got == sorted(names), (platform, python, loadable)
+
+
 def test_requirements_pin_the_test_venv_scipy(be):
     """The bundled scipy is the one the suite runs with (requirements/blender-*.txt)."""
     pins = {be.normal_name(n): v for n, v, _ in be.read_requirements()}
@@ -124,8 +156,8 @@ def test_offline_build_without_wheels_fails_loudly(be, tmp_path):
 # The linux zip
 
 @pytest.fixture(scope="module")
-def linux_zip(tmp_path_factory):
-    """Build the linux zip with the script, as `make extension` does (one platform)."""
+def linux_zips(tmp_path_factory):
+    """Build the linux zips with the script, as `make extension` does (one platform)."""
     out = tmp_path_factory.mktemp("dist")
     report = out / "report.json"
     t = time.perf_counter()
@@ -135,29 +167,66 @@ def linux_zip(tmp_path_factory):
     assert proc.returncode == 0, f"build failed:\n{proc.stdout}\n{proc.stderr}"
     summary = json.loads(report.read_text())
     summary["wall_seconds"] = time.perf_counter() - t
-    print(f"\nlinux zip: {summary['zips'][PLATFORM]['bytes'] / 1e6:.1f} MB, "
-          f"built in {summary['wall_seconds']:.1f} s")
-    return pathlib.Path(summary["zips"][PLATFORM]["path"]), summary
+    print(f"\nlinux zips built in {summary['wall_seconds']:.1f} s: " + ", ".join(
+        f"{name} {z['bytes'] / 1e6:.1f} MB" for name, z in summary["zips"].items()))
+    return summary
+
+
+@pytest.fixture(scope="module")
+def linux_zip(linux_zips):
+    """The zip for the Python running the suite (py311 for Blender 4.2-5.0)."""
+    tag = f"py{sys.version_info[0]}{sys.version_info[1]}"
+    (name,) = [n for n in linux_zips["zips"] if f"-{tag}-" in n]
+    return pathlib.Path(linux_zips["zips"][name]["path"]), linux_zips
+
+
+def zip_manifest_and_names(path):
+    import tomllib
+
+    with zipfile.ZipFile(path) as zf:
+        return tomllib.loads(zf.read("blender_manifest.toml").decode()), zf.namelist()
 
 
 def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
     path, summary = linux_zip
-    with zipfile.ZipFile(path) as zf:
-        names = zf.namelist()
+    manifest, names = zip_manifest_and_names(path)
     tops = {n.split("/")[0] for n in names}
     assert {"__init__.py", "blender_manifest.toml", "cli.py", "commands.py", "core", "verbs", "wheels"} <= tops
     assert not tops & {"tests", "benchmarks", "scripts", "docs", "requirements", "dist", "out", "Makefile",
                        "dmorph", "pytest.ini", ".venv", ".git", ".gitignore", "WORKING-TOGETHER.md"}
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
     wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
-    assert wheels == sorted(summary["zips"][PLATFORM]["wheels"])
+    assert wheels == sorted(summary["zips"][path.name]["wheels"])
     assert all("manylinux" in w for w in wheels)
     assert {w.split("-")[0] for w in wheels} == {"scipy", "cholespy"}
-    assert {w.split("-")[2] for w in wheels} == {"cp311", "cp312", "cp313"}  # cholespy 3.13 is cp312-abi3
+    assert {w.split("-")[2] for w in wheels} == {"cp311"}
+    # What Blender will install from: only this Python's wheels, this Blender range.
+    assert sorted(manifest["wheels"]) == [f"./wheels/{w}" for w in wheels]
+    assert manifest["build"]["generated"]["platforms"] == [PLATFORM]
+    assert (manifest["blender_version_min"], manifest["blender_version_max"]) == ("4.2.0", "5.1.0")
     # Every .py of the add-on is in: nothing silently excluded.
     for sub in ("core", "verbs", "bridge", "operators", "panels"):
         for py in (REPO / sub).glob("*.py"):
             assert f"{sub}/{py.name}" in names
+
+
+def test_python_313_zip_is_for_blender_5_1_on(linux_zips):
+    (name,) = [n for n in linux_zips["zips"] if "-py313-" in n]
+    manifest, names = zip_manifest_and_names(linux_zips["zips"][name]["path"])
+    wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
+    assert [w.split("-")[0] for w in wheels] == ["cholespy", "scipy"]
+    assert {tuple(w.split("-")[2:4]) for w in wheels} == {("cp312", "abi3"), ("cp313", "cp313")}
+    assert manifest["blender_version_min"] == "5.1.0" and "blender_version_max" not in manifest
+
+
+def test_combined_layout_keeps_both_pythons(tmp_path):
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "build", "--combined",
+                           "--platform", PLATFORM, "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "Blender 4.2.0 installs the cp313" in proc.stderr  # the warning is loud
+    manifest, names = zip_manifest_and_names(tmp_path / "deformation_morph-0.1.0-linux_x64.zip")
+    assert {n.split("-")[2] for n in names if n.startswith("wheels/")} == {"cp311", "cp312", "cp313"}
 
 
 @pytest.fixture(scope="module")
@@ -216,7 +285,7 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
         print(json.dumps(r, indent=1))
     print(f"\ninstall test: child {wall:.1f} s (install {r['seconds']['install']:.1f} s, rig "
           f"{r['seconds']['rig']:.1f} s, correspondence {r['seconds']['correspondence']:.1f} s); "
-          f"zip build {build_summary['wall_seconds']:.1f} s")
+          f"zip build {build_summary['wall_seconds']:.1f} s; {path.name}")
     for stage in ("before", "import_bpy", "install", "rig", "correspondence", "command"):
         assert "error" not in (r[stage] if isinstance(r[stage], dict) else {}), f"{stage}:\n{r[stage]['error']}"
 
