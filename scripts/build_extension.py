@@ -82,6 +82,11 @@ FORBIDDEN_PREFIXES = (
 )
 FORBIDDEN_NAMES = ("Makefile", "dmorph", "pytest.ini", "WORKING-TOGETHER.md", ".gitignore")
 REQUIRED_FILES = ("__init__.py", MANIFEST, "cli.py", "commands.py", "core/__init__.py")
+# Everything else in a zip must be one of these: the exclude list is a deny
+# list, so a new stray folder (benchmark output, a test mesh) would otherwise
+# ship without anyone noticing.
+ALLOWED_ROOT_FILES = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\.py|blender_manifest\.toml|LICENSE(\.[a-z]+)?")
+ALLOWED_PACKAGE_SUFFIXES = (".py", ".json", ".toml", ".png", ".svg")
 
 
 class BuildError(Exception):
@@ -469,6 +474,20 @@ def check_zip(path, platform, expected_wheels, version_min, version_max):
     for n in REQUIRED_FILES:
         if n not in names:
             problems.append(f"missing from the zip: {n}")
+    packages = {n.rsplit("/", 1)[0] for n in names if n.endswith("/__init__.py")}
+    for n in names:
+        folder, _, base = n.rpartition("/")
+        if n.endswith("/"):
+            continue
+        if not folder:
+            ok = ALLOWED_ROOT_FILES.fullmatch(base) is not None
+        elif folder == WHEELS_DIR:
+            ok = base.endswith(".whl")
+        else:
+            ok = folder in packages and base.endswith(ALLOWED_PACKAGE_SUFFIXES)
+        if not ok:
+            problems.append(f"unexpected file in the zip (not add-on code; exclude it in [build] or "
+                            f"allow it in scripts/build_extension.py): {n}")
     wheels = sorted(n[len(WHEELS_DIR) + 1:] for n in names if n.startswith(WHEELS_DIR + "/"))
     if wheels != sorted(expected_wheels):
         problems.append(f"wheels in the zip {wheels} != wanted for {platform} {sorted(expected_wheels)}")
@@ -482,6 +501,20 @@ def check_zip(path, platform, expected_wheels, version_min, version_max):
     if problems:
         raise BuildError(f"{path}:\n" + "".join(f"  {p}\n" for p in problems))
     return names
+
+
+def uncommitted_files(repo, names):
+    """Those of ``names`` (zip paths) that git reports as modified or
+    untracked in ``repo``; empty when git is unavailable."""
+    try:
+        proc = subprocess.run(["git", "-C", repo, "status", "--porcelain", "--untracked-files=all"],
+                              capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return []
+    if proc.returncode != 0:
+        return []
+    dirty = {line[3:].split(" -> ")[-1].strip('"') for line in proc.stdout.splitlines()}
+    return sorted(n for n in names if n in dirty)
 
 
 def build(platforms=None, pythons=None, out=None, offline=False, combined=False, repo=REPO, report=None):
@@ -560,8 +593,13 @@ def build(platforms=None, pythons=None, out=None, offline=False, combined=False,
                 "blender": f"{vmin}..{vmax or ''}", "bytes": os.path.getsize(path), "files": len(files),
                 "wheels": expected}
     t_build = time.perf_counter() - t_build
+    uncommitted = uncommitted_files(repo, {n for z in zips.values() for n in zipfile.ZipFile(z["path"]).namelist()})
+    if uncommitted:
+        log(f"note: {len(uncommitted)} file(s) in the zips are not committed (a release should be built "
+            f"from a clean checkout): " + ", ".join(uncommitted[:8]) + (" ..." if len(uncommitted) > 8 else ""))
 
     summary = {
+        "uncommitted": uncommitted,
         "blender_ext": cli,
         "platforms": platforms,
         "combined": combined,

@@ -219,6 +219,32 @@ def test_python_313_zip_is_for_blender_5_1_on(linux_zips):
     assert manifest["blender_version_min"] == "5.1.0" and "blender_version_max" not in manifest
 
 
+def test_zip_check_rejects_stray_and_development_files(be, linux_zip, tmp_path):
+    """The zip check is an allow-list: a new folder or data file that the
+    [build] excludes do not name fails the build instead of shipping."""
+    path, summary = linux_zip
+    entry = summary["zips"][path.name]
+    vmin, vmax = entry["blender"].split("..")
+    be.check_zip(str(path), PLATFORM, entry["wheels"], vmin, vmax or None)  # the real one passes
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(bad, "w") as dst:
+        for name in src.namelist():
+            if not name.startswith("wheels/"):
+                dst.writestr(name, src.read(name))
+        dst.writestr("notes.txt", "stray")
+        dst.writestr("core/cache.npy", b"\0")
+        dst.writestr("bench_out/fig.png", b"\0")
+        dst.writestr("tests/test_x.py", "")
+    with pytest.raises(be.BuildError) as err:
+        be.check_zip(str(bad), PLATFORM, entry["wheels"], vmin, vmax or None)
+    message = str(err.value)
+    for name in ("notes.txt", "core/cache.npy", "bench_out/fig.png", "development file in the zip: tests/test_x.py",
+                 "wheels in the zip []"):
+        assert name in message, message
+    with pytest.raises(be.BuildError, match="Blender range"):
+        be.check_zip(str(path), PLATFORM, entry["wheels"], "5.1.0", None)
+
+
 def test_combined_layout_keeps_both_pythons(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "build", "--combined",
                            "--platform", PLATFORM, "--out", str(tmp_path)],
