@@ -1,0 +1,233 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""``make demo``: a cat that morphs into a horse, rigged, keyframed, rendered.
+
+Everything comes from meshes the project makes itself
+(:func:`core.primitives.creature`): the cat is the template object, the horse
+one of its shape keys (same topology, so in correspondence by construction).
+The extension is enabled the way Blender does it, one slider is added, the
+rig is built with the extension's operators, the slider is keyframed from 0
+to 1 over 48 frames, and the animation is rendered to PNG frames and an MP4.
+
+Run it in the project's venv (``make demo`` does)::
+
+    .venv/5.0/bin/python scripts/demo.py --out out [--engine CYCLES] [--frames 48]
+"""
+
+import argparse
+import importlib
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+EXTENSION_ID = "deformation_morph"
+MODULE = f"bl_ext.dev.{EXTENSION_ID}"
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--engine", default="WORKBENCH", choices=["WORKBENCH", "CYCLES"])
+    p.add_argument("--samples", type=int, default=12, help="Cycles samples per pixel")
+    p.add_argument("--frames", type=int, default=48, help="animation length in frames")
+    p.add_argument("--size", default="480x270", help="frame size WxH (default 480x270)")
+    p.add_argument("--resolution", type=int, default=2,
+                   help="creature subdivision level (2: about 3k vertices)")
+    p.add_argument("--no-video", action="store_true", help="PNG frames only")
+    p.add_argument("--sheet", default=None,
+                   help="also write a contact sheet PNG here (e.g. docs/demo.png)")
+    return p.parse_args(argv)
+
+
+def enable_extension():
+    """Enable the checkout as ``bl_ext.dev.deformation_morph`` in a throwaway
+    user folder, as Blender would from a local extensions repository."""
+    # Must be set before bpy is imported: keeps the demo off the user's config.
+    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="dmorph-demo-user-")
+    import bpy
+    import addon_utils
+
+    repo_dir = tempfile.mkdtemp(prefix="dmorph-demo-repo-")
+    os.symlink(REPO, os.path.join(repo_dir, EXTENSION_ID))
+    bpy.context.preferences.extensions.repos.new(name="dev", module="dev",
+                                                 custom_directory=repo_dir)
+    addon_utils.enable(MODULE, default_set=True, handle_error=None)
+    if MODULE not in sys.modules:
+        raise SystemExit(f"could not enable the extension {MODULE} from {REPO}")
+    return importlib.import_module(MODULE)
+
+
+def _material(bpy, name, rgb, roughness=0.6):
+    mat = bpy.data.materials.new(name)
+    mat.diffuse_color = (*rgb, 1.0)          # what Workbench shows
+    mat.roughness = roughness
+    mat.use_nodes = True                     # what Cycles shows
+    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = (*rgb, 1.0)
+        bsdf.inputs["Roughness"].default_value = roughness
+    return mat
+
+
+def build_scene(ext, args):
+    """The rigged creature, camera, light and ground. Returns (scene, template, prop)."""
+    import bpy
+    import numpy as np
+    from mathutils import Vector
+
+    prims = importlib.import_module(f"{MODULE}.core.primitives")
+    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
+    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    V_cat, Q = prims.creature_quads(prims.CAT, resolution=args.resolution)
+    V_horse, Q_horse = prims.creature_quads(
+        prims.HORSE, resolution=args.resolution)
+    assert np.array_equal(Q, Q_horse), "creature presets must share their topology"
+
+    cat = mesh_io.new_mesh_object("Cat", V_cat, Q)
+    cat.data.polygons.foreach_set("use_smooth", np.ones(len(Q), dtype=bool))
+    cat.data.materials.append(_material(bpy, "Fur", (0.80, 0.48, 0.22)))
+    shape_keys.ensure_basis(cat)
+    shape_keys.write_key(cat, "Horse", V_horse)
+    for ob in list(scene.objects):
+        ob.select_set(False)
+    bpy.context.view_layer.objects.active = cat
+    cat.select_set(True)
+
+    with bpy.context.temp_override(object=cat, active_object=cat):
+        bpy.ops.dmorph.slider_add(name="Horse", model_key="Horse")
+        start = time.perf_counter()
+        result = bpy.ops.dmorph.rig_build()
+        rig_seconds = time.perf_counter() - start
+    if result != {'FINISHED'}:
+        raise SystemExit(f"building the rig on '{cat.name}' failed: {cat.dmorph.status}")
+    print(f"rig built in {rig_seconds:.2f} s: {cat.dmorph.status}")
+    slider = cat.dmorph.sliders[0]
+    prop = slider.prop_name
+
+    # Keyframes on the slider's custom property: 0 at frame 1, 1 at the end.
+    scene.frame_start, scene.frame_end = 1, args.frames
+    cat[prop] = 0.0
+    cat.keyframe_insert(f'["{prop}"]', frame=1)
+    cat[prop] = 1.0
+    cat.keyframe_insert(f'["{prop}"]', frame=args.frames)
+
+    # Ground under the lowest point of either shape; camera framing both.
+    both = np.concatenate([V_cat, V_horse])
+    lo, hi = both.min(axis=0), both.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    ground_V = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=float) * 40.0
+    ground_V[:, 2] = lo[2]
+    ground = mesh_io.new_mesh_object("Ground", ground_V, [[0, 1, 2, 3]])
+    ground.data.materials.append(_material(bpy, "Ground", (0.78, 0.8, 0.72), roughness=0.9))
+
+    cam_data = bpy.data.cameras.new("Camera")
+    cam_data.lens = 40
+    cam = bpy.data.objects.new("Camera", cam_data)
+    scene.collection.objects.link(cam)
+    size = float(np.linalg.norm(hi - lo))
+    target = Vector((centre[0], centre[1], lo[2] + 0.5 * (hi[2] - lo[2])))
+    direction = Vector((0.5, -1.0, 0.16)).normalized()
+    cam.location = target + direction * (1.5 * size)
+    cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
+    scene.camera = cam
+
+    sun_data = bpy.data.lights.new("Sun", 'SUN')
+    sun_data.energy = 3.0
+    sun_data.angle = 0.2
+    sun = bpy.data.objects.new("Sun", sun_data)
+    sun.rotation_euler = (0.75, 0.2, 0.6)
+    scene.collection.objects.link(sun)
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes.get("Background")
+    if bg is not None:
+        bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
+        bg.inputs["Strength"].default_value = 0.9
+    world.color = (0.62, 0.72, 0.85)
+    scene.world = world
+    return scene, cat, prop
+
+
+def contact_sheet(frames, path, columns=3, scale=0.5):
+    """Tile some PNG frames into one small PNG (for the README)."""
+    import bpy
+    import numpy as np
+
+    tiles = []
+    for p in frames:
+        img = bpy.data.images.load(p)
+        w, h = img.size
+        px = np.empty(w * h * 4, dtype=np.float32)
+        img.pixels.foreach_get(px)
+        bpy.data.images.remove(img)
+        px = px.reshape(h, w, 4)
+        # Box filter to the wanted size (scale 1/k for an integer k).
+        k = max(1, int(round(1 / scale)))
+        h2, w2 = h // k, w // k
+        tiles.append(px[:h2 * k, :w2 * k].reshape(h2, k, w2, k, 4).mean(axis=(1, 3)))
+    th, tw = tiles[0].shape[:2]
+    rows = (len(tiles) + columns - 1) // columns
+    sheet = np.ones((rows * th, columns * tw, 4), dtype=np.float32)
+    for k, tile in enumerate(tiles):
+        r, c = divmod(k, columns)
+        # Blender's pixel rows go bottom-up: the first tile belongs at the top.
+        y0 = (rows - 1 - r) * th
+        sheet[y0:y0 + th, c * tw:(c + 1) * tw] = tile
+    out = bpy.data.images.new("sheet", columns * tw, rows * th, alpha=False)
+    out.pixels.foreach_set(sheet.ravel())
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    # save_render applies the scene's output settings: 8-bit RGB, best compression.
+    settings = bpy.context.scene.render.image_settings
+    if hasattr(settings, "media_type"):
+        settings.media_type = 'IMAGE'
+    settings.file_format = 'PNG'
+    settings.color_mode = 'RGB'
+    settings.color_depth = '8'
+    settings.compression = 100
+    out.save_render(os.path.abspath(path), scene=bpy.context.scene)
+    bpy.data.images.remove(out)
+    return os.path.abspath(path)
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    t0 = time.perf_counter()
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    ext = enable_extension()
+    import bpy
+
+    render = importlib.import_module(f"{MODULE}.bridge.render")
+    scene, cat, prop = build_scene(ext, args)
+    out = os.path.abspath(args.out)
+    os.makedirs(out, exist_ok=True)
+    blend_path = os.path.join(out, "demo.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=blend_path, check_existing=False)
+    options = dict(samples=args.samples, resolution=(width, height))
+    t_render = time.perf_counter()
+    frames = render.render_frames(scene, os.path.join(out, "frames"), args.engine, **options)
+    print(f"{len(frames)} frames rendered in {time.perf_counter() - t_render:.1f} s "
+          f"({args.engine.lower()}, {width}x{height})")
+    video = None
+    if not args.no_video:
+        video = render.render_video(scene, os.path.join(out, "demo.mp4"), args.engine,
+                                    **options)
+    if args.sheet:
+        picks = sorted({0, len(frames) // 3, (2 * len(frames)) // 3, len(frames) - 1})
+        picks = [frames[i] for i in picks]
+        sheet = contact_sheet(picks, args.sheet, columns=2, scale=1.0)
+        print(f"contact sheet: {sheet}")
+    print(f"scene:  {blend_path}")
+    print(f"frames: {os.path.dirname(frames[0])}/frame_0001..{len(frames):04d}.png")
+    if video:
+        print(f"video:  {video}")
+    print(f"demo done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
