@@ -34,7 +34,7 @@ from .morph import vertex_weights_from_faces
 from .reconstruct import edge_operator, reconstructor_for
 from .solve import factorize
 from .rotation import (consistent_quaternions, kabsch, matrix_to_quaternion, polar,
-                       quaternion_power, quaternion_to_matrix)
+                       quaternion_multiply, quaternion_power, quaternion_to_matrix)
 
 __all__ = [
     "part_rotations",
@@ -139,25 +139,50 @@ def _omega_grid(omega, field, m):
 
 
 class RotationAwareBlend:
-    """Matrices ``Q = R_face S`` split into a rotation field and a shape field,
-    blended as ``q_face^ω (I + ω (S - I))``.
+    """Matrices split into a rotation field and a shape field, ``Q = R S``,
+    blended with the rotation slerped and the shape linear.
 
-    Build with :func:`pose_separated_blend` or :func:`per_triangle_blend`.
+    From the template (identity) to a model: ``q^ω (I + ω (S - I))``. From a
+    model A (``q0``, ``S0``) to a model B (``q``, ``S``):
+    ``(q0 r^ω) (S0 + ω (S - S0))`` with ``r = q0⁻¹ q`` the relative rotation
+    per face, whose sign picks the arc. Build with :func:`pose_separated_blend`
+    or :func:`per_triangle_blend`.
 
     Parameters
     ----------
     q : (m, 4) float array
-        Per-face rotation as a quaternion; its sign picks the arc.
+        Per-face rotation of the end model; with ``q0`` absent its sign picks
+        the arc from the identity.
     S : (m, 3, 3) float array
-        Per-face shape with the rotation taken out.
+        Per-face shape of the end model, rotation taken out.
+    q0 : (m, 4) float array, optional
+        Per-face rotation of the start model (identity when omitted).
+    S0 : (m, 3, 3) float array, optional
+        Per-face shape of the start model (identity when omitted).
+    relative : (m, 4) float array, optional
+        ``q0⁻¹ q`` with signs chosen (consistent across neighbours); computed
+        when omitted.
     """
 
-    def __init__(self, q, S):
+    def __init__(self, q, S, q0=None, S0=None, relative=None):
         self.q = np.asarray(q, dtype=np.float64)
         self.S = np.asarray(S, dtype=np.float64)
-        if self.q.shape != (len(self.S), 4) or self.S.shape[1:] != (3, 3):
+        m = len(self.S)
+        if self.q.shape != (m, 4) or self.S.shape[1:] != (3, 3):
             raise ValueError(f"rotation field {self.q.shape} and shape field {self.S.shape} "
                              "do not fit one mesh")
+        self.q0 = None if q0 is None else np.asarray(q0, dtype=np.float64)
+        self.S0 = np.broadcast_to(_I, (m, 3, 3)) if S0 is None else np.asarray(S0, dtype=np.float64)
+        if self.q0 is not None and self.q0.shape != (m, 4):
+            raise ValueError(f"start rotation field {self.q0.shape} for {m} faces")
+        if self.S0.shape != (m, 3, 3):
+            raise ValueError(f"start shape field {self.S0.shape} for {m} faces")
+        if relative is not None:
+            self.relative = np.asarray(relative, dtype=np.float64)
+        elif self.q0 is None:
+            self.relative = self.q
+        else:
+            self.relative = quaternion_multiply(self.q0 * [1.0, -1.0, -1.0, -1.0], self.q)
 
     @property
     def n_faces(self):
@@ -169,7 +194,7 @@ class RotationAwareBlend:
         Parameters
         ----------
         omega : float or (k,) float array
-            Slider values (0 gives the identity, 1 the model's matrices).
+            Slider values (0 gives the start, 1 the end model's matrices).
         field : (m,) float array, optional
             The slider's spatial extent (its part's ramp); the effective
             weight of face j is ``omega * field[j]``.
@@ -179,21 +204,28 @@ class RotationAwareBlend:
         (m, 3, 3) or (k, m, 3, 3) float64 array
         """
         W, single = _omega_grid(omega, field, self.n_faces)
-        R = quaternion_to_matrix(quaternion_power(self.q[None], W))  # (k, m, 3, 3)
-        shape = _I + W[:, :, None, None] * (self.S[None] - _I)
+        qw = quaternion_power(self.relative[None], W)  # (k, m, 4)
+        if self.q0 is not None:
+            qw = quaternion_multiply(self.q0[None], qw)
+        R = quaternion_to_matrix(qw)
+        shape = self.S0[None] + W[:, :, None, None] * (self.S[None] - self.S0[None])
         out = R @ shape
         return out[0] if single else out
 
 
-def pose_separated_blend(Q, q_faces):
-    """Eq. 8 with a given per-face rotation field.
+def pose_separated_blend(Q, q_faces, Q_start=None, q_start=None):
+    """Eq. 8 with given per-face rotation fields.
 
     Parameters
     ----------
     Q : (m, 3, 3) float array
-        Model matrices relative to the template.
+        End model's matrices relative to the template.
     q_faces : (m, 4) float array
-        Rotation of each face's part (:func:`face_rotation_field`).
+        Rotation of each face's part on the end model (:func:`face_rotation_field`).
+    Q_start, q_start : optional
+        The same for a start model other than the template (eq. 8 between
+        two models: shapes ``ω Q'^m + (1 - ω) Q'^n``, rotation slerped from
+        the start's to the end's).
 
     Returns
     -------
@@ -202,21 +234,34 @@ def pose_separated_blend(Q, q_faces):
     """
     Q = np.asarray(Q, dtype=np.float64)
     R = quaternion_to_matrix(q_faces)
-    return RotationAwareBlend(q_faces, np.swapaxes(R, -1, -2) @ Q)
+    S = np.swapaxes(R, -1, -2) @ Q
+    if Q_start is None:
+        return RotationAwareBlend(q_faces, S)
+    if q_start is None:
+        raise ValueError("a start model needs its rotation field too")
+    q_start = np.asarray(q_start, dtype=np.float64)
+    S0 = np.swapaxes(quaternion_to_matrix(q_start), -1, -2) @ np.asarray(Q_start, dtype=np.float64)
+    rel = quaternion_multiply(q_start * [1.0, -1.0, -1.0, -1.0], np.asarray(q_faces, dtype=np.float64))
+    rel = np.where(rel[:, :1] < 0, -rel, rel)  # per part: the short way from start to end
+    return RotationAwareBlend(q_faces, S, q_start, S0, rel)
 
 
-def per_triangle_blend(Q, F, areas=None, pairs=None):
+def per_triangle_blend(Q, F, areas=None, pairs=None, Q_start=None):
     """The per-triangle rotation-aware mode: polar ``Q = R S`` per face, with
     quaternion signs made consistent over the face adjacency.
 
     Parameters
     ----------
     Q : (m, 3, 3) float array
+        End model's matrices relative to the template.
     F : (m, 3) int array
     areas : (m,) float array, optional
         Weights of the per-piece sign vote (template triangle areas are best).
     pairs : (p, 2) int array, optional
         Precomputed :func:`core.mesh.face_adjacency`.
+    Q_start : (m, 3, 3) float array, optional
+        Start model's matrices (the template when omitted); then the relative
+        rotation start → end per face is what is made consistent.
 
     Returns
     -------
@@ -226,7 +271,12 @@ def per_triangle_blend(Q, F, areas=None, pairs=None):
     q = matrix_to_quaternion(R)
     if pairs is None:
         pairs = face_adjacency(np.asarray(F))
-    return RotationAwareBlend(consistent_quaternions(q, pairs, areas), S)
+    if Q_start is None:
+        return RotationAwareBlend(consistent_quaternions(q, pairs, areas), S)
+    R0, S0 = polar(Q_start)
+    q0 = matrix_to_quaternion(R0)
+    rel = quaternion_multiply(q0 * [1.0, -1.0, -1.0, -1.0], q)
+    return RotationAwareBlend(q, S, q0, S0, consistent_quaternions(rel, pairs, areas))
 
 
 def linear_matrices(Q, omega, field=None):

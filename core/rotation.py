@@ -15,6 +15,7 @@ __all__ = [
     "polar",
     "matrix_to_quaternion",
     "quaternion_to_matrix",
+    "quaternion_multiply",
     "quaternion_power",
     "slerp",
     "rotation_angle",
@@ -129,7 +130,8 @@ def quaternion_to_matrix(q):
     return R.reshape(q.shape[:-1] + (3, 3))
 
 
-def _quaternion_multiply(a, b):
+def quaternion_multiply(a, b):
+    """Hamilton product ``a b`` (rotation b, then a), batched, (..., 4)."""
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
     return np.stack([aw * bw - ax * bx - ay * by - az * bz,
@@ -193,8 +195,8 @@ def slerp(q0, q1, t, shortest=True):
     # q0⁻¹ q1 is the relative rotation; q0 (q0⁻¹ q1)^t is the slerp and is
     # stable at tiny angles, where the textbook sin-ratio form divides by ~0.
     q0_conj = q0 * np.array([1.0, -1.0, -1.0, -1.0])
-    rel = _quaternion_multiply(q0_conj, q1)
-    return _quaternion_multiply(q0, quaternion_power(rel, t))
+    rel = quaternion_multiply(q0_conj, q1)
+    return quaternion_multiply(q0, quaternion_power(rel, t))
 
 
 def rotation_angle(R):

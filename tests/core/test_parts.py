@@ -444,3 +444,40 @@ def test_slider_field_limits_the_blend_to_its_part():
         assert np.abs(Qs[1, full] - morpher.Q[full]).max() < 1e-12
     with pytest.raises(ValueError, match="field"):
         blend.matrices(0.5, np.ones(3))
+
+
+def test_rotation_aware_blends_between_two_models():
+    # From a tube bent 60° to one bent 150°: halfway the end part is turned
+    # 105° and whole, in both modes; the ends are each model exactly.
+    V, F, A, base, end_a, conj_a = bent_tube_pair(60)
+    _, _, B, _, end_b, conj_b = bent_tube_pair(150)
+    QA, QB = parts.Morpher(V, F, A).Q, parts.Morpher(V, F, B).Q
+    morpher = parts.Morpher(V, F)
+    end = end_a & end_b
+    endf = end[F].all(axis=1)
+    A0 = mesh.face_areas(V, F)[endf].sum()
+
+    def rotation_field(M, end_part, conj):
+        _, _, Wf = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end_part * 1.0},
+                                               [conj])
+        return parts.face_rotation_field(parts.part_rotations(V, M, end_part[None] * 1.0), Wf[1:2])
+
+    blends = {
+        "triangle": parts.per_triangle_blend(QB, F, Q_start=QA),
+        "pose": parts.pose_separated_blend(QB, rotation_field(B, end_b, conj_b),
+                                           Q_start=QA, q_start=rotation_field(A, end_a, conj_a)),
+    }
+    print()
+    for mode, blend in blends.items():
+        assert np.abs(blend.matrices(0.0) - QA).max() < 1e-10
+        assert np.abs(blend.matrices(1.0) - QB).max() < 1e-10
+        X = morpher.solve(blend.matrices(0.5), 0.5 * (A + B))
+        area = mesh.face_areas(X, F)[endf].sum() / A0
+        R, _ = rotation.kabsch(V[end], X[end])
+        turn = np.degrees(rotation.rotation_angle(R))
+        print(f"{mode}: 60° -> 150° at ω = 0.5: end part turned {turn:.1f}°, area ratio {area:.4f}")
+        assert abs(area - 1) < 0.02
+        assert abs(turn - 105) < 3
+    # Linear blending of the same two models shrinks the end part.
+    X = morpher.solve(0.5 * (QA + QB), 0.5 * (A + B))
+    assert mesh.face_areas(X, F)[endf].sum() / A0 < 0.9
