@@ -116,20 +116,22 @@ def default_schedule():
     """The schedule :func:`correspond` uses when given none.
 
     The paper's shape (markers first, then ``w_C`` rising with closest points
-    found afresh) with weights measured on the shared data, in the edge-length
-    units of :func:`correspond`: ``w_C`` from 0.1 to 10 in three levels of up
-    to four iterations. Against the paper's 1 to 50 in four levels of three,
-    it slides less along the surface (SCAPE pose-to-pose error 0.0069 against
-    0.0083 of the diagonal, FAUST person-to-person 0.0038 against 0.0060),
-    folds fewer triangles, and needs one factorisation less; the surface
-    distance it leaves is still about 0.0003 of the diagonal
-    (``benchmarks/bench_correspond.py`` prints these figures).
+    found afresh) with weights measured on the shared data and on made
+    creatures with known dense correspondence, in the edge-length units of
+    :func:`correspond`: ``w_C`` from 0.1 to 10 in three levels of up to four
+    iterations, and markers held at ``w_M = 100`` throughout (close to Sumner
+    & Popović's hard marker constraints; the paper's ``w_M = 1`` in the later
+    levels lets markers slide off their partners). Against the paper's
+    numbers it slides less along the surface, folds fewer triangles, and
+    needs one factorisation less; ``benchmarks/bench_correspond.py`` prints
+    both side by side.
 
     Returns
     -------
     tuple of Phase
     """
-    return paper_schedule(closest=(0.1, 10.0), steps=3, iterations=4)
+    return paper_schedule(closest=(0.1, 10.0), steps=3, iterations=4, marker_first=100.0,
+                          marker_after=100.0)
 
 
 class CorrespondenceCancelled(Exception):
@@ -365,8 +367,8 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=90.0, max_distance=None, tolerance=1e-4,
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
-               cg_sweeps=10, units="edge", progress=None, cancel=None, backend=None,
-               name="template", target_name="target"):
+               cg_sweeps=10, reverse_reach=1.0, units="edge", progress=None, cancel=None,
+               backend=None, name="template", target_name="target"):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -410,6 +412,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         nearest compatible template vertex (each target vertex weighing
         n/p). It brings extremities that the template-to-target closest
         points leave short (ears, toes, a hump) onto the target. 0 turns it off.
+    reverse_reach : float
+        Only target vertices farther than this (in template mean edge
+        lengths) from their nearest template vertex pull: where the template
+        already covers the target, a nearest-vertex pull would drag template
+        vertices sideways towards clusters of a denser target's vertices.
     progress : callable(fraction, message), optional
         Told how far the run is, 0..1, after each solve.
     cancel : callable() -> bool, optional
@@ -470,11 +477,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         raise MeshError(f"{target_name}: all vertices are at one point")
     centre = 0.5 * (V_target.min(axis=0) + V_target.max(axis=0))
     aligned = apply_similarity(V_template, similarity)
+    edges = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)], axis=2)
+    mean_edge = float(edges.mean())
+    if mean_edge <= 0:
+        raise MeshError(f"{name}: all triangle edges have zero length")
     if units == "edge":
-        E = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)], axis=2)
-        unit = float(E.mean())
-        if unit <= 0:
-            raise MeshError(f"{name}: all triangle edges have zero length")
+        unit = mean_edge
     elif units == "diagonal":
         unit = diag
     else:
@@ -510,6 +518,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     cfaces = np.full(n, -1, dtype=np.int64)
 
     target_normals = vertex_normals(T, F_target)
+    reach = reverse_reach * mean_edge / unit
     reverse_share = n / len(T)
 
     def reverse_pull(X, normals):
@@ -521,12 +530,16 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         """
         tree = cKDTree(X)
         k = min(4, n)
-        _, near = tree.query(T, k=k)
-        near = near.reshape(len(T), k)
+        dist, near = tree.query(T, k=k)
+        near, dist = near.reshape(len(T), k), dist.reshape(len(T), k)
         ok = np.einsum("ijk,ik->ij", normals[near], target_normals) > np.cos(np.radians(max_angle))
         pick = np.argmax(ok, axis=1)
-        has = ok[np.arange(len(T)), pick]
-        j = near[np.arange(len(T)), pick][has]
+        rows = np.arange(len(T))
+        # Only target vertices the template does not reach yet pull: where the
+        # template covers the target, this nearest-vertex pull would drag its
+        # vertices sideways towards the target's vertex clusters.
+        has = ok[rows, pick] & (dist[rows, pick] > reach)
+        j = near[rows, pick][has]
         weights = np.bincount(j, minlength=n) * reverse_share
         sums = np.stack([np.bincount(j, weights=T[has, a], minlength=n) for a in range(3)], 1)
         return weights, sums * reverse_share

@@ -1,0 +1,103 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Closest points on triangles and on a whole surface, against brute force."""
+
+import numpy as np
+import pytest
+
+from deformation_morph.core.closest import SurfaceQuery, closest_points_on_triangles
+from deformation_morph.core.primitives import CAT, creature, icosphere
+
+
+def sampled_distance(P, A, B, C, steps=200):
+    """Smallest distance from each P to a dense barycentric sampling of its triangle."""
+    u, v = np.meshgrid(np.linspace(0, 1, steps + 1), np.linspace(0, 1, steps + 1))
+    keep = u + v <= 1
+    u, v = u[keep], v[keep]
+    S = A[:, None] + (B - A)[:, None] * u[None, :, None] + (C - A)[:, None] * v[None, :, None]
+    return np.linalg.norm(S - P[:, None], axis=2).min(axis=1)
+
+
+def test_pairwise_closest_points_match_dense_sampling():
+    rng = np.random.default_rng(1)
+    P, A, B, C = (rng.normal(size=(400, 3)) for _ in range(4))
+    X = closest_points_on_triangles(P, A, B, C)
+    d = np.linalg.norm(X - P, axis=1)
+    ds = sampled_distance(P, A, B, C)
+    # Never farther than a sample point, and no closer than the true minimum
+    # (the sampling is within about an edge/200 of it).
+    assert np.all(d <= ds + 1e-12)
+    edge = np.max(np.linalg.norm(np.stack([B - A, C - A, C - B]), axis=2), axis=0)
+    assert np.all(ds - d <= edge / 100)
+    # The answers lie on their triangles: barycentric coordinates in [0, 1].
+    T = np.stack([B - A, C - A], axis=2)
+    uv = np.linalg.lstsq(T[0], (X - A)[0], rcond=None)[0]
+    assert np.all(uv >= -1e-9) and uv.sum() <= 1 + 1e-9
+
+
+def test_each_voronoi_region_of_a_triangle():
+    A, B, C = np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0])
+    cases = {
+        (0.2, 0.2, 3.0): (0.2, 0.2, 0.0),     # above the face
+        (-1.0, -1.0, 0.5): (0.0, 0.0, 0.0),   # beyond corner A
+        (2.0, -0.5, 0.0): (1.0, 0.0, 0.0),    # beyond corner B
+        (-0.5, 2.0, 0.0): (0.0, 1.0, 0.0),    # beyond corner C
+        (0.5, -1.0, 0.0): (0.5, 0.0, 0.0),    # off edge AB
+        (-1.0, 0.5, 0.0): (0.0, 0.5, 0.0),    # off edge AC
+        (1.0, 1.0, 0.0): (0.5, 0.5, 0.0),     # off edge BC
+    }
+    P = np.array(list(cases))
+    X = closest_points_on_triangles(P, *(np.broadcast_to(c, P.shape) for c in (A, B, C)))
+    assert np.allclose(X, np.array(list(cases.values())))
+
+
+def test_degenerate_triangles_give_finite_points():
+    P = np.array([[0.3, 1.0, 0.0], [5.0, 5.0, 5.0]])
+    A = np.zeros((2, 3))
+    B = np.array([[1.0, 0, 0], [0.0, 0, 0]])  # a segment, then a point
+    C = np.array([[2.0, 0, 0], [0.0, 0, 0]])
+    X = closest_points_on_triangles(P, A, B, C)
+    assert np.isfinite(X).all()
+    assert np.allclose(X[1], 0.0)
+    assert np.isclose(X[0, 1], 0.0) and 0.0 <= X[0, 0] <= 2.0
+
+
+@pytest.mark.parametrize("spread", [0.01, 0.2])
+def test_surface_query_is_exact_against_brute_force(spread):
+    V, F = creature(CAT, resolution=1)
+    rng = np.random.default_rng(2)
+    P = V[rng.integers(0, len(V), 300)] + rng.normal(scale=spread, size=(300, 3))
+    points, faces, dist = SurfaceQuery(V, F).query(P)
+    T = V[F]
+    brute = np.array([np.linalg.norm(closest_points_on_triangles(
+        np.broadcast_to(p, (len(F), 3)), T[:, 0], T[:, 1], T[:, 2]) - p, axis=1).min() for p in P])
+    assert np.allclose(dist, brute, atol=1e-12)
+    assert np.allclose(np.linalg.norm(points - P, axis=1), dist)
+    assert np.all(faces >= 0)
+
+
+def test_normal_test_picks_the_compatible_side():
+    # Two parallel sheets 0.1 apart facing away from each other (a thin plate).
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0],
+                  [0, 0, 0.1], [1, 0, 0.1], [0, 1, 0.1], [1, 1, 0.1]], dtype=float)
+    F = np.array([[0, 2, 1], [1, 2, 3],      # bottom, normal -z
+                  [4, 5, 6], [5, 7, 6]])     # top, normal +z
+    q = SurfaceQuery(V, F)
+    P = np.array([[0.4, 0.4, 0.03]])         # nearer the bottom sheet
+    _, faces, dist = q.query(P)
+    assert faces[0] in (0, 1) and np.isclose(dist[0], 0.03)
+    _, faces, dist = q.query(P, normals=np.array([[0.0, 0.0, 1.0]]))
+    assert faces[0] in (2, 3) and np.isclose(dist[0], 0.07)
+    # Nothing faces sideways within 45 degrees: no valid point.
+    points, faces, dist = q.query(P, normals=np.array([[1.0, 0.0, 0.0]]), max_angle=45)
+    assert faces[0] == -1 and np.isinf(dist[0]) and np.allclose(points, P)
+
+
+def test_surface_query_on_a_sphere_gives_radial_distances():
+    V, F = icosphere(level=4)
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(500, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    P = d * rng.uniform(0.5, 1.5, size=(500, 1))
+    dist = SurfaceQuery(V, F).distances(P)
+    # The polyhedron lies within its chord sag (about 1e-3 here) inside the sphere.
+    assert np.allclose(dist, np.abs(np.linalg.norm(P, axis=1) - 1.0), atol=3e-3)

@@ -1,0 +1,245 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Marker-guided non-rigid ICP (eq. 9) on meshes the project makes itself.
+
+The made creatures of one resolution are in correspondence by construction,
+so wrapping the cat onto a re-tessellated, moved and scaled dog has a known
+answer for every vertex: the dog's own vertex of the same index. That is the
+accuracy these tests hold the fit to, not only its distance to the surface.
+"""
+
+import numpy as np
+import pytest
+
+from deformation_morph.core import correspond as cc
+from deformation_morph.core.closest import SurfaceQuery
+from deformation_morph.core.mesh import MeshError, bounding_box_diagonal
+from deformation_morph.core.primitives import CAT, DOG, creature, icosphere, subdivide
+
+
+def farthest_points(V, k):
+    """k well-spread vertex indices (farthest-point sampling)."""
+    picked = [int(np.argmax(V[:, 0]))]
+    d = np.linalg.norm(V - V[picked[0]], axis=1)
+    for _ in range(k - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
+    return np.array(picked)
+
+
+def rotation(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+SIMILARITY = (1.7, rotation([0.2, 0.3, 1.0], 0.8), np.array([3.0, -1.0, 2.0]))
+
+
+@pytest.fixture(scope="module")
+def cat_dog():
+    """Cat template; dog target split 1:4 (another topology), moved and scaled.
+
+    Returns the template, the target, the true position of every template
+    vertex on the target and 30 marker pairs.
+    """
+    Vc, Fc = creature(CAT, resolution=1)
+    Vd, Fd = creature(DOG, resolution=1)
+    Vt, Ft = subdivide(Vd, Fd, 1, method="midpoint")  # old vertices keep their indices
+    Vt = cc.apply_similarity(Vt, SIMILARITY)
+    truth = Vt[:len(Vd)]
+    picked = farthest_points(Vc, 30)
+    return Vc, Fc, Vt, Ft, truth, np.c_[picked, picked]
+
+
+@pytest.fixture(scope="module")
+def wrapped(cat_dog):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    return cc.correspond(Vc, Fc, Vt, Ft, markers)
+
+
+def truth_error(result, truth, Vt):
+    return np.linalg.norm(result.vertices - truth, axis=1) / bounding_box_diagonal(Vt)
+
+
+def test_wrap_finds_the_true_correspondence(cat_dog, wrapped):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    err = truth_error(wrapped, truth, Vt)
+    # Measured 0.0027 mean, 0.008 at the 90th percentile (of the diagonal).
+    assert err.mean() < 0.005, err.mean()
+    assert np.percentile(err, 90) < 0.015
+    rep = wrapped.report
+    assert rep["mean_distance_rel"] < 1e-3 and rep["max_distance_rel"] < 0.02, rep
+    assert rep["coverage_max_rel"] < 0.05, rep     # the dog's ears, snout and tail are reached
+    assert rep["marker_max"] / rep["target_diagonal"] < 2e-3, rep
+    assert rep["matched"] > 0.97 and rep["flipped"] < 0.02, rep
+
+
+def test_icp_beats_markers_alone(cat_dog, wrapped):
+    """The closest-point levels must improve on the marker-only first solve."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    first = cc.correspond(Vc, Fc, Vt, Ft, markers, schedule=cc.default_schedule()[:1])
+    assert truth_error(wrapped, truth, Vt).mean() < 0.7 * truth_error(first, truth, Vt).mean()
+    assert wrapped.report["mean_distance_rel"] < 0.2 * first.report["mean_distance_rel"]
+
+
+def test_result_is_in_the_target_frame_and_maps_back(cat_dog, wrapped):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    s, R, t = wrapped.similarity
+    assert np.isclose(np.linalg.det(R), 1.0)
+    # The recovered similarity is the one applied to the dog (up to the
+    # cat-dog shape difference): close in scale and rotation.
+    assert abs(s / SIMILARITY[0] - 1) < 0.25
+    assert np.degrees(np.arccos(np.clip((np.trace(R.T @ SIMILARITY[1]) - 1) / 2, -1, 1))) < 15
+    back = wrapped.in_template_frame()
+    assert np.allclose(cc.apply_similarity(back, wrapped.similarity), wrapped.vertices)
+
+
+def test_a_similar_copy_is_matched_exactly():
+    """A target that is the template moved, turned and scaled: the wrap must
+    be that similarity, vertex for vertex."""
+    V, F = creature(CAT, resolution=1)
+    target = cc.apply_similarity(V, SIMILARITY)
+    picked = farthest_points(V, 6)
+    result = cc.correspond(V, F, target, F, np.c_[picked, picked])
+    err = np.linalg.norm(result.vertices - target, axis=1) / bounding_box_diagonal(target)
+    assert err.max() < 1e-4, err.max()
+    assert np.allclose(result.in_template_frame(), V, atol=1e-4 * bounding_box_diagonal(V))
+
+
+def test_weights_mean_the_same_at_any_size(cat_dog, wrapped):
+    """Lengths are in the template's edge length: scaling both meshes by 1000
+    scales the answer and changes nothing else."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    big = cc.correspond(1000 * Vc, Fc, 1000 * Vt, Ft, markers)
+    assert np.allclose(big.vertices, 1000 * wrapped.vertices, atol=1e-6 * 1000)
+    assert np.isclose(big.report["mean_distance_rel"], wrapped.report["mean_distance_rel"])
+
+
+def test_progress_and_cancel(cat_dog):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    seen = []
+    cc.correspond(Vc, Fc, Vt, Ft, markers, progress=lambda f, msg: seen.append((f, msg)))
+    fractions = [f for f, _ in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)
+    assert all("phase" in msg for _, msg in seen)
+    asked = []
+
+    def cancel():
+        asked.append(1)
+        return len(asked) > 3
+
+    with pytest.raises(cc.CorrespondenceCancelled, match="cancelled"):
+        cc.correspond(Vc, Fc, Vt, Ft, markers, cancel=cancel)
+    assert len(asked) == 4
+
+
+def test_later_iterations_reuse_the_factorisation(wrapped):
+    solvers = [entry["solver"] for entry in wrapped.log]
+    levels = len(cc.default_schedule())
+    assert solvers.count("factor") == levels          # one factorisation per weight level
+    assert "pcg" in solvers or "reuse" in solvers
+    assert all(entry["cg_sweeps"] <= 10 for entry in wrapped.log)
+
+
+def test_pcg_solves_an_spd_system():
+    import scipy.sparse as sp
+
+    from deformation_morph.core.solve import factorize
+
+    rng = np.random.default_rng(4)
+    n = 300
+    L = sp.diags([-np.ones(n - 1), 2.0 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1])
+    A0 = (L + sp.identity(n)).tocsc()
+    A = (A0 + sp.diags(rng.uniform(0, 0.5, n))).tocsc()  # a changed diagonal
+    B = rng.normal(size=(n, 3))
+    X, sweeps, converged = cc._pcg(A, B, np.zeros_like(B), factorize(A0).solve, 1e-10, 100)
+    assert converged and sweeps < 30
+    assert np.allclose(A @ X, B, atol=1e-8)
+
+
+def test_paper_schedule_follows_the_paper():
+    phases = cc.paper_schedule()
+    assert phases[0].w_smooth == 1 and phases[0].w_closest == 0 and phases[0].w_marker == 10
+    later = phases[1:]
+    assert len(later) == 4 and [p.w_marker for p in later] == [1, 1, 1, 1]
+    assert later[0].w_closest == 1 and later[-1].w_closest == pytest.approx(50)
+    assert all(a.w_closest < b.w_closest for a, b in zip(later, later[1:]))
+
+
+def test_similarity_from_markers_recovers_a_known_transform():
+    rng = np.random.default_rng(5)
+    P = rng.normal(size=(20, 3))
+    s, R, t = cc.similarity_from_markers(P, cc.apply_similarity(P, SIMILARITY))
+    assert np.isclose(s, SIMILARITY[0]) and np.allclose(R, SIMILARITY[1])
+    assert np.allclose(t, SIMILARITY[2])
+    # A mirrored target still gets a rotation, not a reflection.
+    _, R, _ = cc.similarity_from_markers(P, P * [-1, 1, 1])
+    assert np.isclose(np.linalg.det(R), 1.0)
+    with pytest.raises(MeshError, match="at least 3"):
+        cc.similarity_from_markers(P[:2], P[:2])
+
+
+def test_two_pieces_each_with_markers():
+    """A template of two separate spheres wraps onto two moved ellipsoids."""
+    V, F = icosphere(level=2)
+    V2 = np.vstack([V, V + [3, 0, 0]])
+    F2 = np.vstack([F, F + len(V)])
+    target = V2 * [1.2, 0.9, 1.0] + [0.5, 0, 0]
+    picked = np.r_[farthest_points(V, 6), len(V) + farthest_points(V, 6)]
+    result = cc.correspond(V2, F2, target, F2, np.c_[picked, picked])
+    assert np.isfinite(result.vertices).all()
+    assert result.report["mean_distance_rel"] < 1e-3
+    assert result.report["coverage_max_rel"] < 0.01
+
+
+@pytest.mark.parametrize("markers, message", [
+    (np.array([[0, 1], [2, 99999]]), "target vertex 99999"),
+    (np.array([[-1, 1], [2, 3]]), "template vertex -1"),
+    (np.array([[0, 1], [0, 2], [3, 4]]), "template vertex 0 is paired with several"),
+    (np.zeros((2, 3), dtype=int), "shape"),
+    (np.array([[0.5, 1], [2, 3]]), "whole numbers"),
+])
+def test_bad_markers_are_named(markers, message):
+    V, F = icosphere(level=1)
+    with pytest.raises(MeshError, match=message):
+        cc.correspond(V, F, V, F, markers, name="t.obj", target_name="u.obj")
+
+
+def test_bad_meshes_are_named():
+    V, F = icosphere(level=1)
+    markers = np.c_[np.arange(4), np.arange(4)]
+    bad = V.copy()
+    bad[3] = np.nan
+    with pytest.raises(MeshError, match="u.obj: has NaN"):
+        cc.correspond(V, F, bad, F, markers, name="t.obj", target_name="u.obj")
+    with pytest.raises(MeshError, match="t.obj: has no triangles"):
+        cc.correspond(V, F[:0], V, F, markers, name="t.obj", target_name="u.obj")
+    with pytest.raises(MeshError, match="at least 3 markers"):
+        cc.correspond(V, F, V, F, markers[:2])
+
+
+def test_read_markers_formats(tmp_path):
+    files = {
+        "plain.txt": "# template target\n12 345\n7 8  # a comment\n\n",
+        "counted.cons": "2\n12, 345\n7, 8\n",
+        "list.yml": "source:\n  reference: a.obj\nmarkers:\n  - \"12:345\"  # nose\n  - '7:8'\n",
+    }
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+        assert cc.read_markers(tmp_path / name).tolist() == [[12, 345], [7, 8]], name
+    (tmp_path / "wrong.cons").write_text("3\n1, 2\n3, 4\n")
+    with pytest.raises(MeshError, match="says 3 pairs, the file has 2"):
+        cc.read_markers(tmp_path / "wrong.cons")
+    (tmp_path / "empty.txt").write_text("# nothing\n")
+    with pytest.raises(MeshError, match="empty.txt: no marker pairs"):
+        cc.read_markers(tmp_path / "empty.txt")
+    with pytest.raises(MeshError, match="cannot read marker file"):
+        cc.read_markers(tmp_path / "missing.txt")
+
+
+def test_closest_points_reported_lie_on_the_target(cat_dog, wrapped):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    ok = wrapped.closest_faces >= 0
+    on_surface = SurfaceQuery(Vt, Ft).distances(wrapped.closest_points[ok])
+    assert on_surface.max() < 1e-9 * bounding_box_diagonal(Vt)
+    assert np.allclose(wrapped.distances, SurfaceQuery(Vt, Ft).distances(wrapped.vertices))
