@@ -16,6 +16,11 @@ vertices: ``X = solve(Q @ E_template, reference)``.
 * Per-triangle: polar ``Q = R S`` per triangle, ``R`` slerped from the
   identity with signs made consistent across neighbours, ``S`` blended
   linearly (Alexa-style as-rigid-as-possible interpolation). Needs no parts.
+* Both rotation-aware modes also run between two models (a start model
+  other than the template): relative rotations slerped, shapes linear.
+* Size: a part's matrices scaled through its ramp, ``Q ↦ s^w Q``, solved
+  with the rest of the body held (:class:`PinnedReconstructor`).
+* Merge: each face's matrix from the models by its part weights, one solve.
 
 The rotation-aware modes are not linear in ω, so a rig samples them
 (:func:`sample_slider`) and plays the samples as in-between shape keys
@@ -32,9 +37,9 @@ from .deformation import deformation_matrices, edge_matrices
 from .mesh import face_adjacency, face_areas, used_vertices, vertex_components
 from .morph import vertex_weights_from_faces
 from .reconstruct import edge_operator, reconstructor_for
-from .solve import factorize
 from .rotation import (consistent_quaternions, kabsch, matrix_to_quaternion, polar,
                        quaternion_multiply, quaternion_power, quaternion_to_matrix)
+from .solve import factorize
 
 __all__ = [
     "part_rotations",

@@ -481,3 +481,18 @@ def test_rotation_aware_blends_between_two_models():
     # Linear blending of the same two models shrinks the end part.
     X = morpher.solve(0.5 * (QA + QB), 0.5 * (A + B))
     assert mesh.face_areas(X, F)[endf].sum() / A0 < 0.9
+
+
+def test_pinned_reconstruction_places_a_piece_with_nothing_fixed():
+    V, F, head, body, neck = creature(30, 12)
+    V2 = np.vstack([V, V + [3.0, 0, 0]])
+    F2 = np.vstack([F, F + len(V)])
+    fixed = np.r_[body, np.zeros(len(V), dtype=bool)]  # nothing fixed on the copy
+    Q = np.broadcast_to(np.eye(3) * 1.2, (len(F2), 3, 3))
+    morpher = parts.Morpher(V2, F2)
+    X = morpher.solve(Q, V2, fixed=fixed)
+    assert np.abs(X[fixed] - V2[fixed]).max() < 1e-12
+    copy = slice(len(V), None)
+    # The free copy is scaled by 1.2 about its own centroid, which stays put.
+    assert np.allclose(X[copy].mean(0), V2[copy].mean(0))
+    assert np.allclose(X[copy] - X[copy].mean(0), 1.2 * (V2[copy] - V2[copy].mean(0)))
