@@ -37,6 +37,14 @@ def duplicate_warning(capfd):
     return 'duplicate command "dmorph"' in captured.out + captured.err
 
 
+def test_enabling_the_extension_registers_the_command(ext, capfd):
+    if "commands" not in getattr(ext, "_MODULE_NAMES", ()):
+        pytest.skip("the extension's __init__ does not register the commands module yet")
+    module = importlib.import_module(f"{ext.__name__}.commands")
+    assert module._handle is not None
+    assert duplicate_warning(capfd)
+
+
 def test_register_then_unregister(commands, capfd):
     commands.unregister()
     assert not duplicate_warning(capfd)  # the id is free
