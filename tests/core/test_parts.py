@@ -225,6 +225,31 @@ def test_collapse_on_scape_forearm_turning_165_degrees():
     assert out["linear"][0] < 0.95
 
 
+def test_collapse_on_lowpoly_cat_run_cycle():
+    # Frames 1 and 19 of the low-poly cat's run cycle: legs and tail swing,
+    # 283 of 794 triangles turn by more than 90°. The per-triangle mode needs
+    # no painted parts.
+    data = shared_data("lowpoly_cat_dog", "cat", "animation")
+    A = read_mesh(data / "cat_000001.obj")
+    F = A.triangles()[0]
+    A = A.V
+    B = read_mesh(data / "cat_000019.obj").V
+    morpher = parts.Morpher(A, F, B)
+    R, _ = rotation.polar(morpher.Q)
+    turning = np.degrees(rotation.rotation_angle(R)) > 90
+    assert turning.sum() > 100
+    A0 = mesh.face_areas(A, F)[turning]
+    A_mean = 0.5 * (A0.sum() + mesh.face_areas(B, F)[turning].sum())
+    out = {}
+    print(f"\nlow-poly cat frames 1 -> 19, the {turning.sum()} triangles turning > 90°, at ω = 0.5:")
+    for mode in ("linear", "triangle"):
+        out[mode] = part_area_report(morpher.blend_function(mode)(0.5), F, turning, A0, A_mean)
+        print(f"  {mode:9s} area / mean of the ends {out[mode][0]:.4f}, "
+              f"smallest triangle area ratio {out[mode][1]:.4f}")
+    assert abs(out["triangle"][0] - 1) < 0.05
+    assert out["linear"][0] < 0.95
+
+
 # ---------------------------------------------------------------- size
 
 def test_size_head_scales_body_stays_neck_does_not_flip():
