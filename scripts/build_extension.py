@@ -60,9 +60,10 @@ WHEELS_DIR = "wheels"
 # first (the first is the ceiling: a wheel for a newer glibc or macOS is never
 # accepted). pip widens a macOS tag to older macOS versions itself, but takes
 # a manylinux_2_Y tag literally, so every glibc from 2.28 down is listed.
-#   linux: Blender 4.2+ needs glibc 2.28 (VFX reference platform 2024).
-#   macOS: Blender 4.2+ needs macOS 11.2. scipy 1.15.3 has no arm64 wheel
-#   older than macOS 12, so Apple Silicon users need macOS 12 or newer.
+#   linux: glibc 2.28, the VFX reference platform Blender 4.2+ builds on.
+#   macOS: 11, Blender 4.2's stated minimum (11.2). Both are from blender.org's
+#   requirements, not checked here. scipy 1.15.3 has no arm64 wheel older than
+#   macOS 12, so on Apple Silicon the extension needs macOS 12 or newer.
 PLATFORMS = {
     "linux-x64": tuple(f"manylinux_2_{y}_x86_64" for y in range(28, 16, -1)) + ("manylinux2014_x86_64",),
     "windows-x64": ("win_amd64",),
