@@ -333,6 +333,39 @@ def test_merge_takes_each_part_from_its_model(mode):
     assert flipped(X, F, source_normals) == 0
 
 
+def dihedral_change(X, V, F, pairs):
+    """|dihedral angle of X - that of V| across each pair of adjacent faces."""
+    def angle(P):
+        n = mesh.face_normals(P, F)
+        return np.arccos(np.clip(np.sum(n[pairs[:, 0]] * n[pairs[:, 1]], axis=1), -1, 1))
+    return np.abs(angle(X) - angle(V))
+
+
+def test_merge_leaves_no_seam_across_the_conjunction():
+    V, F, head, body, neck = creature()
+    A, B = creature_models(V)
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
+    X = parts.merge(V, F, np.stack([B, A]), Wv)
+    # The same merge without a ramp: each face wholly from one model, the
+    # switch in the middle of the neck.
+    Q = np.stack([parts.Morpher(V, F, M).Q for M in (B, A)])
+    hard = (Wf[1] > 0.5).astype(float)
+    X_hard = parts.Morpher(V, F).solve(parts.merge_matrices(Q, np.stack([1 - hard, hard])),
+                                       np.einsum("kn,kni->ni", Wv, np.stack([B, A])))
+    pairs = mesh.face_adjacency(F)
+    neck_faces = ~head[F].all(axis=1) & ~body[F].all(axis=1)
+    across = neck_faces[pairs[:, 0]] | neck_faces[pairs[:, 1]]
+
+    def bend(Y):  # how much the neck's surface bends away from the template's
+        return np.percentile(dihedral_change(Y, V, F, pairs)[across], 99)
+
+    own = max(bend(A), bend(B))
+    print(f"\nneck bending change (99th percentile, rad): models {bend(A):.3f} / {bend(B):.3f}, "
+          f"ramped merge {bend(X):.3f}, hard switch {bend(X_hard):.3f}")
+    assert bend(X) <= own
+    assert bend(X_hard) > 1.2 * own  # the measure does see a seam when there is one
+
+
 def test_merge_three_models_by_parts():
     V, F, head, body, neck = creature(60, 24)
     A, B = creature_models(V)
@@ -425,18 +458,28 @@ def test_merge_on_sumner_horse_poses():
         nX = mesh.face_normals(X, F)
         nX = np.where(lead_head, nX @ turns[0].T, nX @ turns[1].T)
         src = np.where(lead_head, mesh.face_normals(A, F), mesh.face_normals(B, F))
-        return errors, int((np.sum(nX * src, axis=1) <= 0).sum())
+        return errors, int((np.sum(nX * src, axis=1) <= 0).sum()), (A, B, X)
+
+    pairs = mesh.face_adjacency(F)
+    neck_faces = ~head[F].all(axis=1) & ~body[F].all(axis=1)
+    across = neck_faces[pairs[:, 0]] | neck_faces[pairs[:, 1]]
+
+    def bend(Y):  # 99th percentile of the neck's change in dihedral angle
+        return np.percentile(dihedral_change(Y, V, F, pairs)[across], 99)
 
     print()
     for mode in ("linear", "polar"):
-        (e_head, e_body), flips = check(1, 4, mode)
+        (e_head, e_body), flips, (A, B, X) = check(1, 4, mode)
         print(f"horse-01 head on horse-04 body ({mode}): head {e_head:.4f}, body {e_body:.4f} of "
-              f"the diagonal after rigid alignment; flipped triangles {flips}")
+              f"the diagonal after rigid alignment; flipped triangles {flips}; neck bending "
+              f"change {bend(X):.3f} rad against the models' {bend(A):.3f} / {bend(B):.3f}")
         assert e_head < 0.01 and e_body < 0.01 and flips == 0
+        # No seam: the neck bends no more than in the models themselves.
+        assert bend(X) <= max(bend(A), bend(B))
     # Known limit, printed only: a head turned far sideways (horse-03) on
     # another body makes the neck bend by least squares, and the parts next
     # to it give a little (about 2.5% of the diagonal).
-    (e_head, e_body), flips = check(3, 5, "polar")
+    (e_head, e_body), flips, _ = check(3, 5, "polar")
     print(f"horse-03 head (turned sideways) on horse-05 body (polar): head {e_head:.4f}, "
           f"body {e_body:.4f}; flipped {flips}")
 
