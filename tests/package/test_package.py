@@ -187,8 +187,9 @@ def zip_manifest_and_names(path):
         return tomllib.loads(zf.read("blender_manifest.toml").decode()), zf.namelist()
 
 
-def test_zip_holds_the_add_on_and_only_its_wheels(linux_zip):
-    path, summary = linux_zip
+def test_zip_holds_the_add_on_and_only_its_wheels(linux_zips):
+    (name,) = [n for n in linux_zips["zips"] if "-py311-" in n]
+    path, summary = pathlib.Path(linux_zips["zips"][name]["path"]), linux_zips
     manifest, names = zip_manifest_and_names(path)
     tops = {n.split("/")[0] for n in names}
     assert {"__init__.py", "blender_manifest.toml", "cli.py", "commands.py", "core", "verbs", "wheels"} <= tops
@@ -242,7 +243,7 @@ def test_zip_check_rejects_stray_and_development_files(be, linux_zip, tmp_path):
                  "wheels in the zip []"):
         assert name in message, message
     with pytest.raises(be.BuildError, match="Blender range"):
-        be.check_zip(str(path), PLATFORM, entry["wheels"], "5.1.0", None)
+        be.check_zip(str(path), PLATFORM, entry["wheels"], "1.0.0", None)
 
 
 def test_combined_layout_keeps_both_pythons(tmp_path):
@@ -265,18 +266,19 @@ def minenv(tmp_path_factory):
                     str(root / "venv")], check=True, timeout=120)
     links = root / "links"
     links.mkdir()
+    from packaging.requirements import Requirement
+
     wanted, todo = set(), ["bpy"]
-    while todo:  # bpy's Requires-Dist closure, without extras
+    while todo:  # bpy's Requires-Dist closure for this Python, without extras
         name = todo.pop()
         key = name.lower().replace("-", "_")
         if key in wanted:
             continue
         wanted.add(key)
-        dist = importlib.metadata.distribution(name)
-        for req in dist.requires or []:
-            if "extra ==" not in req:
-                todo.append(req.split(";")[0].split("[")[0].split("<")[0].split(">")[0].split("=")[0]
-                            .split("!")[0].split("~")[0].strip())
+        for text in importlib.metadata.distribution(name).requires or []:
+            req = Requirement(text)
+            if req.marker is None or req.marker.evaluate({"extra": ""}):
+                todo.append(req.name)
     assert not wanted & {"scipy", "cholespy"}, wanted
     for key in sorted(wanted):
         dist = importlib.metadata.distribution(key)
@@ -317,13 +319,14 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
 
     # The clean interpreter really had none of it.
     assert r["before"] == {"scipy": False, "cholespy": False, "deformation_morph": False}, r["before"]
-    assert r["python"].startswith("3.11")
+    python_dir = f"python{sys.version_info[0]}.{sys.version_info[1]}"
+    assert r["python"].startswith(python_dir[len("python"):])
 
     inst = r["install"]
     assert inst["result"] == ["FINISHED"] and inst["enabled"]
     site = pathlib.Path(inst["site_packages"]).resolve()
     assert str(site).startswith(str(user.resolve()))
-    assert site.parts[-4:] == (".local", "lib", "python3.11", "site-packages")
+    assert site.parts[-4:] == (".local", "lib", python_dir, "site-packages")
     # scipy and cholespy come from the bundled wheels, extracted by Blender.
     assert pathlib.Path(inst["scipy_file"]).resolve().is_relative_to(site)
     assert pathlib.Path(inst["cholespy_file"]).resolve().is_relative_to(site)
