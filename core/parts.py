@@ -32,6 +32,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from .deformation import deformation_matrices, edge_matrices
 from .mesh import face_adjacency, face_areas, used_vertices, vertex_components
@@ -380,48 +381,65 @@ def hold_translation(X, reference, weights):
 
 
 class PinnedReconstructor:
-    """Eq. 3 with some vertices held exactly where they are (Dirichlet).
+    """Eq. 3 with some vertices held exactly where they are (Dirichlet) and,
+    optionally, some triangles' edges weighted more than others.
 
     :class:`core.reconstruct.Reconstructor` only fixes a translation, so the
     least-squares error of incompatible edges (a neck ramping from scale 1 to
-    2) spreads over the whole mesh. A size slider means "the body stays":
-    with the body's vertices fixed, ``L_ff x_f = (Dᵀe)_f - L_fc x_c`` puts all
-    of that error where the edges change. A component with no fixed vertex
-    is solved as usual (anchor pinned, centroid placed on the reference).
+    2, a horse head on a cat's neck) spreads over the whole mesh.
+
+    * ``fixed``: a size slider means "the body stays": with the body's
+      vertices fixed, ``L_ff x_f = (Dᵀ W e)_f - L_fc x_c`` puts all of that
+      error where the edges change.
+    * ``face_weights``: ``L = Dᵀ W D`` with a weight per triangle; stiff parts
+      and a soft conjunction keep each part's shape and let the conjunction
+      take the mismatch.
+
+    A component with no fixed vertex is solved as usual (one vertex pinned as
+    a gauge, then its centroid placed on the reference's).
 
     Parameters
     ----------
     F : (m, 3) int array
     n_vertices : int
-    fixed : (n,) bool array
+    fixed : (n,) bool array, optional
         Vertices whose positions come from the reference.
+    face_weights : (m,) float array, optional
+        Positive weight of each triangle's two edge equations (1 by default).
     backend : str, optional
     """
 
-    def __init__(self, F, n_vertices, fixed, backend=None):
+    def __init__(self, F, n_vertices, fixed=None, face_weights=None, backend=None):
         self.F = np.asarray(F, dtype=np.int64)
         self.n = int(n_vertices)
-        fixed = np.asarray(fixed, dtype=bool)
+        m = len(self.F)
+        fixed = np.zeros(self.n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
         if fixed.shape != (self.n,):
             raise ValueError(f"fixed mask covers {fixed.shape} vertices, the mesh has {self.n}")
+        w = np.ones(m) if face_weights is None else np.asarray(face_weights, dtype=np.float64)
+        if w.shape != (m,) or not np.all(w > 0):
+            raise ValueError(f"face weights must be {m} positive numbers")
+        self.row_weights = np.repeat(w, 2)
         self.D = edge_operator(self.F, self.n)
         used = used_vertices(self.F, self.n)
         _, labels = vertex_components(self.F, self.n)
         pinned = fixed & used
         # Components with nothing fixed get their first vertex pinned (a gauge).
         free_comps = np.setdiff1d(np.unique(labels[used]), np.unique(labels[pinned]))
-        self.gauge = np.array([np.flatnonzero(used & (labels == c))[0] for c in free_comps],
-                              dtype=np.int64)
+        order = np.flatnonzero(used)
+        _, first = np.unique(labels[order], return_index=True)
+        first_of = dict(zip(np.unique(labels[order]).tolist(), order[first].tolist()))
+        self.gauge = np.array([first_of[c] for c in free_comps.tolist()], dtype=np.int64)
         self.gauge_labels = labels
         self.gauge_components = free_comps
         held = pinned.copy()
         held[self.gauge] = True
         self.fixed = pinned
-        self.held = held
         self.used = used
         self.free = np.flatnonzero(used & ~held)
         self.held_idx = np.flatnonzero(held)
-        L = (self.D.T @ self.D).tocsr()
+        self.DtW = (self.D.T @ sp.diags(self.row_weights)).tocsr()
+        L = (self.DtW @ self.D).tocsr()
         self.L_fh = L[self.free][:, self.held_idx]
         self.factor = factorize(L[self.free][:, self.free].tocsc(), backend)
 
@@ -432,6 +450,8 @@ class PinnedReconstructor:
         ----------
         target_edges : (m, 3, 2) or (k, m, 3, 2) float array
         reference : (n, 3) or (k, n, 3) float array
+            Positions of the fixed vertices; centroids of the pieces with
+            none fixed; positions of loose vertices.
 
         Returns
         -------
@@ -444,7 +464,7 @@ class PinnedReconstructor:
         ref = np.asarray(reference, dtype=np.float64)
         ref = np.broadcast_to(ref, (k, self.n, 3)) if ref.ndim == 2 else ref
         e = E.transpose(1, 3, 2, 0).reshape(2 * m, 3 * k)
-        B = self.D.T @ e  # (n, 3k)
+        B = self.DtW @ e  # (n, 3k)
         Xh = np.where(self.fixed[self.held_idx, None, None],
                       ref[:, self.held_idx].transpose(1, 2, 0), 0.0).reshape(-1, 3 * k)
         X = np.zeros((self.n, 3 * k))
@@ -461,17 +481,18 @@ class PinnedReconstructor:
 _PINNED_CACHE = OrderedDict()
 
 
-def pinned_reconstructor_for(F, n_vertices, fixed, backend=None):
-    """A cached :class:`PinnedReconstructor` (one factorisation per topology
-    and fixed set)."""
+def pinned_reconstructor_for(F, n_vertices, fixed=None, face_weights=None, backend=None):
+    """A cached :class:`PinnedReconstructor` (one factorisation per topology,
+    fixed set and face weights)."""
     F = np.ascontiguousarray(F, dtype=np.int64)
-    fixed = np.ascontiguousarray(fixed, dtype=bool)
-    key = (hashlib.blake2b(F.tobytes() + fixed.tobytes(), digest_size=16).hexdigest(),
+    fixed_b = b"" if fixed is None else np.ascontiguousarray(fixed, dtype=bool).tobytes()
+    w_b = b"" if face_weights is None else np.ascontiguousarray(face_weights, dtype=np.float64).tobytes()
+    key = (hashlib.blake2b(F.tobytes() + b"|" + fixed_b + b"|" + w_b, digest_size=16).hexdigest(),
            int(n_vertices), backend)
     if key in _PINNED_CACHE:
         _PINNED_CACHE.move_to_end(key)
         return _PINNED_CACHE[key]
-    rec = PinnedReconstructor(F, n_vertices, fixed, backend)
+    rec = PinnedReconstructor(F, n_vertices, fixed, face_weights, backend)
     _PINNED_CACHE[key] = rec
     while len(_PINNED_CACHE) > 8:
         _PINNED_CACHE.popitem(last=False)
@@ -526,7 +547,7 @@ class Morpher:
             self.F, self.n, np.asarray(field, dtype=np.float64)[None])[0]
         return self.V + values[:, None, None] * fv[None, :, None] * (self.model - self.V)
 
-    def solve(self, Q_blend, reference=None, hold_weights=None, fixed=None):
+    def solve(self, Q_blend, reference=None, hold_weights=None, fixed=None, face_weights=None):
         """Vertices from blended matrices.
 
         Parameters
@@ -539,6 +560,9 @@ class Morpher:
             matches the reference (:func:`hold_translation`).
         fixed : (n,) bool array, optional
             Vertices held exactly at the reference (:class:`PinnedReconstructor`).
+        face_weights : (m,) float array, optional
+            Weight of each triangle's edges in the least squares
+            (:class:`PinnedReconstructor`); plain eq. 3 when omitted.
 
         Returns
         -------
@@ -550,10 +574,15 @@ class Morpher:
         ref = self.V if reference is None else np.asarray(reference, dtype=np.float64)
         if ref.ndim == 2:
             ref = np.broadcast_to(ref, (len(Qb), self.n, 3))
-        if fixed is not None and np.any(fixed):
-            X = pinned_reconstructor_for(self.F, self.n, fixed, self.backend).solve(Qb @ self.E, ref)
+        has_fixed = fixed is not None and np.any(fixed)
+        if has_fixed or face_weights is not None:
+            rec = pinned_reconstructor_for(self.F, self.n, fixed if has_fixed else None,
+                                           face_weights, self.backend)
+            X = rec.solve(Qb @ self.E, ref)
+        else:
+            X = self.reconstructor.solve(Qb @ self.E, ref)
+        if has_fixed:
             return X[0] if single else X
-        X = self.reconstructor.solve(Qb @ self.E, ref)
         if hold_weights is not None:
             X = hold_translation(X, ref, hold_weights)
         return X[0] if single else X
@@ -624,7 +653,7 @@ class Morpher:
 
 
 def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="normal",
-          hold_weights=None, backend=None):
+          hold_weights=None, part_stiffness=1.0, backend=None):
     """Merge any number of models: each part from its model, ramps between.
 
     Parameters
@@ -644,6 +673,15 @@ def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="
         Deformation-matrix method when ``Q_models`` is computed.
     hold_weights : (n,) float array, optional
         Vertices whose weighted centroid is placed on the reference.
+    part_stiffness : float
+        Weight, in the least squares of eq. 3, of the edges of triangles
+        that take a single model, against 1 in the middle of a conjunction
+        (``1 + (s - 1) c²`` with ``c`` 1 for a face wholly from one model and
+        0 for an even split, so the stiffness ramps with the blend). 1 is the
+        paper's plain solve, where the mismatch of two models' parts (a
+        horse's head on a cat's neck) spreads into both parts; larger keeps
+        each part's own shape and lets the conjunction take the difference
+        (horse head on cat body: within 1.1% of the diagonal at 1, 0.8% at 5).
 
     Returns
     -------
@@ -658,12 +696,20 @@ def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="
     if W.shape != models.shape[:2]:
         raise ValueError(f"merge weights of shape {W.shape} for {len(models)} models of "
                          f"{models.shape[1]} vertices")
+    if part_stiffness <= 0:
+        raise ValueError("part stiffness must be positive")
     if Q_models is None:
         Q_models = np.stack([deformation_matrices(V, M, F, method) for M in models])
-    Qb = merge_matrices(Q_models, W[:, F].mean(axis=2), mode)
+    Wf = W[:, F].mean(axis=2)
+    Qb = merge_matrices(Q_models, Wf, mode)
     reference = np.einsum("kn,kni->ni", W, models)
+    face_weights = None
+    if part_stiffness != 1.0 and len(models) > 1:
+        k = len(models)
+        certainty = np.clip((k * Wf.max(axis=0) - 1.0) / (k - 1.0), 0.0, 1.0)
+        face_weights = 1.0 + (float(part_stiffness) - 1.0) * certainty ** 2
     morpher = Morpher(V, F, backend=backend)
-    return morpher.solve(Qb, reference, hold_weights)
+    return morpher.solve(Qb, reference, hold_weights, face_weights=face_weights)
 
 
 def resize_part(V, F, vertex_weights, s, mode="power", Q=None, hold="fixed", backend=None):

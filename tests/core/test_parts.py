@@ -564,3 +564,45 @@ def test_pinned_reconstruction_places_a_piece_with_nothing_fixed():
     # The free copy is scaled by 1.2 about its own centroid, which stays put.
     assert np.allclose(X[copy].mean(0), V2[copy].mean(0))
     assert np.allclose(X[copy] - X[copy].mean(0), 1.2 * (V2[copy] - V2[copy].mean(0)))
+
+
+def test_merge_horse_head_on_cat_body_after_correspondence():
+    # The merge: the horse is the template, the cat is wrapped by
+    # it (core.correspond, Sumner's horse-cat markers), the head (painted
+    # geodesically from the ear markers) from the horse, the rest from the cat.
+    from deformation_morph.core import correspond
+    data = shared_data("sumner_deftransfer")
+    H = read_mesh(data / "horse" / "horse-reference.obj")
+    V, F = H.V, H.triangles()[0]
+    C = read_mesh(data / "cat" / "cat-reference.obj")
+    markers = correspond.read_markers(data / "markers" / "horse_cat_markers.txt")
+    cat = correspond.correspond(V, F, C.V, C.triangles()[0], markers).in_template_frame()
+    d = regions.geodesic_distance(V, F, [4054, 5267])
+    head, neck, body = d < 0.2, (d >= 0.2) & (d <= 0.4), d > 0.4
+    _, Wv, Wf = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
+    pairs = mesh.face_adjacency(F)
+    neck_faces = ~head[F].all(axis=1) & ~body[F].all(axis=1)
+    across = neck_faces[pairs[:, 0]] | neck_faces[pairs[:, 1]]
+    print()
+    for stiffness in (1.0, 5.0):
+        X = parts.merge(V, F, np.stack([cat, V]), Wv, part_stiffness=stiffness)
+        errors, turns = {}, {}
+        for name, sel, M in (("head", head, V), ("body", body, cat)):
+            R, t = rotation.kabsch(X[sel], M[sel])
+            turns[name] = R
+            errors[name] = (np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
+                            / mesh.bounding_box_diagonal(M))
+        # Flipped: facing away from both sources, each put in the merged frame
+        # by its part's rigid alignment.
+        nX = mesh.face_normals(X, F)
+        away_head = np.sum(nX @ turns["head"].T * mesh.face_normals(V, F), axis=1) <= 0
+        away_cat = np.sum(nX @ turns["body"].T * mesh.face_normals(cat, F), axis=1) <= 0
+        flips = int((away_head & away_cat).sum())
+        bend = np.percentile(dihedral_change(X, V, F, pairs)[across], 99)
+        own = np.percentile(dihedral_change(cat, V, F, pairs)[across], 99)
+        print(f"horse head on cat body, part stiffness {stiffness:g}: head {errors['head']:.4f}, "
+              f"body {errors['body']:.4f} of the diagonal after rigid alignment; flipped {flips}; "
+              f"neck bending change {bend:.3f} rad (the cat's own {own:.3f})")
+        assert flips == 0 and bend <= own
+        if stiffness > 1:
+            assert errors["head"] < 0.01 and errors["body"] < 0.01
