@@ -131,9 +131,15 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     table.section(f"== {label}: {n:,} vertices, {m:,} triangles, {k} model(s) ==")
     key = label.split()[0].lower()
 
-    # Deformation matrices.
+    # Deformation matrices, and where their time goes.
     t, _ = best_of(lambda: deformation.deformation_matrices(T, models[0], F, "normal"), r)
     table.add(label, "Q, normal method (Sumner), one model", t, key=f"{key}.q_normal")
+    frames = deformation.normal_frames(T, F)
+    t, _ = best_of(lambda: deformation.normal_frames(models[0], F), r)
+    table.add(label, "  of which: normal frames of one mesh", t)
+    t, _ = best_of(lambda: deformation.invert_frames(frames), r)
+    table.add(label, "  of which: invert_frames (batched SVD + inv)", t,
+              key=f"{key}.invert_frames")
     t_all, Q = best_of(lambda: np.stack([deformation.deformation_matrices(T, M, F, "normal")
                                          for M in models]), 1)
     table.add(label, f"Q, normal method, all {k} models", t_all)
@@ -167,7 +173,7 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
                                                           cholespy.MatrixType.COO), r)
         table.add(label, "bare factor: cholespy called directly", t, key=f"{key}.bare_factor")
         X = np.empty_like(B)
-        t, _ = best_of(lambda: raw.solve(B, X), max(r, 5))
+        t, _ = best_of(lambda: raw.solve(B, X), max(r, 10))
         table.add(label, "bare solve, 3 columns: cholespy directly", t, key=f"{key}.bare_solve")
         bare["cholespy"] = t
     except ImportError:
@@ -187,9 +193,10 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     E = deformation.edge_matrices(T, F)
     edges = (w * Q[0] + (1 - w) * np.eye(3)) @ E
     reference = T + w * (models[0] - T)
-    t_solve, _ = best_of(lambda: rec.solve(edges, reference), max(r, 5))
+    t_solve, _ = best_of(lambda: rec.solve(edges, reference), max(r, 10))
     table.add(label, "morph solve, 3 columns (Reconstructor.solve)", t_solve,
               "Dᵀe, solve, centroid shift", key=f"{key}.morph_solve")
+    profile_morph_solve(table, label, key, rec, edges, reference, max(r, 5))
     t, _ = best_of(lambda: morph.morph(T, F, models[:1], [w]), r)
     table.add(label, "whole morph of one model at ω = 0.5 (core.morph.morph, warm)", t,
               "Q + blend + solve", key=f"{key}.morph_whole")
@@ -228,6 +235,32 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     if blender and "rig" in mods:
         bench_blender_rig(mods, table, label, key, T, F, models, s, r)
     return deltas
+
+
+def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
+    """Where one ``Reconstructor.solve`` spends its time, step by step.
+
+    Uses the reconstructor's internals (``_rhs``, ``free``, ``factor``,
+    ``_shift``) as they are today; a step that no longer exists is skipped.
+    """
+    try:
+        E = edges[None]
+        ref = np.broadcast_to(reference, (1,) + reference.shape)
+        B = rec._rhs(E)
+        Bf = B[rec.free]
+        X = np.zeros((1, rec.n, 3))
+        steps = [
+            ("  of which: right-hand side Dᵀe (layout + sparse product)", lambda: rec._rhs(E)),
+            ("  of which: gather the free rows B[free]", lambda: B[rec.free]),
+            ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(Bf)),
+            ("  of which: centroid shift (_shift)", lambda: rec._shift(X, ref, "centroid")),
+        ]
+    except AttributeError as error:
+        print(f"  (solve breakdown skipped: Reconstructor changed: {error})")
+        return
+    for what, fn in steps:
+        t, _ = best_of(fn, repeats)
+        table.add(label, what, t)
 
 
 def bench_blender_rig(mods, table, label, key, T, F, models, n_sliders, repeats):
