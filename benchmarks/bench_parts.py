@@ -37,7 +37,8 @@ import time
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-SCAPE = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data")) / "scape"
+DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
+SCAPE = DATA / "scape"
 
 
 def best_of(fn, repeats):
@@ -101,7 +102,8 @@ def main(argv=None):
     angle, k, M = best
     n, m, N = len(V), len(F), args.samples
     print(f"SCAPE mesh000 -> mesh{k:03d} ({n} vertices, {m} triangles); right forearm turns "
-          f"{angle:.0f}° relative to the body ({arm.sum()} forearm vertices); {N} samples; solver back-end {default_backend()}; "
+          f"{angle:.0f}° relative to the body ({arm.sum()} forearm vertices); {N} samples; "
+          f"solver back-end {default_backend()}; "
           f"best of {args.repeats}")
 
     def factor():
@@ -151,7 +153,8 @@ def main(argv=None):
     A0 = mesh.face_areas(V, F)[armf]
     A_mean = 0.5 * (A0.sum() + mesh.face_areas(M, F)[armf].sum())
     print("\n  forearm at ω = 0.5 (area / mean of the ends, smallest triangle area ratio):")
-    for name, s in (("linear", slider_lin), ("pose-separated", slider), ("per-triangle", slider_tri)):
+    modes = (("linear", slider_lin), ("pose-separated", slider), ("per-triangle", slider_tri))
+    for name, s in modes:
         X = s.evaluate(0.5, basis=V) if 0.5 in s.omegas else morpher.blend_function(
             {"linear": "linear", "pose-separated": "pose", "per-triangle": "triangle"}[name],
             rotation_weights=Wv, rotation_parts=fit)(0.5)

@@ -24,7 +24,16 @@ vertices: ``X = solve(Q @ E_template, reference)``.
 
 The rotation-aware modes are not linear in ω, so a rig samples them
 (:func:`sample_slider`) and plays the samples as in-between shape keys
-driven by piecewise-linear hat functions of the slider.
+driven by piecewise-linear hat functions of the slider. A rig's build step,
+with arrays read from vertex groups (``part.*``, ``blend.*``)::
+
+    names, Wv, Wf = regions.conjunction_weights(V, F, {"body": body, "ear": ear}, [neck])
+    morpher = Morpher(V, F, V_model)
+    f = morpher.blend_function("pose", field=Wf[1],              # the slider acts on the ear
+                               rotation_weights=Wv, rotation_parts=np.stack([body, ear]))
+    slider = sample_slider(f, n_samples)                         # one batched solve
+    for delta, keys in zip(slider.deltas(V), slider.keyframes()):
+        ...  # one shape key per sample (offsets delta); its driver F-curve through keys
 """
 
 import hashlib
@@ -247,7 +256,8 @@ def pose_separated_blend(Q, q_faces, Q_start=None, q_start=None):
         raise ValueError("a start model needs its rotation field too")
     q_start = np.asarray(q_start, dtype=np.float64)
     S0 = np.swapaxes(quaternion_to_matrix(q_start), -1, -2) @ np.asarray(Q_start, dtype=np.float64)
-    rel = quaternion_multiply(q_start * [1.0, -1.0, -1.0, -1.0], np.asarray(q_faces, dtype=np.float64))
+    q_end = np.asarray(q_faces, dtype=np.float64)
+    rel = quaternion_multiply(q_start * [1.0, -1.0, -1.0, -1.0], q_end)
     rel = np.where(rel[:, :1] < 0, -rel, rel)  # per part: the short way from start to end
     return RotationAwareBlend(q_faces, S, q_start, S0, rel)
 
@@ -486,7 +496,8 @@ def pinned_reconstructor_for(F, n_vertices, fixed=None, face_weights=None, backe
     fixed set and face weights)."""
     F = np.ascontiguousarray(F, dtype=np.int64)
     fixed_b = b"" if fixed is None else np.ascontiguousarray(fixed, dtype=bool).tobytes()
-    w_b = b"" if face_weights is None else np.ascontiguousarray(face_weights, dtype=np.float64).tobytes()
+    w_b = b"" if face_weights is None else \
+        np.ascontiguousarray(face_weights, dtype=np.float64).tobytes()
     key = (hashlib.blake2b(F.tobytes() + b"|" + fixed_b + b"|" + w_b, digest_size=16).hexdigest(),
            int(n_vertices), backend)
     if key in _PINNED_CACHE:

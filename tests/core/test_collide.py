@@ -72,8 +72,9 @@ def test_ear_is_pushed_out_of_the_head():
     moved = np.linalg.norm(result.V - V, axis=1)
     diag = mesh.bounding_box_diagonal(V)
     print(f"\near {before.sum()} of {len(ear)} vertices inside, deepest {depth:.3f}; after "
-          f"{result.iterations} solves {after.sum()} inside (inside counts {result.inside_counts}); "
-          f"largest displacement {result.max_displacement:.3f} ({result.max_displacement / diag:.3f} "
+          f"{result.iterations} solves {after.sum()} inside "
+          f"(inside counts {result.inside_counts}); largest displacement "
+          f"{result.max_displacement:.3f} ({result.max_displacement / diag:.3f} "
           f"of the diagonal), mean over the ear {moved[ear].mean():.4f}")
     assert result.converged and after.sum() == 0
     assert np.abs(result.V[head] - V[head]).max() == 0  # the head does not move

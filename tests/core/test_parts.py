@@ -65,7 +65,8 @@ def revolve(r, z, n_around=40):
         a, b = idx[k, j], idx[k, (j + 1) % n_around]
         c, d = idx[k + 1, j], idx[k + 1, (j + 1) % n_around]
         faces += [np.stack([a, b, d], 1), np.stack([a, d, c], 1)]
-    faces.append(np.stack([np.full(n_around, len(V) - 1), idx[-1, j], idx[-1, (j + 1) % n_around]], 1))
+    top = np.full(n_around, len(V) - 1)
+    faces.append(np.stack([top, idx[-1, j], idx[-1, (j + 1) % n_around]], 1))
     return V, np.concatenate(faces)
 
 
@@ -77,7 +78,8 @@ def creature(n_profile=90, n_around=40):
     a = np.linspace(-np.pi / 2, 0, 60)
     pts += list(zip(0.5 * np.cos(a), 0.5 + 0.5 * np.sin(a)))
     pts += [(0.5, z) for z in np.linspace(0.5, 1.7, 60)[1:]]
-    pts += [(0.2 + 0.15 * (1 + np.cos(np.pi * (z - 1.7) / 0.5)), z) for z in np.linspace(1.7, 2.2, 60)[1:]]
+    pts += [(0.2 + 0.15 * (1 + np.cos(np.pi * (z - 1.7) / 0.5)), z)
+            for z in np.linspace(1.7, 2.2, 60)[1:]]
     pts += [(0.2, z) for z in np.linspace(2.2, 2.35, 20)[1:]]
     c = 2.35 + np.sqrt(0.45 ** 2 - 0.2 ** 2)
     a = np.linspace(np.arcsin((2.35 - c) / 0.45), np.pi / 2, 80)[1:]
@@ -241,7 +243,8 @@ def test_collapse_on_lowpoly_cat_run_cycle():
     A0 = mesh.face_areas(A, F)[turning]
     A_mean = 0.5 * (A0.sum() + mesh.face_areas(B, F)[turning].sum())
     out = {}
-    print(f"\nlow-poly cat frames 1 -> 19, the {turning.sum()} triangles turning > 90°, at ω = 0.5:")
+    print(f"\nlow-poly cat frames 1 -> 19, the {turning.sum()} triangles turning > 90°, "
+          "at ω = 0.5:")
     for mode in ("linear", "triangle"):
         out[mode] = part_area_report(morpher.blend_function(mode)(0.5), F, turning, A0, A_mean)
         print(f"  {mode:9s} area / mean of the ends {out[mode][0]:.4f}, "
@@ -278,7 +281,8 @@ def test_size_head_scales_body_stays_neck_does_not_flip():
         Y = (X[head] - X[head].mean(0)) / s + V[head].mean(0)
         R, t = rotation.kabsch(Y, V[head])
         shape_err = np.linalg.norm(Y @ R.T + t - V[head], axis=1).max() / diag
-        print(f"s = {s}: head shape, scaled back and aligned, within {shape_err:.4f} of the diagonal")
+        print(f"s = {s}: head shape, scaled back and aligned, within {shape_err:.4f} "
+              "of the diagonal")
         assert shape_err < 0.02
 
 
@@ -312,7 +316,8 @@ def creature_models(V):
     A[:, 1] = A[:, 1] * (1 + 0.5 * h) + 0.4 * h * np.clip(z - 2.3, 0, None)
     A[:, 2] += 0.3 * h * (z - 2.3)
     B = V.copy()
-    B[:, :2] *= (1 + 0.35 * (1 - h) * np.sin(np.clip(z, 0, 1.9) / 1.9 * np.pi) ** 0.5 - 0.2 * h)[:, None]
+    belly = np.sin(np.clip(z, 0, 1.9) / 1.9 * np.pi) ** 0.5
+    B[:, :2] *= (1 + 0.35 * (1 - h) * belly - 0.2 * h)[:, None]
     return A, B
 
 
@@ -325,11 +330,13 @@ def test_merge_takes_each_part_from_its_model(mode):
     print()
     for name, sel, M in (("head", head, A), ("body", body, B)):
         R, t = rotation.kabsch(X[sel], M[sel])
-        err = np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max() / mesh.bounding_box_diagonal(M)
+        err = (np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
+               / mesh.bounding_box_diagonal(M))
         print(f"merge ({mode}): {name} against its model after rigid alignment: "
               f"{err:.4f} of the diagonal")
         assert err < 0.01
-    source_normals = np.where((Wf[1] > 0.5)[:, None], mesh.face_normals(A, F), mesh.face_normals(B, F))
+    source_normals = np.where((Wf[1] > 0.5)[:, None], mesh.face_normals(A, F),
+                              mesh.face_normals(B, F))
     assert flipped(X, F, source_normals) == 0
 
 
@@ -381,7 +388,8 @@ def test_merge_three_models_by_parts():
     X = parts.merge(V, F, np.stack([B, C, A]), Wv)
     for sel, M in ((head, A), (lower & (V[:, 2] < 0.7), B)):
         R, t = rotation.kabsch(X[sel], M[sel])
-        assert np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max() < 0.01 * mesh.bounding_box_diagonal(M)
+        err = np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
+        assert err < 0.01 * mesh.bounding_box_diagonal(M)
 
 
 # ---------------------------------------------------------------- sampler
@@ -396,7 +404,8 @@ def test_sampler_reproduces_the_direct_solve_at_samples_and_converges_between():
     fine = np.linspace(0, 1, 101)
     direct = f(fine)
     errors = []
-    print("\npose-separated slider, tube bent 120°: hat-weighted in-betweens against the direct solve")
+    print("\npose-separated slider, tube bent 120°: hat-weighted in-betweens against the "
+          "direct solve")
     for N in (2, 3, 5, 9, 17):
         slider = parts.sample_slider(f, N)
         # At every sample: the shape-key mix (basis + hat-weighted deltas) is the solve.
@@ -543,7 +552,8 @@ def test_rotation_aware_blends_between_two_models():
         area = mesh.face_areas(X, F)[endf].sum() / A0
         R, _ = rotation.kabsch(V[end], X[end])
         turn = np.degrees(rotation.rotation_angle(R))
-        print(f"{mode}: 60° -> 150° at ω = 0.5: end part turned {turn:.1f}°, area ratio {area:.4f}")
+        print(f"{mode}: 60° -> 150° at ω = 0.5: end part turned {turn:.1f}°, "
+              f"area ratio {area:.4f}")
         assert abs(area - 1) < 0.02
         assert abs(turn - 105) < 3
     # Linear blending of the same two models shrinks the end part.
