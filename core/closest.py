@@ -54,27 +54,26 @@ def closest_points_on_triangles(P, A, B, C):
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
     with np.errstate(divide="ignore", invalid="ignore"):
+        # The answer is A + v ab + w ac; each Voronoi region of the triangle
+        # gives its own (v, w). Ericson's tests are applied from the last to
+        # the first, so the first region that holds has the last word, as in
+        # his if-chain; only the scalars go through np.where.
         denom = va + vb + vc
-        v = vb / denom
-        w = vc / denom
-        X = A + ab * v[:, None] + ac * w[:, None]
-        # Ericson's tests, applied from the last to the first so the first
-        # region that holds has the last word, as in his if-chain.
-        bc_w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        v, w = vb / denom, vc / denom
+        bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
         on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        X = np.where(on_bc[:, None], B + (C - B) * bc_w[:, None], X)
-        ac_w = d2 / (d2 - d6)
+        v, w = np.where(on_bc, 1.0 - bc, v), np.where(on_bc, bc, w)
         on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        X = np.where(on_ac[:, None], A + ac * ac_w[:, None], X)
+        v, w = np.where(on_ac, 0.0, v), np.where(on_ac, d2 / (d2 - d6), w)
         at_c = (d6 >= 0) & (d5 <= d6)
-        X = np.where(at_c[:, None], C, X)
-        ab_v = d1 / (d1 - d3)
+        v, w = np.where(at_c, 0.0, v), np.where(at_c, 1.0, w)
         on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        X = np.where(on_ab[:, None], A + ab * ab_v[:, None], X)
+        v, w = np.where(on_ab, d1 / (d1 - d3), v), np.where(on_ab, 0.0, w)
         at_b = (d3 >= 0) & (d4 <= d3)
-        X = np.where(at_b[:, None], B, X)
+        v, w = np.where(at_b, 1.0, v), np.where(at_b, 0.0, w)
         at_a = (d1 <= 0) & (d2 <= 0)
-        X = np.where(at_a[:, None], A, X)
+        v, w = np.where(at_a, 0.0, v), np.where(at_a, 0.0, w)
+        X = A + ab * v[:, None] + ac * w[:, None]
     bad = ~np.isfinite(X).all(axis=1)
     if bad.any():
         # Zero-length edges of a degenerate triangle: fall back to its

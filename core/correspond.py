@@ -529,19 +529,23 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         n/p, so both directions weigh alike whatever the vertex counts.
         """
         tree = cKDTree(X)
+        first, _ = tree.query(T)
+        far = np.flatnonzero(first > reach)
         k = min(4, n)
-        dist, near = tree.query(T, k=k)
-        near, dist = near.reshape(len(T), k), dist.reshape(len(T), k)
-        ok = np.einsum("ijk,ik->ij", normals[near], target_normals) > np.cos(np.radians(max_angle))
+        dist, near = tree.query(T[far], k=k)
+        near, dist = near.reshape(len(far), k), dist.reshape(len(far), k)
+        ok = np.einsum("ijk,ik->ij", normals[near], target_normals[far]) \
+            > np.cos(np.radians(max_angle))
         pick = np.argmax(ok, axis=1)
-        rows = np.arange(len(T))
+        rows = np.arange(len(far))
         # Only target vertices the template does not reach yet pull: where the
         # template covers the target, this nearest-vertex pull would drag its
         # vertices sideways towards the target's vertex clusters.
         has = ok[rows, pick] & (dist[rows, pick] > reach)
         j = near[rows, pick][has]
+        pulling = far[has]
         weights = np.bincount(j, minlength=n) * reverse_share
-        sums = np.stack([np.bincount(j, weights=T[has, a], minlength=n) for a in range(3)], 1)
+        sums = np.stack([np.bincount(j, weights=T[pulling, a], minlength=n) for a in range(3)], 1)
         return weights, sums * reverse_share
 
     def find_closest(X):

@@ -108,7 +108,10 @@ def run(args):
             os.remove(partial)
 
     report = dict(result.report)
+    scale, rotation, translation = result.similarity
     report.update({"out": args.out, "frame": args.frame, "schedule": args.schedule,
+                   "similarity": {"scale": scale, "rotation": rotation.tolist(),
+                                  "translation": translation.tolist()},
                    "seconds_total": round(time.perf_counter() - start, 4)})
     if args.report:
         with open(args.report, "w", encoding="utf-8") as fh:

@@ -1,0 +1,111 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The correspond verb, run as a user runs it: a separate process, files in and out."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from deformation_morph.core import meshfile
+from deformation_morph.core.correspond import apply_similarity
+from deformation_morph.core.mesh import bounding_box_diagonal
+from deformation_morph.core.primitives import CAT, DOG, creature, subdivide
+from dmtest import REPO
+
+TURN = (2.0, np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([1.0, 2.0, 3.0]))
+
+
+def dmorph(*args):
+    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """Cat template (OBJ), a re-tessellated, turned and doubled dog (OFF), markers."""
+    d = tmp_path_factory.mktemp("correspond")
+    Vc, Fc = creature(CAT, resolution=1)
+    Vd, Fd = creature(DOG, resolution=1)
+    Vt, Ft = subdivide(Vd, Fd, 1, method="midpoint")
+    Vt = apply_similarity(Vt, TURN)
+    meshfile.write_mesh(d / "cat.obj", Vc, Fc)
+    meshfile.write_mesh(d / "dog.off", Vt, Ft)
+    picked = np.linspace(0, len(Vc) - 1, 40).astype(int)
+    with open(d / "pairs.cons", "w") as fh:  # Sumner's format: count, then "a, b"
+        fh.write(f"{len(picked)}\n" + "".join(f"{i}, {i}\n" for i in picked))
+    return d, Vc, Fc, Vt[:len(Vd)]
+
+
+def test_wraps_and_reports(files):
+    d, Vc, Fc, truth = files
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", d / "unified.ply", "--json", "--report", d / "report.json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report == json.loads((d / "report.json").read_text())
+    assert report["vertices"] == len(Vc) and report["markers"] == 40
+    out = meshfile.read_mesh(d / "unified.ply")
+    assert np.array_equal(out.triangles()[0], Fc)          # the template's topology
+    err = np.linalg.norm(out.V - truth, axis=1) / bounding_box_diagonal(truth)
+    assert err.mean() < 0.006, err.mean()                  # where each vertex truly goes
+    assert report["mean_distance_rel"] < 1e-3 and report["matched"] > 0.95
+    assert not list(d.glob("*.partial.*"))
+
+
+def test_template_frame_and_plain_summary(files):
+    d, Vc, Fc, truth = files
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", d / "on_target.obj", "--json")
+    assert r.returncode == 0, r.stderr
+    sim = json.loads(r.stdout)["similarity"]
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", d / "back.obj", "--frame", "template", "--verbose")
+    assert r.returncode == 0, r.stderr
+    assert "wrote" in r.stdout and "matched" in r.stdout
+    assert "[100.0%]" in r.stderr                          # progress lines went to stderr
+    back = meshfile.read_mesh(d / "back.obj").V
+    on_target = meshfile.read_mesh(d / "on_target.obj").V
+    # The same fit, mapped back by the inverse of the markers' similarity:
+    # the turn and the move are undone, so it sits where the cat does.
+    similarity = (sim["scale"], np.array(sim["rotation"]), np.array(sim["translation"]))
+    assert np.allclose(apply_similarity(back, similarity), on_target, atol=1e-6)
+    assert np.linalg.norm(back.mean(axis=0) - Vc.mean(axis=0)) < 0.1 * bounding_box_diagonal(Vc)
+    # The turn of 90 degrees about z was found.
+    assert np.allclose(similarity[1], TURN[1], atol=0.1)
+
+
+def test_help():
+    r = dmorph("--help")
+    assert r.returncode == 0 and "correspond" in r.stdout
+    r = dmorph("correspond", "--help")
+    assert r.returncode == 0 and "--markers" in r.stdout and "--frame" in r.stdout
+
+
+@pytest.mark.parametrize("case, message", [
+    ("no-marker-file", "no such marker file"),
+    ("out-of-range", "outside 0.."),
+    ("stl", "keeps the template's vertex order"),
+    ("missing-mesh", "no such file"),
+    ("two-markers", "at least 3"),
+])
+def test_bad_input_exits_2_naming_the_problem(files, tmp_path, case, message):
+    d = files[0]
+    markers, out, target = d / "pairs.cons", tmp_path / "o.obj", d / "dog.off"
+    if case == "no-marker-file":
+        markers = tmp_path / "nope.txt"
+    elif case == "out-of-range":
+        markers = tmp_path / "far.txt"
+        markers.write_text("0 0\n1 1\n2 999999\n")
+    elif case == "stl":
+        out = tmp_path / "o.stl"
+    elif case == "missing-mesh":
+        target = tmp_path / "gone.off"
+    elif case == "two-markers":
+        markers = tmp_path / "two.txt"
+        markers.write_text("0 0\n1 1\n")
+    r = dmorph("correspond", d / "cat.obj", target, "--markers", markers, "--out", out)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert message in r.stderr, r.stderr
+    assert not out.exists()

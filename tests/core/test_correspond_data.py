@@ -1,0 +1,87 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Correspondence accuracy on the shared research meshes (skipped without them).
+
+Two kinds of truth:
+
+* meshes that share the template's vertex numbering (SCAPE poses, FAUST
+  people): every vertex has a known place on the target, and the fit is
+  held to the mean distance from it;
+* marker pairs the fit never saw (horse -> camel: the 17 pairs the 124-pair
+  list adds to the 107 fitted; cat -> lion: every 5th of 55 pairs).
+
+Bounds are about 1.3 times what the default schedule measures here
+(``benchmarks/bench_correspond.py`` prints the figures).
+"""
+
+import numpy as np
+import pytest
+
+from deformation_morph.core.correspond import correspond, default_schedule, read_markers
+from deformation_morph.core.meshfile import read_mesh
+from dmtest import shared_data
+
+
+def load(*parts):
+    mesh = read_mesh(shared_data(*parts))
+    return mesh.V, mesh.triangles()[0]
+
+
+def farthest_points(V, k):
+    picked = [int(np.argmax(V[:, 0]))]
+    d = np.linalg.norm(V - V[picked[0]], axis=1)
+    for _ in range(k - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
+    return np.array(picked)
+
+
+def held_out_error(result, V_target, pairs):
+    diag = result.report["target_diagonal"]
+    return np.linalg.norm(result.vertices[pairs[:, 0]] - V_target[pairs[:, 1]], axis=1) / diag
+
+
+def test_horse_onto_camel():
+    """Sumner's horse and camel: different topology, 8.4k vs 21.9k vertices."""
+    (Vh, Fh), (Vc, Fc) = load("sumner_deftransfer", "horse", "horse-reference.obj"), \
+        load("sumner_deftransfer", "camel", "camel-reference.obj")
+    pairs = read_markers(shared_data("sumner_deftransfer", "markers", "horse_camel_markers.txt"))
+    result = correspond(Vh, Fh, Vc, Fc, pairs[:107])
+    rep = result.report
+    assert rep["mean_distance_rel"] < 1e-3 and rep["coverage_max_rel"] < 0.02, rep   # 0.0005, 0.011
+    assert rep["marker_max"] / rep["target_diagonal"] < 0.005, rep
+    assert rep["flipped"] < 0.035, rep                                                 # 0.024
+    # Measured 0.034: these pairs (toes, ears) are where the shapes differ most.
+    assert held_out_error(result, Vc, pairs[107:]).mean() < 0.045
+
+
+def test_cat_onto_lion():
+    (Va, Fa), (Vb, Fb) = load("sumner_deftransfer", "cat", "cat-reference.obj"), \
+        load("sumner_deftransfer", "lion", "lion-reference.obj")
+    pairs = read_markers(shared_data("sumner_deftransfer", "markers", "cat_lion_markers.txt"))
+    held = np.arange(len(pairs)) % 5 == 4
+    result = correspond(Va, Fa, Vb, Fb, pairs[~held])
+    assert result.report["mean_distance_rel"] < 1e-3
+    assert held_out_error(result, Vb, pairs[held]).mean() < 0.015                      # 0.0116
+
+
+def test_faust_person_to_person():
+    """Two people of FAUST share the vertex numbering: the true answer is known."""
+    (Va, Fa), (Vb, Fb) = load("faust", "tr_reg_000.off"), load("faust", "tr_reg_024.off")
+    picked = farthest_points(Va, 40)
+    result = correspond(Va, Fa, Vb, Fb, np.c_[picked, picked])
+    err = np.linalg.norm(result.vertices - Vb, axis=1) / result.report["target_diagonal"]
+    assert err.mean() < 0.0065, err.mean()                                             # 0.0049
+    # The plain markers-only solve is worse: the ICP levels earn their time.
+    first = correspond(Va, Fa, Vb, Fb, np.c_[picked, picked],
+                       schedule=default_schedule()[:1])
+    err_first = np.linalg.norm(first.vertices - Vb, axis=1) / first.report["target_diagonal"]
+    assert err.mean() < 0.8 * err_first.mean()
+
+
+def test_scape_pose_to_pose_with_its_landmarks():
+    (Va, Fa), (Vb, Fb) = load("scape", "mesh000.off"), load("scape", "mesh003.off")
+    ids = np.loadtxt(shared_data("scape", "landmarks", "1.pid"))[:, 0].astype(np.int64)
+    result = correspond(Va, Fa, Vb, Fb, np.c_[ids, ids])
+    err = np.linalg.norm(result.vertices - Vb, axis=1) / result.report["target_diagonal"]
+    assert err.mean() < 0.0095, err.mean()                                             # 0.0071
+    assert result.report["mean_distance_rel"] < 1e-3
