@@ -122,3 +122,52 @@ def test_refine_shapes_handles_each_sample():
     assert results[0].iterations > 0 and results[1].iterations == 0
     assert not collide.inside_closed_mesh(X[0][ear], V[head], F[head_faces]).any()
     assert np.array_equal(X[1], V_out)
+
+
+def horned_head_bent_in(bend_degrees=170.0):
+    """One closed mesh: a unit sphere with a horn-like ear (1.4 long) grown
+    from its north pole, the ear then bent over about a hinge at its base so
+    its tip sinks into the head. The head's closed surface for the inside
+    test is the sphere itself (the ear covers only its polar cap).
+
+    Returns V (bent), F, ear mask, head sphere V0.
+    """
+    V0, F = uv_sphere(48, 40, 1.0)
+    theta = np.arccos(np.clip(V0[:, 2], -1, 1))
+    th0 = np.radians(25)
+    ear = theta < th0
+    t = 1 - theta / th0  # 1 at the pole, 0 on the ear's base ring
+    V = V0.copy()
+    V[ear] *= (1 + 1.4 * t[ear] ** 1.5)[:, None]
+    V[ear, :2] *= (1 - 0.6 * t[ear])[:, None]
+    hinge = np.array([0, 0, np.cos(th0)])
+    angle = np.radians(bend_degrees) * np.clip((V[:, 2] - hinge[2]) / 1.5, 0, 1)
+    P = V - hinge
+    bent = V.copy()
+    bent[ear, 1] = (P[:, 1] * np.cos(angle) - P[:, 2] * np.sin(angle))[ear] + hinge[1]
+    bent[ear, 2] = (P[:, 1] * np.sin(angle) + P[:, 2] * np.cos(angle))[ear] + hinge[2]
+    return bent, F, ear, V0
+
+
+def test_attached_ear_is_pushed_out_and_stays_attached():
+    V, F, ear, V0 = horned_head_bent_in()
+    before = collide.inside_closed_mesh(V[ear], V0, F)
+    depth = (1 - np.linalg.norm(V[ear], axis=1)).max()
+    assert before.sum() > 20 and depth > 0.2
+    result = collide.refine_interpenetration(V, F, ear, ~ear, epsilon=0.01, w_s=1.0, w_d=0.1)
+    after = collide.inside_closed_mesh(result.V[ear], V0, F)
+    moved = np.linalg.norm(result.V - V, axis=1)
+    theta = np.arccos(np.clip(V0[:, 2], -1, 1))
+    base = ear & (theta > np.radians(25) * 0.85)  # the ear's root ring and the next
+    ear_faces = ear[F].any(axis=1)
+    n0, n1 = mesh.face_normals(V, F[ear_faces]), mesh.face_normals(result.V, F[ear_faces])
+    flips = int((np.sum(n0 * n1, axis=1) <= 0).sum())
+    print(f"\nattached ear: {before.sum()} of {ear.sum()} vertices inside, deepest {depth:.3f}; "
+          f"after {result.iterations} solves {after.sum()} inside; largest displacement "
+          f"{result.max_displacement:.3f}, at the root {moved[base].max():.4f}; "
+          f"{flips} of {ear_faces.sum()} ear triangles flipped (the tip pressed flat)")
+    assert result.converged and after.sum() == 0
+    assert result.max_displacement < 1.2 * (depth + 0.01)
+    assert moved[base].max() < 0.1 * result.max_displacement  # the root stays attached
+    assert np.abs(result.V[~ear] - V[~ear]).max() == 0
+    assert flips <= 0.01 * ear_faces.sum()
