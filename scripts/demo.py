@@ -137,7 +137,7 @@ def build_scene(ext, args):
     scene.camera = cam
 
     sun_data = bpy.data.lights.new("Sun", 'SUN')
-    sun_data.energy = 3.0
+    sun_data.energy = 4.0
     sun_data.angle = 0.2
     sun = bpy.data.objects.new("Sun", sun_data)
     sun.rotation_euler = (0.75, 0.2, 0.6)
@@ -147,9 +147,11 @@ def build_scene(ext, args):
     bg = world.node_tree.nodes.get("Background")
     if bg is not None:
         bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
-        bg.inputs["Strength"].default_value = 0.9
+        bg.inputs["Strength"].default_value = 0.35
     world.color = (0.62, 0.72, 0.85)
     scene.world = world
+    # Plain sRGB: AgX/Filmic would wash the few colours of this scene out.
+    scene.view_settings.view_transform = 'Standard'
     return scene, cat, prop
 
 
@@ -206,6 +208,7 @@ def main(argv=None):
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
     blend_path = os.path.join(out, "demo.blend")
+    bpy.context.preferences.filepaths.save_version = 0  # no demo.blend1 backups
     bpy.ops.wm.save_as_mainfile(filepath=blend_path, check_existing=False)
     options = dict(samples=args.samples, resolution=(width, height))
     t_render = time.perf_counter()
