@@ -113,3 +113,28 @@ def test_clear_errors(ext, tmp_path):
         render.render_frames(scene, str(tmp_path), "EEVEE")
     with pytest.raises(ValueError, match="frame range 5..2 is empty"):
         render.render_frames(scene, str(tmp_path), frame_start=5, frame_end=2)
+
+
+def test_demo_script_end_to_end(tmp_path):
+    """``make demo`` in miniature: rig built through the operators, frames,
+    video, .blend and contact sheet written (a separate process, as make runs it)."""
+    import subprocess
+    import sys
+
+    from dmtest import REPO
+
+    out = tmp_path / "out"
+    sheet = tmp_path / "sheet.png"
+    run = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "demo.py"), "--out", str(out), "--frames", "3",
+         "--size", "64x36", "--resolution", "1", "--sheet", str(sheet)],
+        capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "Rig: 1 slider key(s)" in run.stdout
+    for name in ("frame_0001.png", "frame_0002.png", "frame_0003.png"):
+        assert (out / "frames" / name).stat().st_size > 0
+    assert (out / "demo.mp4").stat().st_size > 0
+    assert (out / "demo.blend").stat().st_size > 0
+    assert not (out / "demo.blend1").exists()
+    assert sheet.read_bytes()[:4] == b"\x89PNG"
+    assert f"video:  {out / 'demo.mp4'}" in run.stdout
