@@ -2,7 +2,8 @@
 """Speed and accuracy of the correspondence step (eq. 9, ``core.correspond``).
 
 Each case wraps a template onto a target with markers, once with the
-default schedule and once with the paper's own weights, and prints:
+defaults and once as the paper has it (its weights, valid pairs within 90°,
+template-to-target closest points only), and prints:
 
 * seconds (best of ``--repeats``), solves and factorisations, and beside
   them one bare factorisation of the same system matrix, so the run time
@@ -145,11 +146,15 @@ def measure(name, case, schedule_name, repeats):
     from deformation_morph.core import correspond as cc
 
     (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
-    schedule = cc.paper_schedule() if schedule_name == "paper" else cc.default_schedule()
+    if schedule_name == "paper":
+        # The paper as written: its weights, the 90 degree test, one-way closest points.
+        options = dict(schedule=cc.paper_schedule(), max_angle=90.0, reverse=0.0)
+    else:
+        options = {}
     best, result = float("inf"), None
     for _ in range(max(1, repeats)):
         t = time.perf_counter()
-        result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], schedule=schedule)
+        result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
         best = min(best, time.perf_counter() - t)
     rep = result.report
     diag = rep["target_diagonal"]

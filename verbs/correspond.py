@@ -12,7 +12,9 @@ whole fit has finished, so an interrupted run leaves nothing behind.
 examples:
   dmorph correspond horse.obj camel.obj --markers horse_camel.txt --out camel_unified.obj
   dmorph correspond cat.off lion.off --markers cat_lion.cons --out lion.ply --json
-  dmorph correspond a.obj b.obj --markers m.txt --out b.obj --frame template --schedule paper
+  dmorph correspond a.obj b.obj --markers m.txt --out b.obj --frame template
+
+The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 """
 
 import json
@@ -36,8 +38,9 @@ def add_arguments(parser):
     parser.add_argument("--schedule", choices=("default", "paper"), default="default",
                         help="weights: the measured default, or the paper's own (w_C 1 to 50 in "
                              "four steps); see core/correspond.py")
-    parser.add_argument("--max-angle", type=float, default=90.0, metavar="DEG",
-                        help="closest pairs whose normals differ more are ignored (default 90)")
+    parser.add_argument("--max-angle", type=float, default=60.0, metavar="DEG",
+                        help="closest pairs whose normals differ more are ignored (default 60; "
+                             "the paper's 90 lets thin parts snap to their far side)")
     parser.add_argument("--max-distance", type=float, default=None, metavar="SHARE",
                         help="ignore closest pairs farther than this share of the target's "
                              "bounding-box diagonal (default: no limit)")
