@@ -15,6 +15,12 @@ Two descriptors:
 * ``"stretch"``: the symmetric factor ``S`` of the polar decomposition
   ``Q = R S`` (:func:`core.rotation.polar`). The rotation of every triangle
   is dropped, so a pose (parts turning) does not pass for a shape.
+* ``"logstretch"``: the matrix logarithm ``log S`` (the log-Euclidean metric
+  on stretches), with eigenvalues clamped at :data:`LOG_FLOOR`. Also
+  rotation-free; doubling and halving weigh alike, and the few wildly
+  stretched or flipped triangles a marker-guided fit leaves behind no longer
+  dominate the distances (on TOSCA/SHREC wraps one model had 73% of its
+  squared stretch deviation in 1% of its triangles).
 
 Size: with ``scale="area"`` (the default) each model is first scaled so its
 surface area equals the template's. That is the §3.1 normalisation made
@@ -51,7 +57,11 @@ __all__ = [
     "write_tables",
 ]
 
-DESCRIPTORS = ("matrix", "stretch")
+DESCRIPTORS = ("matrix", "stretch", "logstretch")
+# Stretch factors below this are clamped before the logarithm: a collapsed or
+# flipped triangle of a poor fit then counts like a strong compression
+# instead of an unbounded one.
+LOG_FLOOR = 0.05
 DEFAULT_COMPONENTS = 5  # the paper's Fig. 3: "each β have 5 degrees of freedom"
 
 
@@ -221,8 +231,9 @@ def descriptor_vectors(Q, descriptor="matrix", face_weights=None):
     Parameters
     ----------
     Q : (s, m, 3, 3) float array
-    descriptor : {"matrix", "stretch"}
-        ``Q`` itself (the paper), or ``S`` of ``Q = R S`` (rotation-free).
+    descriptor : {"matrix", "stretch", "logstretch"}
+        ``Q`` itself (the paper), ``S`` of ``Q = R S`` (rotation-free), or
+        ``log S`` (rotation-free, robust to outlier triangles).
     face_weights : (m,) float array, optional
         Per-triangle weights (e.g. template areas over their sum); each
         triangle's nine numbers are multiplied by the square root, so squared
@@ -236,8 +247,11 @@ def descriptor_vectors(Q, descriptor="matrix", face_weights=None):
     if descriptor not in DESCRIPTORS:
         raise AnalysisError(f"unknown descriptor {descriptor!r} (use one of "
                             f"{', '.join(DESCRIPTORS)})")
-    if descriptor == "stretch":
+    if descriptor in ("stretch", "logstretch"):
         _, Q = polar(Q)
+    if descriptor == "logstretch":
+        lam, W = np.linalg.eigh(Q)
+        Q = (W * np.log(np.maximum(lam, LOG_FLOOR))[..., None, :]) @ np.swapaxes(W, -1, -2)
     if face_weights is not None:
         w = np.sqrt(np.asarray(face_weights, dtype=np.float64))
         Q = Q * w[None, :, None, None]
@@ -456,7 +470,8 @@ def analyze(V_template, F, models, names=None, n_components=DEFAULT_COMPONENTS,
         One per model; ``model 1``… when omitted.
     n_components : int
         β dimension (the paper's 5), clamped to ``s - 1``.
-    descriptor : {"matrix", "stretch"}
+    descriptor : {"matrix", "stretch", "logstretch"}
+        See :func:`descriptor_vectors`.
     method : {"normal", "smooth"}
         How the matrices are computed.
     scale : {"area", "none"}

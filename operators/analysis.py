@@ -95,6 +95,8 @@ class DMORPH_PG_analysis(PropertyGroup):
         name="Descriptor",
         items=[('STRETCH', "Stretch", "S of Q = R S: rotation-free, a pose does not pass "
                                       "for a shape"),
+               ('LOGSTRETCH', "Log Stretch", "log S: rotation-free, and robust to the few "
+                                             "badly wrapped triangles of a correspondence"),
                ('MATRIX', "Matrix", "The deformation matrices Q themselves, as in the paper")],
         default='STRETCH')
     components: IntProperty(

@@ -10,8 +10,9 @@ be a unified model of the template (same vertex count and order).
 
 The default descriptor, 'stretch', is the symmetric factor S of each
 matrix's polar decomposition Q = R S: the rotation of every triangle is
-dropped, so an animal in another pose stays near itself. 'matrix' is the
-paper's Q as is. Each model is scaled to the template's surface area first
+dropped, so an animal in another pose stays near itself. 'logstretch' is
+log S (log-Euclidean; a few badly wrapped triangles no longer dominate).
+'matrix' is the paper's Q as is. Each model is scaled to the template's surface area first
 (--scale none keeps sizes).
 
 Written to OUT: distances.csv (square table; header row and first column
@@ -44,8 +45,11 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="folder for the tables and charts (made if absent)")
     parser.add_argument("--components", type=int, default=5,
                         help="β dimension, the paper's 5 (default); at most models - 1 are used")
-    parser.add_argument("--descriptor", choices=("matrix", "stretch"), default="stretch",
-                        help="'stretch' (default): S of Q = R S, pose-independent; 'matrix': Q")
+    parser.add_argument("--descriptor", choices=("matrix", "stretch", "logstretch"),
+                        default="stretch",
+                        help="'stretch' (default): S of Q = R S, pose-independent; 'logstretch': "
+                             "log S, pose-independent and robust to badly wrapped triangles "
+                             "(recommended for models wrapped by correspondence); 'matrix': Q")
     parser.add_argument("--groups", type=int, default=None,
                         help="cut the hierarchy into this many groups (default: at its widest gap)")
     parser.add_argument("--group-distance", type=float, default=None,

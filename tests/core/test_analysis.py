@@ -78,13 +78,14 @@ def test_signs_are_deterministic_and_order_free(family):
     assert g1 == g3
 
 
-def test_stretch_ignores_a_rotation_the_matrix_does_not(family):
+@pytest.mark.parametrize("rotation_free", ["stretch", "logstretch"])
+def test_stretch_ignores_a_rotation_the_matrix_does_not(family, rotation_free):
     V, F, models, params = family
     R = quaternion_to_matrix(np.array([0.8, 0.3, -0.4, 0.33]))
     turned = models[5] @ R.T + [3.0, -1.0, 2.0]
     stack = np.concatenate([models, turned[None]])
     last = len(stack) - 1
-    stretch = A.analyze(V, F, stack, descriptor="stretch")
+    stretch = A.analyze(V, F, stack, descriptor=rotation_free)
     matrix = A.analyze(V, F, stack, descriptor="matrix")
     typical = np.median(stretch.distances[np.triu_indices(len(stack), 1)])
     assert stretch.distances[5, last] < 1e-8 * typical
@@ -93,12 +94,23 @@ def test_stretch_ignores_a_rotation_the_matrix_does_not(family):
     assert matrix.distances[5, last] > m_typical   # the turned copy looks far away
 
 
+def test_log_stretch_of_known_matrices():
+    R = quaternion_to_matrix(np.array([0.9, 0.1, 0.3, -0.2]))
+    Q = np.stack([np.eye(3), 2.0 * R, R @ np.diag([4.0, 1.0, 0.5]), np.diag([1.0, 1.0, -1.0])])
+    L = A.descriptor_vectors(Q[None], "logstretch").reshape(4, 3, 3)
+    assert np.allclose(L[0], 0, atol=1e-12)
+    assert np.allclose(L[1], np.log(2.0) * np.eye(3))
+    assert np.allclose(L[2], np.diag(np.log([4.0, 1.0, 0.5])), atol=1e-12)
+    # A reflection (a flipped triangle) is clamped at the floor, not infinite.
+    assert np.allclose(np.sort(np.linalg.eigvalsh(L[3])), [np.log(A.LOG_FLOOR), 0, 0])
+
+
 def test_area_scale_ignores_size(family):
     V, F, models, params = family
     stack = np.concatenate([models, 2.5 * models[4][None]])
     r = A.analyze(V, F, stack, scale="area")
     assert r.distances[4, -1] < 1e-8 * r.distances.max()
-    r = A.analyze(V, F, stack, scale="none")
+    r = A.analyze(V, F, stack, scale="none", descriptor="logstretch")
     assert r.distances[4, -1] > 0.1 * r.distances.max()
 
 
@@ -216,3 +228,106 @@ def test_tosca_poses_of_one_class_are_nearest_with_stretch():
     print("cat poses, matrix distances:\n", np.round(matrix.distances, 3))
     # A pose is mostly rotation of parts: the stretch sees much less of it.
     assert stretch.distances[0, 1] < 0.5 * matrix.distances[0, 1]
+
+
+TOSCA_POSES = {"horse": ["horse10"], "cat": ["cat0", "cat1", "cat2"], "dog": ["dog0", "dog1"]}
+SHREC = [str(i) for i in range(381, 391)]
+
+
+def _landmarks(path):
+    """First column of a .pid / .vts file: 0-based vertex ids (see PROVENANCE.md)."""
+    return np.loadtxt(path, usecols=0).astype(np.int64)
+
+
+@pytest.fixture(scope="module")
+def animals():
+    """TOSCA horse0 as template wrapped onto the TOSCA poses and the SHREC'07
+    four-legged animals through their shared 21 landmarks; about 3 minutes.
+
+    Returns names, template V, F, unified models (s, n, 3) and the fit reports.
+    """
+    correspond = pytest.importorskip("deformation_morph.core.correspond")
+    horse = _tosca("horse0")
+    F, _ = horse.triangles()
+    horse_marks = _landmarks(shared_data("tosca", "landmarks", "horse.pid"))
+    targets = []
+    for animal, poses in TOSCA_POSES.items():
+        marks = _landmarks(shared_data("tosca", "landmarks", f"{animal}.pid"))
+        # PROVENANCE.md: use pose 0's face array with every pose's vertices.
+        F0, _ = _tosca(f"{animal}0").triangles()
+        for pose in poses:
+            targets.append((pose, _tosca(pose).V, F0, marks))
+    from deformation_morph.core import meshfile
+
+    for number in SHREC:
+        mesh = meshfile.read_mesh(shared_data("shrec07_fourleg", f"{number}.off"))
+        marks = _landmarks(shared_data("shrec07_fourleg", "landmarks", f"{number}.vts"))
+        targets.append((number, mesh.V, mesh.triangles()[0], marks))
+    names, models, reports = ["horse0"], [horse.V], {}
+    for name, V, Ft, marks in targets:
+        fit = correspond.correspond(horse.V, F, V, Ft, np.c_[horse_marks, marks],
+                                    name="horse0", target_name=name)
+        _, R, t = fit.similarity
+        names.append(name)
+        models.append((fit.vertices - t) @ R)     # placed like the template, own size
+        reports[name] = fit.report
+    return names, horse.V, F, np.stack(models), reports
+
+
+def _animal(name):
+    return name.rstrip("0123456789") if not name.isdigit() else name
+
+
+def test_real_animals_poses_nearest_and_grouping(animals):
+    names, V, F, models, reports = animals
+    poses = [n for n in names if not n.isdigit()]
+    print("\nfit (mean / max distance, share of the target diagonal; flipped triangles):")
+    for n, r in reports.items():
+        print(f"  {n:>8}: {r['mean_distance_rel']:.5f} / {r['max_distance_rel']:.4f}; "
+              f"{r['flipped']:.3f}")
+    results = {}
+    for descriptor in A.DESCRIPTORS:
+        r = A.analyze(V, F, models, names, descriptor=descriptor)
+        results[descriptor] = r
+        right = [n for n in poses if _animal(names[r.neighbours[names.index(n)]]) == _animal(n)]
+        print(f"\n{descriptor}: explained {np.round(r.pca.explained_ratio, 3)}")
+        print("  nearest: " + ", ".join(f"{n}->{names[j]}" for n, j in zip(names, r.neighbours)))
+        print(f"  poses whose nearest is the same animal: {len(right)}/{len(poses)}")
+        print("  groups (widest gap): " + " | ".join(", ".join(g) for g in r.group_lists()))
+        four = A.grouping(r.linkage, groups=4)
+        print("  4 groups: " + " | ".join(", ".join(n for n, g in zip(names, four) if g == k)
+                                          for k in range(1, 5)))
+    # The robust rotation-free descriptor: every pose's nearest neighbour is
+    # another pose of the same animal.
+    r = results["logstretch"]
+    for n in poses:
+        nearest = names[r.neighbours[names.index(n)]]
+        assert _animal(nearest) == _animal(n), (n, nearest)
+
+
+def test_real_animals_through_the_cli(animals, tmp_path):
+    """The verb on the unified models: tables and charts written, same answer as the core."""
+    import json
+    import subprocess
+    import sys
+
+    from deformation_morph.core import meshfile
+    from dmtest import REPO
+
+    names, V, F, models, reports = animals
+    paths = []
+    for name, X in zip(names, models):
+        path = tmp_path / f"{name}.ply"
+        meshfile.write_mesh(path, X, F)
+        paths.append(path)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "deformation_morph.cli", "analyze", "--template",
+                        str(paths[0]), "--out", str(out), "--descriptor", "logstretch", "--json",
+                        *map(str, paths)], capture_output=True, text=True, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    core = A.analyze(V, F, models, names, descriptor="logstretch")
+    assert report["nearest"] == {n: names[j] for n, j in zip(names, core.neighbours)}
+    for f in ("distances.csv", "beta.csv", "groups.csv", "distance_bars.png", "beta_scatter.png"):
+        assert (out / f).stat().st_size > 100, f
+    print("\nfiles in", out, "groups:", report["groups"])
