@@ -52,7 +52,8 @@ from scipy.spatial import cKDTree
 
 from .closest import SurfaceQuery
 from .deformation import invert_frames, normal_frames
-from .mesh import MeshError, bounding_box_diagonal, face_adjacency, face_normals, vertex_normals
+from .mesh import (MeshError, bounding_box_diagonal, face_adjacency, face_normals,
+                   used_vertices, vertex_normals)
 from .solve import factorize
 
 __all__ = [
@@ -621,8 +622,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     X = Y[:n]
     closest, cfaces, valid, _ = find_closest(X)
     dist = surface.distances(X)
+    # Figures over the vertices of the surface: a loose vertex (in no
+    # triangle) only follows the alignment and says nothing about the fit.
+    on_surface = used_vertices(F_template, n)
+    d_used = dist[on_surface]
     wrapped = SurfaceQuery(X, F_template, neighbours)
-    coverage = wrapped.distances(T)
+    coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
     # Folded triangles: facing away from the target surface they lie on.
     tri_normals = face_normals(X, F_template)
     _, tri_faces, _ = surface.query(X[F_template].mean(axis=1))
@@ -635,9 +640,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         "template": name, "target": target_name,
         "vertices": n, "triangles": m, "target_vertices": len(V_target),
         "markers": int(len(M)),
-        "mean_distance": float(dist.mean() * unit), "max_distance": float(dist.max() * unit),
-        "mean_distance_rel": float(dist.mean() * rel), "max_distance_rel": float(dist.max() * rel),
-        "matched": float(np.mean(valid & (dist * rel <= match_tolerance))),
+        "mean_distance": float(d_used.mean() * unit), "max_distance": float(d_used.max() * unit),
+        "mean_distance_rel": float(d_used.mean() * rel),
+        "max_distance_rel": float(d_used.max() * rel),
+        "matched": float(np.mean((valid & (dist * rel <= match_tolerance))[on_surface])),
         "marker_mean": float(marker_err.mean() * unit), "marker_max": float(marker_err.max() * unit),
         "coverage_mean_rel": float(coverage.mean() * rel),
         "coverage_max_rel": float(coverage.max() * rel),

@@ -243,3 +243,20 @@ def test_closest_points_reported_lie_on_the_target(cat_dog, wrapped):
     on_surface = SurfaceQuery(Vt, Ft).distances(wrapped.closest_points[ok])
     assert on_surface.max() < 1e-9 * bounding_box_diagonal(Vt)
     assert np.allclose(wrapped.distances, SurfaceQuery(Vt, Ft).distances(wrapped.vertices))
+
+
+def test_degenerate_and_loose_vertices_stay_finite():
+    """A zero-area sliver and a vertex in no triangle: no NaN, and the loose
+    vertex does not spoil the report."""
+    V, F = icosphere(level=2)
+    n = len(V)
+    V2 = np.vstack([V, V[F[0, 0]], [5.0, 5.0, 5.0]])
+    F2 = np.vstack([F, [F[0, 0], F[0, 1], n]])  # vertex n sits on F[0, 0]: zero area
+    target = V * [1.3, 1.0, 0.8]
+    picked = np.arange(0, n, 7)
+    result = cc.correspond(V2, F2, target, F, np.c_[picked, picked])
+    assert np.isfinite(result.vertices).all()
+    assert result.report["mean_distance_rel"] < 1e-3, result.report
+    # The loose vertex follows the markers' similarity and nothing else.
+    assert np.allclose(result.vertices[-1], cc.apply_similarity(V2[-1:], result.similarity)[0],
+                       atol=1e-6)
