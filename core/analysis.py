@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .deformation import deformation_matrices
+from .deformation import deformation_matrices, invert_frames, normal_frames
 from .mesh import face_areas
 from .rotation import polar
 
@@ -218,10 +218,17 @@ def model_matrices(V_template, F, models, method="normal", scale="area", **metho
     if scale not in ("area", "none"):
         raise AnalysisError(f"unknown scale {scale!r} (use 'area' or 'none')")
     Q = np.empty((len(models), len(F), 3, 3))
+    # The closed form is normal_frames(model) @ inverse(normal_frames(template)):
+    # the template's inverse is the same for every model, so it is made once.
+    template_inverse = invert_frames(normal_frames(V_template, F)) \
+        if method == "normal" and not method_options else None
     for i, V in enumerate(models):
         if scale == "area":
             V = scale_to_area(V_template, F, V)
-        Q[i] = deformation_matrices(V_template, V, F, method=method, **method_options)
+        if template_inverse is not None:
+            Q[i] = normal_frames(V, F) @ template_inverse
+        else:
+            Q[i] = deformation_matrices(V_template, V, F, method=method, **method_options)
     return Q
 
 

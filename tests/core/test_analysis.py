@@ -94,6 +94,17 @@ def test_stretch_ignores_a_rotation_the_matrix_does_not(family, rotation_free):
     assert matrix.distances[5, last] > m_typical   # the turned copy looks far away
 
 
+def test_model_matrices_are_the_deformation_matrices(family):
+    from deformation_morph.core.deformation import deformation_matrices
+
+    V, F, models, params = family
+    Q = A.model_matrices(V, F, models[:3], scale="none")
+    for i in range(3):
+        assert np.allclose(Q[i], deformation_matrices(V, models[i], F), atol=1e-12)
+    Qs = A.model_matrices(V, F, models[:2], scale="none", method="smooth", w_s=0.5)
+    assert np.allclose(Qs[1], deformation_matrices(V, models[1], F, method="smooth", w_s=0.5))
+
+
 def test_log_stretch_of_known_matrices():
     R = quaternion_to_matrix(np.array([0.9, 0.1, 0.3, -0.2]))
     Q = np.stack([np.eye(3), 2.0 * R, R @ np.diag([4.0, 1.0, 0.5]), np.diag([1.0, 1.0, -1.0])])
