@@ -142,8 +142,11 @@ def _unique_edges(a, b):
     index : (len(a),) int64 array
         Edge of each half-edge.
     """
-    keys = np.sort(np.stack([a, b], axis=1), axis=1)
-    E, index = np.unique(keys, axis=0, return_inverse=True)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    n = int(hi.max()) + 1 if len(hi) else 1
+    # One int64 key per edge: np.unique on rows (axis=0) is ~30x slower.
+    keys, index = np.unique(lo * n + hi, return_inverse=True)
+    E = np.stack([keys // n, keys % n], axis=1)
     return E, index.ravel()
 
 
