@@ -159,3 +159,72 @@ def test_scatter_renders(ext, tmp_path):
     saturation = pixels.max(axis=2) - pixels.min(axis=2)
     assert (saturation > 0.2).mean() > 0.002, "no coloured scatter points in the render"
     assert chart.PALETTE.shape[1] == 3
+
+
+class CheckingLayout:
+    """Stands in for the UI layout a panel draws into (headless Blender draws
+    no UI): every property, operator and icon the panel names must exist."""
+
+    ICONS = set(bpy.types.UILayout.bl_rna.functions['label'].parameters['icon'].enum_items.keys())
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *args, **kwargs):
+        return CheckingLayout(self.log)
+
+    row = column = box = split = _sub
+
+    def _icon(self, kwargs):
+        icon = kwargs.get("icon", "NONE")
+        assert icon in self.ICONS, f"unknown icon {icon}"
+
+    def prop(self, data, name, **kwargs):
+        self._icon(kwargs)
+        assert name in data.bl_rna.properties, f"{data} has no property {name!r}"
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kwargs):
+        self._icon(kwargs)
+        module, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, module), name), idname
+        getattr(getattr(bpy.ops, module), name).get_rna_type()   # raises if unregistered
+        self.log.append(("operator", idname))
+
+    def label(self, text="", **kwargs):
+        self._icon(kwargs)
+        self.log.append(("label", text))
+
+    def template_list(self, listtype, list_id, data, propname, active_data, active_propname,
+                      **kwargs):
+        assert hasattr(bpy.types, listtype), listtype
+        assert propname in data.bl_rna.properties and active_propname in \
+            active_data.bl_rna.properties
+        self.log.append(("list", propname))
+
+
+def test_panel_draws_the_table_and_the_list_sorts(ext, tmp_path):
+    import types
+
+    ob, V = family()
+    assert run(ob, write_files=False) == {'FINISHED'}
+    panels = importlib.import_module(f"{EXT}.panels.analysis")
+    log = []
+    fake_panel = types.SimpleNamespace(layout=CheckingLayout(log))
+    with bpy.context.temp_override(object=ob, active_object=ob):
+        panels.VIEW3D_PT_dmorph_analysis.draw(fake_panel, bpy.context)
+    assert ("list", "rows") in log and ("operator", "dmorph.analysis_run") in log
+    assert any(kind == "label" and text.startswith("Distances to: Template")
+               for kind, text in log)
+
+    settings = ob.dmorph_analysis
+    ul = panels.DMORPH_UL_analysis
+    lister = types.SimpleNamespace(filter_name="", sort_key='DISTANCE', bitflag_filter_item=1)
+    flags, order = ul.filter_items(lister, bpy.context, settings, "rows")
+    drawn = sorted(range(len(order)), key=lambda i: order[i])
+    distances = [settings.rows[i].distance for i in drawn]
+    assert distances == sorted(distances) and drawn[0] == 0     # the reference first
+    lister.sort_key = 'NAME'
+    _, order = ul.filter_items(lister, bpy.context, settings, "rows")
+    drawn = [settings.rows[i].name for i in sorted(range(len(order)), key=lambda i: order[i])]
+    assert drawn == sorted(drawn, key=str.lower)
