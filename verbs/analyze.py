@@ -11,8 +11,9 @@ be a unified model of the template (same vertex count and order).
 The default descriptor, 'stretch', is the symmetric factor S of each
 matrix's polar decomposition Q = R S: the rotation of every triangle is
 dropped, so an animal in another pose stays near itself. 'logstretch' is
-log S (log-Euclidean; a few badly wrapped triangles no longer dominate).
-'matrix' is the paper's Q as is. Each model is scaled to the template's surface area first
+log S (log-Euclidean; a few badly wrapped triangles no longer dominate),
+the better choice for models wrapped by correspondence. 'matrix' is the
+paper's Q as is. Each model is scaled to the template's surface area first
 (--scale none keeps sizes).
 
 Written to OUT: distances.csv (square table; header row and first column
