@@ -543,7 +543,7 @@ def _trunk(p):
     return _Cage(V, quads), where
 
 
-def _leg(cage, face, p, front, side):
+def _leg(cage, face, p, front):
     """Four rings from the belly to the ground, knee forward, hock back."""
     c0 = cage.centre(face)
     ll, t = p.leg_length, p.leg_thickness
@@ -563,8 +563,8 @@ def _creature_cage(p):
     """Build the quad cage (V (n,3), Q (f,4)) of a creature with parameters p."""
     cage, where = _trunk(p)
     for front, i in ((True, _NX - 1), (False, 0)):
-        for side, j in ((-1, 0), (1, _NY - 1)):
-            _leg(cage, where["bottom", i, j], p, front, side)
+        for j in (0, _NY - 1):
+            _leg(cage, where["bottom", i, j], p, front)
 
     # Neck and head from the top-middle cell of the chest. The rings twist by
     # 45 degrees so the head's cross-section is a diamond whose two upper
