@@ -71,7 +71,7 @@ def _material(bpy, name, rgb, roughness=0.6):
     return mat
 
 
-def build_scene(ext, args):
+def build_scene(args):
     """The rigged creature, camera, light and ground. Returns (scene, template, prop)."""
     import bpy
     import numpy as np
@@ -200,11 +200,11 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     t0 = time.perf_counter()
     width, height = (int(v) for v in args.size.lower().split("x"))
-    ext = enable_extension()
+    enable_extension()
     import bpy
 
     render = importlib.import_module(f"{MODULE}.bridge.render")
-    scene, cat, prop = build_scene(ext, args)
+    scene, _, _ = build_scene(args)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
     blend_path = os.path.join(out, "demo.blend")
