@@ -79,21 +79,40 @@ class Reconstructor:
         self.component = np.where(used, remap[labels], -1)
         self.anchors = np.flatnonzero(used)[first]
         self.n_components = len(uniq)
-        free = used.copy()
-        free[self.anchors] = False
-        self.free = np.flatnonzero(free)
+        pinned = ~used
+        pinned[self.anchors] = True
+        self.free = np.flatnonzero(~pinned)
         self.used = used
-        L = (self.D.T @ self.D).tocsc()
-        self.L_free = L[self.free][:, self.free]
-        self.factor = factorize(self.L_free, backend)
-        self._counts = np.bincount(self.component[used], minlength=self.n_components)
+        # Pinned vertices (anchors, loose vertices) keep their rows with a unit
+        # diagonal and zero right-hand side instead of being cut out: the system
+        # stays n x n, so its solution is the whole mesh with no gather/scatter.
+        keep = sp.diags((~pinned).astype(np.float64))
+        L = keep @ (self.D.T @ self.D) @ keep + sp.diags(pinned.astype(np.float64))
+        self.factor = factorize(L.tocsc(), backend)
+        self._rhs_operator = self._rhs_operator_for(keep)
+        counts = np.bincount(self.component[used], minlength=self.n_components)
+        used_idx = np.flatnonzero(used)
+        # (c, n) averaging matrix: row j takes the mean of component j's vertices.
+        self._mean = sp.csr_matrix(
+            (1.0 / counts[self.component[used]], (self.component[used], used_idx)),
+            shape=(self.n_components, self.n))
+        self._all_one_piece = self.n_components == 1 and used.all()
 
-    def _rhs(self, target_edges):
-        """(k, m, 3, 2) edges -> (n, 3k) right-hand sides ``Dᵀ e``."""
-        k, m = target_edges.shape[:2]
-        # e[2t + i, :] is edge i of triangle t; batch shapes go to columns.
-        e = target_edges.transpose(1, 3, 2, 0).reshape(2 * m, 3 * k)
-        return self.D.T @ e
+    def _rhs_operator_for(self, keep):
+        """``Dᵀ`` without the pinned rows, reading edges in their natural layout.
+
+        Target edges come as (m, 3, 2) arrays (triangle, coordinate, edge). Rather
+        than transposing them into (2m, 3) for every solve, the operator is
+        built once to read that layout flat and write vertex coordinates
+        interleaved, (n * 3,): the solve's right-hand side with no copy between.
+        """
+        Dt = (keep @ self.D.T).tocoo()  # (n, 2m)
+        row, col, val = Dt.row, Dt.col, Dt.data
+        d = np.arange(3)
+        rows = (3 * row[:, None] + d).ravel()
+        cols = ((col // 2)[:, None] * 6 + 2 * d + (col % 2)[:, None]).ravel()
+        return sp.csr_matrix((np.repeat(val, 3), (rows, cols)),
+                             shape=(3 * self.n, 6 * len(self.F)))
 
     def solve(self, target_edges, reference, hold="centroid"):
         """Vertices whose triangle edges best match ``target_edges``.
@@ -117,47 +136,35 @@ class Reconstructor:
         if single:
             target_edges = target_edges[None]
         k = target_edges.shape[0]
+        if target_edges.shape[1:] != (len(self.F), 3, 2):
+            raise ValueError(f"edges of shape {target_edges.shape[1:]} for a mesh of "
+                             f"{len(self.F)} triangles, expected ({len(self.F)}, 3, 2)")
         reference = np.asarray(reference, dtype=np.float64)
         if reference.ndim == 2 and reference.shape == (self.n, 3):
             reference = np.broadcast_to(reference, (k, self.n, 3))
-        if target_edges.shape[1] != len(self.F):
-            raise ValueError(f"{target_edges.shape[1]} triangles of edges for a mesh of "
-                             f"{len(self.F)} triangles")
         if reference.shape != (k, self.n, 3):
             raise ValueError(f"reference has shape {reference.shape}, expected {(k, self.n, 3)}")
-        B = self._rhs(target_edges)
-        X = np.zeros((self.n, 3 * k))
-        # Anchors are pinned at 0, so their columns of L drop out of the RHS.
-        X[self.free] = self.factor.solve(B[self.free])
-        X = X.reshape(self.n, 3, k).transpose(2, 0, 1)  # (k, n, 3)
-        X = X + self._shift(X, reference, hold)
-        X[:, ~self.used] = reference[:, ~self.used]
-        return X[0] if single else X
-
-    def _shift(self, X, reference, hold):
-        """Per-vertex translation (k, n, 3) putting each component in place."""
-        c = self.component
-        used = self.used
-        if hold == "anchor":
-            delta = reference[:, self.anchors] - X[:, self.anchors]  # (k, c, 3)
-        elif hold == "centroid":
-            delta = self._centroids(reference) - self._centroids(X)
-        else:
+        if hold not in ("centroid", "anchor"):
             raise ValueError(f"hold must be 'centroid' or 'anchor', not {hold!r}")
-        shift = np.zeros_like(X)
-        shift[:, used] = delta[:, c[used]]
-        return shift
-
-    def _centroids(self, X):
-        """(k, c, 3) mean position of each component's vertices."""
-        k = X.shape[0]
-        sums = np.zeros((k, self.n_components, 3))
-        idx = self.component[self.used]
+        flat = target_edges.reshape(k, -1)
+        if k == 1:
+            X = self.factor.solve((self._rhs_operator @ flat[0]).reshape(self.n, 3))[None]
+        else:
+            B = (self._rhs_operator @ flat.T).reshape(self.n, 3 * k)  # columns (coordinate, shape)
+            X = np.ascontiguousarray(self.factor.solve(B).reshape(self.n, 3, k).transpose(2, 0, 1))
         for b in range(k):
-            for axis in range(3):
-                sums[b, :, axis] = np.bincount(idx, weights=X[b, self.used, axis],
-                                               minlength=self.n_components)
-        return sums / self._counts[None, :, None]
+            # The pinned solution is right up to one translation per piece.
+            if hold == "centroid":
+                delta = self._mean @ reference[b] - self._mean @ X[b]
+            else:
+                delta = reference[b, self.anchors]
+            if self._all_one_piece:
+                X[b] += delta[0]
+            else:
+                X[b, self.used] += delta[self.component[self.used]]
+        if not self.used.all():
+            X[:, ~self.used] = reference[:, ~self.used]
+        return X[0] if single else X
 
 
 _CACHE = OrderedDict()
