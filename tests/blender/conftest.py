@@ -2,8 +2,10 @@
 """Blender tests load the extension the way Blender does: a local extensions
 repository pointing at this checkout, then enable."""
 
+import atexit
 import importlib
 import os
+import shutil
 import sys
 import tempfile
 
@@ -15,6 +17,7 @@ EXTENSION_ID = "deformation_morph"
 MODULE = f"bl_ext.dev.{EXTENSION_ID}"
 
 _user_dir = tempfile.mkdtemp(prefix="dmorph-user-")
+atexit.register(shutil.rmtree, _user_dir, ignore_errors=True)
 # Before bpy is imported: keeps tests away from the user's own Blender config.
 os.environ.setdefault("BLENDER_USER_RESOURCES", _user_dir)
 
@@ -24,6 +27,7 @@ import addon_utils  # noqa: E402
 
 def _enable():
     repo_dir = tempfile.mkdtemp(prefix="dmorph-repo-")
+    atexit.register(shutil.rmtree, repo_dir, ignore_errors=True)
     os.symlink(REPO, os.path.join(repo_dir, EXTENSION_ID))
     bpy.context.preferences.extensions.repos.new(
         name="dev", module="dev", custom_directory=repo_dir)
