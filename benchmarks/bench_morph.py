@@ -138,7 +138,7 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     t, _ = best_of(lambda: deformation.normal_frames(models[0], F), r)
     table.add(label, "  of which: normal frames of one mesh", t)
     t, _ = best_of(lambda: deformation.invert_frames(frames), r)
-    table.add(label, "  of which: invert_frames (batched SVD + inv)", t,
+    table.add(label, "  of which: invert_frames of the template's frames", t,
               key=f"{key}.invert_frames")
     t_all, Q = best_of(lambda: np.stack([deformation.deformation_matrices(T, M, F, "normal")
                                          for M in models]), 1)
@@ -156,8 +156,8 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
 
     t_factor, rec = best_of(build, r)
     table.add(label, f"reconstruction factor (Reconstructor, {solve.default_backend()})",
-              t_factor, "D, components, DᵀD, pin, factor", key=f"{key}.factor")
-    L = rec.L_free.tocsc()
+              t_factor, "D, components, DᵀD, pins, factor, RHS operator", key=f"{key}.factor")
+    L = system_matrix(rec)
     nf = L.shape[0]
     rng = np.random.default_rng(0)
     B = rng.standard_normal((nf, 3))
@@ -237,15 +237,51 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     return deltas
 
 
+def system_matrix(rec):
+    """The SPD matrix a :class:`Reconstructor` factors, for the bare runs.
+
+    Taken from the reconstructor when it keeps it (``L``, or ``L_free`` in the
+    first version, which cut the pinned rows out); otherwise rebuilt the way
+    it builds it: ``DᵀD`` with the pinned vertices' rows and columns replaced
+    by a unit diagonal.
+    """
+    import scipy.sparse as sp
+
+    for name in ("L", "L_free"):
+        if getattr(rec, name, None) is not None:
+            return sp.csc_matrix(getattr(rec, name))
+    keep = np.zeros(rec.n)
+    keep[rec.free] = 1.0
+    K = sp.diags(keep)
+    return (K @ (rec.D.T @ rec.D) @ K + sp.diags(1.0 - keep)).tocsc()
+
+
 def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
     """Where one ``Reconstructor.solve`` spends its time, step by step.
 
-    Uses the reconstructor's internals (``_rhs``, ``free``, ``factor``,
-    ``_shift``) as they are today; a step that no longer exists is skipped.
+    Uses the reconstructor's internals, whichever of its two layouts it has
+    (``_rhs``/``_shift`` on a reduced system, or ``_rhs_operator``/``_mean``
+    on the pinned n x n one); a layout it no longer has is reported, not timed.
     """
-    try:
+    ref = np.broadcast_to(reference, (1,) + reference.shape)
+    if hasattr(rec, "_rhs_operator") and hasattr(rec, "_mean"):
+        flat = edges.reshape(-1)
+        B = (rec._rhs_operator @ flat).reshape(rec.n, 3)
+        X = rec.factor.solve(B)
+
+        def shift():
+            Y = X.copy()
+            Y += (rec._mean @ reference - rec._mean @ Y)[0]
+            return Y
+
+        steps = [
+            ("  of which: right-hand side (one sparse product, edges in place)",
+             lambda: rec._rhs_operator @ flat),
+            ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),
+            ("  of which: centroid shift (copy + 2 means + add)", shift),
+        ]
+    elif hasattr(rec, "_rhs") and hasattr(rec, "_shift"):
         E = edges[None]
-        ref = np.broadcast_to(reference, (1,) + reference.shape)
         B = rec._rhs(E)
         Bf = B[rec.free]
         X = np.zeros((1, rec.n, 3))
@@ -255,8 +291,8 @@ def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
             ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(Bf)),
             ("  of which: centroid shift (_shift)", lambda: rec._shift(X, ref, "centroid")),
         ]
-    except AttributeError as error:
-        print(f"  (solve breakdown skipped: Reconstructor changed: {error})")
+    else:
+        print("  (solve breakdown skipped: the Reconstructor's internals changed)")
         return
     for what, fn in steps:
         t, _ = best_of(fn, repeats)
