@@ -11,6 +11,7 @@ This module keeps that custom property in step with the slider item
 
 import bpy
 from bpy.props import (
+    BoolProperty,
     CollectionProperty,
     EnumProperty,
     FloatProperty,
@@ -22,6 +23,12 @@ from bpy.types import PropertyGroup
 
 PROP_PREFIX = "dm_"
 RIG_KEY_PREFIX = "dmorph:"
+# In-between keys of a sampled slider: ``dmorph:<name>@<k>``.
+SAMPLE_SEPARATOR = "@"
+# Vertex-group prefixes of the parts workflow (DESIGN §3.7).
+PART_PREFIX = "part."
+BLEND_PREFIX = "blend."
+RAMP_PREFIX = "ramp."
 # Shape keys accept slider limits in [-10, 10].
 LIMIT = 10.0
 
@@ -36,9 +43,24 @@ def rig_key_name(name):
     return RIG_KEY_PREFIX + name
 
 
+def sample_key_name(name, k):
+    """In-between shape key ``k`` of the sampled slider called ``name``."""
+    return f"{RIG_KEY_PREFIX}{name}{SAMPLE_SEPARATOR}{k}"
+
+
+def slider_key_names(name, key_names):
+    """Which of ``key_names`` belong to the slider called ``name``: its
+    linear key ``dmorph:<name>`` and its in-betweens ``dmorph:<name>@<k>``."""
+    own = rig_key_name(name)
+    return [k for k in key_names
+            if k == own or (k.startswith(own + SAMPLE_SEPARATOR)
+                            and k[len(own) + 1:].isdigit())]
+
+
 def _clean_name(name):
-    # Quotes and backslashes would break the '["dm_..."]' data paths.
-    name = name.replace('"', "'").replace("\\", "/").strip()
+    # Quotes and backslashes would break the '["dm_..."]' data paths; '@'
+    # separates a sampled slider's name from its in-between number.
+    name = name.replace('"', "'").replace("\\", "/").replace(SAMPLE_SEPARATOR, "_").strip()
     return name or "Slider"
 
 
@@ -103,10 +125,10 @@ def _rename_slider(slider, context):
     keys = ob.data.shape_keys if ob.type == 'MESH' else None
     if keys is None:
         return
-    block = keys.key_blocks.get(rig_key_name(old_name))
-    if block is not None:
+    old_key, new_key = rig_key_name(old_name), rig_key_name(slider.name)
+    for key in slider_key_names(old_name, [kb.name for kb in keys.key_blocks]):
         # Renaming a key block also re-paths the drivers on it.
-        block.name = rig_key_name(slider.name)
+        keys.key_blocks[key].name = new_key + key[len(old_key):]
     if keys.animation_data is not None:
         for fc in keys.animation_data.drivers:
             for var in fc.driver.variables:
@@ -128,6 +150,26 @@ def _update_limits(slider, context):
 
 def _poll_model_object(slider, ob):
     return ob.type == 'MESH' and ob != slider.id_data
+
+
+def _poll_mesh_object(item, ob):
+    return ob.type == 'MESH' and ob != item.id_data
+
+
+class DMORPH_PG_merge_part(PropertyGroup):
+    """One row of a merge slider: a painted part and the model it comes from."""
+
+    part: StringProperty(name="Part", description="Vertex group of the part, e.g. part.head")
+    source: EnumProperty(
+        name="From",
+        items=[('TEMPLATE', "Template", "The template's own shape (the Basis)"),
+               ('SHAPE_KEY', "Shape Key", "A shape key of the template"),
+               ('OBJECT', "Object", "Another mesh object with the same vertex count and order")],
+        default='SHAPE_KEY')
+    model_key: StringProperty(name="Shape Key", description="Shape key the part comes from")
+    model_object: PointerProperty(
+        name="Object", type=bpy.types.Object, poll=_poll_mesh_object,
+        description="Mesh object the part comes from, in correspondence with the template")
 
 
 class DMORPH_PG_slider(PropertyGroup):
@@ -161,6 +203,62 @@ class DMORPH_PG_slider(PropertyGroup):
     ramp_high: FloatProperty(
         name="Ramp End", min=0.0, max=1.0, default=1.0, subtype='FACTOR',
         description="Height (share of the extent along the axis) where ω reaches 1")
+    kind: EnumProperty(
+        name="Kind",
+        items=[('MORPH', "Morph", "Blend a model into the template"),
+               ('SIZE', "Size", "Scale a part through its ramp: factor s^ω (core.parts.resize_part)"),
+               ('MERGE', "Merge", "Each part from its chosen model, blended across the "
+                                  "conjunctions (core.parts.merge); ω goes from the template "
+                                  "to the merged creature")],
+        default='MORPH')
+    mode: EnumProperty(
+        name="Mode",
+        items=[('LINEAR', "Linear", "Eq. 2: one exact shape key (a turning part collapses "
+                                    "half-way)"),
+               ('POSE', "Pose-Separated", "Eq. 8: each rigid part (part.* groups) turns by a "
+                                         "slerped rotation, its shape blends linearly; sampled "
+                                         "as in-between keys"),
+               ('TRIANGLE', "Per-Triangle", "Polar Q = RS per triangle, R slerped, S linear; "
+                                            "needs no parts; sampled as in-between keys")],
+        default='LINEAR')
+    samples: IntProperty(
+        name="Samples", min=2, max=64, default=8,
+        description="Values of ω a non-linear slider is solved at, ends included; each "
+                    "becomes an in-between shape key, played by hat functions of the slider")
+    size_factor: FloatProperty(
+        name="Size at 1", min=0.01, max=100.0, soft_min=0.1, soft_max=10.0, default=2.0,
+        description="Scale of the part at ω = 1 (ω = -1 gives its inverse, 0 the template)")
+    merge_parts: CollectionProperty(type=DMORPH_PG_merge_part)
+    active_merge_part: IntProperty(name="Active Merge Part", default=0, min=0)
+    merge_mode: EnumProperty(
+        name="Merge Blend",
+        items=[('LINEAR', "Linear", "Eq. 2: matrices blended linearly in the conjunctions"),
+               ('POLAR', "Polar", "Rotations and stretches blended apart in the conjunctions "
+                                  "(models whose parts differ in pose)")],
+        default='LINEAR')
+    merge_stiffness: FloatProperty(
+        name="Part Stiffness", min=0.01, soft_max=20.0, default=5.0,
+        description="Weight of the parts' edges against the conjunction's in the solve: "
+                    "above 1 each part keeps its own shape and the conjunction takes the "
+                    "mismatch (1 is the paper's plain solve)")
+    refine: BoolProperty(
+        name="Refine Interpenetration", default=False,
+        description="Push the moving part out of the obstacle in every sample (eq. 4-7); "
+                    "makes even a linear slider a sampled one")
+    refine_moving: StringProperty(name="Moving", description="Vertex group that must stay "
+                                                             "outside, e.g. part.ear")
+    refine_obstacle: StringProperty(name="Obstacle", description="Vertex group it must not "
+                                                                 "enter, e.g. part.head")
+    refine_epsilon: FloatProperty(
+        name="Epsilon", min=0.0, soft_max=0.05, default=0.003, precision=4,
+        description="How far outside an offending vertex is put, as a share of the "
+                    "template's bounding-box diagonal")
+    refine_w_s: FloatProperty(name="Smooth Warp", min=0.0, default=1.0,
+                              description="Weight w_s of the smooth-warping term (eq. 5)")
+    refine_w_d: FloatProperty(name="Damping", min=1e-6, default=0.1,
+                              description="Weight w_d of the damping term (eq. 6)")
+    refine_iterations: IntProperty(name="Iterations", min=1, max=200, default=20,
+                                   description="Bound on the refinement's solves")
     minimum: FloatProperty(
         name="Min", min=-LIMIT, max=LIMIT, default=0.0, update=_update_limits,
         description="Lowest slider value (below 0 extrapolates away from the model)")
@@ -183,10 +281,20 @@ class DMORPH_PG_template(PropertyGroup):
     w_s: FloatProperty(
         name="Smoothness", min=1e-6, default=1.0, soft_max=100.0,
         description="Weight w_s of the smoothness term of eq. 1")
+    geodesic: EnumProperty(
+        name="Geodesics",
+        items=[('DIJKSTRA', "Dijkstra", "Shortest paths along edges (the paper)"),
+               ('HEAT', "Heat", "Heat method: smoother ramps")],
+        default='DIJKSTRA',
+        description="How distances across a conjunction (blend.*) are measured for its ramp")
+    group_name: StringProperty(
+        name="Name", default="head",
+        description="Name of the part or conjunction the selection buttons make "
+                    "(part.<name> / blend.<name>)")
     status: StringProperty(name="Status", default="")
 
 
-classes = (DMORPH_PG_slider, DMORPH_PG_template)
+classes = (DMORPH_PG_merge_part, DMORPH_PG_slider, DMORPH_PG_template)
 
 
 def register():

@@ -9,6 +9,9 @@ Nothing else in the extension checks ``bpy.app.version``.
 
 Differences handled without a branch, noted here so nobody adds one:
 
+* A new driver F-curve holds two keyframes, (0, 0) and (1, 1), in 5.0 and
+  a Generator modifier instead in 4.2; :func:`clear_driver_curve` removes
+  both kinds before a rig sets its own keyframes.
 * A new ``ShapeKey`` starts at value 1.0 in 5.0 (0.0 in 4.2);
   ``shape_keys.write_key`` sets 0 on every key it creates.
 * In 4.2 ``bpy.props`` data of an ID is stored among its custom
@@ -18,7 +21,8 @@ Differences handled without a branch, noted here so nobody adds one:
 
 import bpy
 
-__all__ = ["action_fcurves", "remove_fcurves", "rename_fcurves", "blender_version"]
+__all__ = ["action_fcurves", "remove_fcurves", "rename_fcurves", "clear_driver_curve",
+           "blender_version"]
 
 
 def _fcurve_owner(id_data):
@@ -70,6 +74,18 @@ def rename_fcurves(id_data, old_path, new_path):
     for fc in moved:
         fc.data_path = new_path
     return len(moved)
+
+
+def clear_driver_curve(fcurve):
+    """Remove every keyframe point and modifier of a driver F-curve."""
+    for modifier in list(fcurve.modifiers):
+        fcurve.modifiers.remove(modifier)
+    points = fcurve.keyframe_points
+    if hasattr(points, "clear"):
+        points.clear()
+    else:
+        while len(points):
+            points.remove(points[0], fast=True)
 
 
 def blender_version():

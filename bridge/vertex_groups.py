@@ -19,7 +19,8 @@ Writes call ``VertexGroup.add`` once per distinct weight.
 
 import numpy as np
 
-__all__ = ["read_weights", "write_weights"]
+__all__ = ["read_weights", "read_group_weights", "write_weights", "selected_vertices",
+           "assign_weight", "remove_from_group"]
 
 
 def _group(ob, name):
@@ -48,6 +49,73 @@ def read_weights(ob, name):
                 w[v.index] = g.weight
                 break
     return w
+
+
+def read_group_weights(ob, names):
+    """Weights of several vertex groups in one pass over the vertices.
+
+    Parameters
+    ----------
+    ob : bpy.types.Object
+    names : sequence of str
+        Existing vertex groups.
+
+    Returns
+    -------
+    (k, n) float64 array
+        Row i holds group ``names[i]``, 0 where a vertex is not in it.
+    """
+    from .mesh import ensure_object_mode_data
+
+    ensure_object_mode_data(ob)
+    row = {_group(ob, name).index: i for i, name in enumerate(names)}
+    vertices = ob.data.vertices
+    W = np.zeros((len(names), len(vertices)))
+    if not row:
+        return W
+    for v in vertices:
+        for g in v.groups:
+            i = row.get(g.group)
+            if i is not None:
+                W[i, v.index] = g.weight
+    return W
+
+
+def selected_vertices(ob):
+    """Indices of the selected vertices of a mesh object (the Edit-Mode
+    selection is flushed first), (k,) int64."""
+    from .mesh import ensure_object_mode_data
+
+    ensure_object_mode_data(ob)
+    vertices = ob.data.vertices
+    select = np.zeros(len(vertices), dtype=bool)
+    vertices.foreach_get("select", select)
+    return np.flatnonzero(select)
+
+
+def assign_weight(ob, name, indices, weight=1.0):
+    """Give the vertices ``indices`` the weight ``weight`` in group ``name``
+    (made if missing); other vertices keep theirs. Object Mode only: Blender
+    refuses ``VertexGroup.add`` in Edit Mode.
+
+    Returns
+    -------
+    bpy.types.VertexGroup
+    """
+    group = ob.vertex_groups.get(name) or ob.vertex_groups.new(name=name)
+    indices = np.asarray(indices, dtype=np.int64)
+    if len(indices):
+        group.add(indices.tolist(), float(weight), 'REPLACE')
+    return group
+
+
+def remove_from_group(ob, name, indices):
+    """Take the vertices ``indices`` out of group ``name`` (Object Mode only)."""
+    group = _group(ob, name)
+    indices = np.asarray(indices, dtype=np.int64)
+    if len(indices):
+        group.remove(indices.tolist())
+    return group
 
 
 def write_weights(ob, name, w):

@@ -5,12 +5,14 @@ import bpy
 from bpy.props import StringProperty
 
 from ..bridge import compat, shape_keys
-from ..properties import ensure_slider_prop, rig_key_name, unique_slider_name
+from ..properties import ensure_slider_prop, slider_key_names, unique_slider_name
 
-__all__ = ["add_slider", "remove_slider", "set_slider_value", "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove"]
+__all__ = ["add_slider", "remove_slider", "set_slider_value", "add_merge_part",
+           "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove", "DMORPH_OT_merge_part_add",
+           "DMORPH_OT_merge_part_remove"]
 
 
-def add_slider(ob, name="", model_key="", model_object=None):
+def add_slider(ob, name="", model_key="", model_object=None, kind='MORPH', mode='LINEAR'):
     """Append a slider to ``ob.dmorph.sliders`` with its value property.
 
     Parameters
@@ -24,6 +26,8 @@ def add_slider(ob, name="", model_key="", model_object=None):
         A shape key of ``ob`` as model (kind SHAPE_KEY).
     model_object : bpy.types.Object, optional
         A mesh object as model (kind OBJECT); wins over ``model_key``.
+    kind : {'MORPH', 'SIZE', 'MERGE'}
+    mode : {'LINEAR', 'POSE', 'TRIANGLE'}
 
     Returns
     -------
@@ -42,13 +46,15 @@ def add_slider(ob, name="", model_key="", model_object=None):
     else:
         slider.model_kind = 'SHAPE_KEY'
         slider.model_key = model_key
+    slider.kind, slider.mode = kind, mode
     ensure_slider_prop(ob, slider)
     settings.active_slider = len(settings.sliders) - 1
     return slider
 
 
 def remove_slider(ob, index):
-    """Remove a slider, its value property, its keyframes and its rig key.
+    """Remove a slider, its value property, its keyframes and its rig keys
+    (the linear key and the in-betweens).
 
     Returns
     -------
@@ -65,8 +71,8 @@ def remove_slider(ob, index):
         if prop in ob.keys():
             del ob[prop]
     if ob.type == 'MESH':
-        key = rig_key_name(name)
-        shape_keys.remove_keys(ob, lambda n: n == key)
+        own = set(slider_key_names(name, shape_keys.key_names(ob)))
+        shape_keys.remove_keys(ob, lambda n: n in own)
     settings.sliders.remove(index)
     settings.active_slider = min(settings.active_slider, max(len(settings.sliders) - 1, 0))
     return name
@@ -85,6 +91,31 @@ def set_slider_value(ob, name, value):
     prop = ensure_slider_prop(ob, slider)
     ob[prop] = min(max(float(value), slider.minimum), slider.maximum)
     ob.update_tag()
+
+
+def add_merge_part(slider, part, source='SHAPE_KEY', model_key="", model_object=None):
+    """Append a row "part comes from model" to a merge slider.
+
+    Parameters
+    ----------
+    slider : DMORPH_PG_slider
+    part : str
+        Vertex group of the part (``part.head``).
+    source : {'TEMPLATE', 'SHAPE_KEY', 'OBJECT'}
+    model_key : str
+    model_object : bpy.types.Object, optional
+
+    Returns
+    -------
+    The new row (a ``DMORPH_PG_merge_part``).
+    """
+    row = slider.merge_parts.add()
+    row.part, row.source = part, source
+    row.model_key = model_key
+    if model_object is not None:
+        row.model_object = model_object
+    slider.active_merge_part = len(slider.merge_parts) - 1
+    return row
 
 
 def _template(context):
@@ -139,4 +170,56 @@ class DMORPH_OT_slider_remove(bpy.types.Operator):
         return {'FINISHED'}
 
 
-classes = (DMORPH_OT_slider_add, DMORPH_OT_slider_remove)
+def _active_slider(context):
+    ob = _template(context)
+    if ob is None:
+        return None
+    settings = ob.dmorph
+    if 0 <= settings.active_slider < len(settings.sliders):
+        return settings.sliders[settings.active_slider]
+    return None
+
+
+class DMORPH_OT_merge_part_add(bpy.types.Operator):
+    """Add a part to the active merge slider (the active part.* group, from the model chosen next)"""
+
+    bl_idname = "dmorph.merge_part_add"
+    bl_label = "Add Merge Part"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        slider = _active_slider(context)
+        return slider is not None and slider.kind == 'MERGE'
+
+    def execute(self, context):
+        ob = _template(context)
+        slider = _active_slider(context)
+        group = ob.vertex_groups.active
+        part = group.name if group is not None and group.name.startswith("part.") else ""
+        add_merge_part(slider, part)
+        return {'FINISHED'}
+
+
+class DMORPH_OT_merge_part_remove(bpy.types.Operator):
+    """Remove the active row of the active merge slider"""
+
+    bl_idname = "dmorph.merge_part_remove"
+    bl_label = "Remove Merge Part"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        slider = _active_slider(context)
+        return slider is not None and len(slider.merge_parts) > 0
+
+    def execute(self, context):
+        slider = _active_slider(context)
+        index = min(slider.active_merge_part, len(slider.merge_parts) - 1)
+        slider.merge_parts.remove(index)
+        slider.active_merge_part = max(0, min(index, len(slider.merge_parts) - 1))
+        return {'FINISHED'}
+
+
+classes = (DMORPH_OT_slider_add, DMORPH_OT_slider_remove, DMORPH_OT_merge_part_add,
+           DMORPH_OT_merge_part_remove)

@@ -36,6 +36,21 @@ class DMORPH_UL_sliders(bpy.types.UIList):
         _draw_value(row, ob, item)
 
 
+class DMORPH_UL_merge_parts(bpy.types.UIList):
+    """Rows of a merge slider: part and the model it comes from."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname,
+                  index=0, flt_flag=0):
+        ob = data.id_data
+        row = layout.row(align=True)
+        row.prop_search(item, "part", ob, "vertex_groups", text="")
+        row.prop(item, "source", text="")
+        if item.source == 'SHAPE_KEY' and ob.data.shape_keys is not None:
+            row.prop_search(item, "model_key", ob.data.shape_keys, "key_blocks", text="")
+        elif item.source == 'OBJECT':
+            row.prop(item, "model_object", text="")
+
+
 class VIEW3D_PT_dmorph(bpy.types.Panel):
     """Deformation-matrix morph of the active mesh object"""
 
@@ -80,25 +95,55 @@ class VIEW3D_PT_dmorph(bpy.types.Panel):
         box = layout.box()
         box.prop(slider, "name")
         _draw_value(box, ob, slider, text="Value")
-        box.prop(slider, "model_kind", expand=True)
-        if slider.model_kind == 'SHAPE_KEY':
-            if ob.data.shape_keys is not None:
-                box.prop_search(slider, "model_key", ob.data.shape_keys, "key_blocks")
+        box.row().prop(slider, "kind", expand=True)
+        if slider.kind == 'MORPH':
+            box.prop(slider, "model_kind", expand=True)
+            if slider.model_kind == 'SHAPE_KEY':
+                if ob.data.shape_keys is not None:
+                    box.prop_search(slider, "model_key", ob.data.shape_keys, "key_blocks")
+                else:
+                    box.label(text="The template has no shape keys", icon='ERROR')
             else:
-                box.label(text="The template has no shape keys", icon='ERROR')
-        else:
-            box.prop(slider, "model_object")
-        box.prop(slider, "field")
-        if slider.field == 'PART':
-            box.prop_search(slider, "part", ob, "vertex_groups")
-        elif slider.field == 'AXIS':
-            box.row().prop(slider, "axis", expand=True)
+                box.prop(slider, "model_object")
+        elif slider.kind == 'MERGE':
+            row = box.row()
+            row.template_list("DMORPH_UL_merge_parts", "", slider, "merge_parts",
+                              slider, "active_merge_part", rows=3)
+            col = row.column(align=True)
+            col.operator("dmorph.merge_part_add", icon='ADD', text="")
+            col.operator("dmorph.merge_part_remove", icon='REMOVE', text="")
             row = box.row(align=True)
-            row.prop(slider, "ramp_low")
-            row.prop(slider, "ramp_high")
+            row.prop(slider, "merge_mode", text="")
+            row.prop(slider, "merge_stiffness")
+        if slider.kind == 'SIZE':
+            box.prop_search(slider, "part", ob, "vertex_groups")
+            box.prop(slider, "size_factor")
+        else:
+            box.prop(slider, "mode")
+            box.prop(slider, "field")
+            if slider.field == 'PART':
+                box.prop_search(slider, "part", ob, "vertex_groups")
+            elif slider.field == 'AXIS':
+                box.row().prop(slider, "axis", expand=True)
+                row = box.row(align=True)
+                row.prop(slider, "ramp_low")
+                row.prop(slider, "ramp_high")
+        if slider.kind == 'SIZE' or slider.mode != 'LINEAR' or slider.refine:
+            box.prop(slider, "samples")
+        box.prop(slider, "refine")
+        if slider.refine:
+            col = box.column(align=True)
+            col.prop_search(slider, "refine_moving", ob, "vertex_groups")
+            col.prop_search(slider, "refine_obstacle", ob, "vertex_groups")
+            row = box.row(align=True)
+            row.prop(slider, "refine_epsilon")
+            row.prop(slider, "refine_iterations")
+            row = box.row(align=True)
+            row.prop(slider, "refine_w_s")
+            row.prop(slider, "refine_w_d")
         row = box.row(align=True)
         row.prop(slider, "minimum")
         row.prop(slider, "maximum")
 
 
-classes = (DMORPH_UL_sliders, VIEW3D_PT_dmorph)
+classes = (DMORPH_UL_sliders, DMORPH_UL_merge_parts, VIEW3D_PT_dmorph)

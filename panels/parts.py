@@ -1,0 +1,55 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "Parts" sub-panel of the Morph tab: parts and conjunctions from the
+selection, their ramps, and the geodesics the ramps use."""
+
+import bpy
+
+from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
+
+
+def _template(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'MESH' else None
+
+
+class VIEW3D_PT_dmorph_parts(bpy.types.Panel):
+    """Rigid parts (part.*), conjunctions (blend.*) and their ramps (ramp.*)"""
+
+    bl_idname = "VIEW3D_PT_dmorph_parts"
+    bl_label = "Parts"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Morph"
+    bl_parent_id = "VIEW3D_PT_dmorph"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        return _template(context) is not None
+
+    def draw(self, context):
+        layout = self.layout
+        ob = _template(context)
+        settings = ob.dmorph
+        layout.prop(settings, "group_name")
+        row = layout.row(align=True)
+        op = row.operator("dmorph.group_from_selection", text="Part", icon='ADD')
+        op.kind, op.action = 'PART', 'ASSIGN'
+        op = row.operator("dmorph.group_from_selection", text="Conjunction", icon='ADD')
+        op.kind, op.action = 'BLEND', 'ASSIGN'
+        row = layout.row(align=True)
+        op = row.operator("dmorph.group_from_selection", text="Part", icon='REMOVE')
+        op.kind, op.action = 'PART', 'REMOVE'
+        op = row.operator("dmorph.group_from_selection", text="Conjunction", icon='REMOVE')
+        op.kind, op.action = 'BLEND', 'REMOVE'
+        col = layout.column(align=True)
+        for group in ob.vertex_groups:
+            for prefix, icon in ((PART_PREFIX, 'MESH_CUBE'), (BLEND_PREFIX, 'MOD_SMOOTH'),
+                                 (RAMP_PREFIX, 'MOD_VERTEX_WEIGHT')):
+                if group.name.startswith(prefix):
+                    col.label(text=group.name, icon=icon)
+        layout.prop(settings, "geodesic")
+        layout.operator("dmorph.ramps_compute", icon='MOD_VERTEX_WEIGHT')
+
+
+classes = (VIEW3D_PT_dmorph_parts,)

@@ -1,0 +1,578 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The parts rig in Blender: part and conjunction groups from the selection,
+ramps, pose-separated / per-triangle / size / merge sliders played by
+in-between shape keys, interpenetration refinement on the samples, and a
+saved file that plays without the extension."""
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import bmesh
+import bpy
+import numpy as np
+import pytest
+
+from deformation_morph.core import collide, mesh, parts, primitives, regions
+from deformation_morph.core.deformation import matrices_to_models
+
+RIG = "bl_ext.dev.deformation_morph"
+
+
+@pytest.fixture
+def api(ext):
+    class API:
+        mesh = importlib.import_module(f"{RIG}.bridge.mesh")
+        keys = importlib.import_module(f"{RIG}.bridge.shape_keys")
+        groups = importlib.import_module(f"{RIG}.bridge.vertex_groups")
+        rig = importlib.import_module(f"{RIG}.operators.rig")
+        sliders = importlib.import_module(f"{RIG}.operators.sliders")
+        parts = importlib.import_module(f"{RIG}.operators.parts")
+    return API
+
+
+# ---------------------------------------------------------------- made meshes
+
+def tube(n_around=16, n_along=41, radius=0.2, length=3.2):
+    """Open tube along z, (V, F)."""
+    t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    z = np.linspace(0, length, n_along)
+    V = np.stack([np.tile(radius * np.cos(t), n_along), np.tile(radius * np.sin(t), n_along),
+                  np.repeat(z, n_around)], 1)
+    i = np.arange(n_along - 1)[:, None] * n_around
+    j = np.arange(n_around)[None]
+    a, b = (i + j).ravel(), (i + (j + 1) % n_around).ravel()
+    return V, np.concatenate([np.stack([a, b, b + n_around], 1),
+                              np.stack([a, b + n_around, a + n_around], 1)])
+
+
+def bend(V, z0, rho, theta):
+    """Bend a z-tube at height z0 round an arc of radius rho by angle theta;
+    above the arc the tube is carried rigidly."""
+    y, z = V[:, 1], V[:, 2]
+    s, L = z - z0, rho * theta
+    out = V.copy()
+    arc = (s > 0) & (s <= L)
+    phi = s[arc] / rho
+    out[arc, 1] = -rho + (rho + y[arc]) * np.cos(phi)
+    out[arc, 2] = z0 + (rho + y[arc]) * np.sin(phi)
+    end = s > L
+    r = s[end] - L
+    out[end, 1] = -rho + (rho + y[end]) * np.cos(theta) - r * np.sin(theta)
+    out[end, 2] = z0 + (rho + y[end]) * np.sin(theta) + r * np.cos(theta)
+    return out
+
+
+def bent_tube(api, degrees=120.0, z0=1.4, rho=0.4):
+    """A tube object 'Arm' with its end turned by ``degrees`` as shape key
+    'Bent'; masks of the base, the end and the joint between."""
+    V, F = tube()
+    M = bend(V, z0, rho, np.radians(degrees))
+    ob = api.mesh.new_mesh_object("Arm", V, F)
+    api.keys.ensure_basis(ob)
+    api.keys.write_key(ob, "Bent", M)
+    z = V[:, 2]
+    base = z < z0 - 1e-9
+    end = z > z0 + rho * np.radians(degrees) + 1e-9
+    return ob, V, F, M, base, end, ~base & ~end
+
+
+def select(ob, mask):
+    """Select the vertices in ``mask`` in Edit Mode, as a user would."""
+    bpy.context.view_layer.objects.active = ob
+    if ob.mode != 'EDIT':
+        bpy.ops.object.mode_set(mode='EDIT')
+    bm = bmesh.from_edit_mesh(ob.data)
+    bm.verts.ensure_lookup_table()
+    for v in bm.verts:
+        v.select_set(bool(mask[v.index]))
+    bm.select_flush_mode()
+    bmesh.update_edit_mesh(ob.data)
+
+
+def paint(ob, kind, name, mask):
+    """part.<name> / blend.<name> from the selection through the operator."""
+    select(ob, mask)
+    assert bpy.ops.dmorph.group_from_selection(kind=kind, name=name) == {'FINISHED'}
+    bpy.ops.object.mode_set(mode='OBJECT')
+
+
+def paint_tube(ob, base, end, joint):
+    paint(ob, 'PART', "base", base)
+    paint(ob, 'PART', "end", end)
+    paint(ob, 'BLEND', "joint", joint)
+
+
+def evaluated(ob):
+    bpy.context.view_layer.update()
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    ev = ob.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    co = np.empty(3 * len(me.vertices), dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    ev.to_mesh_clear()
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def play(ob, prop, value):
+    ob[prop] = value
+    ob.update_tag()
+    return evaluated(ob)
+
+
+def diagonal(V):
+    return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+
+
+def tube_ramps(V, F, base, end, joint, method="dijkstra"):
+    names, Wv, _ = regions.conjunction_weights(V, F, {"base": base * 1.0, "end": end * 1.0},
+                                               [joint], method=method)
+    assert names == ["base", "end"]
+    return Wv, np.stack([base, end]) * 1.0
+
+
+def direct_pose(V, F, M, Wv, painted, field=None):
+    """The core's pose-separated blend function, as a test would call it."""
+    Q = matrices_to_models(V, M[None], F)[0]
+    return parts.Morpher(V, F, M, Q=Q).blend_function(
+        "pose", field=field, rotation_weights=Wv, rotation_parts=painted)
+
+
+# ---------------------------------------------------------------- groups and ramps
+
+def test_part_and_conjunction_groups_from_the_selection(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    keep = ob.vertex_groups.new(name="part.base")
+    # A weight painted before must survive an assignment that does not select it.
+    outside = int(np.flatnonzero(~base)[0])
+    keep.add([outside], 0.3, 'REPLACE')
+    select(ob, base)
+    assert bpy.ops.dmorph.group_from_selection(kind='PART', name="base") == {'FINISHED'}
+    assert ob.mode == 'EDIT'  # the operator steps out to write and back in
+    bpy.ops.object.mode_set(mode='OBJECT')
+    w = api.groups.read_weights(ob, "part.base")
+    assert np.all(w[base] == 1.0)
+    assert w[outside] == pytest.approx(0.3)
+    assert np.count_nonzero(w) == base.sum() + 1
+    # The panel's Name is the default; a prefixed name is kept as it is.
+    ob.dmorph.group_name = "joint"
+    select(ob, joint)
+    bpy.ops.dmorph.group_from_selection(kind='BLEND')
+    bpy.ops.dmorph.group_from_selection(kind='PART', name="part.end")  # wrong, then fixed:
+    bpy.ops.dmorph.group_from_selection(kind='PART', name="end", action='REMOVE')
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert np.array_equal(api.groups.read_weights(ob, "blend.joint") > 0, joint)
+    assert not np.any(api.groups.read_weights(ob, "part.end") > 0)
+    # Object Mode uses the stored selection.
+    ob.data.vertices.foreach_set("select", end)
+    api.parts.group_from_selection(ob, 'PART', "end")
+    assert np.array_equal(api.groups.read_weights(ob, "part.end") > 0, end)
+    # Nothing selected: a clear error, nothing made.
+    ob.data.vertices.foreach_set("select", np.zeros(len(V), dtype=bool))
+    with pytest.raises(api.parts.PartsError, match="'Arm': no vertex is selected"):
+        api.parts.group_from_selection(ob, 'PART', "other")
+    assert ob.vertex_groups.get("part.other") is None
+
+
+@pytest.mark.parametrize("method", ["DIJKSTRA", "HEAT"])
+def test_ramp_groups_are_a_partition_of_unity(api, method):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    ob.dmorph.geodesic = method
+    bpy.context.view_layer.objects.active = ob
+    assert bpy.ops.dmorph.ramps_compute() == {'FINISHED'}
+    r_base = api.groups.read_weights(ob, "ramp.base")
+    r_end = api.groups.read_weights(ob, "ramp.end")
+    assert np.abs(r_base + r_end - 1.0).max() < 1e-6  # float32 weights
+    assert np.all(r_base[base] == 1) and np.all(r_end[end] == 1)
+    inner = joint & (r_base > 1e-6) & (r_end > 1e-6)
+    assert inner.sum() >= 0.75 * joint.sum()  # all but the two rim rings
+    Wv, _ = tube_ramps(V, F, base, end, joint, method.lower())
+    assert np.abs(r_end - Wv[1]).max() < 1e-6
+    # Along the tube the end's ramp rises with height through the joint.
+    z = V[:, 2]
+    order = np.argsort(z[joint])
+    assert np.all(np.diff(r_end[joint][order]) >= -1e-3)
+
+
+# ---------------------------------------------------------------- in-betweens
+
+def test_in_betweens_equal_the_direct_solve_at_every_sample(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    result = api.rig.build_rig(ob)
+    omegas = result.samples["Bent"]
+    assert len(omegas) == 8 and omegas[0] == 0 and omegas[-1] == 1
+    # The sample at ω = 0 is the Basis: no key for it.
+    assert result.keys == [f"dmorph:Bent@{k}" for k in range(1, 8)]
+    f = direct_pose(V, F, M, *tube_ramps(V, F, base, end, joint))
+    diag = diagonal(V)
+    errors = [np.abs(play(ob, slider.prop_name, w) - f(w)).max() / diag for w in omegas]
+    print(f"\npose slider, tube bent 120°: largest error at the 8 samples "
+          f"{max(errors):.1e} of the diagonal")
+    assert max(errors) < 1e-6
+    # Outside the range the ends hold (constant extrapolation of the hats).
+    assert np.abs(play(ob, slider.prop_name, 1.0) - f(1.0)).max() < 1e-6 * diag
+
+
+def test_in_betweens_need_no_python(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    api.sliders.add_slider(ob, model_key="Bent", mode='TRIANGLE')
+    result = api.rig.build_rig(ob)
+    drivers = ob.data.shape_keys.animation_data.drivers
+    assert sorted(fc.data_path for fc in drivers) == sorted(
+        f'key_blocks["{k}"].value' for k in result.keys)
+    omegas = result.samples["Bent"]
+    hats = parts.hat_keyframes(omegas)
+    for fc in drivers:
+        k = int(fc.data_path.split("@")[1].split('"')[0])
+        assert fc.driver.type == 'AVERAGE' and fc.driver.is_valid
+        (var,) = fc.driver.variables
+        assert var.targets[0].id == ob and var.targets[0].data_path == '["dm_Bent"]'
+        assert len(fc.modifiers) == 0 and fc.extrapolation == 'CONSTANT'
+        pts = np.array([tuple(p.co) for p in fc.keyframe_points])
+        assert np.allclose(pts, hats[k], atol=1e-7)
+        assert {p.interpolation for p in fc.keyframe_points} == {'LINEAR'}
+
+
+def test_error_between_samples_falls_with_the_sample_count(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    f = direct_pose(V, F, M, *tube_ramps(V, F, base, end, joint))
+    fine = np.linspace(0, 1, 61)
+    exact = f(fine)
+    diag = diagonal(V)
+    errors = []
+    print("\npose slider, tube bent 120°: evaluated Blender mesh against the direct solve")
+    for N in (2, 3, 5, 8, 17):
+        slider.samples = N
+        api.rig.build_rig(ob)
+        err = max(np.abs(play(ob, slider.prop_name, w) - X).max() for w, X in zip(fine, exact))
+        errors.append(err / diag)
+        print(f"  N = {N:2d}: largest error between samples {errors[-1]:.2e} of the diagonal")
+    assert all(b < a for a, b in zip(errors, errors[1:]))
+    assert errors[3] < 0.01  # the default N = 8: under 1% of the diagonal anywhere
+
+
+# ---------------------------------------------------------------- collapse
+
+def part_area(X, F, faces):
+    return mesh.face_areas(X, F)[faces].sum()
+
+
+def test_pose_slider_keeps_a_turning_part_whole(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    pose = api.sliders.add_slider(ob, "Pose", model_key="Bent", mode='POSE')
+    linear = api.sliders.add_slider(ob, "Linear", model_key="Bent")
+    api.rig.build_rig(ob)
+    endf = end[F].all(axis=1)
+    mean = 0.5 * (part_area(V, F, endf) + part_area(M, F, endf))
+    X_pose = play(ob, pose.prop_name, 0.5)
+    play(ob, pose.prop_name, 0.0)
+    X_lin = play(ob, linear.prop_name, 0.5)
+    r_pose, r_lin = part_area(X_pose, F, endf) / mean, part_area(X_lin, F, endf) / mean
+    print(f"\ntube bent 120°, end part's area at ω = 0.5 / mean of the ends (Blender mesh): "
+          f"pose-separated {r_pose:.4f}, linear {r_lin:.4f}")
+    assert abs(r_pose - 1) < 0.05
+    assert r_lin < 0.95
+
+
+def test_pose_slider_turns_dog_ears_without_collapse(api):
+    V, F = primitives.creature(primitives.DOG, resolution=1)
+    Vp, _ = primitives.creature(primitives.DOG, ear_angle=5.0, resolution=1)  # pricked
+    moved = np.linalg.norm(Vp - V, axis=1)
+    ears = moved > 0.25 * moved.max()
+    root = (moved > 1e-9) & ~ears
+    ob = api.mesh.new_mesh_object("Dog", V, F)
+    api.keys.ensure_basis(ob)
+    api.keys.write_key(ob, "Pricked", Vp)
+    paint(ob, 'PART', "ear_l", ears & (V[:, 1] > 0))
+    paint(ob, 'PART', "ear_r", ears & (V[:, 1] < 0))
+    paint(ob, 'BLEND', "ear_root", root)  # the rest of the dog: the implicit part "rest"
+    slider = api.sliders.add_slider(ob, "Ears", model_key="Pricked", mode='POSE')
+    slider.samples = 9  # ω = 0.5 is a sample
+    api.rig.build_rig(ob)
+    X = play(ob, slider.prop_name, 0.5)
+    print("\ndog ears from hanging (115°) to pricked (5°), area at ω = 0.5 / mean of the ends:")
+    for side, mask in (("left", ears & (V[:, 1] > 0)), ("right", ears & (V[:, 1] < 0))):
+        faces = mask[F].all(axis=1)
+        ratio = part_area(X, F, faces) / (0.5 * (part_area(V, F, faces) + part_area(Vp, F, faces)))
+        print(f"  {side} ear {ratio:.4f}")
+        assert abs(ratio - 1) < 0.05
+    assert np.abs(play(ob, slider.prop_name, 1.0) - Vp).max() < 1e-6 * diagonal(V)
+
+
+# ---------------------------------------------------------------- size and merge
+
+def test_size_slider_evaluates_to_resize_part(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    slider = api.sliders.add_slider(ob, "Size", kind='SIZE')
+    slider.part, slider.size_factor = "part.end", 2.0
+    slider.minimum, slider.maximum, slider.samples = -1.0, 1.0, 5
+    result = api.rig.build_rig(ob)
+    assert result.samples["Size"].tolist() == [-1.0, -0.5, 0.0, 0.5, 1.0]
+    Wv, _ = tube_ramps(V, F, base, end, joint)
+    diag = diagonal(V)
+    for w in result.samples["Size"]:
+        expected = parts.resize_part(V, F, Wv[1], 2.0 ** w)
+        assert np.abs(play(ob, slider.prop_name, w) - expected).max() < 1e-6 * diag, w
+    X = play(ob, slider.prop_name, 1.0)
+    extent = np.ptp(X[end], axis=0).max() / np.ptp(V[end], axis=0).max()
+    assert extent == pytest.approx(2.0, rel=0.02)
+    assert np.abs(X[base] - V[base]).max() < 1e-6 * diag  # the base stays
+
+
+def test_merge_slider_evaluates_to_core_merge(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    A = V * [1.5, 1.5, 1.0]                       # a thick tube
+    B = bend(V * [0.7, 0.7, 1.0], 1.4, 0.4, np.radians(60))  # a thin one, bent
+    api.keys.write_key(ob, "Thick", A)
+    api.keys.write_key(ob, "Thin", B)
+    paint_tube(ob, base, end, joint)
+    slider = api.sliders.add_slider(ob, "Chimera", kind='MERGE')
+    api.sliders.add_merge_part(slider, "part.base", 'SHAPE_KEY', "Thick")
+    api.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Thin")
+    slider.merge_stiffness = 5.0
+    result = api.rig.build_rig(ob)
+    assert result.keys == ["dmorph:Chimera"]  # linear in ω: one exact key
+    Wv, _ = tube_ramps(V, F, base, end, joint)
+    models = np.stack([A, B])
+    expected = parts.merge(V, F, models, Wv, Q_models=matrices_to_models(V, models, F),
+                           part_stiffness=5.0)
+    diag = diagonal(V)
+    X = play(ob, slider.prop_name, 1.0)
+    assert np.abs(X - expected).max() < 1e-6 * diag
+    # Away from the joint each part is its model's (up to where the merge puts it).
+    basef = (V[:, 2] < 1.0)[F].all(axis=1)
+    endf = (V[:, 2] > 2.6)[F].all(axis=1)
+    assert np.allclose(mesh.face_areas(X, F)[basef], mesh.face_areas(A, F)[basef], rtol=0.02)
+    assert np.allclose(mesh.face_areas(X, F)[endf], mesh.face_areas(B, F)[endf], rtol=0.02)
+    half = play(ob, slider.prop_name, 0.5)
+    assert np.abs(half - 0.5 * (V + expected)).max() < 1e-6 * diag
+    # A part left out of the list stays the template's; the same merge in
+    # pose-separated mode is sampled.
+    slider.merge_parts.remove(0)
+    slider.mode = 'POSE'
+    result = api.rig.build_rig(ob)
+    assert result.keys == [f"dmorph:Chimera@{k}" for k in range(1, 8)]
+    expected = parts.merge(V, F, np.stack([V, B]), Wv,
+                           Q_models=matrices_to_models(V, np.stack([V, B]), F),
+                           part_stiffness=5.0)
+    assert np.abs(play(ob, slider.prop_name, 1.0) - expected).max() < 1e-6 * diag
+
+
+# ---------------------------------------------------------------- refinement
+
+def ear_into_head(depth=0.15):
+    """A unit-sphere head and a thin ellipsoid ear whose tip is ``depth``
+    inside it (the model), and the same ear outside (the template)."""
+    Vh, Fh = primitives.icosphere(3)
+    Ve, Fe = primitives.icosphere(2)
+    Ve = Ve * [0.15, 0.15, 0.6]
+    tilt = np.radians(30)
+    R = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    axis = R @ [0, 0, 1.0]
+    outside = Ve @ R.T + axis * (1.0 + 0.6 + 0.05)
+    inside = Ve @ R.T + axis * (1.0 + 0.6 - depth)
+    V0 = np.vstack([Vh, outside])
+    V1 = np.vstack([Vh, inside])
+    F = np.vstack([Fh, Fe + len(Vh)])
+    ear = np.zeros(len(V0), dtype=bool)
+    ear[len(Vh):] = True
+    return V0, V1, F, ear, len(Fh)
+
+
+def test_refinement_pushes_the_ear_out_in_every_sample(api):
+    V0, V1, F, ear, n_head_faces = ear_into_head()
+    ob = api.mesh.new_mesh_object("Head", V0, F)
+    api.keys.ensure_basis(ob)
+    api.keys.write_key(ob, "Sunk", V1)
+    paint(ob, 'PART', "ear", ear)
+    paint(ob, 'PART', "head", ~ear)
+    plain = api.sliders.add_slider(ob, "Plain", model_key="Sunk")
+    refined = api.sliders.add_slider(ob, "Refined", model_key="Sunk")
+    refined.refine, refined.samples = True, 3
+    refined.refine_moving, refined.refine_obstacle = "part.ear", "part.head"
+    result = api.rig.build_rig(ob)
+    assert "dmorph:Plain" in result.keys and "dmorph:Refined@2" in result.keys
+    Vh, Fh = V0[~ear], F[:n_head_faces]
+
+    def inside(X):
+        return collide.inside_closed_mesh(X[ear], Vh, Fh)
+
+    X_plain = play(ob, plain.prop_name, 1.0)
+    play(ob, plain.prop_name, 0.0)
+    X_ref = play(ob, refined.prop_name, 1.0)
+    moved = np.linalg.norm(X_ref - X_plain, axis=1)
+    print(f"\near sunk 0.15 into the head: {inside(X_plain).sum()} ear vertices inside "
+          f"without refinement, {inside(X_ref).sum()} with; largest push {moved.max():.3f}")
+    assert inside(X_plain).sum() > 10
+    assert inside(X_ref).sum() == 0
+    assert moved[~ear].max() < 1e-6           # the head is not touched
+    assert moved.max() < 0.4                  # small against the unit head
+
+
+# ---------------------------------------------------------------- rebuild, rename, errors
+
+def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    slider.samples = 4
+    api.rig.build_rig(ob)
+    assert api.keys.key_names(ob) == ["Basis", "Bent", "dmorph:Bent@1", "dmorph:Bent@2",
+                                      "dmorph:Bent@3"]
+    play(ob, "dm_Bent", 2 / 3)
+    slider.name = "Arm@2"  # '@' is the in-between separator: not allowed in names
+    assert slider.name == "Arm_2"
+    names = api.keys.key_names(ob)
+    assert names == ["Basis", "Bent", "dmorph:Arm_2@1", "dmorph:Arm_2@2", "dmorph:Arm_2@3"]
+    bpy.context.view_layer.update()
+    assert ob.data.shape_keys.key_blocks["dmorph:Arm_2@2"].value == pytest.approx(1.0)
+    slider.mode = 'LINEAR'
+    result = api.rig.build_rig(ob)
+    assert result.keys == ["dmorph:Arm_2"] and len(result.removed) == 3
+    assert api.keys.key_names(ob) == ["Basis", "Bent", "dmorph:Arm_2"]
+    assert np.array_equal(api.mesh.read_vertices(ob), V.astype(np.float32))
+    slider.mode = 'TRIANGLE'
+    api.rig.build_rig(ob)
+    api.sliders.remove_slider(ob, 0)
+    assert api.keys.key_names(ob) == ["Basis", "Bent"]
+    assert len(ob.data.shape_keys.animation_data.drivers) == 0
+
+
+def test_parts_errors_name_the_object_and_write_nothing(api):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    slider = api.sliders.add_slider(ob, model_key="Bent")
+    api.rig.build_rig(ob)
+
+    def state():
+        return ([(kb.name, kb.data[0].co[:]) for kb in ob.data.shape_keys.key_blocks],
+                len(ob.data.shape_keys.animation_data.drivers))
+
+    before = state()
+
+    def fails(match):
+        with pytest.raises(api.rig.RigError, match=match):
+            api.rig.build_rig(ob)
+        assert state() == before
+
+    slider.mode = 'POSE'
+    fails(r"slider 'Bent' of 'Arm': 'Arm' has no part\.\* vertex groups")
+    slider.mode, slider.kind = 'LINEAR', 'SIZE'
+    fails("slider 'Bent' of 'Arm': no part")
+    slider.kind = 'MERGE'
+    fails("no parts chosen to merge")
+    paint_tube(ob, base, end, joint)
+    api.sliders.add_merge_part(slider, "part.nose", 'SHAPE_KEY', "Bent")
+    fails("'part.nose' is not a part of 'Arm'")
+    slider.merge_parts[0].part = "part.end"
+    slider.merge_parts[0].model_key = "Missing"
+    fails("'Arm' has no shape key 'Missing'")
+    slider.kind, slider.refine = 'MORPH', True
+    fails("refinement needs a moving part")
+    # A vertex in no part and no conjunction is fine (the implicit rest);
+    # a conjunction that touches no part is not.
+    ob.vertex_groups.remove(ob.vertex_groups["part.base"])
+    ob.vertex_groups.remove(ob.vertex_groups["part.end"])
+    ob.vertex_groups.new(name="part.end").add(np.flatnonzero(end).tolist(), 1.0, 'REPLACE')
+    slider.refine, slider.mode = False, 'POSE'
+    api.rig.build_rig(ob)  # base is the implicit 'rest' part now
+    assert state() != before
+    with pytest.raises(api.parts.PartsError, match="'Arm': the part ramps could not be made"):
+        g = ob.vertex_groups["blend.joint"]
+        g.add(np.flatnonzero(~joint).tolist(), 1.0, 'REPLACE')  # the conjunction is everything
+        api.parts.read_parts(ob, V, F)
+
+
+def test_parts_panel_names_existing_properties_and_operators(ext):
+    import pathlib
+    import re
+
+    assert bpy.types.VIEW3D_PT_dmorph_parts.is_registered
+    assert bpy.types.DMORPH_UL_merge_parts.is_registered
+    properties = importlib.import_module(f"{RIG}.properties")
+    known = {p.identifier for cls in properties.classes for p in cls.bl_rna.properties}
+    root = pathlib.Path(ext.__file__).parent
+    source = (root / "panels" / "parts.py").read_text() + (root / "panels" / "morph.py").read_text()
+    used = set(re.findall(r'\.prop(?:_search)?\((?:slider|settings|item), "(\w+)"', source))
+    assert {"mode", "kind", "samples", "geodesic", "group_name", "size_factor"} <= used
+    assert used <= known, used - known
+    for idname in set(re.findall(r'\.operator\("(dmorph\.\w+)"', source)):
+        assert hasattr(bpy.types, f"DMORPH_OT_{idname.split('.')[1]}"), idname
+    for name in ("group_from_selection", "ramps_compute", "merge_part_add", "merge_part_remove"):
+        assert {'REGISTER', 'UNDO'} <= getattr(bpy.types, f"DMORPH_OT_{name}").bl_options
+
+
+# ---------------------------------------------------------------- without the extension
+
+CHILD = textwrap.dedent("""
+    import json, sys
+    import bpy
+    import numpy as np
+
+    path, out = sys.argv[1], sys.argv[2]
+    bpy.ops.wm.open_mainfile(filepath=path)
+    ob = bpy.data.objects["Arm"]
+    report = {
+        "extension_enabled": any("deformation_morph" in a.module
+                                 for a in bpy.context.preferences.addons),
+        "dmorph_registered": hasattr(bpy.types.Object, "dmorph"),
+        "auto_exec": bpy.context.preferences.filepaths.use_scripts_auto_execute,
+        "frames": {},
+    }
+    for frame in json.loads(sys.argv[3]):
+        bpy.context.scene.frame_set(frame)
+        ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        me = ev.to_mesh()
+        co = np.empty(3 * len(me.vertices), dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+        ev.to_mesh_clear()
+        report["frames"][str(frame)] = co.tolist()
+    with open(out, "w") as f:
+        json.dump(report, f)
+""")
+FRAMES = (1, 7, 13, 20, 31, 40)
+
+
+def test_saved_sampled_rig_plays_without_the_extension(api, tmp_path):
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    api.sliders.add_slider(ob, "Pose", model_key="Bent", mode='POSE')
+    size = api.sliders.add_slider(ob, "Size", kind='SIZE')
+    size.part = "part.end"
+    api.rig.build_rig(ob)
+    for frame, pose, grow in ((1, 0.0, 0.0), (40, 1.0, 1.0)):
+        ob["dm_Pose"], ob["dm_Size"] = pose, grow
+        ob.keyframe_insert('["dm_Pose"]', frame=frame)
+        ob.keyframe_insert('["dm_Size"]', frame=frame)
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 40
+    here = {}
+    for frame in FRAMES:
+        scene.frame_set(frame)
+        here[frame] = evaluated(ob).astype(np.float32)
+    assert np.abs(here[40] - here[1]).max() > 0.5
+    path = tmp_path / "parts_rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    out, script = tmp_path / "child.json", tmp_path / "child.py"
+    script.write_text(CHILD)
+    user = tmp_path / "empty-user-resources"
+    user.mkdir()
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    subprocess.run([sys.executable, str(script), str(path), str(out), json.dumps(FRAMES)],
+                   env=env, check=True, timeout=120, capture_output=True)
+    child = json.loads(out.read_text())
+    assert not child["extension_enabled"] and not child["dmorph_registered"]
+    assert child["auto_exec"] is False
+    for frame in FRAMES:
+        there = np.array(child["frames"][str(frame)], dtype=np.float32).reshape(-1, 3)
+        assert np.array_equal(there, here[frame]), frame
