@@ -102,8 +102,7 @@ def edges(F):
     E : (e, 2) int64 array
         Edges with ``E[:, 0] < E[:, 1]``, sorted.
     """
-    half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]).astype(np.int64)
-    return np.unique(np.sort(half, axis=1), axis=0)
+    return edge_face_counts(F)[0]
 
 
 def _edge_keys(F):
@@ -113,19 +112,27 @@ def _edge_keys(F):
     return np.sort(half, axis=1), np.tile(np.arange(m), 3)
 
 
+def _edge_ids(keys):
+    """One int64 per sorted edge, ``lo * n + hi``: np.unique on a 1-D key is
+    some 30 times faster than on rows (``axis=0``)."""
+    n = int(keys.max()) + 1 if len(keys) else 1
+    return keys[:, 0] * n + keys[:, 1], n
+
+
 def edge_face_counts(F):
     """How many triangles use each edge.
 
     Returns
     -------
     E : (e, 2) int64 array
-        Unique edges.
+        Unique edges, sorted.
     counts : (e,) int64 array
         1 on a boundary, 2 inside a manifold, more on non-manifold edges.
     """
-    keys, _ = _edge_keys(F)
-    E, counts = np.unique(keys, axis=0, return_counts=True)
-    return E, counts
+    keys, _ = _edge_keys(np.asarray(F))
+    ids, n = _edge_ids(keys)
+    uniq, counts = np.unique(ids, return_counts=True)
+    return np.stack([uniq // n, uniq % n], axis=1), counts
 
 
 def face_adjacency(F):
@@ -144,8 +151,7 @@ def face_adjacency(F):
     keys, tri = _edge_keys(F)
     if len(keys) == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.ravel()
+    _, inverse = np.unique(_edge_ids(keys)[0], return_inverse=True)
     order = np.argsort(inverse, kind="stable")
     inv_sorted, tri_sorted = inverse[order], tri[order]
     # Runs of equal edge id: pair each member with every later member. Runs are
