@@ -7,13 +7,17 @@ surface normal there is within a given angle of the query's own normal.
 Points on triangles fit better than the target's vertices alone: with
 vertices only, a template denser than the target snaps into clusters.
 
-A :class:`SurfaceQuery` is built once per target (a k-d tree of its
-vertices and a vertex-to-triangle incidence) and answers any number of
-queries. For each query point, the candidates are the triangles around its
-``k`` nearest target vertices; the exact closest point on each candidate is
-computed (Ericson, *Real-Time Collision Detection*, §5.1.5) and the nearest
-compatible one wins. That is exact whenever the closest triangle touches one
-of those vertices, which on a reasonable mesh it does for ``k`` of 4 or more.
+A :class:`SurfaceQuery` is built once per target (k-d trees of its vertices
+and of its triangle centroids, and a vertex-to-triangle incidence) and
+answers any number of queries. For each query point the candidates are the
+``neighbours`` triangles with the nearest centroids and every triangle around
+the nearest vertex; the exact closest point on each candidate is computed
+(Ericson, *Real-Time Collision Detection*, §5.1.5) and the nearest compatible
+one wins. The ring catches large triangles whose centroid is far away. It
+is a candidate search, not a proof: a point near the middle of a long sliver
+whose corners and centroid are all far can miss it and get a slightly
+farther point; on the test meshes the answers equal brute force over every
+triangle.
 """
 
 import numpy as np

@@ -101,7 +101,9 @@ def paper_schedule(w_identity=0.001, closest=(1.0, 50.0), steps=4, iterations=3,
     First ``w_S = 1, w_C = 0, w_M = 10`` (markers lead), then ``w_C`` rising
     from 1 to 50 in four steps with ``w_S = 1, w_M = 1``, closest points found
     afresh after each solve. The paper does not give ``w_I``; 0.001 is
-    Sumner & Popović's. The steps of ``w_C`` are geometric (1, 3.7, 13.6, 50):
+    Sumner & Popović's. Nor does it say in which length unit its weights
+    are; here they are in the unit :func:`correspond` is given (the
+    template's mean edge length by default). The steps of ``w_C`` are geometric (1, 3.7, 13.6, 50):
     the weight spans more than an order of magnitude and each step should
     tighten the fit by a similar factor.
 
