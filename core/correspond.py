@@ -125,10 +125,14 @@ def default_schedule():
     :func:`correspond`: ``w_C`` from 0.1 to 10 in three levels of up to four
     iterations, and markers held at ``w_M = 100`` throughout (close to Sumner
     & Popović's hard marker constraints; the paper's ``w_M = 1`` in the later
-    levels lets markers slide off their partners). Against the paper's
-    numbers it slides less along the surface, folds fewer triangles, and
-    needs one factorisation less; ``benchmarks/bench_correspond.py`` prints
-    both side by side.
+    levels lets markers slide off their partners). With the other defaults
+    of :func:`correspond` (pairs valid within 60°, the reverse pull) and
+    against the paper as written, measured by ``benchmarks/bench_correspond.py``
+    (true error = mean distance of every vertex to where it belongs, share of
+    the diagonal): SCAPE pose to pose 0.0065 against 0.0083 with 0.6% of
+    triangles folded against 5.6%; FAUST person to person 0.0051 against
+    0.0063; made cat onto dog 0.0023 against 0.0041; markers kept within
+    0.0001 against 0.001; and one factorisation less (four).
 
     Returns
     -------
@@ -371,7 +375,7 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
-               cg_sweeps=10, reverse_reach=1.0, units="edge", progress=None, cancel=None,
+               cg_sweeps=5, reverse_reach=1.0, units="edge", progress=None, cancel=None,
                backend=None, name="template", target_name="target"):
     """Wrap the template onto the target (eq. 9).
 

@@ -138,7 +138,7 @@ def test_later_iterations_reuse_the_factorisation(wrapped):
     levels = len(cc.default_schedule())
     assert solvers.count("factor") == levels          # one factorisation per weight level
     assert "pcg" in solvers or "reuse" in solvers
-    assert all(entry["cg_sweeps"] <= 10 for entry in wrapped.log)
+    assert all(entry["cg_sweeps"] <= 5 for entry in wrapped.log)
 
 
 def test_pcg_solves_an_spd_system():
