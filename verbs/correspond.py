@@ -38,6 +38,9 @@ def add_arguments(parser):
     parser.add_argument("--schedule", choices=("default", "paper"), default="default",
                         help="weights: the measured default, or the paper's own (w_C 1 to 50 in "
                              "four steps); see core/correspond.py")
+    parser.add_argument("--iterations", type=int, default=4, metavar="N",
+                        help="ICP iterations per weight level of the default schedule: more is "
+                             "slower and a little more accurate (default 4)")
     parser.add_argument("--max-angle", type=float, default=60.0, metavar="DEG",
                         help="closest pairs whose normals differ more are ignored (default 60; "
                              "the paper's 90 lets thin parts snap to their far side)")
@@ -71,6 +74,8 @@ def run(args):
         raise BadInput(f"--max-distance must be positive, got {args.max_distance}")
     if not 0 < args.max_angle <= 180:
         raise BadInput(f"--max-angle must be in (0, 180], got {args.max_angle}")
+    if args.iterations < 1:
+        raise BadInput(f"--iterations must be at least 1, got {args.iterations}")
     if not args.reverse >= 0:
         raise BadInput(f"--reverse must be 0 or more, got {args.reverse}")
     if not os.path.isfile(args.markers):
@@ -92,7 +97,8 @@ def run(args):
         if args.verbose:
             print(f"[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
 
-    schedule = core.paper_schedule() if args.schedule == "paper" else core.default_schedule()
+    schedule = core.paper_schedule() if args.schedule == "paper" \
+        else core.default_schedule(args.iterations)
     result = core.correspond(template.V, F, target.V, F_target, markers, schedule=schedule,
                              align="none" if args.no_align else "similarity",
                              max_angle=args.max_angle, max_distance=args.max_distance,

@@ -57,14 +57,15 @@ def test_wraps_and_reports(files):
 def test_template_frame_and_plain_summary(files):
     d, Vc, Fc, truth = files
     r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
-               "--out", d / "on_target.obj", "--json")
+               "--out", d / "on_target.obj", "--json", "--iterations", "2")
     assert r.returncode == 0, r.stderr
     sim = json.loads(r.stdout)["similarity"]
     r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
-               "--out", d / "back.obj", "--frame", "template", "--verbose")
+               "--out", d / "back.obj", "--frame", "template", "--verbose", "--iterations", "2")
     assert r.returncode == 0, r.stderr
     assert "wrote" in r.stdout and "matched" in r.stdout
     assert "[100.0%]" in r.stderr                          # progress lines went to stderr
+    assert r.stderr.count("iteration") == 1 + 3 * 2        # markers, then 3 levels of 2
     back = meshfile.read_mesh(d / "back.obj").V
     on_target = meshfile.read_mesh(d / "on_target.obj").V
     # The same fit, mapped back by the inverse of the markers' similarity:
