@@ -1,12 +1,27 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""``make demo``: a cat that morphs into a horse, rigged, keyframed, rendered.
+"""``make demo``: a cat that morphs into a horse, a dog whose ears turn, and a
+cat that takes a horse's head; rigged, keyframed, rendered.
 
 Everything comes from meshes the project makes itself
-(:func:`core.primitives.creature`): the cat is the template object, the horse
-one of its shape keys (same topology, so in correspondence by construction).
-The extension is enabled the way Blender does it, one slider is added, the
-rig is built with the extension's operators, the slider is keyframed from 0
-to 1 over 48 frames, and the animation is rendered to PNG frames and an MP4.
+(:func:`core.primitives.creature`; creatures of one resolution are in
+correspondence by construction). The extension is enabled the way Blender
+does it and the rigs are built with its operators:
+
+* **Cat** (middle): the horse is one of its shape keys; one linear slider
+  ("Horse", one exact shape key).
+* **Dog** (left): ears hanging (115°) on the template, pricked (5°) on the
+  model; the ears are made parts (``part.ear_l``, ``part.ear_r``) and their
+  roots a conjunction (``blend.ear_root``) from Edit-Mode selections, and a
+  pose-separated slider ("Ears", eq. 8) plays the turn as in-between shape
+  keys, so the ears swing up whole instead of shrinking through the head as
+  a linear blend would.
+* **Chimera** (right): a cat with the horse as a shape key, parts
+  ``part.head`` / ``part.body`` and the conjunction ``blend.neck``
+  (geodesic rings from the nose), and a merge slider ("Horse head") that
+  takes the head from the horse and the rest from the cat.
+
+Each slider is keyframed from 0 to 1 over the animation, which is rendered
+to PNG frames and an MP4.
 
 Run it in the project's venv (``make demo`` does)::
 
@@ -71,8 +86,163 @@ def _material(bpy, name, rgb, roughness=0.6):
     return mat
 
 
+def frame_points(P, target, direction, right, half_width, height_share, margin=0.9):
+    """Camera position looking along ``-direction`` that frames the points P.
+
+    Parameters
+    ----------
+    P : (k, 3) float array
+    target : (3,) float array
+        A first guess of what to look at.
+    direction, right : (3,) unit vectors
+        From the target towards the camera, and the picture's horizontal.
+    half_width : float
+        tan of half the horizontal field of view.
+    height_share : float
+        Frame height over width.
+
+    Returns
+    -------
+    (3,) float array
+    """
+    import numpy as np
+
+    forward = -direction
+    up = np.cross(right, forward)
+    half = np.array([half_width, half_width * height_share]) * margin
+    eye = target + direction * np.linalg.norm(P.max(axis=0) - P.min(axis=0))
+    for _ in range(6):
+        q = P - eye
+        depth = q @ forward
+        image = np.stack([q @ right, q @ up], axis=1) / depth[:, None]
+        lo, hi = image.min(axis=0), image.max(axis=0)
+        mid, scale = 0.5 * (lo + hi), (0.5 * (hi - lo) / half).max()
+        d = float(np.median(depth))
+        # Shift so the picture's middle is on the axis; then move along the
+        # axis so the wider side just fits (about right for shallow scenes).
+        eye = eye + (right * mid[0] + up * mid[1]) * d
+        eye = eye + forward * d * (1.0 - scale)
+    return eye
+
+
+def height_share(args):
+    """Frame height over width."""
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    return height / width
+
+
+def _rig(bpy, ob):
+    """Build the rig of ``ob`` with the extension's operator; returns the status."""
+    bpy.context.view_layer.objects.active = ob
+    with bpy.context.temp_override(object=ob, active_object=ob):
+        start = time.perf_counter()
+        result = bpy.ops.dmorph.rig_build()
+        seconds = time.perf_counter() - start
+    if result != {'FINISHED'}:
+        raise SystemExit(f"building the rig on '{ob.name}' failed: {ob.dmorph.status}")
+    print(f"rig of '{ob.name}' built in {seconds:.2f} s: {ob.dmorph.status}")
+    return ob.dmorph.status
+
+
+def _group_from(bpy, ob, mask, kind, name):
+    """Select ``mask`` in Edit Mode and make it part.<name> / blend.<name>
+    with the extension's operator, as a user would."""
+    import bmesh
+
+    bpy.context.view_layer.objects.active = ob
+    with bpy.context.temp_override(object=ob, active_object=ob):
+        bpy.ops.object.mode_set(mode='EDIT')
+        bm = bmesh.from_edit_mesh(ob.data)
+        bm.verts.ensure_lookup_table()
+        for v in bm.verts:
+            v.select_set(bool(mask[v.index]))
+        bm.select_flush_mode()
+        bmesh.update_edit_mesh(ob.data)
+        result = bpy.ops.dmorph.group_from_selection(kind=kind, name=name)
+        bpy.ops.object.mode_set(mode='OBJECT')
+    if result != {'FINISHED'}:
+        raise SystemExit(f"could not make the {kind.lower()} '{name}' on '{ob.name}'")
+
+
+def _keyframe(ob, prop, frames):
+    ob[prop] = 0.0
+    ob.keyframe_insert(f'["{prop}"]', frame=1)
+    ob[prop] = 1.0
+    ob.keyframe_insert(f'["{prop}"]', frame=frames)
+
+
+def _creature_object(bpy, name, V, Q, material, location):
+    import numpy as np
+
+    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
+    ob = mesh_io.new_mesh_object(name, V, Q)
+    ob.data.polygons.foreach_set("use_smooth", np.ones(len(Q), dtype=bool))
+    ob.data.materials.append(material)
+    ob.location = location
+    return ob
+
+
+def add_dog(bpy, args, location):
+    """The dog with a pose-separated ear slider. Returns (object, prop, end shapes)."""
+    import numpy as np
+
+    prims = importlib.import_module(f"{MODULE}.core.primitives")
+    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
+    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
+    V, Q = prims.creature_quads(prims.DOG, resolution=args.resolution)
+    V_up, _ = prims.creature_quads(prims.DOG, ear_angle=5.0, resolution=args.resolution)
+    dog = _creature_object(bpy, "Dog", V, Q, _material(bpy, "Dog", (0.45, 0.32, 0.24)),
+                           location)
+    shape_keys.ensure_basis(dog)
+    shape_keys.write_key(dog, "Ears up", V_up)
+    # The ears are what moves when only the ear angle changes; where they
+    # join the head moves a little (subdivision spreads the change): the root.
+    moved = np.linalg.norm(V_up - V, axis=1)
+    ears = moved > 0.25 * moved.max()
+    _group_from(bpy, dog, ears & (V[:, 1] > 0), 'PART', "ear_l")
+    _group_from(bpy, dog, ears & (V[:, 1] < 0), 'PART', "ear_r")
+    _group_from(bpy, dog, (moved > 1e-9) & ~ears, 'BLEND', "ear_root")
+    # The rest of the dog is the implicit part "rest".
+    slider = sliders.add_slider(dog, "Ears", model_key="Ears up", mode='POSE')
+    _rig(bpy, dog)
+    return dog, slider.prop_name, (V, V_up)
+
+
+def add_chimera(bpy, args, location):
+    """A cat whose merge slider takes the horse's head. Returns (object, prop, end shapes)."""
+    import numpy as np
+
+    prims = importlib.import_module(f"{MODULE}.core.primitives")
+    regions = importlib.import_module(f"{MODULE}.core.regions")
+    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
+    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
+    V, Q = prims.creature_quads(prims.CAT, resolution=args.resolution)
+    V_horse, _ = prims.creature_quads(prims.HORSE, resolution=args.resolution)
+    ob = _creature_object(bpy, "Chimera", V, Q, _material(bpy, "Chimera", (0.86, 0.62, 0.34)),
+                          location)
+    shape_keys.ensure_basis(ob)
+    shape_keys.write_key(ob, "Horse", V_horse)
+    # Head and neck as rings of geodesic distance from the nose (the cat's
+    # front-most point), in units of the cat's head size.
+    F = prims.quads_to_triangles(Q)
+    nose = int(np.argmax(V[:, 0]))
+    d = regions.geodesic_distance(V, F, [nose]) / prims.CAT.head_size
+    _group_from(bpy, ob, d < 1.75, 'PART', "head")
+    _group_from(bpy, ob, (d >= 1.75) & (d < 2.4), 'BLEND', "neck")
+    _group_from(bpy, ob, d >= 2.4, 'PART', "body")
+    slider = sliders.add_slider(ob, "Horse head", kind='MERGE')
+    sliders.add_merge_part(slider, "part.head", 'SHAPE_KEY', "Horse")
+    sliders.add_merge_part(slider, "part.body", 'TEMPLATE')
+    _rig(bpy, ob)
+    merged = shape_keys.read_key(ob, f"dmorph:{slider.name}")
+    return ob, slider.prop_name, (V, merged)
+
+
 def build_scene(args):
-    """The rigged creature, camera, light and ground. Returns (scene, template, prop)."""
+    """The rigged creatures, camera, light and ground.
+
+    Returns (scene, template, prop): the cat and its slider's property (the
+    other creatures' sliders are keyframed here too)."""
     import bpy
     import numpy as np
     from mathutils import Vector
@@ -109,15 +279,23 @@ def build_scene(args):
     slider = cat.dmorph.sliders[0]
     prop = slider.prop_name
 
-    # Keyframes on the slider's custom property: 0 at frame 1, 1 at the end.
-    scene.frame_start, scene.frame_end = 1, args.frames
-    cat[prop] = 0.0
-    cat.keyframe_insert(f'["{prop}"]', frame=1)
-    cat[prop] = 1.0
-    cat.keyframe_insert(f'["{prop}"]', frame=args.frames)
+    # The camera looks along -direction; the other creatures stand beside
+    # the cat along the picture's horizontal.
+    direction = Vector((0.5, -1.0, 0.16)).normalized()
+    right = Vector((-direction.y, direction.x, 0.0)).normalized()
+    dog, dog_prop, dog_shapes = add_dog(bpy, args, tuple(-2.0 * right))
+    chimera, chimera_prop, chimera_shapes = add_chimera(bpy, args, tuple(2.6 * right))
 
-    # Ground under the lowest point of either shape; camera framing both.
-    both = np.concatenate([V_cat, V_horse])
+    # Keyframes on the sliders' custom properties: 0 at frame 1, 1 at the end.
+    scene.frame_start, scene.frame_end = 1, args.frames
+    for ob, p in ((cat, prop), (dog, dog_prop), (chimera, chimera_prop)):
+        _keyframe(ob, p, args.frames)
+
+    # Ground under the lowest point of any shape; camera framing them all.
+    placed = [V_cat, V_horse]
+    for ob, shapes in ((dog, dog_shapes), (chimera, chimera_shapes)):
+        placed += [S + np.array(ob.location) for S in shapes]
+    both = np.concatenate(placed)
     lo, hi = both.min(axis=0), both.max(axis=0)
     centre = 0.5 * (lo + hi)
     ground_V = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=float) * 40.0
@@ -129,10 +307,12 @@ def build_scene(args):
     cam_data.lens = 40
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
-    size = float(np.linalg.norm(hi - lo))
-    target = Vector((centre[0], centre[1], lo[2] + 0.5 * (hi[2] - lo[2])))
-    direction = Vector((0.5, -1.0, 0.16)).normalized()
-    cam.location = target + direction * (1.5 * size)
+    # Looking along -direction, moved sideways and back until the shapes'
+    # picture box is centred and fills the frame (40 mm lens on the 36 mm
+    # sensor width) but for a margin.
+    target = Vector((centre[0], centre[1], lo[2] + 0.45 * (hi[2] - lo[2])))
+    cam.location = frame_points(both, np.array(target), np.array(direction), np.array(right),
+                                0.5 * 36.0 / cam_data.lens, height_share(args))
     cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
     scene.camera = cam
 
