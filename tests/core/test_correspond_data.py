@@ -85,3 +85,22 @@ def test_scape_pose_to_pose_with_its_landmarks():
     err = np.linalg.norm(result.vertices - Vb, axis=1) / result.report["target_diagonal"]
     assert err.mean() < 0.0095, err.mean()                                             # 0.0071
     assert result.report["mean_distance_rel"] < 1e-3
+
+
+def test_lowpoly_cat_onto_dog():
+    """The small real pair: quads and triangles, open borders, non-manifold edges."""
+    from deformation_morph.core.correspond import apply_similarity, similarity_from_markers
+
+    (Va, Fa), (Vb, Fb) = load("lowpoly_cat_dog", "cat", "cat_reference.obj"), \
+        load("lowpoly_cat_dog", "dog", "dog_reference.obj")
+    pairs = read_markers(shared_data("lowpoly_cat_dog", "markers-cat-dog.yml"))
+    held = np.arange(len(pairs)) % 5 == 4
+    result = correspond(Va, Fa, Vb, Fb, pairs[~held])
+    assert result.report["mean_distance_rel"] < 0.004                                 # 0.0019
+    err = held_out_error(result, Vb, pairs[held])
+    # An edge here is about 4% of the diagonal; measured 0.034, against 0.047
+    # for the markers' similarity alone.
+    aligned = apply_similarity(Va, similarity_from_markers(Va[pairs[~held, 0]], Vb[pairs[~held, 1]]))
+    baseline = np.linalg.norm(aligned[pairs[held, 0]] - Vb[pairs[held, 1]], axis=1) \
+        / result.report["target_diagonal"]
+    assert err.mean() < 0.045 and err.mean() < 0.85 * baseline.mean(), (err.mean(), baseline.mean())
