@@ -21,7 +21,8 @@ Cases: made creatures (cat template onto a 1:4 re-tessellated, moved dog;
 true answer known by construction) at three resolutions, always; then, when
 ``../shared/data`` is present (research data, not redistributable), horse →
 camel (107 markers fitted, the 17 extra pairs of the 124-pair list held
-out), cat → lion (every 5th of 55 pairs held out), SCAPE pose 0 → 3 and
+out), cat → lion (every 5th of 55 pairs held out), the low-poly cat → dog
+(every 5th of 41 pairs held out), SCAPE pose 0 → 3 and
 FAUST person 0 → person 2 (shared numbering: true error), TOSCA cat 0 → 1.
 
     .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...] [--json FILE]
@@ -96,6 +97,16 @@ def case_cat_lion():
                 markers=M[~held], held=M[held], truth=None)
 
 
+def case_lowpoly():
+    from deformation_morph.core.correspond import read_markers
+
+    M = read_markers(DATA / "lowpoly_cat_dog/markers-cat-dog.yml")
+    held = np.arange(len(M)) % 5 == 4
+    return dict(template=load("lowpoly_cat_dog/cat/cat_reference.obj"),
+                target=load("lowpoly_cat_dog/dog/dog_reference.obj"),
+                markers=M[~held], held=M[held], truth=None)
+
+
 def case_same_numbering(template, target, marker_ids):
     A, B = load(*template), load(*target)
     return dict(template=A, target=B, markers=np.c_[marker_ids, marker_ids], held=None,
@@ -108,6 +119,7 @@ CASES = {
     "made-r3": lambda: made_case(3),
     "horse-camel": case_horse_camel,
     "cat-lion": case_cat_lion,
+    "lowpoly-cat-dog": case_lowpoly,
     "scape-0-3": lambda: case_same_numbering(
         ("scape", "mesh000.off"), ("scape", "mesh003.off"), landmarks("scape", "landmarks", "1.pid")),
     "faust-0-24": lambda: case_same_numbering(
@@ -117,6 +129,7 @@ CASES = {
         ("tosca", "cat0.off"), ("tosca", "cat1.off"), landmarks("tosca", "landmarks", "cat.pid")),
 }
 NEEDS_DATA = {"horse-camel": "sumner_deftransfer", "cat-lion": "sumner_deftransfer",
+              "lowpoly-cat-dog": "lowpoly_cat_dog",
               "scape-0-3": "scape", "faust-0-24": "faust", "tosca-cat-0-1": "tosca"}
 
 
@@ -192,7 +205,7 @@ def main(argv=None):
         parser.error(f"unknown cases {unknown}; known: {', '.join(CASES)}")
 
     rows, skipped = [], []
-    head = (f"{'case':14} {'sched':7} {'verts':>6} {'target':>6} {'mk':>4} {'sec':>6} "
+    head = (f"{'case':15} {'sched':7} {'verts':>6} {'target':>6} {'mk':>4} {'sec':>6} "
             f"{'solv':>4} {'fac':>3} {'1 fac':>6} {'true':>8} {'true90':>8} {'held':>8} "
             f"{'dist':>8} {'distmax':>8} {'covmax':>8} {'marker':>8} {'folded':>7}")
     print(head)
@@ -207,7 +220,7 @@ def main(argv=None):
             row = measure(name, case, schedule_name, args.repeats)
             row["one_factorisation"], row["unknowns"] = one_factor, unknowns
             rows.append(row)
-            print(f"{name:14} {schedule_name:7} {row['vertices']:6d} {row['target_vertices']:6d} "
+            print(f"{name:15} {schedule_name:7} {row['vertices']:6d} {row['target_vertices']:6d} "
                   f"{row['markers']:4d} {row['seconds']:6.2f} {row['solves']:4d} "
                   f"{row['factorisations']:3d} {one_factor:6.2f} {fmt(row.get('true_mean'))} "
                   f"{fmt(row.get('true_p90'))} {fmt(row.get('held_mean'))} "
