@@ -146,6 +146,11 @@ def _update_limits(slider, context):
     if block is not None and slider.minimum < slider.maximum:
         block.slider_min, block.slider_max = -LIMIT, LIMIT
         block.slider_min, block.slider_max = slider.minimum, slider.maximum
+    if keys is not None and any(k != rig_key_name(slider.name) for k in slider_key_names(
+            slider.name, [kb.name for kb in keys.key_blocks])):
+        # In-betweens hold samples over the old range; only a rebuild re-samples.
+        ob.dmorph.status = (f"Slider '{slider.name}' has a new range: build the rig again "
+                            "to re-sample it")
 
 
 def _poll_model_object(slider, ob):

@@ -227,9 +227,13 @@ def add_chimera(bpy, args, location):
     F = prims.quads_to_triangles(Q)
     nose = int(np.argmax(V[:, 0]))
     d = regions.geodesic_distance(V, F, [nose]) / prims.CAT.head_size
+    # A long conjunction (the whole neck) lets each part keep its model's
+    # shape: on a resolution-2 chimera the head is within 0.7% and the body
+    # within 0.5% of the cat's diagonal of the horse's head and the cat's
+    # body after rigid alignment (1.6% and 1.0% with the neck ending at 2.4).
     _group_from(bpy, ob, d < 1.75, 'PART', "head")
-    _group_from(bpy, ob, (d >= 1.75) & (d < 2.4), 'BLEND', "neck")
-    _group_from(bpy, ob, d >= 2.4, 'PART', "body")
+    _group_from(bpy, ob, (d >= 1.75) & (d < 3.0), 'BLEND', "neck")
+    _group_from(bpy, ob, d >= 3.0, 'PART', "body")
     slider = sliders.add_slider(ob, "Horse head", kind='MERGE')
     sliders.add_merge_part(slider, "part.head", 'SHAPE_KEY', "Horse")
     sliders.add_merge_part(slider, "part.body", 'TEMPLATE')

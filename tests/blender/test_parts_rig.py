@@ -200,23 +200,39 @@ def test_ramp_groups_are_a_partition_of_unity(api, method):
 
 # ---------------------------------------------------------------- in-betweens
 
-def test_in_betweens_equal_the_direct_solve_at_every_sample(api):
+@pytest.mark.parametrize("mode", ["POSE", "TRIANGLE"])
+def test_in_betweens_equal_the_direct_solve_at_every_sample(api, mode):
     ob, V, F, M, base, end, joint = bent_tube(api)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    slider = api.sliders.add_slider(ob, model_key="Bent", mode=mode)
+    slider.minimum = -0.5  # extrapolation below the template, and 0 among the samples
     result = api.rig.build_rig(ob)
     omegas = result.samples["Bent"]
-    assert len(omegas) == 8 and omegas[0] == 0 and omegas[-1] == 1
+    assert len(omegas) == 8 and omegas[0] == -0.5 and omegas[-1] == 1 and 0.0 in omegas
     # The sample at ω = 0 is the Basis: no key for it.
-    assert result.keys == [f"dmorph:Bent@{k}" for k in range(1, 8)]
-    f = direct_pose(V, F, M, *tube_ramps(V, F, base, end, joint))
+    zero = int(np.flatnonzero(omegas == 0)[0])
+    assert result.keys == [f"dmorph:Bent@{k}" for k in range(8) if k != zero]
+    if mode == "POSE":
+        f = direct_pose(V, F, M, *tube_ramps(V, F, base, end, joint))
+    else:
+        Q = matrices_to_models(V, M[None], F)[0]
+        f = parts.Morpher(V, F, M, Q=Q).blend_function("triangle")
     diag = diagonal(V)
     errors = [np.abs(play(ob, slider.prop_name, w) - f(w)).max() / diag for w in omegas]
-    print(f"\npose slider, tube bent 120°: largest error at the 8 samples "
+    print(f"\n{mode.lower()} slider, tube bent 120°: largest error at the 8 samples "
           f"{max(errors):.1e} of the diagonal")
     assert max(errors) < 1e-6
-    # Outside the range the ends hold (constant extrapolation of the hats).
-    assert np.abs(play(ob, slider.prop_name, 1.0) - f(1.0)).max() < 1e-6 * diag
+    assert np.abs(f(1.0) - f(0.5)).max() > 0.1 * diag  # the samples do differ
+    # Beyond the range the ends hold (constant extrapolation of the hats).
+    ob[slider.prop_name] = 1.0
+    assert np.abs(evaluated_beyond(ob, slider.prop_name, 1.5) - f(1.0)).max() < 1e-6 * diag
+
+
+def evaluated_beyond(ob, prop, value):
+    """The evaluated mesh with the property past its UI limits (a driver
+    reads whatever value the property holds)."""
+    ob.id_properties_ui(prop).update(max=value, soft_max=value)
+    return play(ob, prop, value)
 
 
 def test_in_betweens_need_no_python(api):
@@ -437,6 +453,8 @@ def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(api):
     assert names == ["Basis", "Bent", "dmorph:Arm_2@1", "dmorph:Arm_2@2", "dmorph:Arm_2@3"]
     bpy.context.view_layer.update()
     assert ob.data.shape_keys.key_blocks["dmorph:Arm_2@2"].value == pytest.approx(1.0)
+    slider.maximum = 2.0  # the in-betweens hold the old range: the status says so
+    assert "build the rig again to re-sample it" in ob.dmorph.status
     slider.mode = 'LINEAR'
     result = api.rig.build_rig(ob)
     assert result.keys == ["dmorph:Arm_2"] and len(result.removed) == 3
@@ -576,3 +594,46 @@ def test_saved_sampled_rig_plays_without_the_extension(api, tmp_path):
     for frame in FRAMES:
         there = np.array(child["frames"][str(frame)], dtype=np.float32).reshape(-1, 3)
         assert np.array_equal(there, here[frame]), frame
+
+
+# ---------------------------------------------------------------- the demo's creatures
+
+def test_demo_dog_ears_and_chimera(api):
+    """What `make demo` shows, checked: the dog's ears swing up whole; the
+    chimera's head is the horse's and its body the cat's."""
+    import types
+
+    from dmtest import REPO
+    from deformation_morph.core.rotation import kabsch
+
+    spec = importlib.util.spec_from_file_location("dmorph_demo", REPO / "scripts" / "demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    args = types.SimpleNamespace(resolution=1)
+    dog, dog_prop, (V, V_up) = demo.add_dog(bpy, args, (0.0, 0.0, 0.0))
+    F = api.mesh.read_mesh(dog).F
+    ears = np.zeros(len(V), dtype=bool)
+    for side in ("part.ear_l", "part.ear_r"):
+        ears |= api.groups.read_weights(dog, side) > 0
+    faces = ears[F].all(axis=1)
+    X = play(dog, dog_prop, 0.5)
+    ratio = part_area(X, F, faces) / (0.5 * (part_area(V, F, faces) + part_area(V_up, F, faces)))
+    assert abs(ratio - 1) < 0.05
+    assert np.abs(play(dog, dog_prop, 1.0) - V_up).max() < 1e-6 * diagonal(V)
+
+    chimera, prop, (V_cat, merged) = demo.add_chimera(bpy, args, (0.0, 0.0, 0.0))
+    V_horse = api.keys.read_key(chimera, "Horse")
+    X = play(chimera, prop, 1.0)
+    assert np.abs(X - merged).max() < 1e-6 * diagonal(V_cat)
+    head = api.groups.read_weights(chimera, "part.head") > 0
+    body = api.groups.read_weights(chimera, "part.body") > 0
+    errors = []
+    for part, source in ((head, V_horse), (body, V_cat)):
+        R, t = kabsch(source[part], X[part])
+        errors.append(np.linalg.norm(source[part] @ R.T + t - X[part], axis=1).max()
+                      / diagonal(V_cat))
+    print(f"\ndemo chimera (resolution 1): horse head within {errors[0]:.2%}, cat body within "
+          f"{errors[1]:.2%} of the cat's diagonal after rigid alignment; dog ears at "
+          f"ω = 0.5: area {ratio:.3f} of the ends' mean")
+    # The coarse resolution-1 mesh; 0.7% and 0.5% at the demo's resolution 2.
+    assert errors[0] < 0.01 and errors[1] < 0.015
