@@ -465,6 +465,9 @@ def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(api):
     api.sliders.remove_slider(ob, 0)
     assert api.keys.key_names(ob) == ["Basis", "Bent"]
     assert len(ob.data.shape_keys.animation_data.drivers) == 0
+    # The user's model key and the Basis went through all of it untouched.
+    assert np.array_equal(api.keys.read_key(ob, "Bent"), M.astype(np.float32))
+    assert np.array_equal(api.keys.read_key(ob, "Basis"), V.astype(np.float32))
 
 
 def test_parts_errors_name_the_object_and_write_nothing(api):
@@ -637,3 +640,84 @@ def test_demo_dog_ears_and_chimera(api):
           f"ω = 0.5: area {ratio:.3f} of the ends' mean")
     # The coarse resolution-1 mesh; 0.7% and 0.5% at the demo's resolution 2.
     assert errors[0] < 0.01 and errors[1] < 0.015
+
+
+class RecordingLayout:
+    """Stands in for a UILayout (panels cannot be drawn headless): every
+    property, search and operator a panel names must exist."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *args, **kwargs):
+        return RecordingLayout(self.log)
+
+    row = column = box = split = _sub
+
+    def label(self, **kwargs):
+        self.log.append(("label", kwargs.get("text")))
+
+    def prop(self, data, name, **kwargs):
+        if not name.startswith('["'):
+            assert name in data.bl_rna.properties, (type(data).__name__, name)
+        elif name[2:-2] not in data.keys():
+            raise AssertionError(f"no custom property {name}")
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        assert name in data.bl_rna.properties, name
+        assert search_name in search_data.bl_rna.properties, search_name
+        self.log.append(("prop", name))
+
+    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
+        assert hasattr(bpy.types, list_type), list_type
+        assert name in data.bl_rna.properties and active_name in active_data.bl_rna.properties
+        self.log.append(("list", name))
+
+    def operator(self, idname, **kwargs):
+        category, name = idname.split(".")
+        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
+        self.log.append(("operator", idname))
+        allowed = set(getattr(getattr(bpy.ops, category), name).get_rna_type().properties.keys())
+
+        class Props:
+            def __setattr__(self, key, value):
+                assert key in allowed, (idname, key)
+                object.__setattr__(self, key, value)
+
+        return Props()
+
+
+def test_panels_draw_every_slider_kind(api):
+    import types
+
+    ob, V, F, M, base, end, joint = bent_tube(api)
+    paint_tube(ob, base, end, joint)
+    panel = bpy.types.VIEW3D_PT_dmorph
+    parts_panel = bpy.types.VIEW3D_PT_dmorph_parts
+    context = types.SimpleNamespace(object=ob)
+    drawn = set()
+    for kind in ('MORPH', 'SIZE', 'MERGE'):
+        for mode in ('LINEAR', 'POSE', 'TRIANGLE'):
+            for refine in (False, True):
+                slider = api.sliders.add_slider(ob, model_key="Bent", kind=kind, mode=mode)
+                slider.refine = refine
+                api.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Bent")
+                api.sliders.add_merge_part(slider, "part.base", 'OBJECT')
+                log = []
+                me = types.SimpleNamespace(layout=RecordingLayout(log),
+                                           _draw_slider=panel._draw_slider)
+                panel.draw(me, context)
+                list_type = bpy.types.DMORPH_UL_merge_parts
+                for row in slider.merge_parts:
+                    list_type.draw_item(None, context, RecordingLayout(log), slider, row, 0,
+                                        slider, "active_merge_part")
+                drawn |= {entry[1] for entry in log}
+                api.sliders.remove_slider(ob, ob.dmorph.active_slider)
+    log = []
+    parts_panel.draw(types.SimpleNamespace(layout=RecordingLayout(log)), context)
+    drawn |= {entry[1] for entry in log}
+    assert {"kind", "mode", "samples", "size_factor", "merge_parts", "merge_stiffness",
+            "refine_moving", "refine_epsilon", "dmorph.merge_part_add", "model_key",
+            "model_object", "source", "geodesic", "group_name", "dmorph.ramps_compute",
+            "dmorph.group_from_selection", "part.base", "blend.joint"} <= drawn
