@@ -23,10 +23,15 @@ template and ``Ṽ_k`` the same of the unknowns. The terms are
 Every coordinate is a separate least-squares problem with one matrix
 ``A = G^T (w_S K + w_I I) G + diag(w_C c + w_M m)`` over the ``n + m``
 unknowns (vertices and normal vertices): only its diagonal changes between
-steps. So ``G^T K G`` and ``G^T G`` are built once, each weight level is
-factored once, and the further ICP iterations of that level (whose diagonal
-differs only where closest pairs changed) take a few conjugate-gradient
-sweeps preconditioned with that factor instead of a new factorisation.
+steps. So ``G^T K G`` and ``G^T G`` are built once, and the matrix is
+factored only where its diagonal jumps: for the markers-only first solve and
+for the first closest-point level. Every later solve (the further ICP
+iterations, and levels whose ``w_C`` is within ``refactor_ratio`` of the
+factored one) takes at most a few conjugate-gradient sweeps preconditioned
+with the last factor, warm-started from the current fit. Those inexact
+solves are steps of an outer iteration that finds closest points afresh
+anyway; measured on every benchmark case, the fit is the same as with a
+factorisation per level, in about 20% less time.
 
 Frames and units: the template is first brought onto the target by the
 similarity that best maps its markers onto theirs, then lengths are measured
@@ -132,7 +137,7 @@ def default_schedule(iterations=4):
     the diagonal): SCAPE pose to pose 0.0065 against 0.0083 with 0.6% of
     triangles folded against 5.6%; FAUST person to person 0.0051 against
     0.0063; made cat onto dog 0.0023 against 0.0041; markers kept within
-    0.0001 against 0.001; and one factorisation less (four).
+    0.0001 against 0.001; and two factorisations instead of five.
 
     Parameters
     ----------
@@ -382,8 +387,9 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
-               cg_sweeps=5, reverse_reach=1.0, units="edge", progress=None, cancel=None,
-               backend=None, name="template", target_name="target"):
+               cg_sweeps=5, refactor_ratio=1000.0, reverse_reach=1.0, units="edge",
+               progress=None, cancel=None, backend=None, name="template",
+               target_name="target"):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -425,7 +431,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         stop. Each solve is one step of an iteration that finds closest points
         afresh after it, so it need not be exact.
     cg_sweeps : int
-        Most conjugate-gradient sweeps per solve after the first of a level.
+        Most conjugate-gradient sweeps per solve that reuses a factor.
+    refactor_ratio : float
+        A level is factored afresh when its ``w_C`` is more than this many
+        times the factored level's (always after the markers-only solve);
+        otherwise it reuses the last factor. 1 factors every level.
     reverse : float
         Weight, relative to ``w_C``, of the pull of every target vertex on its
         nearest compatible template vertex (each target vertex weighing
@@ -532,6 +542,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     total_steps = sum(1 if ph.w_closest == 0 else max(1, ph.iterations) for ph in schedule)
     log, step = [], 0
     factor = factor_diag = None
+    factor_closest = 0.0
     closest = X0.copy()
     valid = np.zeros(n, dtype=bool)
     cfaces = np.full(n, -1, dtype=np.int64)
@@ -603,17 +614,23 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                 np.add.at(rhs, M[:, 0], phase.w_marker * marker_positions)
             A = (base + sp.diags(diag_w)).tocsc()
             sweeps = 0
-            if it == 0:
-                # A new level changes the whole diagonal: factor afresh.
+            if it == 0 and (factor is None or phase.w_closest > refactor_ratio * factor_closest
+                            or (factor_closest == 0 and phase.w_closest > 0)):
+                # A level whose weights are far from the factored ones: factor
+                # afresh. Closer levels are solved on the old factor (below).
                 factor, factor_diag = factorize(A, backend), diag_w
+                factor_closest = phase.w_closest
                 Y_new, how = factor.solve(rhs), "factor"
             elif np.array_equal(diag_w, factor_diag):
                 Y_new, how = factor.solve(rhs), "reuse"
             else:
-                # Later iterations of a level differ from the factored matrix
-                # only where closest pairs changed, so its factor is a good
-                # preconditioner. Each solve is one step of an iteration that
-                # finds closest points afresh after it: a few sweeps will do.
+                # The matrix differs from the factored one on its diagonal
+                # only: where closest pairs changed, and by the change of w_C
+                # between levels. So the factor is a good preconditioner, and
+                # since each solve is one step of an iteration that finds
+                # closest points afresh after it, a few sweeps will do (the
+                # outer iterations converge to the same fit as exact solves:
+                # measured on the benchmark's cases).
                 Y_new, sweeps, _ = _pcg(A, rhs, Y, factor.solve, cg_tolerance, cg_sweeps)
                 how = "pcg"
             moved = float(np.max(np.linalg.norm(Y_new[:n] - Y[:n], axis=1)))

@@ -133,12 +133,19 @@ def test_progress_and_cancel(cat_dog):
     assert len(asked) == 4
 
 
-def test_later_iterations_reuse_the_factorisation(wrapped):
+def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
+    """Two factorisations (markers only, first closest level), the rest are
+    conjugate gradients on them; factoring every level gives the same fit."""
     solvers = [entry["solver"] for entry in wrapped.log]
-    levels = len(cc.default_schedule())
-    assert solvers.count("factor") == levels          # one factorisation per weight level
-    assert "pcg" in solvers or "reuse" in solvers
+    assert solvers.count("factor") == 2
+    assert solvers.count("pcg") + solvers.count("reuse") == len(solvers) - 2
     assert all(entry["cg_sweeps"] <= 5 for entry in wrapped.log)
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    exact = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1.0)
+    assert [e["solver"] for e in exact.log].count("factor") == len(cc.default_schedule())
+    diag = bounding_box_diagonal(Vt)
+    assert np.abs(exact.vertices - wrapped.vertices).max() / diag < 0.01
+    assert abs(truth_error(exact, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
 
 
 def test_pcg_solves_an_spd_system():
