@@ -53,6 +53,9 @@ def parse_args(argv):
     p.add_argument("--no-video", action="store_true", help="PNG frames only")
     p.add_argument("--sheet", default=None,
                    help="also write a contact sheet PNG here (e.g. docs/demo.png)")
+    p.add_argument("--collapse", default=None,
+                   help="also write a still of the dog's ears at ω = 0.5, linear against "
+                        "pose-separated, here (e.g. docs/collapse.png)")
     return p.parse_args(argv)
 
 
@@ -182,8 +185,9 @@ def _creature_object(bpy, name, V, Q, material, location):
     return ob
 
 
-def add_dog(bpy, args, location):
-    """The dog with a pose-separated ear slider. Returns (object, prop, end shapes)."""
+def add_dog(bpy, args, location, mode='POSE', name="Dog"):
+    """The dog with an ear slider (pose-separated unless ``mode`` says
+    otherwise). Returns (object, prop, end shapes)."""
     import numpy as np
 
     prims = importlib.import_module(f"{MODULE}.core.primitives")
@@ -191,7 +195,7 @@ def add_dog(bpy, args, location):
     sliders = importlib.import_module(f"{MODULE}.operators.sliders")
     V, Q = prims.creature_quads(prims.DOG, resolution=args.resolution)
     V_up, _ = prims.creature_quads(prims.DOG, ear_angle=5.0, resolution=args.resolution)
-    dog = _creature_object(bpy, "Dog", V, Q, _material(bpy, "Dog", (0.45, 0.32, 0.24)),
+    dog = _creature_object(bpy, name, V, Q, _material(bpy, name, (0.45, 0.32, 0.24)),
                            location)
     shape_keys.ensure_basis(dog)
     shape_keys.write_key(dog, "Ears up", V_up)
@@ -203,7 +207,7 @@ def add_dog(bpy, args, location):
     _group_from(bpy, dog, ears & (V[:, 1] < 0), 'PART', "ear_r")
     _group_from(bpy, dog, (moved > 1e-9) & ~ears, 'BLEND', "ear_root")
     # The rest of the dog is the implicit part "rest".
-    slider = sliders.add_slider(dog, "Ears", model_key="Ears up", mode='POSE')
+    slider = sliders.add_slider(dog, "Ears", model_key="Ears up", mode=mode)
     _rig(bpy, dog)
     return dog, slider.prop_name, (V, V_up)
 
@@ -240,6 +244,26 @@ def add_chimera(bpy, args, location):
     _rig(bpy, ob)
     merged = shape_keys.read_key(ob, f"dmorph:{slider.name}")
     return ob, slider.prop_name, (V, merged)
+
+
+def _light_and_world(bpy, scene):
+    """Sun, sky colour and a plain sRGB view."""
+    sun_data = bpy.data.lights.new("Sun", 'SUN')
+    sun_data.energy = 4.0
+    sun_data.angle = 0.2
+    sun = bpy.data.objects.new("Sun", sun_data)
+    sun.rotation_euler = (0.75, 0.2, 0.6)
+    scene.collection.objects.link(sun)
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes.get("Background")
+    if bg is not None:
+        bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
+        bg.inputs["Strength"].default_value = 0.35
+    world.color = (0.62, 0.72, 0.85)
+    scene.world = world
+    # Plain sRGB: AgX/Filmic would wash the few colours of this scene out.
+    scene.view_settings.view_transform = 'Standard'
 
 
 def build_scene(args):
@@ -320,23 +344,68 @@ def build_scene(args):
     cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
     scene.camera = cam
 
-    sun_data = bpy.data.lights.new("Sun", 'SUN')
-    sun_data.energy = 4.0
-    sun_data.angle = 0.2
-    sun = bpy.data.objects.new("Sun", sun_data)
-    sun.rotation_euler = (0.75, 0.2, 0.6)
-    scene.collection.objects.link(sun)
-    world = bpy.data.worlds.new("World")
-    world.use_nodes = True
-    bg = world.node_tree.nodes.get("Background")
-    if bg is not None:
-        bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
-        bg.inputs["Strength"].default_value = 0.35
-    world.color = (0.62, 0.72, 0.85)
-    scene.world = world
-    # Plain sRGB: AgX/Filmic would wash the few colours of this scene out.
-    scene.view_settings.view_transform = 'Standard'
+    _light_and_world(bpy, scene)
     return scene, cat, prop
+
+
+def collapse_picture(args, path):
+    """One still: the dog's ears half-way up (ω = 0.5) on a linear slider
+    (left: they shrink into the head) and on a pose-separated one (right:
+    they turn whole). Replaces the open scene."""
+    import bpy
+    import numpy as np
+    from mathutils import Vector
+
+    render = importlib.import_module(f"{MODULE}.bridge.render")
+    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    # From in front of the dogs, where the ears turn in the picture's plane.
+    direction = Vector((1.0, -0.5, 0.7)).normalized()
+    right = Vector((-direction.y, direction.x, 0.0)).normalized()
+    points = []
+    labels = []
+    ink = _material(bpy, "Ink", (0.08, 0.08, 0.1))
+    for mode, name, offset, text in (('LINEAR', "Linear", -0.5, "linear"),
+                                     ('POSE', "Pose", 0.5, "pose-separated")):
+        dog, prop, (V, V_up) = add_dog(bpy, args, tuple(offset * right), mode, name)
+        dog[prop] = 0.5
+        dog.update_tag()
+        # Frame the heads: everything within a head's reach of the ears.
+        moved = np.linalg.norm(V_up - V, axis=1) > 1e-9
+        near = np.linalg.norm(V - V[moved].mean(axis=0), axis=1) < 0.32
+        points += [S[near] + np.array(dog.location) for S in (V, V_up)]
+        curve = bpy.data.curves.new(f"{name} label", 'FONT')
+        curve.body, curve.size, curve.align_x = text, 0.085, 'CENTER'
+        curve.materials.append(ink)
+        label = bpy.data.objects.new(f"{name} label", curve)
+        scene.collection.objects.link(label)
+        label.location = Vector(V[moved].mean(axis=0) + np.array(dog.location)) + Vector(
+            (0.0, 0.0, 0.36))
+        labels.append(label)
+        # The label's ends are in the picture too.
+        points.append(np.array([label.location + right * w for w in (-0.25, 0.25)]))
+    P = np.concatenate(points)
+    cam_data = bpy.data.cameras.new("Camera")
+    cam_data.lens = 40
+    cam = bpy.data.objects.new("Camera", cam_data)
+    scene.collection.objects.link(cam)
+    cam.location = frame_points(P, P.mean(axis=0), np.array(direction), np.array(right),
+                                0.5 * 36.0 / cam_data.lens, height_share(args), margin=0.85)
+    cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
+    scene.camera = cam
+    for label in labels:
+        label.rotation_euler = cam.rotation_euler  # facing the camera
+    # Workbench shadows every object (labels too, across the dogs): this
+    # close-up goes without cast shadows.
+    scene.display.shading.shadow_intensity = 0.0
+    ground_V = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=float) * 40.0
+    ground = mesh_io.new_mesh_object("Ground", ground_V, [[0, 1, 2, 3]])
+    ground.data.materials.append(_material(bpy, "Ground", (0.78, 0.8, 0.72), roughness=0.9))
+    _light_and_world(bpy, scene)
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    return render.render_still(scene, path, args.engine, samples=args.samples,
+                               resolution=(width, height))
 
 
 def contact_sheet(frames, path, columns=3, scale=0.5):
@@ -408,6 +477,8 @@ def main(argv=None):
         picks = [frames[i] for i in picks]
         sheet = contact_sheet(picks, args.sheet, columns=2, scale=1.0)
         print(f"contact sheet: {sheet}")
+    if args.collapse:
+        print(f"collapse still: {collapse_picture(args, args.collapse)}")
     print(f"scene:  {blend_path}")
     print(f"frames: {os.path.dirname(frames[0])}/frame_0001..{len(frames):04d}.png")
     if video:
