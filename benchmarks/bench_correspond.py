@@ -3,7 +3,8 @@
 
 Each case wraps a template onto a target with markers, once with the
 defaults and once as the paper has it (its weights, valid pairs within 90°,
-template-to-target closest points only), and prints:
+template-to-target closest points only; solved the same way, reusing
+factors), and prints:
 
 * seconds (best of ``--repeats``), solves and factorisations, and beside
   them one bare factorisation of the same system matrix, so the run time

@@ -137,14 +137,15 @@ def default_schedule(iterations=4):
     the diagonal): SCAPE pose to pose 0.0065 against 0.0083 with 0.6% of
     triangles folded against 5.6%; FAUST person to person 0.0051 against
     0.0063; made cat onto dog 0.0023 against 0.0041; markers kept within
-    0.0001 against 0.001; and two factorisations instead of five.
+    0.0001 against 0.001, in about the same time (both reuse factors as
+    :func:`correspond` does: two factorisations a run).
 
     Parameters
     ----------
     iterations : int
         ICP iterations per level: time against accuracy. On SCAPE, 3, 4 and
-        6 measured 3.6, 4.0 and 5.0 s for a true error of 0.0068, 0.0065 and
-        0.0062 of the diagonal.
+        6 measured 2.8, 3.2 and 4.4 s for a true error of 0.0067, 0.0065 and
+        0.0062 of the diagonal (folded triangles 0.7%, 0.4%, 0.35%).
 
     Returns
     -------
