@@ -211,7 +211,8 @@ class DMORPH_PG_slider(PropertyGroup):
     kind: EnumProperty(
         name="Kind",
         items=[('MORPH', "Morph", "Blend a model into the template"),
-               ('SIZE', "Size", "Scale a part through its ramp: factor s^ω (core.parts.resize_part)"),
+               ('SIZE', "Size", "Scale a part through its ramp: factor s^ω "
+                                "(core.parts.resize_part)"),
                ('MERGE', "Merge", "Each part from its chosen model, blended across the "
                                   "conjunctions (core.parts.merge); ω goes from the template "
                                   "to the merged creature")],

@@ -207,7 +207,7 @@ def _mesh(context):
 
 
 class DMORPH_OT_group_from_selection(bpy.types.Operator):
-    """Put the selected vertices into a part (part.<name>) or conjunction (blend.<name>) with weight 1"""
+    """Give the selected vertices weight 1 in a part (part.<name>) or conjunction (blend.<name>)"""
 
     bl_idname = "dmorph.group_from_selection"
     bl_label = "From Selection"
@@ -245,7 +245,7 @@ class DMORPH_OT_group_from_selection(bpy.types.Operator):
 
 
 class DMORPH_OT_ramps_compute(bpy.types.Operator):
-    """Compute each part's ramp across the conjunctions and write it to ramp.<part> (see it in Weight Paint)"""
+    """Write each part's ramp across the conjunctions to ramp.<part>, to see in Weight Paint"""
 
     bl_idname = "dmorph.ramps_compute"
     bl_label = "Compute Ramps"

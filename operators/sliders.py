@@ -181,7 +181,7 @@ def _active_slider(context):
 
 
 class DMORPH_OT_merge_part_add(bpy.types.Operator):
-    """Add a part to the active merge slider (the active part.* group, from the model chosen next)"""
+    """Add a row to the active merge slider: the active part.* group, from a model"""
 
     bl_idname = "dmorph.merge_part_add"
     bl_label = "Add Merge Part"
