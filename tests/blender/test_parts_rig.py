@@ -282,22 +282,28 @@ def part_area(X, F, faces):
     return mesh.face_areas(X, F)[faces].sum()
 
 
-def test_pose_slider_keeps_a_turning_part_whole(api):
+def test_rotation_aware_sliders_keep_a_turning_part_whole(api):
     ob, V, F, M, base, end, joint = bent_tube(api)
     paint_tube(ob, base, end, joint)
-    pose = api.sliders.add_slider(ob, "Pose", model_key="Bent", mode='POSE')
-    linear = api.sliders.add_slider(ob, "Linear", model_key="Bent")
+    for mode in ('LINEAR', 'POSE', 'TRIANGLE'):
+        api.sliders.add_slider(ob, mode.title(), model_key="Bent", mode=mode)
     api.rig.build_rig(ob)
     endf = end[F].all(axis=1)
-    mean = 0.5 * (part_area(V, F, endf) + part_area(M, F, endf))
-    X_pose = play(ob, pose.prop_name, 0.5)
-    play(ob, pose.prop_name, 0.0)
-    X_lin = play(ob, linear.prop_name, 0.5)
-    r_pose, r_lin = part_area(X_pose, F, endf) / mean, part_area(X_lin, F, endf) / mean
-    print(f"\ntube bent 120°, end part's area at ω = 0.5 / mean of the ends (Blender mesh): "
-          f"pose-separated {r_pose:.4f}, linear {r_lin:.4f}")
-    assert abs(r_pose - 1) < 0.05
-    assert r_lin < 0.95
+    A0 = mesh.face_areas(V, F)[endf]
+    mean = 0.5 * (A0.sum() + part_area(M, F, endf))
+    out = {}
+    print("\ntube bent 120°, end part at ω = 0.5 in the evaluated Blender mesh "
+          "(N = 8 in-betweens for the rotation-aware modes):")
+    for slider in ob.dmorph.sliders:
+        X = play(ob, slider.prop_name, 0.5)
+        play(ob, slider.prop_name, 0.0)
+        A = mesh.face_areas(X, F)[endf]
+        out[slider.mode] = (A.sum() / mean, (A / A0).min())
+        print(f"  {slider.name:9s} area / mean of the ends {out[slider.mode][0]:.4f}, "
+              f"smallest triangle area ratio {out[slider.mode][1]:.4f}")
+    for mode in ('POSE', 'TRIANGLE'):
+        assert abs(out[mode][0] - 1) < 0.05 and out[mode][1] > 0.9
+    assert out['LINEAR'][0] < 0.95 and out['LINEAR'][1] < 0.9
 
 
 def test_pose_slider_turns_dog_ears_without_collapse(api):
