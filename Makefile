@@ -34,8 +34,10 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) scripts/demo.py --out out
 
+BENCHMARKS := bench_morph bench_correspond bench_parts bench_parts_rig
+
 bench: $(STAMP)
-	$(PY) benchmarks/bench_morph.py
+	@for b in $(BENCHMARKS); do echo "### benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf out dist .pytest_cache
