@@ -33,7 +33,6 @@ import importlib
 import os
 import pathlib
 import sys
-import tempfile
 import time
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
@@ -62,19 +61,12 @@ def parse_args(argv):
 def enable_extension():
     """Enable the checkout as ``bl_ext.dev.deformation_morph`` in a throwaway
     user folder, as Blender would from a local extensions repository."""
-    # Must be set before bpy is imported: keeps the demo off the user's config.
-    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="dmorph-demo-user-")
-    import bpy
-    import addon_utils
+    from deformation_morph.bridge.session import enable_checkout
 
-    repo_dir = tempfile.mkdtemp(prefix="dmorph-demo-repo-")
-    os.symlink(REPO, os.path.join(repo_dir, EXTENSION_ID))
-    bpy.context.preferences.extensions.repos.new(name="dev", module="dev",
-                                                 custom_directory=repo_dir)
-    addon_utils.enable(MODULE, default_set=True, handle_error=None)
-    if MODULE not in sys.modules:
-        raise SystemExit(f"could not enable the extension {MODULE} from {REPO}")
-    return importlib.import_module(MODULE)
+    try:
+        return enable_checkout(prefix="dmorph-demo-")
+    except RuntimeError as error:
+        raise SystemExit(str(error)) from None
 
 
 def _material(bpy, name, rgb, roughness=0.6):

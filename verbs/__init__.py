@@ -4,3 +4,40 @@
 
 class BadInput(Exception):
     """Input the user can fix: the message names the file and the problem (exit code 2)."""
+
+
+class Progress:
+    """One progress line on stderr for long verbs: ``dmorph VERB: [ 40%] message``.
+
+    On a terminal the line is rewritten in place (carriage return); when
+    stderr is a file or pipe each update is its own line, so logs keep them.
+    ``quiet`` silences it (``--json`` runs that want a clean stderr).
+
+    Parameters
+    ----------
+    verb : str
+    total : int
+        Steps of the whole job (targets, frames, ...).
+    quiet : bool
+    """
+
+    def __init__(self, verb, total, quiet=False, stream=None):
+        import sys
+
+        self.verb, self.total, self.quiet = verb, max(int(total), 1), quiet
+        self.stream = sys.stderr if stream is None else stream
+        self.done = 0
+        self._tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def step(self, message, done=None):
+        """Report ``message`` with ``done`` steps finished (one more when omitted)."""
+        self.done = self.done + 1 if done is None else int(done)
+        if self.quiet:
+            return
+        share = 100.0 * min(self.done, self.total) / self.total
+        line = f"dmorph {self.verb}: [{share:3.0f}%] {self.done}/{self.total} {message}"
+        if self._tty:
+            self.stream.write("\r\033[K" + line + ("\n" if self.done >= self.total else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()

@@ -1,0 +1,101 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The check verb, run as a user runs it: a separate process on files the project makes."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from deformation_morph.core import meshfile
+from deformation_morph.core.mesh import bounding_box_diagonal, edges
+from deformation_morph.core.primitives import CAT, DOG, creature
+from dmtest import REPO
+
+
+def dmorph(*args):
+    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory):
+    d = tmp_path_factory.mktemp("check")
+    V, F = creature(CAT, resolution=1)
+    meshfile.write_mesh(d / "cat.obj", V, F)
+    Vd, Fd = creature(DOG, resolution=1)
+    meshfile.write_mesh(d / "dog.ply", Vd, Fd)
+    # Open (a hole), a degenerate triangle, a second piece and a loose vertex.
+    F_hole = F[1:]
+    V_more = np.vstack([V, V[:3] + 10.0, [[0.0, 0.0, 50.0]]])
+    n = len(V)
+    F_more = np.vstack([F_hole, [[n, n + 1, n + 2]], [[F[5, 0], F[5, 0], F[5, 1]]]])
+    meshfile.write_mesh(d / "flawed.off", V_more, F_more)
+    # Non-manifold: one edge shared by three triangles.
+    Vn = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    meshfile.write_mesh(d / "fin.obj", Vn, np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
+    V_nan = V.copy()
+    V_nan[7] = np.nan
+    meshfile.write_mesh(d / "nan.obj", V_nan, F)
+    (d / "empty.obj").write_text("")
+    (d / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    (d / "garbage.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 9\n"
+                                    b"property float x\nend_header\n\x00\x01")
+    return d, V, F
+
+
+def test_clean_meshes_report_scale_and_exit_0(meshes):
+    d, V, F = meshes
+    r = dmorph("check", d / "cat.obj", d / "dog.ply", "--json")
+    assert r.returncode == 0, r.stderr
+    cat, dog = json.loads(r.stdout)
+    assert cat["ok"] and cat["errors"] == [] and cat["warnings"] == []
+    assert (cat["vertices"], cat["triangles"]) == (len(V), len(F))
+    assert all(count == 0 for count in cat["counts"].values())
+    E = edges(F)
+    assert cat["scale"]["diagonal"] == pytest.approx(bounding_box_diagonal(V))
+    assert cat["scale"]["mean_edge"] == pytest.approx(
+        np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1).mean())
+    assert dog["mesh"].endswith("dog.ply") and dog["ok"]
+    r = dmorph("check", d / "cat.obj")
+    assert r.returncode == 0 and "ok: " in r.stdout and "mean edge" in r.stdout
+
+
+def test_warnings_are_counted_and_allowed(meshes):
+    d, V, F = meshes
+    r = dmorph("check", d / "flawed.off", d / "fin.obj", "--json")
+    assert r.returncode == 0, r.stderr
+    flawed, fin = json.loads(r.stdout)
+    assert flawed["ok"] and flawed["counts"]["degenerate"] == 1
+    assert flawed["counts"]["components"] == 2 and flawed["counts"]["loose"] == 1
+    assert flawed["counts"]["boundary"] > 0
+    assert fin["counts"]["non-manifold"] == 1
+    assert any("non-manifold" in w for w in fin["warnings"])
+    r = dmorph("check", d / "flawed.off")
+    assert "warning: " in r.stdout and "disconnected pieces" in r.stdout
+
+
+@pytest.mark.parametrize("name, message", [
+    ("missing.obj", "no such file"),
+    ("empty.obj", "has no vertices"),
+    ("points.obj", "has no triangles"),
+    ("nan.obj", "NaN or infinite"),
+    ("garbage.ply", "garbage.ply"),
+    ("cat.xyz", "unknown mesh format"),
+])
+def test_errors_exit_2_naming_the_file(meshes, name, message):
+    d = meshes[0]
+    r = dmorph("check", d / "cat.obj", d / name)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert message in r.stderr and name in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+    r = dmorph("check", d / name, "--json")
+    (report,) = json.loads(r.stdout)
+    assert not report["ok"] and report["errors"]
+
+
+def test_help():
+    r = dmorph("check", "--help")
+    assert r.returncode == 0 and "--json" in r.stdout and "non-manifold" in r.stdout
+    assert "check" in dmorph("--help").stdout
