@@ -41,3 +41,27 @@ class Progress:
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
+
+
+class stdout_to_stderr:
+    """Send what is written to file descriptor 1 (Blender's own C-level
+    messages: 'Read blend', 'Saved: ...') to stderr while the block runs, so
+    a verb's stdout holds only its report (``--json`` stays parseable)."""
+
+    def __enter__(self):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self._saved = os.dup(1)
+        os.dup2(2, 1)
+        return self
+
+    def __exit__(self, *exc):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        os.dup2(self._saved, 1)
+        os.close(self._saved)
+        return False
