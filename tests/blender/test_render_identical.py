@@ -1,0 +1,131 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A rigged .blend renders the same without the extension.
+
+The rig (a linear slider and a pose-separated one with in-betweens, both
+keyframed) is built here with the extension enabled and rendered; a fresh
+process with an empty user folder (so no extension, script auto-run off)
+opens the saved file and renders the same frames with plain bpy. The PNGs,
+decoded, must be pixel-equal.
+"""
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import bpy
+import numpy as np
+
+FRAMES = (1, 3, 5)
+
+CHILD = textwrap.dedent("""
+    import json, os, sys
+    import bpy
+
+    path, out = sys.argv[1], sys.argv[2]
+    bpy.ops.wm.open_mainfile(filepath=path)
+    scene = bpy.context.scene
+    written = []
+    for frame in json.loads(sys.argv[3]):
+        scene.frame_set(frame)
+        scene.render.filepath = os.path.join(out, f"frame_{frame:04d}.png")
+        bpy.ops.render.render(write_still=True)
+        written.append(scene.render.filepath)
+    report = {"extension_enabled": any("deformation_morph" in a.module
+                                       for a in bpy.context.preferences.addons),
+              "dmorph_registered": hasattr(bpy.types.Object, "dmorph"),
+              "auto_exec": bpy.context.preferences.filepaths.use_scripts_auto_execute,
+              "frames": written}
+    with open(os.path.join(out, "report.json"), "w") as f:
+        json.dump(report, f)
+""")
+
+
+def _pixels(path):
+    img = bpy.data.images.load(str(path))
+    try:
+        w, h = img.size
+        px = np.empty(w * h * img.channels, dtype=np.float32)
+        img.pixels.foreach_get(px)
+        return px.reshape(h, w, img.channels)
+    finally:
+        bpy.data.images.remove(img)
+
+
+def _rigged_dog(ext):
+    root = ext.__name__
+    prims = importlib.import_module(f"{root}.core.primitives")
+    mesh_io = importlib.import_module(f"{root}.bridge.mesh")
+    shape_keys = importlib.import_module(f"{root}.bridge.shape_keys")
+    groups = importlib.import_module(f"{root}.bridge.vertex_groups")
+    sliders = importlib.import_module(f"{root}.operators.sliders")
+    rig = importlib.import_module(f"{root}.operators.rig")
+
+    V, Q = prims.creature_quads(prims.DOG, resolution=1)
+    V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
+    V_cat, _ = prims.creature_quads(prims.CAT, resolution=1)
+    ob = mesh_io.new_mesh_object("Dog", V, Q)
+    shape_keys.ensure_basis(ob)
+    shape_keys.write_key(ob, "Ears up", V_up)
+    shape_keys.write_key(ob, "Cat", V_cat)
+    moved = np.linalg.norm(V_up - V, axis=1)
+    ears = moved > 0.25 * moved.max()
+    groups.write_weights(ob, "part.ear_l", (ears & (V[:, 1] > 0)) * 1.0)
+    groups.write_weights(ob, "part.ear_r", (ears & (V[:, 1] < 0)) * 1.0)
+    groups.write_weights(ob, "blend.ear_root", ((moved > 1e-9) & ~ears) * 1.0)
+    ears_slider = sliders.add_slider(ob, "Ears", model_key="Ears up", mode='POSE')
+    ears_slider.samples = 4
+    cat_slider = sliders.add_slider(ob, "Cat", model_key="Cat")
+    result = rig.build_rig(ob)
+    assert any("@" in k for k in result.keys) and "dmorph:Cat" in result.keys
+    for prop, values in ((ears_slider.prop_name, (0.0, 1.0)),
+                         (cat_slider.prop_name, (1.0, 0.2))):
+        for frame, value in zip((1, 5), values):
+            ob[prop] = value
+            ob.keyframe_insert(f'["{prop}"]', frame=frame)
+    return ob
+
+
+def test_rigged_file_renders_pixel_equal_without_the_extension(ext, tmp_path):
+    render = importlib.import_module(f"{ext.__name__}.bridge.render")
+    verbs_rig = importlib.import_module(f"{ext.__name__}.verbs.rig")
+    scene = bpy.context.scene
+    ob = _rigged_dog(ext)
+    scene.frame_start, scene.frame_end = 1, 5
+    verbs_rig.add_camera(bpy, scene, np.array(ob.bound_box))
+    verbs_rig.add_light(bpy, scene)
+    render.configure_engine(scene, "WORKBENCH", resolution=(64, 48))
+    scene.render.image_settings.file_format = 'PNG'
+    scene.render.image_settings.color_mode = 'RGB'
+    path = tmp_path / "dog.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+
+    here = {}
+    for frame in FRAMES:
+        (png,) = render.render_frames(scene, str(tmp_path / "here"), "WORKBENCH",
+                                      frame_start=frame, frame_end=frame, resolution=(64, 48))
+        here[frame] = _pixels(png)
+
+    there_dir = tmp_path / "there"
+    there_dir.mkdir()
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    user = tmp_path / "empty-user-resources"
+    user.mkdir()
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    run = subprocess.run([sys.executable, str(script), str(path), str(there_dir),
+                          json.dumps(FRAMES)], env=env, timeout=300, capture_output=True,
+                         text=True)
+    assert run.returncode == 0, run.stderr[-2000:]
+    child = json.loads((there_dir / "report.json").read_text())
+    assert not child["extension_enabled"] and not child["dmorph_registered"]
+    assert child["auto_exec"] is False
+    # The frames differ, so equality cannot come from a still scene.
+    assert np.abs(here[1] - here[5]).max() > 0.1
+    assert np.abs(here[3] - here[1]).max() > 0.05
+    for frame, png in zip(FRAMES, child["frames"]):
+        there = _pixels(png)
+        assert there.shape == here[frame].shape and there.shape[:2] == (48, 64)
+        assert np.array_equal(there, here[frame]), (frame, np.abs(there - here[frame]).max())
