@@ -13,6 +13,12 @@ examples:
   dmorph correspond horse.obj camel.obj --markers horse_camel.txt --out camel_unified.obj
   dmorph correspond cat.off lion.off --markers cat_lion.cons --out lion.ply --json
   dmorph correspond a.obj b.obj --markers m.txt --out b.obj --frame template
+  dmorph correspond cat.obj dog.obj lion.obj --markers {stem}.txt --out-dir unified --jobs 2
+
+Many targets: give --out-dir DIR (DIR/<target stem><suffix>) or an --out with
+'{stem}' in it; --markers and --report may hold '{stem}' too (one marker file
+per target). --jobs N runs N targets at once in separate processes. A target
+that fails does not stop the others; the exit code is the worst of them.
 
 The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 """
@@ -27,11 +33,21 @@ HELP = "wrap a template onto a target mesh (marker-guided non-rigid ICP)"
 
 def add_arguments(parser):
     parser.add_argument("template", help="template mesh (OBJ, PLY, OFF, STL or file.blend:Object)")
-    parser.add_argument("target", help="target mesh (any topology and vertex count)")
+    parser.add_argument("targets", nargs="+", metavar="TARGET",
+                        help="target mesh(es) (any topology and vertex count)")
     parser.add_argument("--markers", required=True, metavar="FILE",
-                        help="marker pairs: template vertex, target vertex per line (0-based)")
-    parser.add_argument("--out", required=True,
-                        help="output mesh with the template's topology (OBJ, PLY or OFF)")
+                        help="marker pairs: template vertex, target vertex per line (0-based); "
+                             "'{stem}' is replaced by each target's file stem")
+    out = parser.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out",
+                     help="output mesh with the template's topology (OBJ, PLY or OFF); with "
+                          "several targets it must contain '{stem}'")
+    out.add_argument("--out-dir", metavar="DIR",
+                     help="write each result to DIR/<target stem><--suffix>")
+    parser.add_argument("--suffix", default=".obj", choices=(".obj", ".ply", ".off"),
+                        help="file type of the --out-dir results (default .obj)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="targets solved at once, each in its own process (default 1)")
     parser.add_argument("--frame", choices=("target", "template"), default="target",
                         help="put the result where the target is (default) or map it back by the "
                              "inverse of the markers' similarity, to where the template is")
@@ -52,24 +68,162 @@ def add_arguments(parser):
                              "in (default 1, 0 for the paper's one-way closest points)")
     parser.add_argument("--no-align", action="store_true",
                         help="do not move the template onto the target by the markers first")
-    parser.add_argument("--report", metavar="FILE", help="also write the fit report as JSON")
-    parser.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    parser.add_argument("--report", metavar="FILE",
+                        help="also write the fit report as JSON ('{stem}' allowed; several "
+                             "targets without it: one file with the list of reports)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the report as JSON on stdout (a list for several targets)")
     parser.add_argument("--verbose", action="store_true", help="progress lines on stderr")
 
 
+def _stem(path):
+    """File stem of a mesh argument ('a/dog.off' -> 'dog'; 'x.blend:Dog' -> 'Dog')."""
+    from .meshio import split_blend_spec
+
+    path, name = split_blend_spec(path)
+    return name if name is not None else os.path.splitext(os.path.basename(path))[0]
+
+
+def plan_targets(args):
+    """(target, out, markers, report) per target, checked for clashes.
+
+    Returns
+    -------
+    list of dict
+    """
+    from . import BadInput
+
+    if args.jobs < 1:
+        raise BadInput(f"--jobs must be at least 1, got {args.jobs}")
+    many = len(args.targets) > 1
+    if args.out is not None and many and "{stem}" not in args.out:
+        raise BadInput(f"--out {args.out}: several targets need '{{stem}}' in --out, "
+                       "or --out-dir")
+    stems = [_stem(t) for t in args.targets]
+    clash = sorted({s for s in stems if stems.count(s) > 1})
+    if clash:
+        raise BadInput(f"several targets have the stem {clash}: their outputs would collide")
+    plans = []
+    for target, stem in zip(args.targets, stems):
+        out = (os.path.join(args.out_dir, stem + args.suffix) if args.out is None
+               else args.out.replace("{stem}", stem))
+        report = args.report.replace("{stem}", stem) if args.report and "{stem}" in args.report \
+            else (args.report if not many else None)
+        plans.append({"target": target, "out": out,
+                      "markers": args.markers.replace("{stem}", stem), "report": report})
+    return plans
+
+
 def run(args):
+    from . import BadInput, Progress
+
+    if args.out_dir is not None and not os.path.isdir(args.out_dir):
+        raise BadInput(f"--out-dir {args.out_dir}: no such folder")
+    plans = plan_targets(args)
+    if len(plans) == 1:
+        correspond_one(args, **plans[0])
+        return 0
+    options = {k: v for k, v in vars(args).items() if not k.startswith("_")}
+    progress = Progress("correspond", len(plans))
+    results = [None] * len(plans)
+    if args.jobs == 1:
+        for k, plan in enumerate(plans):
+            results[k] = _job(options, plan)
+            progress.step(_summary(results[k]))
+    else:
+        import concurrent.futures
+
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(args.jobs, len(plans))) \
+                as pool:
+            futures = {pool.submit(_job, options, plan): k for k, plan in enumerate(plans)}
+            for future in concurrent.futures.as_completed(futures):
+                k = futures[future]
+                try:
+                    results[k] = future.result()
+                except Exception as exc:  # noqa: BLE001 - a worker that died
+                    results[k] = {"target": plans[k]["target"], "status": 1,
+                                  "error": f"failed: {type(exc).__name__}: {exc}"}
+                progress.step(_summary(results[k]))
+    reports = [r.get("report") for r in results]
+    if args.report and "{stem}" not in args.report:
+        with open(args.report, "w", encoding="utf-8") as fh:
+            json.dump([r for r in reports if r is not None], fh, indent=1)
+    if args.json:
+        json.dump([r["report"] if r["status"] == 0 else
+                   {"target": r["target"], "error": r["error"]} for r in results], sys.stdout)
+        print()
+    for r in results:
+        if r["status"] == 0:
+            if not args.json:
+                print(r["line"])
+        else:
+            print(f"dmorph correspond: {r['target']}: {r['error']}", file=sys.stderr)
+    return max(r["status"] for r in results)
+
+
+def _summary(result):
+    return (f"{result['target']} -> {result['report']['out']}" if result["status"] == 0
+            else f"{result['target']}: {result['error']}")
+
+
+def _job(options, plan):
+    """One target in a worker: the report and summary line, or the error and exit code."""
+    import argparse
+    import io
+
+    from . import BadInput
+    from ..core.meshfile import MeshFileError
+    from ..core.mesh import MeshError
+
+    args = argparse.Namespace(**options)
+    args.json = False
+    line = io.StringIO()
+    try:
+        report = correspond_one(args, **plan, stdout=line, prefix=f"{plan['target']}: ")
+    except (BadInput, MeshFileError, MeshError) as exc:
+        return {"target": plan["target"], "status": 2, "error": f"error: {exc}"}
+    except Exception as exc:  # noqa: BLE001 - reported with the others
+        return {"target": plan["target"], "status": 1,
+                "error": f"failed: {type(exc).__name__}: {exc}"}
+    return {"target": plan["target"], "status": 0, "report": report,
+            "line": line.getvalue().rstrip("\n")}
+
+
+def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=""):
+    """Wrap the template onto one target and write ``out`` (and ``report``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The verb's options (template, schedule, weights, ...).
+    target, out, markers : str
+        Target mesh, output mesh and marker file of this run.
+    report : str, optional
+        Where to write the fit report as JSON.
+    stdout : file, optional
+        Where the summary line (or ``--json`` report) goes.
+    prefix : str
+        Put before the ``--verbose`` progress lines (the target, in batches).
+
+    Returns
+    -------
+    dict
+        The fit report.
+    """
     from . import BadInput
     from ..core import correspond as core
     from ..core.mesh import require_valid
     from .meshio import ORDER_KEEPING_SUFFIXES, load_mesh, save_mesh
 
+    target_path, markers_path, report_path = target, markers, report
+    stdout = sys.stdout if stdout is None else stdout
     start = time.perf_counter()
-    suffix = os.path.splitext(args.out)[1].lower()
+    suffix = os.path.splitext(out)[1].lower()
     if suffix not in ORDER_KEEPING_SUFFIXES:
-        raise BadInput(f"--out {args.out}: must be {', '.join(ORDER_KEEPING_SUFFIXES)} (a format "
+        raise BadInput(f"--out {out}: must be {', '.join(ORDER_KEEPING_SUFFIXES)} (a format "
                        "that keeps the template's vertex order)")
-    if not os.path.isdir(os.path.dirname(os.path.abspath(args.out))):
-        raise BadInput(f"--out {args.out}: its folder does not exist")
+    if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
+        raise BadInput(f"--out {out}: its folder does not exist")
     if args.max_distance is not None and not args.max_distance > 0:
         raise BadInput(f"--max-distance must be positive, got {args.max_distance}")
     if not 0 < args.max_angle <= 180:
@@ -78,24 +232,24 @@ def run(args):
         raise BadInput(f"--iterations must be at least 1, got {args.iterations}")
     if not args.reverse >= 0:
         raise BadInput(f"--reverse must be 0 or more, got {args.reverse}")
-    if not os.path.isfile(args.markers):
-        raise BadInput(f"{args.markers}: no such marker file")
+    if not os.path.isfile(markers_path):
+        raise BadInput(f"{markers_path}: no such marker file")
 
     template = load_mesh(args.template)
     F, _ = template.triangles()
     require_valid(template.V, F, args.template)
-    target = load_mesh(args.target)
+    target = load_mesh(target_path)
     F_target, _ = target.triangles()
-    require_valid(target.V, F_target, args.target)
-    markers = core.check_markers(core.read_markers(args.markers), len(template.V),
-                                 len(target.V), args.markers)
+    require_valid(target.V, F_target, target_path)
+    markers = core.check_markers(core.read_markers(markers_path), len(template.V),
+                                 len(target.V), markers_path)
     if len(markers) < 3 and not args.no_align:
-        raise BadInput(f"{args.markers}: {len(markers)} marker pairs; aligning the template "
+        raise BadInput(f"{markers_path}: {len(markers)} marker pairs; aligning the template "
                        "needs at least 3 (or give --no-align)")
 
     def progress(fraction, message):
         if args.verbose:
-            print(f"[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
+            print(f"{prefix}[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
 
     schedule = core.paper_schedule() if args.schedule == "paper" \
         else core.default_schedule(args.iterations)
@@ -103,35 +257,36 @@ def run(args):
                              align="none" if args.no_align else "similarity",
                              max_angle=args.max_angle, max_distance=args.max_distance,
                              reverse=args.reverse, progress=progress,
-                             name=args.template, target_name=args.target)
+                             name=args.template, target_name=target_path)
     V = result.in_template_frame() if args.frame == "template" else result.vertices
 
     # Write beside the destination, then rename: a reader never sees half a file.
-    root, ext = os.path.splitext(args.out)
+    root, ext = os.path.splitext(out)
     partial = f"{root}.partial{ext}"
     try:
         save_mesh(partial, V, template)
-        os.replace(partial, args.out)
+        os.replace(partial, out)
     finally:
         if os.path.exists(partial):
             os.remove(partial)
 
     report = dict(result.report)
     scale, rotation, translation = result.similarity
-    report.update({"out": args.out, "frame": args.frame, "schedule": args.schedule,
+    report.update({"out": out, "frame": args.frame, "schedule": args.schedule,
                    "similarity": {"scale": scale, "rotation": rotation.tolist(),
                                   "translation": translation.tolist()},
                    "seconds_total": round(time.perf_counter() - start, 4)})
-    if args.report:
-        with open(args.report, "w", encoding="utf-8") as fh:
+    if report_path:
+        with open(report_path, "w", encoding="utf-8") as fh:
             json.dump(report, fh, indent=1)
     if args.json:
-        json.dump(report, sys.stdout)
-        print()
+        json.dump(report, stdout)
+        print(file=stdout)
     else:
-        print(f"wrote {args.out}: {report['vertices']} vertices wrapped onto {args.target} in "
+        print(f"wrote {out}: {report['vertices']} vertices wrapped onto {target_path} in "
               f"{report['seconds']:.2f} s; distance to the target mean "
               f"{report['mean_distance_rel']:.2e}, max {report['max_distance_rel']:.2e} of its "
               f"diagonal; {100 * report['matched']:.1f}% of vertices matched; markers off by "
-              f"{report['marker_mean']:.3g} on average ({report['markers']} pairs)")
-    return 0
+              f"{report['marker_mean']:.3g} on average ({report['markers']} pairs)",
+              file=stdout)
+    return report
