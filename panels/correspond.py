@@ -1,0 +1,157 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "Correspondence" sub-panel of the Morph tab: the target, the marker
+pairs (a list of the template's ``marker.*`` groups flagging those with no
+partner), the fit settings with the paper's weights, the Wrap button and the
+stored fit report. It only draws."""
+
+import bpy
+
+from ..bridge.markers import MARKER_PREFIX
+
+
+def _template(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'MESH' else None
+
+
+def _target(context, template):
+    """The target as the operators will find it, or None (no error when drawing)."""
+    settings = getattr(template, "dmorph_correspond", None)
+    if settings is not None and settings.target is not None:
+        return settings.target
+    others = [o for o in (getattr(context, "selected_objects", None) or ()) if o != template]
+    return others[0] if len(others) == 1 and others[0].type == 'MESH' else None
+
+
+class DMORPH_UL_markers(bpy.types.UIList):
+    """The template's marker groups; a marker with no partner on the target is flagged."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname,
+                  index=0, flt_flag=0):
+        target = _target(context, data)
+        paired = target is not None and target.vertex_groups.get(item.name) is not None
+        row = layout.row(align=True)
+        row.label(text=item.name[len(MARKER_PREFIX):], icon='EMPTY_SINGLE_ARROW')
+        if target is None:
+            row.label(text="no target", icon='QUESTION')
+        elif paired:
+            row.label(text="paired", icon='CHECKMARK')
+        else:
+            row.label(text=f"not on {target.name}", icon='ERROR')
+
+    def filter_items(self, context, data, propname):
+        groups = getattr(data, propname)
+        flags = [self.bitflag_filter_item if g.name.startswith(MARKER_PREFIX) else 0
+                 for g in groups]
+        if self.filter_name:
+            needle = self.filter_name.lower()
+            flags = [f if needle in g.name.lower() else 0 for f, g in zip(flags, groups)]
+        return flags, []
+
+
+class VIEW3D_PT_dmorph_correspond(bpy.types.Panel):
+    """Wrap the template onto a target by marker pairs (a unified model as a shape key)"""
+
+    bl_idname = "VIEW3D_PT_dmorph_correspond"
+    bl_label = "Correspondence"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Morph"
+    bl_parent_id = "VIEW3D_PT_dmorph"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        return _template(context) is not None
+
+    def draw(self, context):
+        from ..operators.correspond import fit_report, summary
+
+        layout = self.layout
+        ob = _template(context)
+        settings = ob.dmorph_correspond
+        layout.prop(settings, "target")
+        target = _target(context, ob)
+        if settings.target is None:
+            layout.label(text=f"Target: {target.name} (selected)" if target is not None
+                         else "Target: select one other mesh, or set it", icon='INFO')
+
+        layout.label(text="Marker Pairs")
+        row = layout.row()
+        row.template_list("DMORPH_UL_markers", "", ob, "vertex_groups", ob.vertex_groups,
+                          "active_index", rows=4)
+        col = row.column(align=True)
+        col.operator("dmorph.marker_add", icon='ADD', text="")
+        col.operator("dmorph.marker_remove", icon='REMOVE', text="")
+        col.separator()
+        col.operator("dmorph.marker_rename", icon='GREASEPENCIL', text="")
+        col.operator("dmorph.marker_select", icon='RESTRICT_SELECT_OFF', text="")
+        if target is not None:
+            only = [g.name for g in target.vertex_groups if g.name.startswith(MARKER_PREFIX)
+                    and ob.vertex_groups.get(g.name) is None]
+            if only:
+                layout.label(text=f"Only on {target.name}: {', '.join(only[:4])}"
+                             + (" ..." if len(only) > 4 else ""), icon='ERROR')
+        row = layout.row(align=True)
+        row.operator("dmorph.markers_import", icon='IMPORT', text="Import")
+        row.operator("dmorph.markers_export", icon='EXPORT', text="Export")
+
+        col = layout.column(align=True)
+        col.prop(settings, "schedule")
+        if settings.schedule == 'PAPER':
+            row = col.row(align=True)
+            row.prop(settings, "w_smooth")
+            row.prop(settings, "w_identity")
+            row = col.row(align=True)
+            row.prop(settings, "closest_first")
+            row.prop(settings, "closest_last")
+            row = col.row(align=True)
+            row.prop(settings, "marker_first")
+            row.prop(settings, "marker_after")
+            row = col.row(align=True)
+            row.prop(settings, "steps")
+            row.prop(settings, "paper_iterations")
+        else:
+            col.prop(settings, "iterations")
+        col = layout.column(align=True)
+        col.prop(settings, "max_angle")
+        col.prop(settings, "max_distance")
+        col.prop(settings, "reverse")
+        col.prop(settings, "frame")
+        layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
+
+        keys = ob.data.shape_keys
+        shown = []
+        if keys is not None and keys.key_blocks:
+            active = ob.active_shape_key
+            for name in ([active.name] if active is not None else []) + \
+                    ([target.name] if target is not None else []):
+                if name not in shown and fit_report(ob, name) is not None:
+                    shown.append(name)
+        for name in shown:
+            report = fit_report(ob, name)
+            box = layout.box()
+            box.label(text=f"Fit '{name}'", icon='SHAPEKEY_DATA')
+            for line in _wrap(summary(report), 48):
+                box.label(text=line)
+        if settings.status and (not shown or settings.status.startswith("Error")):
+            icon = 'ERROR' if settings.status.startswith("Error") else 'INFO'
+            for line in _wrap(settings.status, 48):
+                layout.label(text=line, icon=icon)
+                icon = 'BLANK1'
+
+
+def _wrap(text, width):
+    words, lines, line = text.split(), [], ""
+    for word in words:
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    if line:
+        lines.append(line)
+    return lines
+
+
+classes = (DMORPH_UL_markers, VIEW3D_PT_dmorph_correspond)

@@ -1,0 +1,364 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The correspondence operator ``dmorph.correspond`` in real bpy (issue 3).
+
+A made cat is wrapped onto a made dog that Blender's Decimate has given
+another topology, placed elsewhere in the scene by its object transform.
+The made creatures of one resolution share vertex numbering, so every cat
+vertex has a known place on the dog (the undecimated dog's vertex of the
+same index) and markers come from that correspondence.
+"""
+
+import types
+
+import bpy
+import numpy as np
+import pytest
+
+from dmtest import shared_data
+from deformation_morph.core.primitives import CAT, DOG, creature
+
+
+@pytest.fixture
+def api(ext):
+    import importlib
+
+    return types.SimpleNamespace(
+        op=importlib.import_module(f"{ext.__name__}.operators.correspond"),
+        markers=importlib.import_module(f"{ext.__name__}.bridge.markers"),
+        mesh=importlib.import_module(f"{ext.__name__}.bridge.mesh"),
+        keys=importlib.import_module(f"{ext.__name__}.bridge.shape_keys"),
+        core=importlib.import_module(f"{ext.__name__}.core.correspond"),
+    )
+
+
+def spread(V, k):
+    """k well-spread vertex indices (farthest-point sampling)."""
+    picked = [int(np.argmax(V[:, 0]))]
+    d = np.linalg.norm(V - V[picked[0]], axis=1)
+    for _ in range(k - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
+    return np.array(picked)
+
+
+def decimate(ob, ratio=0.5):
+    with bpy.context.temp_override(object=ob, active_object=ob, selected_objects=[ob]):
+        bpy.ops.object.modifier_add(type='DECIMATE')
+        ob.modifiers[-1].ratio = ratio
+        bpy.ops.object.modifier_apply(modifier=ob.modifiers[-1].name)
+
+
+@pytest.fixture
+def scene(api):
+    """Cat template (3,106 vertices) with a Basis and a user key; the dog
+    decimated to half (1,554 vertices), moved, turned and scaled; 30 marker
+    pairs from the known correspondence, each dog marker on the decimated
+    vertex nearest the true place (1.1% of the diagonal off it on average).
+
+    Returns (cat, dog, truth): truth (n, 3) is where each cat vertex belongs,
+    in the dog's local frame.
+    """
+    Vc, Fc = creature(CAT, resolution=2)
+    Vd, Fd = creature(DOG, resolution=2)
+    cat = api.mesh.new_mesh_object("Cat", Vc, Fc)
+    api.keys.ensure_basis(cat)
+    api.keys.write_key(cat, "Smile", Vc + [0, 0, 0.1])
+    dog = api.mesh.new_mesh_object("Dog", Vd, Fd)
+    decimate(dog)
+    dog.location = (4.0, 1.0, -0.5)
+    dog.rotation_euler = (0.0, 0.0, 0.7)
+    dog.scale = (1.5, 1.5, 1.5)
+    bpy.context.view_layer.update()
+    Vdec = api.mesh.read_vertices(dog)
+    assert len(Vdec) < 0.8 * len(Vd)   # another topology
+    picked = spread(Vc, 30)
+    nearest = np.argmin(np.linalg.norm(Vdec[None] - Vd[picked][:, None], axis=2), axis=1)
+    for k, (a, b) in enumerate(zip(picked, nearest)):
+        api.markers.add_marker(cat, f"marker.{k:03d}", int(a))
+        api.markers.add_marker(dog, f"marker.{k:03d}", int(b))
+    return cat, dog, Vd
+
+
+def snapshot(api):
+    """What an operator that fails must leave as it was."""
+    state = {}
+    for ob in bpy.data.objects:
+        entry = {"groups": [g.name for g in ob.vertex_groups]}
+        if ob.type == 'MESH':
+            entry["co"] = api.mesh.read_vertices(ob).tobytes()
+            entry["keys"] = [(kb.name, api.keys.read_key(ob, kb.name).tobytes())
+                             for kb in api.keys.key_blocks(ob)]
+            keys = ob.data.shape_keys
+            entry["fit"] = keys.get(api.op.FIT_PROPERTY) is not None if keys else False
+        state[ob.name] = entry
+    return state
+
+
+def run(template, other=None, **props):
+    selected = [template] + ([other] if other is not None else [])
+    with bpy.context.temp_override(object=template, active_object=template,
+                                   selected_objects=selected):
+        return bpy.ops.dmorph.correspond(**props)
+
+
+def world(ob, V):
+    M = np.array(ob.matrix_world)
+    return V @ M[:3, :3].T + M[:3, 3]
+
+
+def test_wraps_cat_onto_decimated_dog(api, scene):
+    cat, dog, truth = scene
+    basis = api.keys.read_key(cat, "Basis")
+    smile = api.keys.read_key(cat, "Smile")
+    mesh_co = api.mesh.read_vertices(cat)
+    assert run(cat, dog) == {'FINISHED'}
+    assert api.keys.key_names(cat) == ["Basis", "Smile", "Dog"]
+    # Basis, the other key and the template's vertices: bit-identical.
+    assert api.keys.read_key(cat, "Basis").tobytes() == basis.tobytes()
+    assert api.keys.read_key(cat, "Smile").tobytes() == smile.tobytes()
+    assert api.mesh.read_vertices(cat).tobytes() == mesh_co.tobytes()
+    assert cat.data.shape_keys.key_blocks["Dog"].value == 0.0
+
+    report = api.op.fit_report(cat, "Dog")
+    assert report["mean_distance_rel"] < 0.005, report        # measured 0.0002
+    assert report["max_distance_rel"] < 0.05, report
+    assert report["matched"] > 0.95 and report["flipped"] < 0.03, report
+    assert report["markers"] == 30 and report["seconds"] > 0
+    assert report["target"] == "Dog" and report["frame"] == 'TEMPLATE'
+    assert "mean distance" in cat.dmorph_correspond.status
+
+    # At the template's placement: the similarity of the markers takes the key
+    # onto the dog where it stands, and there each vertex is where it belongs.
+    key = api.keys.read_key(cat, "Dog")
+    s = report["similarity_scale"]
+    R = np.array(report["similarity_rotation"]).reshape(3, 3)
+    t = np.array(report["similarity_translation"])
+    on_dog = s * key @ R.T + t                           # the cat's local frame, at the dog
+    truth_here = np.linalg.inv(np.array(cat.matrix_world)) @ np.array(dog.matrix_world)
+    truth_here = truth @ truth_here[:3, :3].T + truth_here[:3, 3]
+    diag = np.linalg.norm(truth_here.max(0) - truth_here.min(0))
+    err = np.linalg.norm(on_dog - truth_here, axis=1) / diag
+    # Measured 0.0086: closer than the markers themselves are to the truth (0.011).
+    assert err.mean() < 0.011, err.mean()
+    # The key has the template's size and place, not the (1.5x) dog's.
+    extent = np.linalg.norm(key.max(0) - key.min(0))
+    assert 0.8 < extent / np.linalg.norm(basis.max(0) - basis.min(0)) < 1.25
+
+
+def test_at_target_places_the_key_on_the_dog(api, scene):
+    cat, dog, truth = scene
+    cat.dmorph_correspond.frame = 'TARGET'
+    assert run(cat, dog) == {'FINISHED'}
+    key_world = world(cat, api.keys.read_key(cat, "Dog"))
+    truth_world = world(dog, truth)
+    diag = np.linalg.norm(truth_world.max(0) - truth_world.min(0))
+    assert np.linalg.norm(key_world - truth_world, axis=1).mean() / diag < 0.011
+
+
+def test_rerun_overwrites_its_own_key_only(api, scene):
+    cat, dog, _ = scene
+    cat.dmorph_correspond.target = dog      # no selection needed then
+    assert run(cat) == {'FINISHED'}
+    first = api.keys.read_key(cat, "Dog")
+    cat.data.shape_keys.key_blocks["Dog"].value = 0.4
+    cat.dmorph_correspond.schedule = 'PAPER'
+    assert cat.dmorph_correspond.max_angle == 90.0 and cat.dmorph_correspond.reverse == 0.0
+    assert run(cat) == {'FINISHED'}
+    assert api.keys.key_names(cat) == ["Basis", "Smile", "Dog"]
+    assert cat.data.shape_keys.key_blocks["Dog"].value == pytest.approx(0.4)
+    assert not np.array_equal(first, api.keys.read_key(cat, "Dog"))
+    report = api.op.fit_report(cat, "Dog")
+    assert report["setting_schedule"] == 'PAPER' and report["setting_closest_last"] == 50.0
+    assert report["mean_distance_rel"] < 0.005, report
+
+
+def test_unpaired_markers_warn_and_the_pairs_are_used(api, scene, capfd):
+    cat, dog, _ = scene
+    api.markers.add_marker(cat, "marker.lonely", 5)
+    assert run(cat, dog) == {'FINISHED'}
+    out = capfd.readouterr().out
+    assert "no partner on 'Dog'" in out and "marker.lonely" in out
+    assert api.op.fit_report(cat, "Dog")["markers"] == 30
+
+
+def test_a_holed_non_manifold_target_still_works(api):
+    Vc, Fc = creature(CAT, resolution=1)
+    Vd, Fd = creature(DOG, resolution=1)
+    cat = api.mesh.new_mesh_object("Cat", Vc, Fc)
+    # A hole (triangles around vertex 100 gone) and a fin: a triangle on an
+    # existing edge makes it non-manifold.
+    keep = ~np.any(Fd == 100, axis=1)
+    a, b = Fd[0, 0], Fd[0, 1]
+    Vfin = np.vstack([Vd, (Vd[a] + Vd[b]) / 2 + [0, 0, 0.05]])
+    Ffin = np.vstack([Fd[keep], [[a, b, len(Vd)]]])
+    dog = api.mesh.new_mesh_object("Dog", Vfin, Ffin)
+    picked = spread(Vc, 30)
+    for k, v in enumerate(picked):
+        api.markers.add_marker(cat, f"marker.{k:03d}", int(v))
+        api.markers.add_marker(dog, f"marker.{k:03d}", int(v))
+    assert run(cat, dog) == {'FINISHED'}
+    assert api.op.fit_report(cat, "Dog")["mean_distance_rel"] < 0.005
+
+
+def test_cancel_after_the_first_step_writes_nothing(api, scene):
+    cat, dog, _ = scene
+    before = snapshot(api)
+    assert run(cat, dog, cancel_after=1) == {'CANCELLED'}
+    assert snapshot(api) == before
+
+
+def test_the_worker_thread_cancels_and_finishes(api, scene):
+    """The modal path's worker (invoke cannot run headless): Esc sets the
+    flag the core asks between steps; a finished worker's result is the
+    synchronous one."""
+    cat, dog, _ = scene
+    CorrespondenceCancelled = api.core.CorrespondenceCancelled
+    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
+    worker = api.op._Worker(job)
+    worker.cancel_requested = True
+    worker.thread.start()
+    worker.thread.join(60)
+    assert isinstance(worker.error, CorrespondenceCancelled) and worker.result is None
+
+    worker = api.op._Worker(job)
+    worker.thread.start()
+    worker.thread.join(120)
+    assert worker.error is None and worker.fraction == 1.0
+    direct = api.op.run_job(job)
+    assert np.allclose(worker.result.vertices, direct.vertices)
+
+
+def _error_case(api, scene, case):
+    cat, dog, _ = scene
+    if case == "two pairs":
+        for name in api.markers.marker_group_names(cat)[2:]:
+            api.markers.remove_marker(cat, name)
+        return cat, dog, "share 2 marker pairs; aligning .* needs at least 3"
+    if case == "empty group":
+        api.markers.remove_marker(dog, "marker.004")
+        dog.vertex_groups.new(name="marker.004")
+        return cat, dog, "'Dog': marker group 'marker.004' holds no vertex"
+    if case == "not a mesh":
+        curve = bpy.data.objects.new("Curve", bpy.data.curves.new("Curve", 'CURVE'))
+        bpy.context.scene.collection.objects.link(curve)
+        return cat, curve, "'Curve' is a curve object, not a mesh"
+    if case == "nan target":
+        V = api.mesh.read_vertices(dog)
+        V[3] = np.nan
+        api.mesh.write_vertices(dog.data, V)
+        return cat, dog, "'Dog': 1 vertices have NaN"
+    if case == "empty target":
+        empty = api.mesh.new_mesh_object("Nothing", np.zeros((0, 3)), np.zeros((0, 3), int))
+        return cat, empty, "'Nothing': has no vertices"
+    if case == "loose piece":
+        V = api.mesh.read_vertices(cat)
+        F = api.mesh.read_mesh(cat).F
+        far = V[F[:4].ravel()] + [40.0, 0, 0]            # four loose triangles far away
+        V2 = np.vstack([V, far])
+        F2 = np.vstack([F, len(V) + np.arange(12).reshape(4, 3)])
+        other = api.mesh.new_mesh_object("CatPlus", V2, F2)
+        for name in api.markers.marker_group_names(cat):
+            idx = api.markers.marker_vertices(cat, [name])[name][0]
+            api.markers.add_marker(other, name, int(idx[0]))
+        return other, dog, "'CatPlus': a piece of 3 vertices .* has no marker .* does not " \
+                           "overlap 'Dog'"
+    if case == "edit mode":
+        bpy.context.view_layer.objects.active = cat
+        for ob in bpy.context.view_layer.objects:
+            ob.select_set(ob == cat)
+        bpy.ops.object.mode_set(mode='EDIT')
+        return cat, dog, "'Cat' is in Edit Mode"
+    if case == "same mesh":
+        return cat, cat, "is the template itself"
+    raise AssertionError(case)
+
+
+@pytest.mark.parametrize("case", ["two pairs", "empty group", "not a mesh", "nan target",
+                                  "empty target", "loose piece", "edit mode", "same mesh"])
+def test_errors_name_the_object_and_change_nothing(api, scene, case):
+    template, target, message = _error_case(api, scene, case)
+    before = snapshot(api)
+    with pytest.raises(RuntimeError, match=message):
+        run(template, target, target=target.name)
+    if template.mode == 'EDIT':
+        bpy.ops.object.mode_set(mode='OBJECT')
+    assert snapshot(api) == before
+
+
+class RecordingLayout:
+    """Stands in for a UILayout (panels cannot be drawn headless): every
+    property, list and operator the panel names must exist."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *args, **kwargs):
+        return RecordingLayout(self.log)
+
+    row = column = box = split = _sub
+
+    def separator(self, **kwargs):
+        pass
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kwargs):
+        assert name in data.bl_rna.properties, (type(data).__name__, name)
+        self.log.append(("prop", name))
+
+    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
+        assert hasattr(bpy.types, list_type), list_type
+        assert name in data.bl_rna.properties and active_name in active_data.bl_rna.properties
+        self.log.append(("list", name))
+
+    def operator(self, idname, **kwargs):
+        category, name = idname.split(".")
+        assert getattr(getattr(bpy.ops, category), name).poll is not None
+        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
+        self.log.append(("operator", idname))
+
+
+def test_panel_draws_settings_markers_and_the_report(api, scene):
+    cat, dog, _ = scene
+    run(cat, dog)
+    log = []
+    context = types.SimpleNamespace(object=cat, selected_objects=[cat, dog])
+    cat.active_shape_key_index = 2
+    for schedule in ('DEFAULT', 'PAPER'):
+        cat.dmorph_correspond.schedule = schedule
+        bpy.types.VIEW3D_PT_dmorph_correspond.draw(
+            types.SimpleNamespace(layout=RecordingLayout(log)), context)
+    drawn = {entry[1] for entry in log}
+    assert {"target", "vertex_groups", "schedule", "iterations", "w_smooth", "closest_last",
+            "marker_after", "max_angle", "max_distance", "reverse", "frame",
+            "dmorph.correspond", "dmorph.marker_add", "dmorph.markers_import",
+            "Fit 'Dog'"} <= drawn
+    assert any(t.startswith("mean distance") for t in drawn if isinstance(t, str))
+
+
+def load_obj(api, name, *parts):
+    from deformation_morph.core.meshfile import read_mesh
+
+    mesh = read_mesh(shared_data(*parts))
+    polygons = np.split(mesh.loop_vertices, mesh.loop_starts[1:])
+    return api.mesh.new_mesh_object(name, mesh.V, polygons)
+
+
+def test_horse_onto_camel_with_the_107_markers(api):
+    """Sumner's horse (8,431 vertices, holed) onto the camel (21,887,
+    non-manifold), markers imported from the shared .cons file."""
+    horse = load_obj(api, "Horse", "sumner_deftransfer", "horse", "horse-reference.obj")
+    camel = load_obj(api, "Camel", "sumner_deftransfer", "camel", "camel-reference.obj")
+    cons = shared_data("sumner_deftransfer", "markers", "horse_camel.cons")
+    with bpy.context.temp_override(object=horse, active_object=horse,
+                                   selected_objects=[horse, camel]):
+        assert bpy.ops.dmorph.markers_import(filepath=str(cons)) == {'FINISHED'}
+        assert len(api.markers.marker_group_names(camel)) == 107
+        assert bpy.ops.dmorph.correspond() == {'FINISHED'}
+    report = api.op.fit_report(horse, "Camel")
+    print("horse -> camel through the operator:", {k: report[k] for k in (
+        "mean_distance_rel", "max_distance_rel", "matched", "flipped", "seconds")})
+    assert report["mean_distance_rel"] < 0.0027, report   # the issue's bound; measured 0.0005
+    assert report["flipped"] < 0.035, report                # measured 0.024 (core test's bound)
+    assert report["markers"] == 107
