@@ -362,3 +362,52 @@ def test_horse_onto_camel_with_the_107_markers(api):
     assert report["mean_distance_rel"] < 0.0027, report   # the issue's bound; measured 0.0005
     assert report["flipped"] < 0.035, report                # measured 0.024 (core test's bound)
     assert report["markers"] == 107
+
+
+def drive_modal(api, job, events):
+    """Run the operator's modal() on a stand-in for the operator instance
+    (Blender makes instances only for a real invoke, which headless Blender
+    does not run), feeding it events until it ends."""
+    import functools
+    import time
+
+    cls = bpy.types.DMORPH_OT_correspond
+    reports = []
+    fake = types.SimpleNamespace(_worker=api.op._Worker(job), _timer=None,
+                                 report=lambda kind, text: reports.append((kind, text)))
+    for name in ("_status", "_cleanup", "_finish", "_fail"):
+        setattr(fake, name, functools.partial(getattr(cls, name), fake))
+    bpy.context.window_manager.progress_begin(0, 100)
+    fake._worker.thread.start()
+    results = []
+    for event in events:
+        results.append(cls.modal(fake, bpy.context, event))
+        if results[-1] != {'RUNNING_MODAL'} and results[-1] != {'PASS_THROUGH'}:
+            return results, reports
+    while True:
+        time.sleep(0.05)
+        results.append(cls.modal(fake, bpy.context, types.SimpleNamespace(type='TIMER',
+                                                                          value='NOTHING')))
+        if results[-1] != {'RUNNING_MODAL'}:
+            return results, reports
+
+
+def test_modal_runs_to_the_end_and_writes(api, scene):
+    cat, dog, _ = scene
+    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
+    mouse = types.SimpleNamespace(type='MOUSEMOVE', value='NOTHING')
+    results, reports = drive_modal(api, job, [mouse])
+    assert results[0] == {'PASS_THROUGH'}           # the viewport stays usable meanwhile
+    assert results[-1] == {'FINISHED'}, reports
+    assert "Dog" in api.keys.key_names(cat) and api.op.fit_report(cat, "Dog") is not None
+
+
+def test_modal_escape_cancels_and_writes_nothing(api, scene):
+    cat, dog, _ = scene
+    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
+    before = snapshot(api)
+    esc = types.SimpleNamespace(type='ESC', value='PRESS')
+    results, reports = drive_modal(api, job, [esc])
+    assert results[0] == {'RUNNING_MODAL'} and results[-1] == {'CANCELLED'}
+    assert any("cancelled: nothing written on 'Cat'" in text for _, text in reports)
+    assert snapshot(api) == before
