@@ -18,6 +18,40 @@ factors), and prints:
   coverage (largest distance of a target vertex to the wrapped template),
   marker residual and folded triangles.
 
+Beside ours, cases marked for it run trimesh's implementation of the same
+method, ``trimesh.registration.nricp_sumner`` (trimesh 5.2.4; it needs the
+``rtree`` package for point-to-triangle closest points), in the same process
+on the same pair with the same markers (``source_landmarks`` = our template
+marker vertices, ``target_positions`` = their partners), given a copy of the
+template (it edits its input). Its schedule is its own default, which has the
+same shape as ours: a markers-only solve, then ``w_C`` rising (1, 10, 100)
+with closest points found afresh before each solve, markers at 1000 (its
+weights scale residual rows in a frame normalised to [-1, 1]^3, ours scale
+squared residuals in edge units, so the numbers do not compare one to one).
+``--trimesh-repeat k`` repeats each of its levels k times (more ICP
+iterations). Both results go through the same error measures and are
+printed on one row with the ratios (trimesh seconds / ours, our error /
+trimesh's). Peak memory: every solve is run once more in a child process
+that holds only the case's arrays and the imports the solve needs, and the
+growth of its peak resident set size (``VmHWM``)
+is printed (``--no-rss`` skips it); ``--traced`` adds the tracemalloc peak of
+the call (numpy arrays only; CHOLMOD's and SuperLU's C buffers are not
+traced). Times are of untraced runs.
+
+Targets given another topology by Blender's Decimate modifier (ratio 0.5,
+collapse, through ``bpy`` in this process) are marked ``-dec``: SCAPE
+0 -> decimated 3 with its 36 landmarks, TOSCA cat 0 -> decimated 1 and dog
+0 -> decimated 1 with their 21 landmarks, each landmark moved to the nearest
+surviving vertex. Their true error is measured against the pose's original
+vertices (same numbering as the template).
+
+"flipped" is the share of the template's triangles whose normal after
+wrapping points more than 90° away from the target surface normal at the
+closest point to the triangle's centroid (the report's ``flipped``);
+"flip0" the same count against the undecimated pose B, where the ground truth
+itself scores 0 (against the decimated B it does not: there thin parts are
+collapsed, and the truth's own triangles score 0.7% on SCAPE).
+
 Cases: made creatures (cat template onto a 1:4 re-tessellated, moved dog;
 true answer known by construction) at three resolutions, always; then, when
 ``../shared/data`` is present (research data, not redistributable), horse →
@@ -26,15 +60,20 @@ out), cat → lion (every 5th of 55 pairs held out), the low-poly cat → dog
 (every 5th of 41 pairs held out), SCAPE pose 0 → 3 and
 FAUST person 0 → person 2 (shared numbering: true error), TOSCA cat 0 → 1.
 
-    .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...] [--json FILE]
+    .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...]
+        [--schedules default,paper] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
+        [--json FILE]
 """
 
 import argparse
 import json
 import os
 import pathlib
+import resource
+import subprocess
 import sys
 import time
+import tracemalloc
 
 import numpy as np
 
@@ -62,6 +101,44 @@ def load(*parts):
 def landmarks(*parts):
     """TOSCA/SCAPE ``.pid`` files: the vertex index is the first column (0-based)."""
     return np.loadtxt(DATA.joinpath(*parts))[:, 0].astype(np.int64)
+
+
+def decimated(V, F, ratio=0.5):
+    """``(V, F)`` after Blender's Decimate modifier (collapse, ``ratio``),
+    read from the evaluated mesh: another topology for the same surface."""
+    import bpy
+
+    from deformation_morph.bridge.mesh import new_mesh_object
+
+    ob = new_mesh_object("bench_decimate", V, F)
+    modifier = ob.modifiers.new("decimate", "DECIMATE")
+    modifier.ratio = ratio
+    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = evaluated.to_mesh()
+    try:
+        Vd = np.empty(3 * len(me.vertices))
+        me.vertices.foreach_get("co", Vd)
+        me.calc_loop_triangles()
+        Fd = np.empty(3 * len(me.loop_triangles), dtype=np.int32)
+        me.loop_triangles.foreach_get("vertices", Fd)
+    finally:
+        evaluated.to_mesh_clear()
+        mesh = ob.data
+        bpy.data.objects.remove(ob)
+        bpy.data.meshes.remove(mesh)
+    return Vd.reshape(-1, 3), Fd.reshape(-1, 3).astype(np.int64)
+
+
+def case_decimated(template, target, marker_ids):
+    """Pose A onto pose B decimated: B's own vertices are the true answer;
+    markers go to the nearest surviving vertex of the decimated B."""
+    from scipy.spatial import cKDTree
+
+    A, B = load(*template), load(*target)
+    Vd, Fd = decimated(*B)
+    _, near = cKDTree(Vd).query(B[0][marker_ids])
+    return dict(template=A, target=(Vd, Fd), markers=np.c_[marker_ids, near], held=None,
+                truth=B[0], full_target=B)
 
 
 def made_case(resolution):
@@ -128,10 +205,19 @@ CASES = {
         farthest_points(load("faust", "tr_reg_000.off")[0], 40)),
     "tosca-cat-0-1": lambda: case_same_numbering(
         ("tosca", "cat0.off"), ("tosca", "cat1.off"), landmarks("tosca", "landmarks", "cat.pid")),
+    "scape-0-3-dec": lambda: case_decimated(
+        ("scape", "mesh000.off"), ("scape", "mesh003.off"), landmarks("scape", "landmarks", "1.pid")),
+    "tosca-cat-0-1-dec": lambda: case_decimated(
+        ("tosca", "cat0.off"), ("tosca", "cat1.off"), landmarks("tosca", "landmarks", "cat.pid")),
+    "tosca-dog-0-1-dec": lambda: case_decimated(
+        ("tosca", "dog0.off"), ("tosca", "dog1.off"), landmarks("tosca", "landmarks", "dog.pid")),
 }
+# Cases that also run trimesh's nricp_sumner (the issue's comparison).
+TRIMESH_CASES = ("horse-camel", "scape-0-3-dec", "tosca-cat-0-1-dec", "tosca-dog-0-1-dec")
 NEEDS_DATA = {"horse-camel": "sumner_deftransfer", "cat-lion": "sumner_deftransfer",
               "lowpoly-cat-dog": "lowpoly_cat_dog",
-              "scape-0-3": "scape", "faust-0-24": "faust", "tosca-cat-0-1": "tosca"}
+              "scape-0-3": "scape", "faust-0-24": "faust", "tosca-cat-0-1": "tosca",
+              "scape-0-3-dec": "scape", "tosca-cat-0-1-dec": "tosca", "tosca-dog-0-1-dec": "tosca"}
 
 
 def bare_factorisation(V, F, repeats):
@@ -156,7 +242,55 @@ def bare_factorisation(V, F, repeats):
     return best, n + m
 
 
-def measure(name, case, schedule_name, repeats):
+def folded(X, F, V_surface, F_surface):
+    """Share of triangles of ``(X, F)`` whose normal points more than 90° away
+    from the surface normal at the closest point to their centroid."""
+    from deformation_morph.core.closest import SurfaceQuery
+    from deformation_morph.core.mesh import face_normals
+
+    surface = SurfaceQuery(V_surface, F_surface)
+    _, faces, _ = surface.query(X[F].mean(axis=1))
+    facing = np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces])
+    return float(np.mean(facing < 0))
+
+
+def errors(X, case):
+    """The same accuracy measures for any wrapped template ``X`` (n, 3)."""
+    from deformation_morph.core.closest import SurfaceQuery
+    from deformation_morph.core.mesh import bounding_box_diagonal
+
+    (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
+    diag = bounding_box_diagonal(Vt)
+    dist = SurfaceQuery(Vt, Ft).distances(X) / diag
+    row = {"mean_distance": float(dist.mean()), "max_distance": float(dist.max()),
+           "flipped": folded(X, Fs, Vt, Ft),
+           "marker_mean": float(np.mean(np.linalg.norm(
+               X[case["markers"][:, 0]] - Vt[case["markers"][:, 1]], axis=1)) / diag)}
+    if case.get("full_target") is not None:
+        row["flipped_full"] = folded(X, Fs, *case["full_target"])
+    if case["truth"] is not None:
+        err = np.linalg.norm(X - case["truth"], axis=1) / diag
+        row["true_mean"], row["true_p90"] = float(err.mean()), float(np.percentile(err, 90))
+    if case["held"] is not None:
+        err = np.linalg.norm(X[case["held"][:, 0]] - Vt[case["held"][:, 1]], axis=1) / diag
+        row["held_mean"], row["held_max"] = float(err.mean()), float(err.max())
+    return row
+
+
+def traced(function):
+    """``function()``, its seconds and its tracemalloc peak in MB."""
+    tracemalloc.start()
+    t = time.perf_counter()
+    try:
+        value = function()
+        seconds = time.perf_counter() - t
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+    finally:
+        tracemalloc.stop()
+    return value, seconds, peak
+
+
+def run_ours(case, schedule_name):
     from deformation_morph.core import correspond as cc
 
     (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
@@ -165,26 +299,111 @@ def measure(name, case, schedule_name, repeats):
         options = dict(schedule=cc.paper_schedule(), max_angle=90.0, reverse=0.0)
     else:
         options = {}
-    best, result = float("inf"), None
+    result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
+    return result.vertices, {"solves": result.report["solves"],
+                             "factorisations": sum(e["solver"] == "factor" for e in result.log),
+                             "coverage_max": result.report["coverage_max_rel"]}
+
+
+def trimesh_available():
+    try:
+        import rtree  # noqa: F401  (trimesh's closest points on faces need it)
+        import trimesh  # noqa: F401
+    except ImportError as exc:
+        return str(exc)
+    return None
+
+
+def run_trimesh(case, repeat=1):
+    """trimesh's nricp_sumner on the case: its default steps, each level
+    ``repeat`` times; same markers; a copy of the template."""
+    import trimesh
+    from trimesh.registration import nricp_sumner
+
+    (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
+    source = trimesh.Trimesh(np.array(Vs, copy=True), np.array(Fs, copy=True), process=False)
+    target = trimesh.Trimesh(np.array(Vt, copy=True), np.array(Ft, copy=True), process=False)
+    default_steps = [[1, 0.001, 1.0, 1000, 0], [1, 0.001, 1.0, 1000, 0],
+                     [10, 0.001, 1.0, 1000, 0], [100, 0.001, 1.0, 1000, 0]]
+    steps = default_steps[:1] + [s for s in default_steps[1:] for _ in range(repeat)]
+    X = nricp_sumner(source, target, source_landmarks=case["markers"][:, 0].copy(),
+                     target_positions=Vt[case["markers"][:, 1]].copy(), steps=steps)
+    return np.asarray(X), {"solves": len(steps), "factorisations": len(steps)}
+
+
+CASE_KEYS = ("template", "target", "markers", "held", "truth")
+
+
+def child_rss(case, method, trimesh_repeat):
+    """Peak resident set size in MB of one solve in a fresh process that
+    holds only the case's arrays, and how much of it the solve added."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="bench-correspond-") as tmp:
+        path = os.path.join(tmp, "case.npz")
+        arrays = {}
+        for key in CASE_KEYS:
+            value = case[key]
+            if isinstance(value, tuple):
+                arrays[key + "_V"], arrays[key + "_F"] = value
+            elif value is not None:
+                arrays[key] = value
+        np.savez(path, **arrays)
+        out = subprocess.run([sys.executable, __file__, "--child", path, method,
+                              "--trimesh-repeat", str(trimesh_repeat)],
+                             capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def child_main(path, method, trimesh_repeat):
+    data = np.load(path)
+    case = {key: (data[key + "_V"], data[key + "_F"]) if key + "_V" in data
+            else data[key] if key in data else None for key in CASE_KEYS}
+    # Import what the solve needs before the baseline: the figure is the solve's.
+    if method == "trimesh":
+        import rtree  # noqa: F401
+        import trimesh.registration  # noqa: F401
+    else:
+        import deformation_morph.core.correspond  # noqa: F401
+    before = peak_rss_mb()
+    if method == "trimesh":
+        run_trimesh(case, trimesh_repeat)
+    else:
+        run_ours(case, method)
+    after = peak_rss_mb()
+    print(json.dumps({"rss_mb": after, "rss_added_mb": after - before}))
+    return 0
+
+
+def peak_rss_mb():
+    """This process's peak resident set size, MB. ``VmHWM`` of
+    /proc/self/status where there is one: ``ru_maxrss`` is inherited from the
+    parent through fork and exec on Linux, so a child started by a big parent
+    would report the parent's peak."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+
+
+def measure(name, case, method, repeats, trimesh_repeat=1, traced_memory=False):
+    def solve():
+        return run_trimesh(case, trimesh_repeat) if method == "trimesh" else run_ours(case, method)
+
+    best, X, info = float("inf"), None, None
     for _ in range(max(1, repeats)):
+        # Timed without tracemalloc, which slows numpy-heavy code several-fold.
         t = time.perf_counter()
-        result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
+        X, info = solve()
         best = min(best, time.perf_counter() - t)
-    rep = result.report
-    diag = rep["target_diagonal"]
-    row = {"case": name, "schedule": schedule_name, "vertices": len(Vs), "target_vertices": len(Vt),
-           "markers": len(case["markers"]), "seconds": best, "solves": rep["solves"],
-           "factorisations": sum(e["solver"] == "factor" for e in result.log),
-           "mean_distance": rep["mean_distance_rel"], "max_distance": rep["max_distance_rel"],
-           "coverage_max": rep["coverage_max_rel"], "marker_mean": rep["marker_mean"] / diag,
-           "flipped": rep["flipped"], "matched": rep["matched"]}
-    if case["truth"] is not None:
-        err = np.linalg.norm(result.vertices - case["truth"], axis=1) / diag
-        row["true_mean"], row["true_p90"] = float(err.mean()), float(np.percentile(err, 90))
-    if case["held"] is not None:
-        err = np.linalg.norm(result.vertices[case["held"][:, 0]] - Vt[case["held"][:, 1]],
-                             axis=1) / diag
-        row["held_mean"], row["held_max"] = float(err.mean()), float(err.max())
+    peak = traced(solve)[2] if traced_memory else None
+    row = {"case": name, "schedule": method, "vertices": len(case["template"][0]),
+           "target_vertices": len(case["target"][0]), "markers": len(case["markers"]),
+           "seconds": best, "traced_mb": peak, **info, **errors(X, case)}
     return row
 
 
@@ -194,46 +413,106 @@ def fmt(value, width=8, digits=4):
     return f"{value:{width}.{digits}f}"
 
 
+COLUMNS = (f"{'case':17} {'method':7} {'verts':>6} {'target':>6} {'mk':>4} {'sec':>6} "
+           f"{'solv':>4} {'fac':>3} {'1 fac':>6} {'MB':>6} {'RSS':>6} {'true':>7} {'true90':>7} "
+           f"{'held':>7} {'dist':>8} {'distmax':>7} {'marker':>7} {'flipped':>7} {'flip0':>7}")
+
+
+def print_row(row, one_factor):
+    print(f"{row['case']:17} {row['schedule']:7} {row['vertices']:6d} {row['target_vertices']:6d} "
+          f"{row['markers']:4d} {row['seconds']:6.2f} {row['solves']:4d} "
+          f"{row['factorisations']:3d} {one_factor:6.2f} {fmt(row['traced_mb'], 6, 0)} "
+          f"{fmt(row.get('rss_added_mb'), 6, 0)} "
+          f"{fmt(row.get('true_mean'), 7)} {fmt(row.get('true_p90'), 7)} "
+          f"{fmt(row.get('held_mean'), 7)} {fmt(row['mean_distance'], 8, 5)} "
+          f"{fmt(row['max_distance'], 7)} {fmt(row['marker_mean'], 7)} "
+          f"{fmt(row['flipped'], 7)} {fmt(row.get('flipped_full'), 7)}", flush=True)
+
+
+def ratio(a, b):
+    return a / b if a is not None and b not in (None, 0) else None
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--only", help="comma-separated case names: " + ", ".join(CASES))
+    parser.add_argument("--schedules", default="default,paper",
+                        help="our schedules to run: default, paper or both")
+    parser.add_argument("--no-trimesh", action="store_true", help="skip trimesh's runs")
+    parser.add_argument("--trimesh-repeat", type=int, default=1,
+                        help="run each of trimesh's w_C levels this many times")
+    parser.add_argument("--no-rss", action="store_true",
+                        help="skip the child processes that measure each solve's peak RSS")
+    parser.add_argument("--traced", action="store_true",
+                        help="also run each solve under tracemalloc for its peak (slow)")
     parser.add_argument("--json", help="also write the rows as JSON to this file")
+    parser.add_argument("--child", nargs=2, metavar=("CASE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.child:
+        return child_main(args.child[0], args.child[1], args.trimesh_repeat)
     names = args.only.split(",") if args.only else list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
         parser.error(f"unknown cases {unknown}; known: {', '.join(CASES)}")
+    schedules = args.schedules.split(",")
+    no_trimesh = "--no-trimesh given" if args.no_trimesh else trimesh_available()
 
-    rows, skipped = [], []
-    head = (f"{'case':15} {'sched':7} {'verts':>6} {'target':>6} {'mk':>4} {'sec':>6} "
-            f"{'solv':>4} {'fac':>3} {'1 fac':>6} {'true':>8} {'true90':>8} {'held':>8} "
-            f"{'dist':>8} {'distmax':>8} {'covmax':>8} {'marker':>8} {'folded':>7}")
-    print(head)
-    print("-" * len(head))
+    rows, skipped, pairs = [], [], []
+    print(COLUMNS)
+    print("-" * len(COLUMNS))
     for name in names:
         if name in NEEDS_DATA and not (DATA / NEEDS_DATA[name]).exists():
             skipped.append(name)
             continue
         case = CASES[name]()
         one_factor, unknowns = bare_factorisation(*case["template"], args.repeats)
-        for schedule_name in ("default", "paper"):
-            row = measure(name, case, schedule_name, args.repeats)
+        methods = list(schedules)
+        if name in TRIMESH_CASES and not no_trimesh:
+            methods.append("trimesh")
+        by_method = {}
+        for method in methods:
+            row = measure(name, case, method, args.repeats, args.trimesh_repeat, args.traced)
             row["one_factorisation"], row["unknowns"] = one_factor, unknowns
+            if not args.no_rss:
+                row.update(child_rss(case, method, args.trimesh_repeat))
             rows.append(row)
-            print(f"{name:15} {schedule_name:7} {row['vertices']:6d} {row['target_vertices']:6d} "
-                  f"{row['markers']:4d} {row['seconds']:6.2f} {row['solves']:4d} "
-                  f"{row['factorisations']:3d} {one_factor:6.2f} {fmt(row.get('true_mean'))} "
-                  f"{fmt(row.get('true_p90'))} {fmt(row.get('held_mean'))} "
-                  f"{fmt(row['mean_distance'])} {fmt(row['max_distance'])} "
-                  f"{fmt(row['coverage_max'])} {fmt(row['marker_mean'])} "
-                  f"{fmt(row['flipped'], 7, 4)}", flush=True)
+            by_method[method] = row
+            print_row(row, one_factor)
+        if "trimesh" in by_method and "default" in by_method:
+            pairs.append((name, by_method["default"], by_method["trimesh"]))
     print()
     print("true: mean distance of every vertex to where it truly belongs; held: mean error at "
-          "marker pairs the fit never saw; dist/distmax: template to target surface; covmax: "
-          "target vertices to the wrapped template; marker: marker residual; all as shares of "
-          "the target's bounding-box diagonal. folded: share of triangles facing away from "
-          "the target. '1 fac': one bare factorisation of the system matrix, seconds.")
+          "marker pairs the fit never saw; dist/distmax: template to target surface; marker: "
+          "marker residual; all as shares of the target's bounding-box diagonal. flipped: share "
+          "of triangles facing more than 90° away from the target at their centroid's closest "
+          "point; flip0: the same against the undecimated pose. '1 fac': one bare "
+          "factorisation of our system matrix, seconds; RSS: MB the solve added to the peak resident "
+          "set of a child process holding only the case; MB: tracemalloc peak (--traced).")
+    if pairs:
+        print()
+        print("ours (default) against trimesh.registration.nricp_sumner, same pair, same markers:")
+        head = (f"{'case':17} {'ours s':>7} {'tm s':>7} {'speed-up':>8} {'error':>7} {'ours':>8} "
+                f"{'trimesh':>8} {'ratio':>6} {'dist ours':>9} {'dist tm':>8} {'ratio':>6} "
+                f"{'flip ours':>9} {'flip tm':>8} {'RSS ours':>8} {'RSS tm':>7}")
+        print(head)
+        print("-" * len(head))
+        for name, ours, theirs in pairs:
+            kind = "true" if "true_mean" in ours else "held" if "held_mean" in ours else "dist"
+            key = {"true": "true_mean", "held": "held_mean", "dist": "mean_distance"}[kind]
+            line = (f"{name:17} {ours['seconds']:7.2f} {theirs['seconds']:7.2f} "
+                    f"{fmt(ratio(theirs['seconds'], ours['seconds']), 7, 1)}x {kind:>7} "
+                    f"{fmt(ours[key], 8)} {fmt(theirs[key], 8)} {fmt(ratio(ours[key], theirs[key]), 6, 2)} "
+                    f"{fmt(ours['mean_distance'], 9, 5)} {fmt(theirs['mean_distance'], 8, 5)} "
+                    f"{fmt(ratio(ours['mean_distance'], theirs['mean_distance']), 6, 2)} "
+                    f"{fmt(ours['flipped'], 9)} {fmt(theirs['flipped'], 8)} "
+                    f"{fmt(ours.get('rss_added_mb'), 8, 0)} {fmt(theirs.get('rss_added_mb'), 7, 0)}")
+            print(line)
+        print("speed-up: trimesh seconds / ours; ratio: our error / trimesh's (below 1: ours is "
+              "closer). Goals (issue 3): at least 10x faster at equal or lower error; TOSCA cat "
+              "(28k vertices) in under 20 s.")
+    elif no_trimesh and any(n in TRIMESH_CASES for n in names):
+        print(f"trimesh not run: {no_trimesh}")
     if skipped:
         print(f"skipped (no shared data at {DATA}): {', '.join(skipped)}")
     if args.json:
