@@ -65,7 +65,8 @@ def test_add_from_indices_names_and_refuses_clashes(api, pair):
     for ob in pair:
         assert api.markers.marker_group_names(ob) == ["marker.001", "marker.002", "marker.nose"]
     assert members(api, template, "marker.001") == [3] and members(api, target, "marker.001") == [7]
-    assert members(api, template, "marker.nose") == [5] and members(api, target, "marker.nose") == [9]
+    assert members(api, template, "marker.nose") == [5]
+    assert members(api, target, "marker.nose") == [9]
     found = api.markers.pair_markers(template, target)
     assert found.pairs.tolist() == [[3, 7], [4, 8], [5, 9]] and not found.unpaired
     assert template.vertex_groups.active.name == "marker.nose"
@@ -88,7 +89,8 @@ def test_target_must_be_a_mesh_and_not_the_template(api, pair):
         # The panel's target needs no selection.
         template.dmorph_correspond.target = target
         assert bpy.ops.dmorph.marker_add(template_vertex=1, target_vertex=2) == {'FINISHED'}
-    assert not template.vertex_groups.get("marker.002") and members(api, target, "marker.001") == [2]
+    assert not template.vertex_groups.get("marker.002")
+    assert members(api, target, "marker.001") == [2]
 
 
 def pick_in_edit_mode(ob, vertex):
