@@ -7,7 +7,7 @@ import importlib
 
 import bpy
 
-_MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond")
+_MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond", "replace")
 _classes = []
 
 

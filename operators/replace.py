@@ -1,0 +1,709 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Replace a person in a photograph by a character posed like them (DESIGN §3.10).
+
+The photograph is a reference-image empty in the scene. The user marks the
+armature's joints on it with objects (usually empties) named
+``joint.<bone>.head`` and ``joint.<bone>.tail``; a bone whose head sits on
+its parent's tail shares that joint, so either name marks it
+(``joint.upper_arm.L.head`` or ``joint.shoulder.L.tail``). Marks need not
+lie exactly on the image: they are projected onto its plane along its
+normal. :func:`missing_marks` says which joints still lack one (the panel
+lists them) and :func:`add_missing_marks` drops empties for them on the
+image.
+
+:func:`pose_from_marks` reads the marks, recovers the 3D joints with
+:mod:`core.pose` (Taylor's scaled orthographic reconstruction, per-bone
+depth signs from the pose bones' ``dmorph_flip_depth`` /
+``dmorph_flip_head_depth``), turns them into pose-bone rotations and writes
+them (the rest pose and the bind are untouched; the root head stays where
+it is). :func:`place_camera` puts an orthographic camera looking along the
+image's normal whose frame is the photograph: a model point lands on the
+pixel of the mark it was posed to. :func:`render_over_image` renders the
+scene from it with a transparent film and lays the render over the
+photograph's pixels.
+
+Why numpy and not compositor nodes for that last step: the compositor's
+node-tree API changed in Blender 5.0 (``Scene.node_tree`` gave way to node
+groups), while an alpha-over of a rendered RGBA PNG onto an image's pixels
+is three lines that behave the same on every supported version and need no
+node setup to undo afterwards. Both images are taken as stored (display
+sRGB, straight alpha): the render uses the Standard view transform so
+its PNG holds the colours Blender shows.
+
+Everything runs headless from the functions; the operators only call them.
+"""
+
+import os
+import tempfile
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty, StringProperty
+from bpy.types import PropertyGroup
+from mathutils import Matrix
+
+from ..bridge import armature as arm_io
+from ..core import pose as core_pose
+
+__all__ = ["JOINT_PREFIX", "ReplaceError", "ImageFrame", "image_frame", "joint_tree_of",
+           "joint_marks", "missing_marks", "add_missing_marks", "PoseResult",
+           "set_flips_from_signs", "pose_from_marks", "place_camera", "render_rgba", "alpha_over", "save_png",
+           "image_pixels", "render_over_image", "replace_in_image",
+           "DMORPH_PG_replace", "DMORPH_OT_replace_add_marks", "DMORPH_OT_replace_pose",
+           "DMORPH_OT_replace_render", "DMORPH_OT_bind_mesh"]
+
+JOINT_PREFIX = "joint."
+CAMERA_NAME = "DM Replace Camera"
+
+
+class ReplaceError(ValueError):
+    """Inputs the replacement cannot use; the message names the object or joint."""
+
+
+# ---------------------------------------------------------------------------
+# The image plane
+
+
+@dataclass
+class ImageFrame:
+    """Where a reference image lies in the world.
+
+    Attributes
+    ----------
+    origin : (3,) float64 array
+        World position of the empty's origin.
+    axes : (3, 3) float64 array
+        Columns: image x (right), image y (up), normal (toward the viewer), unit length.
+    unit : float
+        World units per local unit of the empty (its uniform scale).
+    corner : (2,) float64 array
+        Plane coordinates of the image's lower-left corner.
+    extent : (2,) float64 array
+        Width and height of the image on the plane, world units.
+    pixels : (2,) int
+        Width and height in pixels.
+    """
+
+    origin: np.ndarray
+    axes: np.ndarray
+    unit: float
+    corner: np.ndarray
+    extent: np.ndarray
+    pixels: tuple
+
+    def to_plane(self, P):
+        """Plane coordinates (n, 2), world units, of world points P (n, 3)."""
+        return (np.asarray(P, dtype=np.float64).reshape(-1, 3) - self.origin) @ self.axes[:, :2]
+
+    def to_world(self, Q, height=0.0):
+        """World points (n, 3) of plane coordinates Q (n, 2), ``height`` along the normal."""
+        Q = np.asarray(Q, dtype=np.float64).reshape(-1, 2)
+        return self.origin + Q @ self.axes[:, :2].T + height * self.axes[:, 2]
+
+    def to_pixels(self, Q):
+        """Pixel coordinates (n, 2) (x right, y up from the lower-left corner) of plane points."""
+        return (np.asarray(Q, dtype=np.float64) - self.corner) / self.extent * np.array(self.pixels)
+
+    def from_pixels(self, px):
+        """Plane coordinates (n, 2) of pixel coordinates (n, 2)."""
+        return self.corner + np.asarray(px, dtype=np.float64) / np.array(self.pixels) * self.extent
+
+    @property
+    def center(self):
+        return self.corner + 0.5 * self.extent
+
+
+def image_frame(image_ob):
+    """The plane, size and pixels of a reference-image empty.
+
+    Raises
+    ------
+    ReplaceError
+        If ``image_ob`` is not an image empty with an image of non-zero size,
+        or is scaled unevenly.
+    """
+    if image_ob is None or image_ob.type != 'EMPTY' or image_ob.empty_display_type != 'IMAGE':
+        what = "nothing" if image_ob is None else f"'{image_ob.name}'"
+        raise ReplaceError(f"an image empty (Add > Image > Reference) is needed, got {what}")
+    image = image_ob.data
+    if image is None:
+        raise ReplaceError(f"image empty '{image_ob.name}' shows no image")
+    w, h = (int(x) for x in image.size)
+    if w == 0 or h == 0:
+        raise ReplaceError(f"image '{image.name}' of '{image_ob.name}' has no pixels "
+                           f"(missing file {image.filepath!r}?)")
+    M = np.array(image_ob.matrix_world, dtype=np.float64)
+    lengths = np.linalg.norm(M[:3, :3], axis=0)
+    if not np.allclose(lengths, lengths[0], rtol=1e-4):
+        raise ReplaceError(f"image empty '{image_ob.name}' is scaled unevenly {lengths.round(4)}; "
+                           "use one scale on all axes")
+    axes = M[:3, :3] / lengths
+    size = float(image_ob.empty_display_size) * lengths[0]
+    extent = size * np.array([w, h], dtype=np.float64) / max(w, h)
+    offset = np.array(image_ob.empty_image_offset, dtype=np.float64)
+    return ImageFrame(origin=M[:3, 3].copy(), axes=axes, unit=float(lengths[0]),
+                      corner=offset * extent, extent=extent, pixels=(w, h))
+
+
+# ---------------------------------------------------------------------------
+# Skeleton, marks, signs
+
+
+def _world_skeleton(arm_ob):
+    skel = arm_io.read_skeleton(arm_ob)
+    M = np.array(arm_ob.matrix_world, dtype=np.float64)
+    heads = skel.heads @ M[:3, :3].T + M[:3, 3]
+    tails = skel.tails @ M[:3, :3].T + M[:3, 3]
+    return skel, M, heads, tails
+
+
+def joint_tree_of(arm_ob):
+    """The :class:`core.pose.JointTree` of an armature, world units."""
+    skel, _, heads, tails = _world_skeleton(arm_ob)
+    try:
+        return core_pose.joint_tree(skel.names, skel.parents, heads, tails)
+    except core_pose.PoseError as exc:
+        raise ReplaceError(f"armature '{arm_ob.name}': {exc}") from None
+
+
+def joint_marks(objects=None, prefix=JOINT_PREFIX):
+    """World positions of the marks: objects named ``<prefix><joint>``.
+
+    Returns
+    -------
+    dict of str to (3,) float64 array
+        Joint name (without the prefix) to position.
+    """
+    objects = bpy.context.scene.objects if objects is None else objects
+    return {ob.name[len(prefix):]: np.array(ob.matrix_world.translation, dtype=np.float64)
+            for ob in objects if ob.name.startswith(prefix)}
+
+
+def missing_marks(arm_ob, objects=None):
+    """Primary names of the joints of ``arm_ob`` that have no mark yet."""
+    return core_pose.missing_joints(joint_tree_of(arm_ob), joint_marks(objects).keys())
+
+
+def add_missing_marks(arm_ob, image_ob, collection=None, size=None):
+    """Empties for the joints still unmarked, laid on the image in the rest layout.
+
+    The rest skeleton, seen along the image normal, is scaled to 80% of the
+    image height and centred on it, so every new mark starts near where it
+    belongs and shows which joint it is.
+
+    Returns
+    -------
+    list of bpy.types.Object
+    """
+    frame = image_frame(image_ob)
+    tree = joint_tree_of(arm_ob)
+    missing = set(missing_marks(arm_ob))
+    _, _, heads, tails = _world_skeleton(arm_ob)
+    joints = np.zeros((tree.n_joints, 3))
+    joints[tree.head_joint] = heads
+    joints[tree.tail_joint] = tails
+    flat = frame.to_plane(joints)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    fit = 0.8 * frame.extent[1] / max(hi[1] - lo[1], 1e-9)
+    placed = frame.center + (flat - 0.5 * (lo + hi)) * fit
+    collection = collection or bpy.context.scene.collection
+    made = []
+    for j, aliases in enumerate(tree.joint_names):
+        if aliases[0] not in missing:
+            continue
+        ob = bpy.data.objects.new(JOINT_PREFIX + aliases[0], None)
+        ob.empty_display_type = 'SPHERE'
+        ob.empty_display_size = size or 0.01 * frame.extent[1]
+        ob.location = frame.to_world(placed[j])[0].tolist()
+        collection.objects.link(ob)
+        made.append(ob)
+    return made
+
+
+def _segment_signs(arm_ob, tree):
+    pose = arm_ob.pose
+    signs = np.ones(len(tree.segment_length))
+    for i, (b, offset) in enumerate(zip(tree.segment_bone, tree.segment_is_offset)):
+        pb = pose.bones[tree.bone_names[b]]
+        flip = pb.dmorph_flip_head_depth if offset else pb.dmorph_flip_depth
+        signs[i] = -1.0 if flip else 1.0
+    return signs
+
+
+def set_flips_from_signs(arm_ob, tree, signs):
+    """Write per-segment signs (+1 = end toward the viewer) to the pose bones' flip toggles."""
+    pose = arm_ob.pose
+    for b, offset, sign in zip(tree.segment_bone, tree.segment_is_offset, signs):
+        pb = pose.bones[tree.bone_names[b]]
+        if offset:
+            pb.dmorph_flip_head_depth = bool(sign < 0)
+        else:
+            pb.dmorph_flip_depth = bool(sign < 0)
+
+
+# ---------------------------------------------------------------------------
+# Posing
+
+
+@dataclass
+class PoseResult:
+    """What :func:`pose_from_marks` did.
+
+    Attributes
+    ----------
+    tree : core.pose.JointTree
+    reconstruction : core.pose.Reconstruction
+        Joints in world units, image axes (z toward the viewer), root at 0.
+    frame : ImageFrame
+    marks : (J, 2) float64 array
+        Plane coordinates of the marks, per joint.
+    joints_world : (J, 3) float64 array
+        Where the posed joints are meant to be.
+    root_world : (3,) float64 array
+    local_rotations : (b, 3, 3) float64 array
+        Written to the pose bones, armature bone order.
+    """
+
+    tree: object
+    reconstruction: object
+    frame: ImageFrame
+    marks: np.ndarray
+    joints_world: np.ndarray
+    root_world: np.ndarray
+    local_rotations: np.ndarray
+
+    @property
+    def scale(self):
+        """Image-plane units per world unit of the model."""
+        return self.reconstruction.scale
+
+
+def pose_from_marks(arm_ob, image_ob, scale=None, objects=None, signs=None, tolerance_px=0.0):
+    """Pose ``arm_ob`` like the person marked on ``image_ob``.
+
+    Parameters
+    ----------
+    arm_ob : bpy.types.Object
+        The character's armature (uniformly scaled).
+    image_ob : bpy.types.Object
+        Reference-image empty holding the photograph.
+    scale : float, optional
+        Image-plane units per world unit of the model; default Taylor's
+        smallest feasible scale.
+    objects : iterable of bpy.types.Object, optional
+        Where to look for marks; default the scene's objects.
+    signs : (k,) array of ±1, optional
+        Per-segment depth signs; default from the pose bones' flip toggles.
+    tolerance_px : float
+        How far off (pixels) a mark may be: see ``tolerance`` of
+        :func:`core.pose.reconstruct`; 0 is Taylor's method exactly.
+
+    Returns
+    -------
+    PoseResult
+
+    Raises
+    ------
+    ReplaceError
+        Missing marks, zero-length bones, infeasible scale, bad objects.
+    """
+    frame = image_frame(image_ob)
+    if arm_ob is None or arm_ob.type != 'ARMATURE':
+        raise ReplaceError("the character's armature is needed (select it)")
+    skel, M, heads_w, tails_w = _world_skeleton(arm_ob)
+    tree = joint_tree_of(arm_ob)
+    world_marks = joint_marks(objects)
+    plane_marks = {name: frame.to_plane(p)[0] for name, p in world_marks.items()}
+    try:
+        marks = core_pose.gather_points(tree, plane_marks)
+    except core_pose.MissingJointsError as exc:
+        raise ReplaceError(f"'{arm_ob.name}' on '{image_ob.name}': {exc} "
+                           f"(add objects named '{JOINT_PREFIX}<joint>')") from None
+    signs = _segment_signs(arm_ob, tree) if signs is None else np.asarray(signs, dtype=float)
+    try:
+        per_pixel = float(frame.extent[0] / frame.pixels[0])
+        rec = core_pose.reconstruct(tree, marks, signs, scale,
+                                    tolerance=float(tolerance_px) * per_pixel)
+    except core_pose.PoseError as exc:
+        raise ReplaceError(f"'{arm_ob.name}': {exc}") from None
+    # The root head stays where the rest pose has it; directions come from the image frame.
+    rest_joints = np.zeros((tree.n_joints, 3))
+    rest_joints[tree.head_joint] = heads_w
+    rest_joints[tree.tail_joint] = tails_w
+    root_world = rest_joints[tree.root_joint]
+    joints_world = root_world + rec.joints @ frame.axes.T
+    Minv = np.linalg.inv(M)
+    joints_arm = joints_world @ Minv[:3, :3].T + Minv[:3, 3]
+    # tree's bone order is the armature's (read_skeleton), so indices match.
+    posed_heads, posed_tails = core_pose.bone_joint_positions(tree, joints_arm)
+    local, _ = core_pose.pose_rotations(skel.parents, skel.rest_matrices, skel.heads, skel.tails,
+                                        posed_heads, posed_tails)
+    arm_io.apply_pose(arm_ob, local, root_translation=np.zeros(3), names=skel.names)
+    return PoseResult(tree=tree, reconstruction=rec, frame=frame, marks=marks,
+                      joints_world=joints_world, root_world=root_world, local_rotations=local)
+
+
+def place_camera(scene, result, name=CAMERA_NAME, distance=None):
+    """An orthographic camera whose view is the photograph, made the scene camera.
+
+    It looks along the image's normal (its axes are the image's), its
+    ortho_scale is the image's larger side in model units (plane size / s),
+    it is centred on the model point that projects to the image centre, and
+    the render resolution becomes the image's pixel size. A model point then
+    renders on the pixel of the mark it was posed to.
+
+    Returns
+    -------
+    bpy.types.Object
+    """
+    frame, s = result.frame, result.scale
+    root_plane = result.marks[result.tree.root_joint]
+    center_model = result.root_world + np.append((frame.center - root_plane) / s, 0.0) @ frame.axes.T
+    if distance is None:
+        spread = np.ptp(result.joints_world, axis=0).max()
+        distance = 10.0 * max(spread, frame.extent.max() / s)
+    cam = bpy.data.objects.get(name)
+    if cam is None or cam.type != 'CAMERA':
+        cam = bpy.data.objects.new(name, bpy.data.cameras.new(name))
+        scene.collection.objects.link(cam)
+    elif cam.name not in scene.objects:
+        scene.collection.objects.link(cam)
+    cam.data.type = 'ORTHO'
+    cam.data.ortho_scale = float(frame.extent.max() / s)
+    cam.data.sensor_fit = 'AUTO'
+    cam.data.shift_x = cam.data.shift_y = 0.0
+    cam.data.clip_start = distance * 1e-3
+    cam.data.clip_end = 2.0 * distance
+    M = np.eye(4)
+    M[:3, :3] = frame.axes
+    M[:3, 3] = center_model + distance * frame.axes[:, 2]
+    cam.matrix_world = Matrix(M.tolist())
+    scene.camera = cam
+    scene.render.resolution_x, scene.render.resolution_y = frame.pixels
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    return cam
+
+
+# ---------------------------------------------------------------------------
+# Rendering and compositing
+
+
+def image_pixels(image):
+    """RGBA pixels (h, w, 4) float32 of a Blender image, as stored, bottom row first."""
+    w, h = (int(x) for x in image.size)
+    channels = int(image.channels)
+    buf = np.empty(w * h * channels, dtype=np.float32)
+    image.pixels.foreach_get(buf)
+    buf = buf.reshape(h, w, channels)
+    if channels == 4:
+        return buf
+    out = np.ones((h, w, 4), dtype=np.float32)
+    out[..., :min(channels, 3)] = buf[..., :3]
+    if channels == 1:
+        out[..., 1] = out[..., 2] = out[..., 0]
+    return out
+
+
+def save_png(rgba, path):
+    """Write pixels (h, w, 4) in [0, 1], bottom row first, as an 8-bit RGBA PNG."""
+    rgba = np.clip(np.asarray(rgba, dtype=np.float32), 0.0, 1.0)
+    h, w = rgba.shape[:2]
+    path = os.path.abspath(path)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    image = bpy.data.images.new("dm_replace_out", w, h, alpha=True)
+    try:
+        image.pixels.foreach_set(rgba.ravel())
+        image.filepath_raw = path
+        image.file_format = 'PNG'
+        image.save()
+    finally:
+        bpy.data.images.remove(image)
+    return path
+
+
+def alpha_over(foreground, background):
+    """Straight-alpha "over" of two (h, w, 4) arrays of one size; result opaque where either is."""
+    fg = np.asarray(foreground, dtype=np.float32)
+    bg = np.asarray(background, dtype=np.float32)
+    if fg.shape != bg.shape:
+        raise ReplaceError(f"render {fg.shape[1]}x{fg.shape[0]} and image "
+                           f"{bg.shape[1]}x{bg.shape[0]} differ in size")
+    a = fg[..., 3:4]
+    out = np.empty_like(bg)
+    out[..., 3:4] = a + bg[..., 3:4] * (1.0 - a)
+    safe = np.maximum(out[..., 3:4], 1e-6)
+    out[..., :3] = (fg[..., :3] * a + bg[..., :3] * bg[..., 3:4] * (1.0 - a)) / safe
+    return out
+
+
+def render_rgba(scene, engine="WORKBENCH", flat=False, samples=16):
+    """Render the scene camera's view with a transparent film; (h, w, 4) pixels.
+
+    Parameters
+    ----------
+    engine : {"WORKBENCH", "CYCLES"}
+    flat : bool
+        Workbench flat white, no anti-aliasing: the alpha is a clean mask.
+
+    Render settings touched here are put back afterwards.
+    """
+    from ..bridge.render import configure_engine
+
+    if scene.camera is None:
+        raise ReplaceError(f"scene '{scene.name}' has no camera to render from")
+    r = scene.render
+    shading = scene.display.shading
+    kept = dict(engine=r.engine, film=r.film_transparent, path=r.filepath,
+                color=r.image_settings.color_mode, fmt=r.image_settings.file_format,
+                view=scene.view_settings.view_transform, light=shading.light,
+                color_type=shading.color_type, single=tuple(shading.single_color),
+                shadows=shading.show_shadows, cavity=shading.show_cavity,
+                aa=scene.display.render_aa)
+    size = (r.resolution_x, r.resolution_y)
+    configure_engine(scene, engine, samples=samples, resolution=size)
+    r.film_transparent = True
+    if hasattr(r.image_settings, "media_type"):
+        r.image_settings.media_type = 'IMAGE'
+    r.image_settings.file_format = 'PNG'
+    r.image_settings.color_mode = 'RGBA'
+    scene.view_settings.view_transform = 'Standard'
+    if flat:
+        shading.light = 'FLAT'
+        shading.color_type = 'SINGLE'
+        shading.single_color = (1.0, 1.0, 1.0)
+        shading.show_shadows = False
+        shading.show_cavity = False
+        scene.display.render_aa = 'OFF'
+    handle, path = tempfile.mkstemp(suffix=".png", prefix="dm_replace_")
+    os.close(handle)
+    try:
+        r.filepath = path
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+        image = bpy.data.images.load(path)
+        try:
+            pixels = image_pixels(image).copy()
+        finally:
+            bpy.data.images.remove(image)
+    finally:
+        os.remove(path)
+        r.engine = kept["engine"]
+        r.film_transparent = kept["film"]
+        r.filepath = kept["path"]
+        r.image_settings.color_mode = kept["color"]
+        r.image_settings.file_format = kept["fmt"]
+        scene.view_settings.view_transform = kept["view"]
+        shading.light = kept["light"]
+        shading.color_type = kept["color_type"]
+        shading.single_color = kept["single"]
+        shading.show_shadows = kept["shadows"]
+        shading.show_cavity = kept["cavity"]
+        scene.display.render_aa = kept["aa"]
+    return pixels
+
+
+def render_over_image(scene, image_ob, path, engine="WORKBENCH", samples=16):
+    """Render the scene camera's view and lay it over the image's pixels; write a PNG.
+
+    The camera should come from :func:`place_camera` (render size = image size).
+
+    Returns
+    -------
+    composite : (h, w, 4) float32 array
+        What was written, bottom row first.
+    render : (h, w, 4) float32 array
+        The transparent render alone.
+    """
+    image_frame(image_ob)  # checks it is an image empty with pixels
+    photo = image_pixels(image_ob.data)
+    render = render_rgba(scene, engine=engine, samples=samples)
+    composite = alpha_over(render, photo)
+    save_png(composite, path)
+    return composite, render
+
+
+def replace_in_image(scene, arm_ob, image_ob, path, scale=None, engine="WORKBENCH", samples=16,
+                     tolerance_px=0.0):
+    """Pose from the marks, place the camera, render over the photograph to ``path``.
+
+    Returns
+    -------
+    PoseResult
+    """
+    result = pose_from_marks(arm_ob, image_ob, scale=scale, objects=scene.objects,
+                             tolerance_px=tolerance_px)
+    place_camera(scene, result)
+    render_over_image(scene, image_ob, path, engine=engine, samples=samples)
+    return result
+
+
+# ---------------------------------------------------------------------------
+# Blender classes
+
+
+def _is_image_empty(self, ob):
+    return ob.type == 'EMPTY' and ob.empty_display_type == 'IMAGE'
+
+
+class DMORPH_PG_replace(PropertyGroup):
+    """Settings of "Replace in Image" on the character's armature object."""
+
+    image: PointerProperty(name="Image", type=bpy.types.Object, poll=_is_image_empty,
+                           description="Reference-image empty holding the photograph")
+    use_scale: BoolProperty(name="Given Scale", default=False,
+                            description="Use the scale below instead of the smallest feasible one")
+    scale: FloatProperty(name="Scale", default=1.0, min=1e-6, soft_max=100.0,
+                         description="Image-plane units per model unit")
+    tolerance: FloatProperty(name="Mark Tolerance", default=0.0, min=0.0, soft_max=20.0,
+                             subtype='PIXEL',
+                             description="How many pixels a mark may be off: segments that "
+                                         "look too long by this much lie flat instead of "
+                                         "raising the scale (0: Taylor's method exactly)")
+    output: StringProperty(name="Output", subtype='FILE_PATH', default="//replace.png",
+                           description="PNG the character over the photograph is written to")
+    engine: EnumProperty(name="Engine", default='WORKBENCH',
+                         items=[('WORKBENCH', "Workbench", "Fast preview shading"),
+                                ('CYCLES', "Cycles", "Path traced on the CPU")])
+    status: StringProperty(name="Status")
+
+    @classmethod
+    def register(cls):
+        bpy.types.Object.dmorph_replace = PointerProperty(type=cls)
+        bpy.types.PoseBone.dmorph_flip_depth = BoolProperty(
+            name="Flip Depth", default=False,
+            description="The bone's tail lies farther from the viewer than its head "
+                        "(the image cannot tell)")
+        bpy.types.PoseBone.dmorph_flip_head_depth = BoolProperty(
+            name="Flip Head Depth", default=False,
+            description="The bone's head lies farther from the viewer than the parent "
+                        "joint it is offset from")
+
+    @classmethod
+    def unregister(cls):
+        del bpy.types.PoseBone.dmorph_flip_head_depth
+        del bpy.types.PoseBone.dmorph_flip_depth
+        del bpy.types.Object.dmorph_replace
+
+
+def _armature(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'ARMATURE' else None
+
+
+def _report_error(op, settings, exc):
+    settings.status = f"Error: {exc}"
+    op.report({'ERROR'}, str(exc))
+    return {'CANCELLED'}
+
+
+class DMORPH_OT_replace_add_marks(bpy.types.Operator):
+    """Add an empty on the image for every joint of the armature not marked yet"""
+
+    bl_idname = "dmorph.replace_add_marks"
+    bl_label = "Add Missing Marks"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        ob = _armature(context)
+        return ob is not None and ob.dmorph_replace.image is not None
+
+    def execute(self, context):
+        ob = _armature(context)
+        settings = ob.dmorph_replace
+        try:
+            made = add_missing_marks(ob, settings.image)
+        except ReplaceError as exc:
+            return _report_error(self, settings, exc)
+        settings.status = f"{len(made)} mark(s) added"
+        self.report({'INFO'}, settings.status)
+        return {'FINISHED'}
+
+
+class DMORPH_OT_replace_pose(bpy.types.Operator):
+    """Pose the armature like the joints marked on the image (bone rotations)"""
+
+    bl_idname = "dmorph.replace_pose"
+    bl_label = "Pose From Marks"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        ob = _armature(context)
+        return ob is not None and ob.dmorph_replace.image is not None
+
+    def execute(self, context):
+        ob = _armature(context)
+        settings = ob.dmorph_replace
+        try:
+            result = pose_from_marks(ob, settings.image,
+                                     scale=settings.scale if settings.use_scale else None,
+                                     objects=context.scene.objects,
+                                     tolerance_px=settings.tolerance)
+            place_camera(context.scene, result)
+        except ReplaceError as exc:
+            return _report_error(self, settings, exc)
+        settings.status = f"posed, scale {result.scale:.4g} image units per model unit"
+        self.report({'INFO'}, settings.status)
+        return {'FINISHED'}
+
+
+class DMORPH_OT_replace_render(bpy.types.Operator):
+    """Pose from the marks, place an orthographic camera on the image and render the
+    character over the photograph to the output PNG"""
+
+    bl_idname = "dmorph.replace_render"
+    bl_label = "Replace in Image"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        ob = _armature(context)
+        return ob is not None and ob.dmorph_replace.image is not None
+
+    def execute(self, context):
+        ob = _armature(context)
+        settings = ob.dmorph_replace
+        path = bpy.path.abspath(settings.output)
+        if not path.lower().endswith(".png"):
+            path += ".png"
+        try:
+            result = replace_in_image(context.scene, ob, settings.image, path,
+                                      scale=settings.scale if settings.use_scale else None,
+                                      engine=settings.engine, tolerance_px=settings.tolerance)
+        except ReplaceError as exc:
+            return _report_error(self, settings, exc)
+        settings.status = f"written {path} (scale {result.scale:.4g})"
+        self.report({'INFO'}, settings.status)
+        return {'FINISHED'}
+
+
+class DMORPH_OT_bind_mesh(bpy.types.Operator):
+    """Bind the selected meshes to the active armature with automatic weights
+    (distance-to-bone weights where Blender's heat weighting fails)"""
+
+    bl_idname = "dmorph.bind_mesh"
+    bl_label = "Bind Meshes to Armature"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    method: EnumProperty(name="Weights", default='AUTO',
+                         items=[('AUTO', "Automatic", "Blender's bone heat, with a fallback"),
+                                ('DISTANCE', "Distance", "Nearest bone segments, blended")])
+
+    @classmethod
+    def poll(cls, context):
+        return _armature(context) is not None and any(
+            o.type == 'MESH' for o in (getattr(context, "selected_objects", None) or []))
+
+    def execute(self, context):
+        arm_ob = _armature(context)
+        meshes = [o for o in context.selected_objects if o.type == 'MESH']
+        used = [arm_io.bind_mesh(m, arm_ob, self.method) for m in meshes]
+        self.report({'INFO'}, ", ".join(f"'{m.name}': {u.lower()} weights"
+                                        for m, u in zip(meshes, used)))
+        return {'FINISHED'}
+
+
+classes = (DMORPH_PG_replace, DMORPH_OT_replace_add_marks, DMORPH_OT_replace_pose,
+           DMORPH_OT_replace_render, DMORPH_OT_bind_mesh)

@@ -1,0 +1,91 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The "Replace in Image" panel of the Morph tab: the photograph, the joint
+marks (which are still missing), the per-bone depth signs and the buttons.
+It only draws; the work is in :mod:`operators.replace`."""
+
+import bpy
+
+# Rows of the joint list drawn before it folds the rest into a count.
+MAX_ROWS = 40
+
+
+def _armature(context):
+    ob = context.object
+    return ob if ob is not None and ob.type == 'ARMATURE' else None
+
+
+class VIEW3D_PT_dmorph_replace(bpy.types.Panel):
+    """Pose a character like a person marked on a photograph and render it over the photo"""
+
+    bl_idname = "VIEW3D_PT_dmorph_replace"
+    bl_label = "Replace in Image"
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Morph"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        from ..operators import replace
+
+        layout = self.layout
+        ob = _armature(context)
+        if ob is None:
+            layout.label(text="Select the character's armature", icon='INFO')
+            return
+        settings = ob.dmorph_replace
+        col = layout.column(align=True)
+        col.prop(settings, "image")
+        row = col.row(align=True)
+        row.prop(settings, "use_scale")
+        sub = row.row(align=True)
+        sub.active = settings.use_scale
+        sub.prop(settings, "scale", text="")
+        col.prop(settings, "tolerance")
+        col.prop(settings, "engine")
+        col.prop(settings, "output")
+
+        box = layout.box()
+        try:
+            tree = replace.joint_tree_of(ob)
+        except replace.ReplaceError as exc:
+            box.label(text=str(exc), icon='ERROR')
+            return
+        marked = replace.joint_marks(context.scene.objects)
+        missing = set(replace.core_pose.missing_joints(tree, marked.keys()))
+        box.label(text=f"Joints: {tree.n_joints - len(missing)} of {tree.n_joints} marked "
+                       f"(objects '{replace.JOINT_PREFIX}<joint>')",
+                  icon='CHECKMARK' if not missing else 'ERROR')
+        rows = box.column(align=True)
+        for aliases in tree.joint_names[:MAX_ROWS]:
+            done = aliases[0] not in missing
+            rows.label(text=" / ".join(aliases), icon='CHECKMARK' if done else 'CANCEL')
+        if tree.n_joints > MAX_ROWS:
+            rows.label(text=f"... and {tree.n_joints - MAX_ROWS} more, "
+                            f"{len(missing)} missing in all")
+        box.operator("dmorph.replace_add_marks", icon='EMPTY_AXIS')
+
+        box = layout.box()
+        box.label(text="Depth signs (the image cannot tell)")
+        offset_bones = {tree.bone_names[b] for b, off in
+                        zip(tree.segment_bone, tree.segment_is_offset) if off}
+        flips = box.column(align=True)
+        for name in tree.bone_names:
+            pb = ob.pose.bones.get(name)
+            if pb is None:
+                continue
+            row = flips.row(align=True)
+            row.label(text=name, icon='BONE_DATA')
+            row.prop(pb, "dmorph_flip_depth", text="Tail Back", toggle=True)
+            if name in offset_bones:
+                row.prop(pb, "dmorph_flip_head_depth", text="Head Back", toggle=True)
+
+        col = layout.column(align=True)
+        col.operator("dmorph.replace_pose", icon='ARMATURE_DATA')
+        col.operator("dmorph.replace_render", icon='RENDER_STILL')
+        col.operator("dmorph.bind_mesh", icon='MOD_ARMATURE')
+        if settings.status:
+            layout.label(text=settings.status,
+                         icon='ERROR' if settings.status.startswith("Error") else 'INFO')
+
+
+classes = (VIEW3D_PT_dmorph_replace,)

@@ -1,0 +1,245 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""core.pose: Taylor's scaled orthographic reconstruction, joints of a bone
+tree, rotations for posing, on made skeletons whose answer is known."""
+
+import numpy as np
+import pytest
+
+from deformation_morph.core import pose
+
+
+def rest_frames(heads, tails):
+    """A rest frame per bone, y along the bone (what Blender's matrix_local holds)."""
+    out = []
+    for h, t in zip(heads, tails):
+        y = (t - h) / np.linalg.norm(t - h)
+        ref = np.array([0.0, 0.0, 1.0]) if abs(y[2]) < 0.9 else np.array([0.0, -1.0, 0.0])
+        x = np.cross(y, ref)
+        x /= np.linalg.norm(x)
+        out.append(np.stack([x, y, np.cross(x, y)], axis=1))
+    return np.array(out)
+
+
+def axis_angle(axis, angle):
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def random_pose(seed, n, in_plane_spine=True, max_angle=0.7):
+    rng = np.random.default_rng(seed)
+    local = np.array([axis_angle(rng.normal(size=3), rng.uniform(0, max_angle))
+                      for _ in range(n)])
+    if in_plane_spine:
+        # hips turn about their own vertical axis, spine unbent: one segment in the image plane
+        local[0] = axis_angle([0, 1, 0], rng.uniform(-1, 1))
+        local[1] = np.eye(3)
+    return local
+
+
+@pytest.fixture
+def humanoid():
+    names, parents, heads, tails, radii = pose.humanoid_skeleton(1.8)
+    R = rest_frames(heads, tails)
+    tree = pose.joint_tree(names, parents, heads, tails)
+    return dict(names=names, parents=parents, heads=heads, tails=tails, R=R, tree=tree)
+
+
+def posed_camera_joints(h, local):
+    """Joints of a posed humanoid seen from the front: x right, y up, z toward the viewer."""
+    H, T, _ = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], local)
+    tree = h["tree"]
+    J = np.zeros((tree.n_joints, 3))
+    J[tree.head_joint] = H
+    J[tree.tail_joint] = T
+    # Blender's front view looks along +y: image x = x, image y = z, toward viewer = -y.
+    cam = np.stack([J[:, 0], J[:, 2], -J[:, 1]], axis=1)
+    return cam - cam[tree.root_joint]
+
+
+def test_joint_tree_of_the_humanoid(humanoid):
+    tree = humanoid["tree"]
+    b = len(humanoid["names"])
+    # Heads on a parent's tail share that joint; thighs and shoulders are offset.
+    assert tree.n_joints == b + 1 + 4
+    assert len(tree.segment_length) == b + 4
+    assert tree.segment_is_offset.sum() == 4
+    offset_bones = {tree.bone_names[i] for i in tree.segment_bone[tree.segment_is_offset]}
+    assert offset_bones == {"thigh.L", "thigh.R", "shoulder.L", "shoulder.R"}
+    assert ("shoulder.L.tail", "upper_arm.L.head") in tree.joint_names
+    # Walking order: every segment starts at the root or at an earlier segment's end.
+    seen = {tree.root_joint}
+    for a, e in zip(tree.segment_start, tree.segment_end):
+        assert a in seen
+        seen.add(e)
+    assert seen == set(range(tree.n_joints))
+    # Offset lengths are the rest distances.
+    thigh = humanoid["names"].index("thigh.L")
+    i = np.flatnonzero(tree.segment_is_offset & (tree.segment_bone == thigh))[0]
+    assert np.isclose(tree.segment_length[i], np.hypot(0.10, 0.03))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_marks_recover_the_pose(humanoid, seed):
+    tree = humanoid["tree"]
+    cam = posed_camera_joints(humanoid, random_pose(seed, len(humanoid["names"])))
+    s_true = 37.5
+    points = cam[:, :2] * s_true + np.array([120.0, -40.0])
+    signs = pose.depth_signs(tree, cam)
+    rec = pose.reconstruct(tree, points, signs)
+    # The spine lies in the image plane, so Taylor's smallest scale is the true one.
+    assert rec.scale == pytest.approx(s_true, rel=1e-9)
+    # sqrt(l² - d²/s²) of an in-plane segment turns rounding (1e-16) into ~1e-8.
+    assert np.abs(rec.joints - cam).max() < 1e-6 * 1.8
+    assert np.allclose(np.abs(rec.depths), np.abs(cam[tree.segment_end, 2]
+                                                   - cam[tree.segment_start, 2]))
+
+
+def test_given_scale_recovers_any_pose(humanoid):
+    # No segment in the image plane: the smallest scale underestimates, the true one is exact.
+    tree = humanoid["tree"]
+    cam = posed_camera_joints(humanoid, random_pose(3, len(humanoid["names"]),
+                                                    in_plane_spine=False))
+    points = cam[:, :2] * 2.0
+    signs = pose.depth_signs(tree, cam)
+    exact = pose.reconstruct(tree, points, signs, scale=2.0)
+    assert np.abs(exact.joints - cam).max() < 1e-6
+    flat = pose.reconstruct(tree, points, signs)
+    assert flat.scale < 2.0
+    assert flat.slack.min() == 0.0  # the smallest scale puts one segment in the plane
+
+
+def test_flipping_one_sign_mirrors_that_segment_only(humanoid):
+    tree = humanoid["tree"]
+    cam = posed_camera_joints(humanoid, random_pose(1, len(humanoid["names"])))
+    signs = pose.depth_signs(tree, cam)
+    i = tree.bone_names.index("forearm.L")
+    k = np.flatnonzero((tree.segment_bone == i) & ~tree.segment_is_offset)[0]
+    flipped = signs.copy()
+    flipped[k] *= -1
+    a = pose.reconstruct(tree, cam[:, :2], signs)
+    b = pose.reconstruct(tree, cam[:, :2], flipped)
+    end = tree.segment_end[k]
+    assert np.isclose(b.joints[end, 2] - b.joints[tree.segment_start[k], 2], -a.depths[k])
+    others = np.delete(np.arange(tree.n_joints), end)
+    assert np.allclose(a.joints[others], b.joints[others])
+
+
+def test_noise_of_one_percent_of_the_height(humanoid):
+    """Measured, not ideal: depth is ill-conditioned for segments near the image plane,
+    so 2D noise of 1% of the height gives a few % of 3D error; the tolerance keeps the
+    short segments from inflating the scale."""
+    tree = humanoid["tree"]
+    errors, errors_taylor = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(100 + seed)
+        cam = posed_camera_joints(humanoid, random_pose(seed, len(humanoid["names"])))
+        signs = pose.depth_signs(tree, cam)
+        noisy = cam[:, :2] + rng.normal(scale=0.018 / np.sqrt(2), size=(tree.n_joints, 2))
+        rec = pose.reconstruct(tree, noisy, signs, tolerance=0.036)
+        errors.append(np.linalg.norm(rec.joints - cam, axis=1).mean() / 1.8)
+        taylor = pose.reconstruct(tree, noisy, signs)
+        errors_taylor.append(np.linalg.norm(taylor.joints - cam, axis=1).mean() / 1.8)
+    print(f"1% noise: mean joint error {100 * np.mean(errors):.2f}% of the height with a "
+          f"2% tolerance, {100 * np.mean(errors_taylor):.2f}% with Taylor's bare scale")
+    assert np.mean(errors) < 0.05
+    assert np.mean(errors) < np.mean(errors_taylor)
+
+
+def test_clear_errors(humanoid):
+    tree = humanoid["tree"]
+    cam = posed_camera_joints(humanoid, random_pose(0, len(humanoid["names"])))
+    marks = {aliases[-1]: p for aliases, p in zip(tree.joint_names, cam[:, :2])}
+    # Any alias marks a joint.
+    assert np.allclose(pose.gather_points(tree, marks), cam[:, :2])
+    del marks["head.tail"], marks["foot.R.tail"]
+    with pytest.raises(pose.MissingJointsError, match="head.tail") as info:
+        pose.gather_points(tree, marks)
+    assert sorted(info.value.missing) == ["foot.R.tail", "head.tail"]
+    with pytest.raises(pose.PoseError, match=r"infeasible.*needs s >="):
+        pose.reconstruct(tree, cam[:, :2], scale=0.5)
+    names, parents, heads, tails = (humanoid[k] for k in ("names", "parents", "heads", "tails"))
+    zero = tails.copy()
+    zero[3] = heads[3]
+    with pytest.raises(pose.PoseError, match="zero length.*neck"):
+        pose.joint_tree(names, parents, heads, zero)
+    two_roots = parents.copy()
+    two_roots[5] = -1
+    with pytest.raises(pose.PoseError, match="exactly one root"):
+        pose.joint_tree(names, two_roots, heads, tails)
+    with pytest.raises(pose.PoseError, match="coincide"):
+        pose.reconstruct(tree, np.zeros((tree.n_joints, 2)))
+
+
+def test_any_tree_a_branching_chain():
+    # A small non-humanoid tree: a root with three branches of different depths.
+    names = ["root", "a1", "a2", "b1", "c1", "c2", "c3"]
+    parents = np.array([-1, 0, 1, 0, 0, 4, 5])
+    heads = np.array([[0, 0, 0], [0, 0, 1], [0, 0, 2], [0.3, 0, 0.5], [0, 0, 1],
+                      [1, 0, 1], [2, 0, 1]], dtype=float)
+    tails = np.array([[0, 0, 1], [0, 0, 2], [0, 0, 3], [1, 0, 0.5], [1, 0, 1],
+                      [2, 0, 1], [2, 0, 2]], dtype=float)
+    tree = pose.joint_tree(names, parents, heads, tails)
+    R = rest_frames(heads, tails)
+    local = random_pose(5, len(names), in_plane_spine=False, max_angle=1.0)
+    local[0] = np.eye(3)
+    H, T, _ = pose.forward_kinematics(parents, R, heads, tails, local)
+    J = np.zeros((tree.n_joints, 3))
+    J[tree.head_joint], J[tree.tail_joint] = H, T
+    J -= J[tree.root_joint]
+    rec = pose.reconstruct(tree, J[:, :2] * 3.0, pose.depth_signs(tree, J), scale=3.0)
+    assert np.abs(rec.joints - J).max() < 1e-6
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_rotations_reproduce_the_joints(humanoid, seed):
+    h = humanoid
+    local = random_pose(seed, len(h["names"]), in_plane_spine=False, max_angle=1.2)
+    H, T, Q = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], local)
+    got, Qgot = pose.pose_rotations(h["parents"], h["R"], h["heads"], h["tails"], H, T)
+    H2, T2, _ = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], got)
+    assert np.abs(H2 - H).max() < 1e-9 and np.abs(T2 - T).max() < 1e-9
+    # Rotations are proper.
+    assert np.allclose(np.einsum("bij,bkj->bik", got, got), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(got), 1.0)
+    # Where offset children pin the twist (hips, chest), the full rotation is recovered.
+    for name in ("hips", "chest"):
+        i = h["names"].index(name)
+        assert np.allclose(Qgot[i], Q[i], atol=1e-9)
+
+
+def test_a_single_bone_swings_minimally(humanoid):
+    # Forearm alone moved: its local rotation axis is perpendicular to the bone (no twist).
+    h = humanoid
+    i = h["names"].index("forearm.L")
+    H, T = h["heads"].copy(), h["tails"].copy()
+    T[i] = H[i] + np.array([0.0, -0.26, 0.0])  # point forward instead of sideways
+    local, _ = pose.pose_rotations(h["parents"], h["R"], h["heads"], h["tails"], H, T)
+    others = np.delete(np.arange(len(local)), i)
+    assert np.allclose(local[others], np.eye(3), atol=1e-12)
+    w, v = np.linalg.eig(local[i])
+    axis = np.real(v[:, np.argmin(np.abs(w - 1))])
+    assert abs(axis @ np.array([0.0, 1.0, 0.0])) < 1e-9  # y is the bone in its own frame
+    assert np.isclose(np.degrees(np.arccos((np.trace(local[i]) - 1) / 2)), 90.0)
+
+
+def test_rotation_between_opposite_and_equal():
+    for u, v in [([1, 0, 0], [-1, 0, 0]), ([0, 0, 1], [0, 0, 1]), ([1, 2, 3], [-3, 1, 0.5])]:
+        R = pose.rotation_between(u, v)
+        assert np.allclose(R @ (np.array(u) / np.linalg.norm(u)), np.array(v) / np.linalg.norm(v))
+        assert np.isclose(np.linalg.det(R), 1.0)
+
+
+def test_capsule_body_is_closed_and_outward(humanoid):
+    V, F, owner = pose.capsule_body(humanoid["heads"], humanoid["tails"],
+                                    np.full(len(humanoid["names"]), 0.05))
+    assert owner.max() == len(humanoid["names"]) - 1 and len(owner) == len(V)
+    # Closed: every edge used twice, once each way.
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    keys = set(map(tuple, e))
+    assert len(keys) == len(e) and all((b, a) in keys for a, b in keys)
+    # Outward: positive signed volume per capsule.
+    for b in range(len(humanoid["names"])):
+        f = F[owner[F[:, 0]] == b]
+        vol = np.einsum("ij,ij->i", V[f[:, 0]], np.cross(V[f[:, 1]], V[f[:, 2]])).sum() / 6
+        assert vol > 0
