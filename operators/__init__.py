@@ -7,7 +7,8 @@ import importlib
 
 import bpy
 
-_MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond", "replace")
+_MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond", "replace",
+                 "render", "bake")
 _classes = []
 
 

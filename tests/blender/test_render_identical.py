@@ -17,6 +17,7 @@ import textwrap
 
 import bpy
 import numpy as np
+import pytest
 
 FRAMES = (1, 3, 5)
 
@@ -102,11 +103,14 @@ def test_rigged_file_renders_pixel_equal_without_the_extension(ext, tmp_path):
     path = tmp_path / "dog.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
 
-    here = {}
-    for frame in FRAMES:
-        (png,) = render.render_frames(scene, str(tmp_path / "here"), "WORKBENCH",
-                                      frame_start=frame, frame_end=frame, resolution=(64, 48))
-        here[frame] = _pixels(png)
+    # Rendered here by the extension's operator: every frame of the range and an MP4.
+    assert bpy.ops.dmorph.render_animation(directory=str(tmp_path / "here"),
+                                           engine='WORKBENCH', video=True) == {'FINISHED'}
+    assert sorted(os.listdir(tmp_path / "here")) == [
+        "dog.mp4"] + [f"frame_{f:04d}.png" for f in range(1, 6)]
+    clip = bpy.data.movieclips.load(str(tmp_path / "here" / "dog.mp4"))
+    assert clip.frame_duration == 5 and tuple(clip.size) == (64, 48)
+    here = {frame: _pixels(tmp_path / "here" / f"frame_{frame:04d}.png") for frame in FRAMES}
 
     there_dir = tmp_path / "there"
     there_dir.mkdir()
@@ -129,3 +133,21 @@ def test_rigged_file_renders_pixel_equal_without_the_extension(ext, tmp_path):
         there = _pixels(png)
         assert there.shape == here[frame].shape and there.shape[:2] == (48, 64)
         assert np.array_equal(there, here[frame]), (frame, np.abs(there - here[frame]).max())
+
+
+def test_render_operator_cycles_cpu_and_errors(ext, tmp_path):
+    verbs_rig = importlib.import_module(f"{ext.__name__}.verbs.rig")
+    scene = bpy.context.scene
+    ob = _rigged_dog(ext)
+    scene.frame_start = scene.frame_end = 5
+    scene.render.resolution_x, scene.render.resolution_y = 32, 24
+    with pytest.raises(RuntimeError, match="has no camera"):
+        bpy.ops.dmorph.render_animation(directory=str(tmp_path), video=False)
+    with pytest.raises(RuntimeError, match="not saved yet"):
+        verbs_rig.add_camera(bpy, scene, np.array(ob.bound_box))
+        bpy.ops.dmorph.render_animation(directory="//render/", video=False)
+    assert bpy.ops.dmorph.render_animation(directory=str(tmp_path / "c"), engine='CYCLES',
+                                           samples=1, video=False) == {'FINISHED'}
+    assert scene.render.engine == 'CYCLES' and scene.cycles.device == 'CPU'
+    assert os.listdir(tmp_path / "c") == ["frame_0005.png"]
+    assert _pixels(tmp_path / "c" / "frame_0005.png").shape[:2] == (24, 32)
