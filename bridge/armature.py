@@ -224,11 +224,13 @@ def _segment_distances(P, heads, tails):
     return np.linalg.norm(P[:, None, :] - closest, axis=2)
 
 
-def distance_weights(V, heads, tails, falloff=4.0, chunk=20000):
+def distance_weights(V, heads, tails, falloff=8.0, cutoff=0.01, chunk=20000):
     """Skinning weights by distance to the bone segments (an envelope-like fallback).
 
-    ``w_ib ∝ (d_min,i / d_ib)^falloff``: the nearest bone dominates, its
-    neighbours blend in near joints; rows sum to 1.
+    ``w_ib ∝ (d_min,i / d_ib)^falloff``, dropped below ``cutoff``: the
+    nearest bone dominates, bones about as near (at a joint) blend in, and
+    a limb across a gap (the other leg at 2.6 times the distance) gets
+    nothing; rows sum to 1.
 
     Parameters
     ----------
@@ -236,6 +238,8 @@ def distance_weights(V, heads, tails, falloff=4.0, chunk=20000):
         Vertices, armature space.
     heads, tails : (b, 3) float arrays
     falloff : float
+    cutoff : float
+        Relative weights below this are dropped before normalising.
     chunk : int
         Vertices per block (bounds the (chunk, b) work arrays).
 
@@ -249,7 +253,7 @@ def distance_weights(V, heads, tails, falloff=4.0, chunk=20000):
         d = _segment_distances(V[s:s + chunk], heads, tails)
         dmin = d.min(axis=1, keepdims=True)
         w = (np.maximum(dmin, 1e-9) / np.maximum(d, 1e-9)) ** falloff
-        w[w < 1e-3] = 0.0
+        w[w < cutoff] = 0.0
         W[s:s + chunk] = w / w.sum(axis=1, keepdims=True)
     return W
 

@@ -83,7 +83,7 @@ def _world_joints(arm_io, core_pose, arm_ob, tree):
     return J
 
 
-def _photo_camera(scene):
+def _photo_camera(scene, size):
     cam = bpy.data.objects.new("PhotoCam", bpy.data.cameras.new("PhotoCam"))
     scene.collection.objects.link(cam)
     cam.data.type = 'ORTHO'
@@ -93,17 +93,17 @@ def _photo_camera(scene):
     cam.rotation_euler = Euler((math.radians(90), 0.0, math.radians(20)))
     view = np.array(cam.rotation_euler.to_matrix())
     cam.location = (np.array([0.0, 0.0, 0.95]) + 10.0 * view[:, 2]).tolist()
-    scene.render.resolution_x, scene.render.resolution_y = PHOTO_SIZE
+    scene.render.resolution_x, scene.render.resolution_y = size
     scene.render.resolution_percentage = 100
     bpy.context.view_layer.update()
     return cam
 
 
-def _project(cam, P):
+def _project(cam, P, size):
     """Camera-frame coordinates (n, 3) and pixel positions (n, 2) of world points."""
     M = np.array(cam.matrix_world)
     X = (P - M[:3, 3]) @ M[:3, :3]
-    px = X[:, :2] / PHOTO_ORTHO * max(PHOTO_SIZE) + 0.5 * np.array(PHOTO_SIZE)
+    px = X[:, :2] / PHOTO_ORTHO * max(size) + 0.5 * np.array(size)
     return X, px
 
 
@@ -119,7 +119,12 @@ def _make_photo(replace, gt_mask, path):
 
 
 @pytest.fixture
-def case(ext, tmp_path):
+def photo_size():
+    return PHOTO_SIZE
+
+
+@pytest.fixture
+def case(ext, tmp_path, photo_size):
     """The scene with the posed truth rendered as a photo; the armature back at rest."""
     arm_io = _mod(ext, "bridge.armature")
     mesh_io = _mod(ext, "bridge.mesh")
@@ -138,11 +143,11 @@ def case(ext, tmp_path):
     tree = replace.joint_tree_of(arm_ob)
     truth_world = _world_joints(arm_io, core_pose, arm_ob, tree)
 
-    cam = _photo_camera(scene)
+    cam = _photo_camera(scene, photo_size)
     scene.camera = cam
     gt_mask = replace.render_rgba(scene, flat=True)[..., 3] > 0.5
     photo_path = _make_photo(replace, gt_mask, str(tmp_path / "photo.png"))
-    truth_cam, truth_px = _project(cam, truth_world)
+    truth_cam, truth_px = _project(cam, truth_world, photo_size)
 
     # The photograph on an image empty somewhere else, tilted and scaled.
     image_ob = bpy.data.objects.new("Photo", None)
@@ -210,6 +215,44 @@ def test_bind_uses_blender_automatic_weights_headless(case):
     assert body.parent == arm
     assert [m.type for m in body.modifiers] == ['ARMATURE']
     assert {g.name for g in body.vertex_groups} >= {"forearm.L", "shin.R", "head"}
+
+
+def test_distance_weights_fallback_binds_and_deforms(ext):
+    arm_io = _mod(ext, "bridge.armature")
+    mesh_io = _mod(ext, "bridge.mesh")
+    core_pose = _mod(ext, "core.pose")
+    vertex_groups = _mod(ext, "bridge.vertex_groups")
+    names, parents, heads, tails, radii = core_pose.humanoid_skeleton(HEIGHT)
+    arm_ob = arm_io.new_armature("Rig", names, parents, heads, tails)
+    V, F, owner = core_pose.capsule_body(heads, tails, radii)
+    body = mesh_io.new_mesh_object("Body", V, F)
+    assert arm_io.bind_mesh(body, arm_ob, 'DISTANCE') == 'DISTANCE'
+    order = [b.name for b in arm_ob.data.bones]
+    W = vertex_groups.read_group_weights(body, order)
+    # Stored to 1/1000 per group; the Armature modifier divides by the total anyway.
+    assert np.allclose(W.sum(axis=0), 1.0, atol=1e-2)
+    # Vertices lean most on their own bone or one it joins (the capsules are all caps, and
+    # a cap around a joint is as near to both bones); the few others are where capsules
+    # overlap (the spine's lower cap reaches between the thighs).
+    strongest = [order[k] for k in W.argmax(axis=0)]
+    own = 0
+    for i, b in enumerate(owner):
+        near = {names[b]} | {names[c] for c in np.flatnonzero(parents == b)}
+        if parents[b] >= 0:
+            near.add(names[parents[b]])
+        own += strongest[i] in near
+    assert own / len(owner) > 0.93  # measured 95.4%
+    # Bending the left knee moves the shin's vertices and leaves the right leg alone.
+    R = np.tile(np.eye(3), (len(order), 1, 1))
+    R[order.index("shin.L")] = _axis_angle((1, 0, 0), 60)
+    arm_io.apply_pose(arm_ob, R, names=order)
+    deps = bpy.context.evaluated_depsgraph_get()
+    posed = body.evaluated_get(deps).to_mesh()
+    P = np.array([v.co for v in posed.vertices])
+    body.evaluated_get(deps).to_mesh_clear()
+    moved = np.linalg.norm(P - V, axis=1)
+    assert moved[owner == names.index("foot.L")].min() > 0.1
+    assert moved[owner == names.index("shin.R")].max() < 1e-6
 
 
 def test_exact_marks_recover_joints_and_silhouette(case, tmp_path):
@@ -386,6 +429,7 @@ def test_panel_lists_missing_joints_and_sign_toggles(case):
 
 
 @pytest.mark.skipif(not os.environ.get("DMORPH_WRITE_DOCS"), reason="set DMORPH_WRITE_DOCS=1")
+@pytest.mark.parametrize("photo_size", [(288, 360)])
 def test_write_docs_image(case):
     """docs/replace.png: the photograph, and the character rendered over it."""
     _place_marks(case, case["truth_px"])
