@@ -69,6 +69,10 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="the .blend to write")
     parser.add_argument("--camera", action="store_true", help="add a camera framing the shapes")
     parser.add_argument("--light", action="store_true", help="add a sun and a sky colour")
+    parser.add_argument("--bake", action="store_true",
+                        help="also bake the exact per-frame morph to <OUT stem>.pc2 beside "
+                             "the .blend, played by a Mesh Cache modifier (for non-linear "
+                             "sliders moving at once; see operators/bake.py)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
 
 
@@ -390,11 +394,25 @@ def build_blend(args, spec, template, template_path, shapes, groups, sliders, ou
 
     bpy.context.preferences.filepaths.save_version = 0  # no .blend1 backups
     bpy.ops.wm.save_as_mainfile(filepath=out, check_existing=False)
+    baked = None
+    if args.bake:
+        bake = importlib.import_module(f"{root}.operators.bake")
+        # Saved first, so the cache's path can be relative to the .blend.
+        relative = "//" + os.path.splitext(os.path.basename(out))[0] + ".pc2"
+        try:
+            baked = bake.bake_point_cache(ob, relative, start, end).path
+        except rig.RigError as error:
+            from . import BadInput
+
+            os.remove(out)  # no half-made result
+            raise BadInput(f"{args.spec or template_path}: bake: {error}") from None
+        bpy.ops.wm.save_as_mainfile(filepath=out, check_existing=False)
     return {"out": args.out, "object": ob.name, "vertices": len(template.V),
             "sliders": [s["name"] for s in sliders], "keys": list(result.keys),
             "sampled": {k: v.tolist() for k, v in result.samples.items()},
             "warnings": list(result.warnings), "frames": [start, end],
-            "camera": scene.camera is not None, "seconds": round(result.seconds, 4)}
+            "camera": scene.camera is not None, "bake": baked,
+            "seconds": round(result.seconds, 4)}
 
 
 def add_camera(bpy, scene, P, direction=(0.5, -1.0, 0.25), lens=40.0):

@@ -196,3 +196,74 @@ def test_render_bad_input_exits_2(files, tmp_path):
                   "--out", out).returncode == 0
     r = dmorph("render", out, "--out", tmp_path / "f")
     assert r.returncode == 2 and "has no camera" in r.stderr, r.stderr
+
+
+def test_rig_bake_writes_a_point_cache_the_file_plays(files, tmp_path):
+    from deformation_morph.bridge.pointcache import read_pc2
+
+    d = files[0]
+    out = tmp_path / "dog.blend"
+    r = dmorph("rig", "--spec", d / "dog.json", "--out", out, "--bake", "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["bake"] == str(tmp_path / "dog.pc2")
+    P, start, rate = read_pc2(report["bake"])
+    assert P.shape[0] == 5 and (start, rate) == (1.0, 1.0)
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    ob = bpy.data.objects["Dog"]
+    assert ob.modifiers[0].type == 'MESH_CACHE' and ob.modifiers[0].filepath == "//dog.pc2"
+    assert all(k.mute for k in ob.data.shape_keys.key_blocks if k.name.startswith("dmorph:"))
+    for frame in (1, 3, 5):
+        assert np.array_equal(evaluated(ob, frame).astype(np.float32), P[frame - 1]), frame
+
+
+def test_verbs_inside_blender_through_the_registered_command(ext, files, tmp_path):
+    """What ``blender --command dmorph`` calls: commands.execute with the
+    arguments; the rig verb then uses the extension it runs in."""
+    import importlib
+
+    commands = importlib.import_module(f"{ext.__name__}.commands")
+    d = files[0]
+    out = tmp_path / "cat.blend"
+    assert commands.execute(["check", str(d / "cat.obj")]) == 0
+    assert commands.execute(["check", str(d / "nan.obj")]) == 2
+    assert commands.execute(["rig", str(d / "cat.obj"), "--models",
+                             f"Horse={d / 'horse.ply'}", "--out", str(out)]) == 0
+    assert commands.execute(["rig", str(d / "cat.obj"), "--models",
+                             f"Horse={d / 'fine_cat.obj'}", "--out", str(out)]) == 2
+    assert commands.execute(["rig", "--help"]) == 0
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    assert "dmorph:Horse" in bpy.data.objects["cat"].data.shape_keys.key_blocks
+
+
+def test_rig_and_render_on_shared_data(tmp_path):
+    """Sumner's horse with two of its poses (one face array) as sliders."""
+    from dmtest import shared_data
+
+    horse = shared_data("sumner_deftransfer", "horse")
+    spec = {"template": str(horse / "horse-reference.obj"), "object": "Horse",
+            "models": {"Pose1": str(horse / "horse-01.obj"),
+                       "Pose2": str(horse / "horse-02.obj")},
+            "camera": True, "light": True,
+            "sliders": [{"model": "Pose1", "keyframes": [[1, 0.0], [3, 1.0]]},
+                        {"model": "Pose2", "field": "axis", "axis": "Z", "ramp": [0.3, 0.7],
+                         "keyframes": [[1, 0.0], [2, 0.5], [3, 0.0]]}]}
+    (tmp_path / "horse.json").write_text(json.dumps(spec))
+    out = tmp_path / "horse.blend"
+    r = dmorph("rig", "--spec", tmp_path / "horse.json", "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["keys"] == ["dmorph:Pose1", "dmorph:Pose2"]
+    r = dmorph("render", out, "--out", tmp_path / "f", "--frames", "3", "--size", "32x24")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "f" / "frame_0003.png").stat().st_size > 0
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    ob = bpy.data.objects["Horse"]
+    reference = meshfile.read_mesh(horse / "horse-reference.obj").V
+    pose1 = meshfile.read_mesh(horse / "horse-01.obj").V
+    diag = np.linalg.norm(np.ptp(reference, axis=0))
+    # Frame 1 the reference; frame 3 Pose1 alone at 1, which exact matrices
+    # reproduce; frame 2 half of Pose1 and a ramped half of Pose2.
+    assert np.abs(evaluated(ob, 1) - reference).max() < 1e-6 * diag
+    assert np.abs(evaluated(ob, 3) - pose1).max() < 1e-4 * diag
+    mid = evaluated(ob, 2)
+    assert np.abs(mid - reference).max() > 1e-3 * diag and np.abs(mid - pose1).max() > 1e-3 * diag

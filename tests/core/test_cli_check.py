@@ -99,3 +99,24 @@ def test_help():
     r = dmorph("check", "--help")
     assert r.returncode == 0 and "--json" in r.stdout and "non-manifold" in r.stdout
     assert "check" in dmorph("--help").stdout
+
+
+def test_shared_data_counts_match_their_provenance():
+    """Real meshes: the counts PROVENANCE.md gives (measured by a separate
+    numpy check when the data was collected) come out of the verb."""
+    from dmtest import shared_data
+
+    expected = {  # file: (vertices, triangles, boundary edges, non-manifold edges)
+        ("sumner_deftransfer", "horse", "horse-reference.obj"): (8431, 16843, 19, 0),
+        ("sumner_deftransfer", "camel", "camel-reference.obj"): (21887, 43814, 5, 26),
+        ("lowpoly_cat_dog", "cat", "cat_reference.obj"): (398, 794, 2, 4),
+        ("lowpoly_cat_dog", "dog", "dog_reference.obj"): (485, 960, 12, 0),
+    }
+    paths = [shared_data(*parts) for parts in expected]
+    r = dmorph("check", *paths, "--json")
+    assert r.returncode == 0, r.stderr            # warnings only
+    for report, (n, m, boundary, nonmanifold) in zip(json.loads(r.stdout), expected.values()):
+        assert (report["vertices"], report["triangles"]) == (n, m), report["mesh"]
+        assert report["counts"]["boundary"] == boundary, report["mesh"]
+        assert report["counts"]["non-manifold"] == nonmanifold, report["mesh"]
+        assert report["scale"]["mean_edge"] < report["scale"]["diagonal"]
