@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-VERBS = ("morph", "analyze", "correspond", "check", "rig", "render")
+VERBS = ("morph", "analyze", "correspond", "check", "rig", "render", "drive")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 

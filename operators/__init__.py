@@ -8,7 +8,7 @@ import importlib
 import bpy
 
 _MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond", "replace",
-                 "render", "bake")
+                 "render", "bake", "drive")
 _classes = []
 
 

@@ -1,0 +1,289 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Depth driving in Blender: depth images, cameras, skinned models and keyframes.
+
+- :func:`read_depth_image` reads a frame: 16-bit PNG in millimetres through
+  :mod:`core.depth`'s own decoder, float EXR in metres through
+  ``bpy.data.images`` (its first channel; Blender stores rows bottom-up, so
+  they are flipped to the image's top-down order).
+- :func:`camera_view` turns a Blender camera (or given intrinsics and the
+  camera's placement) into a :class:`core.depth.View` in armature space.
+- :func:`skinned_model` reads a mesh bound to an armature (its base mesh,
+  vertex groups named after the bones, the Armature modifier's convention
+  of weights normalised per vertex, Limit Rotation constraints as joint
+  limits) into a :class:`core.skinning.SkinnedModel`.
+- :func:`drive` fits every frame and keyframes the armature
+  (rotation_quaternion of every bone, location of the roots), so the mesh
+  replays the motion; the operator and ``dmorph drive`` both call it.
+"""
+
+import os
+
+import bpy
+import numpy as np
+
+from ..core import depth as core_depth
+from ..core import skinning as core_skinning
+from . import armature as armature_io
+from . import vertex_groups
+
+__all__ = ["DriveError", "read_depth_image", "write_depth_exr", "camera_view", "skinned_model",
+           "find_bound_mesh", "keyframe_poses", "drive"]
+
+# Blender's Euler orders the Limit Rotation constraint may be set to that mean XYZ here.
+_XYZ_ORDERS = ("AUTO", "XYZ")
+
+
+class DriveError(ValueError):
+    """Inputs the depth driving cannot use; the message names the object or file."""
+
+
+def read_depth_image(path):
+    """One depth frame -> (H, W) float64 metres, 0 where nothing was measured.
+
+    ``.png``: 16-bit greyscale in millimetres. ``.exr``: float metres in the
+    first channel; infinite or negative values count as no reading.
+    """
+    ext = os.path.splitext(path)[1].lower()
+    if not os.path.isfile(path):
+        raise core_depth.DepthError(f"{path}: no such file")
+    if ext == ".png":
+        return core_depth.read_depth_png(path)
+    if ext != ".exr":
+        raise core_depth.DepthError(f"{path}: depth frames must be .png (16-bit mm) or .exr (m)")
+    try:
+        image = bpy.data.images.load(path, check_existing=False)
+    except RuntimeError as exc:
+        raise core_depth.DepthError(f"{path}: Blender cannot read it ({exc})") from None
+    try:
+        image.colorspace_settings.is_data = True  # depths, not colours: no view transform
+        width, height = image.size
+        channels = image.channels
+        if width == 0 or height == 0:
+            raise core_depth.DepthError(f"{path}: empty image")
+        pixels = np.empty(width * height * channels, dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+    finally:
+        bpy.data.images.remove(image)
+    depth = pixels.reshape(height, width, channels)[::-1, :, 0].astype(np.float64)
+    depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+    return np.ascontiguousarray(depth)
+
+
+def write_depth_exr(path, depth):
+    """(H, W) metres -> a float EXR (depth in R, G and B) Blender and other tools read."""
+    depth = np.asarray(depth, dtype=np.float32)
+    height, width = depth.shape
+    image = bpy.data.images.new("dmorph_depth_out", width, height, alpha=False, float_buffer=True)
+    try:
+        image.colorspace_settings.is_data = True
+        rgba = np.ones((height, width, 4), dtype=np.float32)
+        rgba[..., :3] = depth[::-1, :, None]
+        image.pixels.foreach_set(rgba.ravel())
+        image.filepath_raw = path
+        image.file_format = 'OPEN_EXR'
+        image.save()
+    finally:
+        bpy.data.images.remove(image)
+
+
+def camera_view(arm_ob, scene, camera=None, intrinsics=None, size=None):
+    """The depth camera in the armature's space.
+
+    Parameters
+    ----------
+    arm_ob : bpy.types.Object
+        The armature whose space the fit works in.
+    scene : bpy.types.Scene
+        Gives the render resolution when ``size`` is None, and the active
+        camera when ``camera`` is None.
+    camera : bpy.types.Object or None
+        A perspective camera: its lens gives the intrinsics (unless given)
+        and its placement the view. Without any camera the depth camera is
+        taken to sit at the world origin looking down -Z (Blender's camera
+        axes).
+    intrinsics : core.depth.Intrinsics or None
+    size : (int, int) or None
+        Image width and height in pixels (the depth frames' size).
+
+    Returns
+    -------
+    core.depth.View
+    """
+    camera = camera if camera is not None else scene.camera
+    if camera is not None and camera.type != 'CAMERA':
+        raise DriveError(f"'{camera.name}' is a {camera.type.lower()}, not a camera")
+    render = scene.render
+    if size is None:
+        scale = render.resolution_percentage / 100.0
+        size = (int(render.resolution_x * scale), int(render.resolution_y * scale))
+    width, height = int(size[0]), int(size[1])
+    if intrinsics is None:
+        if camera is None:
+            raise DriveError("no camera: give the intrinsics fx,fy,cx,cy or a camera object")
+        cam = camera.data
+        if cam.type != 'PERSP':
+            raise DriveError(f"camera '{camera.name}' is {cam.type.lower()}; depth cameras are "
+                             "perspective (pinhole)")
+        fit = cam.sensor_fit
+        sensor = cam.sensor_height if fit == 'VERTICAL' else cam.sensor_width
+        aspect = render.pixel_aspect_y / render.pixel_aspect_x
+        intrinsics = core_depth.Intrinsics.from_lens(cam.lens, sensor, width, height, fit,
+                                                     cam.shift_x, cam.shift_y, aspect)
+    world_camera = np.eye(4) if camera is None else np.array(camera.matrix_world, dtype=np.float64)
+    flip = np.diag([1.0, -1.0, -1.0, 1.0])  # computer-vision axes -> Blender camera axes
+    camera_to_model = np.linalg.inv(np.array(arm_ob.matrix_world, dtype=np.float64)) @ world_camera @ flip
+    return core_depth.View(intrinsics, width, height, camera_to_model)
+
+
+def find_bound_mesh(arm_ob):
+    """The mesh objects deformed by ``arm_ob`` through an Armature modifier."""
+    return [ob for ob in bpy.data.objects if ob.type == 'MESH'
+            and any(m.type == 'ARMATURE' and m.object == arm_ob for m in ob.modifiers)]
+
+
+def _limits(arm_ob, names):
+    """Euler-XYZ limits (b, 3, 2) from Limit Rotation constraints in local space, or None."""
+    limits = np.full((len(names), 3, 2), np.nan)
+    found = False
+    for k, name in enumerate(names):
+        for con in arm_ob.pose.bones[name].constraints:
+            if con.type != 'LIMIT_ROTATION' or con.mute or con.owner_space != 'LOCAL':
+                continue
+            if getattr(con, "euler_order", "AUTO") not in _XYZ_ORDERS:
+                continue
+            for axis, letter in enumerate("xyz"):
+                if getattr(con, f"use_limit_{letter}"):
+                    limits[k, axis] = (getattr(con, f"min_{letter}"), getattr(con, f"max_{letter}"))
+                    found = True
+    return limits if found else None
+
+
+def skinned_model(mesh_ob, arm_ob):
+    """Read a mesh bound to an armature as a :class:`core.skinning.SkinnedModel`.
+
+    Vertices are the base mesh (no modifiers) moved into armature space;
+    weights come from the vertex groups named after bones (missing groups
+    weigh 0). The skeleton's bones keep the armature's bone order.
+    """
+    from ..core.mesh import triangulate_polygons
+    from .mesh import ensure_object_mode_data, read_polygons, read_vertices
+
+    try:
+        skel = armature_io.read_skeleton(arm_ob)
+    except armature_io.ArmatureError as exc:
+        raise DriveError(str(exc)) from None
+    names = list(skel.names)
+    rest = np.tile(np.eye(4), (len(names), 1, 1))
+    rest[:, :3, :3] = skel.rest_matrices
+    rest[:, :3, 3] = skel.heads
+    order_ok = all(p < i for i, p in enumerate(skel.parents))
+    if not order_ok:
+        raise DriveError(f"armature '{arm_ob.name}': a bone comes before its parent in the bone "
+                         "list; re-parent the bones in order")
+    skeleton = core_skinning.Skeleton(names, skel.parents, rest, skel.lengths, _limits(arm_ob, names))
+    ensure_object_mode_data(mesh_ob)
+    V = read_vertices(mesh_ob)
+    M = np.linalg.inv(np.array(arm_ob.matrix_world)) @ np.array(mesh_ob.matrix_world)
+    V = V @ M[:3, :3].T + M[:3, 3]
+    loops, starts, totals = read_polygons(mesh_ob.data)
+    F, _ = triangulate_polygons(loops, starts, totals)
+    present = [n for n in names if n in mesh_ob.vertex_groups]
+    if not present:
+        raise DriveError(f"'{mesh_ob.name}' has no vertex groups named after the bones of "
+                         f"'{arm_ob.name}'; bind it to the armature first")
+    W = np.zeros((len(V), len(names)))
+    read = vertex_groups.read_group_weights(mesh_ob, present)
+    for row, name in zip(np.atleast_2d(read), present):
+        W[:, names.index(name)] = row
+    if W.shape[1] and np.any(W.sum(axis=1) <= 0):
+        raise DriveError(f"'{mesh_ob.name}': {int(np.sum(W.sum(axis=1) <= 0))} vertices have no "
+                         f"weight for any bone of '{arm_ob.name}'")
+    return core_skinning.SkinnedModel(V, F, W, skeleton)
+
+
+def keyframe_poses(arm_ob, names, poses, frame_start):
+    """Pose ``arm_ob`` with each pose in turn and key it at frames ``frame_start``, +1, ...
+
+    Keys rotation_quaternion of every bone and location of the root bones.
+    """
+    roots = {n for n, b in zip(names, arm_ob.data.bones) if b.parent is None}
+    for i, pose in enumerate(poses):
+        frame = frame_start + i
+        armature_io.apply_pose(arm_ob, pose.rotations, pose.translation, names=names)
+        for name in names:
+            pb = arm_ob.pose.bones[name]
+            pb.keyframe_insert("rotation_quaternion", frame=frame, group=name)
+            if name in roots:
+                pb.keyframe_insert("location", frame=frame, group=name)
+
+
+def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
+          frame_start=1, align=True, progress=None, cancel=None, **options):
+    """Fit the bound mesh to every depth frame and keyframe the armature.
+
+    Parameters
+    ----------
+    arm_ob, mesh_ob : bpy.types.Object
+    paths : sequence of str
+        Depth frames in order.
+    view : core.depth.View
+    near, far, threshold : float
+        The near/far cut and the foreground threshold (metres).
+    frame_start : int
+        Scene frame of the first depth frame.
+    align : bool
+        Before the first frame, move the root so the visible model's centre
+        meets the points' centre (the rig need not stand exactly there).
+    progress : callable or None
+        ``progress(done, total, report)`` after each frame.
+    cancel : callable or None
+        ``cancel() -> bool`` asked between frames; the frames done are
+        keyed before :class:`core.skinning.FitCancelled` propagates.
+    **options
+        Passed to :func:`core.skinning.fit_pose`.
+
+    Returns
+    -------
+    poses : list of core.skinning.Pose
+    reports : list of core.skinning.FitReport
+    """
+    model = skinned_model(mesh_ob, arm_ob)
+    names = model.skeleton.names
+    visibility = view.visibility(model.F)
+
+    def frames():
+        for path in paths:
+            frame = view.frame(read_depth_image(path), near, far, threshold, path=path)
+            if len(frame["points"]) < 10:
+                raise DriveError(f"{path}: only {len(frame['points'])} depth points within the "
+                                 f"near/far cut [{near}, {far}] m and threshold {threshold}")
+            frame["visibility"] = visibility
+            yield frame
+
+    start = core_skinning.Pose(armature_io.read_pose(arm_ob), np.zeros(3))
+    start.translation = _root_offset(arm_ob)
+    if align and paths:
+        first = view.frame(read_depth_image(paths[0]), near, far, threshold, path=paths[0])
+        V = model.posed(start)
+        seen = visibility(V)
+        if np.any(seen) and len(first["points"]):
+            start.translation = start.translation + first["points"].mean(0) - V[seen].mean(0)
+    count = len(paths)
+    report_progress = None if progress is None else (lambda done, rep: progress(done, count, rep))
+    try:
+        poses, reports = core_skinning.fit_sequence(model, frames(), start, progress=report_progress,
+                                                    cancel=cancel, **options)
+    except core_skinning.FitCancelled as stop:
+        keyframe_poses(arm_ob, names, stop.poses, frame_start)
+        raise
+    keyframe_poses(arm_ob, names, poses, frame_start)
+    return poses, reports
+
+
+def _root_offset(arm_ob):
+    """Armature-space offset of the root bones' heads from rest (their pose location)."""
+    for pb in arm_ob.pose.bones:
+        if pb.parent is None:
+            rest = np.array(pb.bone.matrix_local, dtype=np.float64)[:3, :3]
+            return rest @ np.array(pb.location, dtype=np.float64)
+    return np.zeros(3)

@@ -1,0 +1,183 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Drive by Depth in real bpy: a made humanoid rig posed through a known
+animation by Blender's own Armature modifier, its depth frames ray cast by
+the numpy z-buffer and written as 16-bit PNGs (one as EXR), then fitted by
+the operator and by ``dmorph drive``; the keyed armature must replay the
+motion (mean joint-angle error under 5°, mean point-to-surface distance
+under 1% of the height on every frame)."""
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+import drive_sequence
+from deformation_morph.core import humanoid, skinning
+from deformation_morph.core.closest import SurfaceQuery
+
+FRAMES = 6
+
+
+def _bridge(ext, name):
+    import importlib
+    return importlib.import_module(f"{ext.__name__}.bridge.{name}")
+
+
+def _evaluated_vertices(ob):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    me = ob.evaluated_get(depsgraph).to_mesh()
+    try:
+        co = np.empty(3 * len(me.vertices), dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+    finally:
+        ob.evaluated_get(depsgraph).to_mesh_clear()
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def _make_rig(ext, resolution=0.6):
+    """Armature + bound capsule mesh + depth camera, as a user's rig would be."""
+    armature_io, mesh_io = _bridge(ext, "armature"), _bridge(ext, "mesh")
+    vertex_groups = _bridge(ext, "vertex_groups")
+    made = humanoid.humanoid(resolution)
+    names = made.skeleton.names
+    heads = np.array([b[2] for b in humanoid.BONES])
+    tails = np.array([b[3] for b in humanoid.BONES])
+    arm = armature_io.new_armature("Body", names, made.skeleton.parents, heads, tails)
+    for name, (axis, (lo, hi)) in humanoid.HINGES.items():
+        con = arm.pose.bones[name].constraints.new('LIMIT_ROTATION')
+        con.owner_space = 'LOCAL'
+        for k, letter in enumerate("xyz"):
+            setattr(con, f"use_limit_{letter}", True)
+            setattr(con, f"min_{letter}", lo if k == axis else 0.0)
+            setattr(con, f"max_{letter}", hi if k == axis else 0.0)
+    body = mesh_io.new_mesh_object("BodyMesh", made.V_rest, made.F)
+    W = np.round(made.weights * 200) / 200  # fewer distinct values: fewer VertexGroup.add calls
+    for k, name in enumerate(names):
+        vertex_groups.write_weights(body, name, W[:, k])
+    mod = body.modifiers.new("Armature", 'ARMATURE')
+    mod.object = arm
+    cam_data = bpy.data.cameras.new("Depth")
+    cam_data.lens, cam_data.sensor_width = 260.0 * 36.0 / 320.0, 36.0
+    cam = bpy.data.objects.new("DepthCam", cam_data)
+    bpy.context.scene.collection.objects.link(cam)
+    cam.location = drive_sequence.CAMERA_POSITION
+    cam.rotation_euler = (math.pi / 2, 0.0, 0.0)
+    scene = bpy.context.scene
+    scene.camera = cam
+    scene.render.resolution_x, scene.render.resolution_y = drive_sequence.WIDTH, drive_sequence.HEIGHT
+    scene.render.resolution_percentage = 100
+    bpy.context.view_layer.update()
+    return arm, body, cam
+
+
+def _truth(ext, arm, body, directory):
+    """Pose the rig through the known motion in Blender; write the depth frames it shows."""
+    armature_io, depth_io = _bridge(ext, "armature"), _bridge(ext, "depth_io")
+    model = depth_io.skinned_model(body, arm)
+    poses = humanoid.walk_animation(model.skeleton, FRAMES)
+    view = drive_sequence.view()
+    seen = []
+    for i, pose in enumerate(poses):
+        armature_io.apply_pose(arm, pose.rotations, pose.translation)
+        V = _evaluated_vertices(body)  # Blender's own skinning
+        seen.append(V)
+        from deformation_morph.core import depth as core_depth
+        core_depth.write_depth_png(f"{directory}/frame_{i + 1:04d}.png", view.render(V, model.F))
+    armature_io.reset_pose(arm)
+    return model, poses, seen
+
+
+def _check_replay(ext, arm, body, model, poses, directory, frame_start=1):
+    armature_io = _bridge(ext, "armature")
+    from deformation_morph.core import depth as core_depth
+    view = drive_sequence.view()
+    angles, distances = [], []
+    for i, truth in enumerate(poses):
+        bpy.context.scene.frame_set(frame_start + i)
+        pose = skinning.Pose(armature_io.read_pose(arm))
+        angles.append(np.degrees(skinning.joint_angle_errors(pose, truth)).mean())
+        d = core_depth.read_depth_png(f"{directory}/frame_{i + 1:04d}.png")
+        points = view.frame(d)["points"]
+        distances.append(SurfaceQuery(_evaluated_vertices(body), model.F).distances(points).mean()
+                         / model.height)
+    return np.array(angles), np.array(distances)
+
+
+def test_rig_reads_back_as_the_core_model(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    depth_io, armature_io = _bridge(ext, "depth_io"), _bridge(ext, "armature")
+    model = depth_io.skinned_model(body, arm)
+    made = humanoid.humanoid_skeleton()
+    # Blender's rest frames are the core's bone_matrix (roll 0), so limits mean the same axes.
+    np.testing.assert_allclose(model.skeleton.rest, made.rest, atol=1e-5)
+    np.testing.assert_allclose(model.skeleton.limits, made.limits, atol=1e-6, equal_nan=True)
+    # Core LBS equals Blender's Armature modifier on a posed frame.
+    pose = humanoid.walk_animation(model.skeleton, 4)[-1]
+    armature_io.apply_pose(arm, pose.rotations, pose.translation)
+    np.testing.assert_allclose(_evaluated_vertices(body), model.posed(pose), atol=2e-5)
+    # The Blender camera is the test's pinhole camera.
+    view = depth_io.camera_view(arm, bpy.context.scene, cam)
+    k = view.intrinsics
+    np.testing.assert_allclose([k.fx, k.fy, k.cx, k.cy], [260, 260, 159.5, 119.5], atol=1e-4)
+    np.testing.assert_allclose(view.camera_to_model, drive_sequence.camera_to_model(), atol=1e-6)
+
+
+def test_exr_frames_read_in_metres(ext, tmp_path):
+    depth_io = _bridge(ext, "depth_io")
+    rng = np.random.default_rng(0)
+    d = rng.uniform(0.5, 4.0, size=(24, 32))
+    d[3, 5] = 0.0
+    path = str(tmp_path / "frame.exr")
+    depth_io.write_depth_exr(path, d)
+    back = depth_io.read_depth_image(path)
+    assert back.shape == d.shape
+    np.testing.assert_allclose(back, d, rtol=1e-3, atol=1e-3)  # half or full float, top row first
+
+
+def test_operator_keys_the_armature_and_the_mesh_replays_the_motion(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    model, poses, _ = _truth(ext, arm, body, tmp_path)
+    bpy.context.view_layer.objects.active = arm
+    result = bpy.ops.dmorph.drive_depth(directory=str(tmp_path), camera="DepthCam",
+                                        near=0.5, far=6.0, frame_start=1)
+    assert result == {'FINISHED'}
+    scene = bpy.context.scene
+    assert (scene.frame_start, scene.frame_end) == (1, max(250, FRAMES))
+    angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path)
+    print("operator: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
+    assert np.all(angles < 5.0)
+    assert np.all(distances < 0.01)
+
+
+def test_operator_errors_leave_no_keys(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    bpy.context.view_layer.objects.active = arm
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RuntimeError, match="holds no .png or .exr"):
+        bpy.ops.dmorph.drive_depth(directory=str(tmp_path / "empty"), camera="DepthCam")
+    assert arm.animation_data is None or arm.animation_data.action is None
+    bpy.context.view_layer.objects.active = cam
+    assert not bpy.ops.dmorph.drive_depth.poll()
+
+
+def test_verb_drives_a_saved_rig(ext, tmp_path):
+    from deformation_morph import cli
+    arm, body, cam = _make_rig(ext)
+    model, poses, _ = _truth(ext, arm, body, tmp_path)
+    rig = str(tmp_path / "rig.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=rig, check_existing=False)
+    out = str(tmp_path / "out" / "driven.blend")
+    code = cli.main(["drive", rig, str(tmp_path), "--intrinsics", "260,260,159.5,119.5",
+                     "--near", "0.5", "--far", "6", "--frame-start", "10", "--out", out, "--json"])
+    assert code == 0
+    bpy.ops.wm.open_mainfile(filepath=out, load_ui=False)
+    arm, body = bpy.data.objects["Body"], bpy.data.objects["BodyMesh"]
+    angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path, frame_start=10)
+    print("verb: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
+    assert np.all(angles < 5.0)
+    assert np.all(distances < 0.01)
+    # Bad input is exit code 2, naming the problem.
+    assert cli.main(["drive", rig, str(tmp_path / "nowhere"), "--camera", "DepthCam",
+                     "--out", out]) == 2
+    assert cli.main(["drive", rig, str(tmp_path), "--camera", "NoCam", "--out", out]) == 2
