@@ -263,6 +263,8 @@ class PoseResult:
     root_world : (3,) float64 array
     local_rotations : (b, 3, 3) float64 array
         Written to the pose bones, armature bone order.
+    image : bpy.types.Image
+        The photograph.
     """
 
     tree: object
@@ -272,6 +274,7 @@ class PoseResult:
     joints_world: np.ndarray
     root_world: np.ndarray
     local_rotations: np.ndarray
+    image: object = None
 
     @property
     def scale(self):
@@ -311,6 +314,12 @@ def pose_from_marks(arm_ob, image_ob, scale=None, objects=None, signs=None, tole
     frame = image_frame(image_ob)
     if arm_ob is None or arm_ob.type != 'ARMATURE':
         raise ReplaceError("the character's armature is needed (select it)")
+    if arm_ob.mode == 'EDIT':
+        raise ReplaceError(f"armature '{arm_ob.name}' is in Edit Mode: leave it to pose it")
+    axis_scale = np.linalg.norm(np.array(arm_ob.matrix_world)[:3, :3], axis=0)
+    if not np.allclose(axis_scale, axis_scale[0], rtol=1e-4):
+        raise ReplaceError(f"armature '{arm_ob.name}' is scaled unevenly {axis_scale.round(4)}: "
+                           "bone directions would not survive it; apply the scale first")
     skel, M, heads_w, tails_w = _world_skeleton(arm_ob)
     tree = joint_tree_of(arm_ob)
     world_marks = joint_marks(objects)
@@ -341,7 +350,8 @@ def pose_from_marks(arm_ob, image_ob, scale=None, objects=None, signs=None, tole
                                         posed_heads, posed_tails)
     arm_io.apply_pose(arm_ob, local, root_translation=np.zeros(3), names=skel.names)
     return PoseResult(tree=tree, reconstruction=rec, frame=frame, marks=marks,
-                      joints_world=joints_world, root_world=root_world, local_rotations=local)
+                      joints_world=joints_world, root_world=root_world, local_rotations=local,
+                      image=image_ob.data)
 
 
 def place_camera(scene, result, name=CAMERA_NAME, distance=None):
@@ -379,6 +389,13 @@ def place_camera(scene, result, name=CAMERA_NAME, distance=None):
     M[:3, :3] = frame.axes
     M[:3, 3] = center_model + distance * frame.axes[:, 2]
     cam.matrix_world = Matrix(M.tolist())
+    # The photograph behind the camera view too, so the viewport shows the overlay;
+    # the camera's frame is the image, so fitting it aligns it.
+    cam.data.show_background_images = True
+    backgrounds = cam.data.background_images
+    bg = next((b for b in backgrounds if b.image == result.image), None) or backgrounds.new()
+    bg.image = result.image
+    bg.frame_method = 'FIT'
     scene.camera = cam
     scene.render.resolution_x, scene.render.resolution_y = frame.pixels
     scene.render.resolution_percentage = 100

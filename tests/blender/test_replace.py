@@ -124,7 +124,13 @@ def photo_size():
 
 
 @pytest.fixture
-def case(ext, tmp_path, photo_size):
+def arm_transform():
+    """Location, Euler rotation (degrees) and uniform scale of the armature object."""
+    return None
+
+
+@pytest.fixture
+def case(ext, tmp_path, photo_size, arm_transform):
     """The scene with the posed truth rendered as a photo; the armature back at rest."""
     arm_io = _mod(ext, "bridge.armature")
     mesh_io = _mod(ext, "bridge.mesh")
@@ -136,6 +142,13 @@ def case(ext, tmp_path, photo_size):
     arm_ob = arm_io.new_armature("Character", names, parents, heads, tails)
     V, F, _ = core_pose.capsule_body(heads, tails, radii)
     body = mesh_io.new_mesh_object("Body", V, F)
+    if arm_transform is not None:
+        location, degrees, scale = arm_transform
+        for ob in (arm_ob, body):
+            ob.location = location
+            ob.rotation_euler = Euler([math.radians(a) for a in degrees])
+            ob.scale = (scale,) * 3
+        bpy.context.view_layer.update()
     used = arm_io.bind_mesh(body, arm_ob, 'AUTO')
 
     order = [b.name for b in arm_ob.data.bones]
@@ -198,7 +211,8 @@ def _joint_error(c):
     root = c["tree"].root_joint
     got = (J - J[root]) @ frame.axes
     want = c["truth_cam"] - c["truth_cam"][root]
-    return np.linalg.norm(got - want, axis=1) / HEIGHT
+    height = HEIGHT * np.linalg.norm(np.array(c["arm"].matrix_world)[:3, 0])
+    return np.linalg.norm(got - want, axis=1) / height
 
 
 def _iou(c):
@@ -255,13 +269,15 @@ def test_distance_weights_fallback_binds_and_deforms(ext):
     assert moved[owner == names.index("shin.R")].max() < 1e-6
 
 
-def test_exact_marks_recover_joints_and_silhouette(case, tmp_path):
+@pytest.mark.parametrize("arm_transform", [None, ((0.1, 0.2, -0.05), (0, 0, 30), 0.9)],
+                         ids=["at-origin", "moved-turned-scaled"])
+def test_exact_marks_recover_joints_and_silhouette(case, tmp_path, arm_transform):
     _place_marks(case, case["truth_px"])
     _set_true_signs(case)
     out = tmp_path / "replaced.png"
     _run_operator(case, out)
     err = _joint_error(case)
-    print(f"exact marks: joint error mean {100 * err.mean():.3f}% max {100 * err.max():.3f}% "
+    print(f"exact marks ({'moved' if arm_transform else 'origin'}): joint error mean {100 * err.mean():.3f}% max {100 * err.max():.3f}% "
           f"of the height")
     assert err.max() < 0.01
     # Posed by rotations only: the bones' rest (edit) positions are untouched.
@@ -275,10 +291,11 @@ def test_exact_marks_recover_joints_and_silhouette(case, tmp_path):
     frame = case["replace"].image_frame(case["image"])
     view = np.array(cam.matrix_world)[:3, :3]
     assert np.allclose(view[:, 2] / np.linalg.norm(view[:, 2]), frame.axes[:, 2], atol=1e-6)
+    assert cam.data.background_images[0].image == case["image"].data
     image = bpy.data.images.load(str(out))
     assert tuple(image.size) == PHOTO_SIZE
     iou = _iou(case)
-    print(f"exact marks: silhouette IoU {iou:.4f}")
+    print(f"exact marks ({'moved' if arm_transform else 'origin'}): silhouette IoU {iou:.4f}")
     assert iou >= 0.95
 
 
@@ -365,6 +382,14 @@ def test_given_scale_too_small_is_refused(case):
     with bpy.context.temp_override(object=case["arm"], active_object=case["arm"]):
         with pytest.raises(RuntimeError, match="infeasible"):
             bpy.ops.dmorph.replace_pose()
+
+
+def test_unevenly_scaled_armature_is_refused(case):
+    _place_marks(case, case["truth_px"])
+    case["arm"].scale = (1.0, 2.0, 1.0)
+    bpy.context.view_layer.update()
+    with pytest.raises(case["replace"].ReplaceError, match="scaled unevenly"):
+        case["replace"].pose_from_marks(case["arm"], case["image"])
 
 
 def test_flipping_a_sign_moves_that_limb_in_depth(case):
