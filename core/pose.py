@@ -514,7 +514,8 @@ def pose_rotations(parents, rest_matrices, rest_heads, rest_tails, posed_heads, 
     return local, Q
 
 
-def forward_kinematics(parents, rest_matrices, rest_heads, rest_tails, local, root_translation=None):
+def forward_kinematics(parents, rest_matrices, rest_heads, rest_tails, local,
+                       root_translation=None):
     """Posed heads and tails from local rotations (the inverse of :func:`pose_rotations`).
 
     Parameters

@@ -30,6 +30,17 @@ node setup to undo afterwards. Both images are taken as stored (display
 sRGB, straight alpha): the render uses the Standard view transform so
 its PNG holds the colours Blender shows.
 
+Marking error: Taylor's smallest scale ``max d/l`` is set by the worst
+segment, and with noisy marks that is a short one (neck, hips) looking too
+long, which flattens the whole pose. The "Mark Tolerance" (pixels) lets a
+segment look longer than it can by that much (it then lies in the image
+plane) and keeps it from setting the scale. Depth stays ill-conditioned for
+segments near the image plane whatever the scale: measured on the made
+humanoid with 2D noise of 1% of the height (tests/blender/test_replace.py),
+the 3D joints are off by about 4% of the height on average and the
+silhouette IoU drops to 0.83-0.88; with exact marks they are within 0.01%
+and the IoU is 0.998.
+
 Everything runs headless from the functions; the operators only call them.
 """
 
@@ -48,7 +59,8 @@ from ..core import pose as core_pose
 
 __all__ = ["JOINT_PREFIX", "ReplaceError", "ImageFrame", "image_frame", "joint_tree_of",
            "joint_marks", "missing_marks", "add_missing_marks", "PoseResult",
-           "set_flips_from_signs", "pose_from_marks", "place_camera", "render_rgba", "alpha_over", "save_png",
+           "set_flips_from_signs", "pose_from_marks", "place_camera", "render_rgba",
+           "alpha_over", "save_png",
            "image_pixels", "render_over_image", "replace_in_image",
            "DMORPH_PG_replace", "DMORPH_OT_replace_add_marks", "DMORPH_OT_replace_pose",
            "DMORPH_OT_replace_render", "DMORPH_OT_bind_mesh"]
@@ -369,7 +381,8 @@ def place_camera(scene, result, name=CAMERA_NAME, distance=None):
     """
     frame, s = result.frame, result.scale
     root_plane = result.marks[result.tree.root_joint]
-    center_model = result.root_world + np.append((frame.center - root_plane) / s, 0.0) @ frame.axes.T
+    offset = np.append((frame.center - root_plane) / s, 0.0)
+    center_model = result.root_world + frame.axes @ offset
     if distance is None:
         spread = np.ptp(result.joints_world, axis=0).max()
         distance = 10.0 * max(spread, frame.extent.max() / s)

@@ -25,7 +25,7 @@ import os
 import bpy
 import numpy as np
 import pytest
-from mathutils import Euler, Matrix
+from mathutils import Euler
 
 from dmtest import REPO
 
@@ -277,7 +277,9 @@ def test_exact_marks_recover_joints_and_silhouette(case, tmp_path, arm_transform
     out = tmp_path / "replaced.png"
     _run_operator(case, out)
     err = _joint_error(case)
-    print(f"exact marks ({'moved' if arm_transform else 'origin'}): joint error mean {100 * err.mean():.3f}% max {100 * err.max():.3f}% "
+    where = 'moved' if arm_transform else 'origin'
+    print(f"exact marks ({where}): joint error mean {100 * err.mean():.3f}% "
+          f"max {100 * err.max():.3f}% "
           f"of the height")
     assert err.max() < 0.01
     # Posed by rotations only: the bones' rest (edit) positions are untouched.
