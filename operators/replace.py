@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Replace a person in a photograph by a character posed like them (DESIGN §3.10).
 
-The photograph is a reference-image empty in the scene. The user marks the
+The photograph is a reference-image empty in the scene (or the background
+image of an orthographic camera: its view plane is then the image plane,
+and marks anywhere in its view project onto it). The user marks the
 armature's joints on it with objects (usually empties) named
 ``joint.<bone>.head`` and ``joint.<bone>.tail``; a bone whose head sits on
 its parent's tail shares that joint, so either name marks it
@@ -95,6 +97,11 @@ class ImageFrame:
         Width and height of the image on the plane, world units.
     pixels : (2,) int
         Width and height in pixels.
+    image : bpy.types.Image
+        The photograph.
+    mark_height : float
+        Where along the normal new marks go (0 on an image empty; in front
+        of a camera whose view plane is the image).
     """
 
     origin: np.ndarray
@@ -103,6 +110,8 @@ class ImageFrame:
     corner: np.ndarray
     extent: np.ndarray
     pixels: tuple
+    image: object = None
+    mark_height: float = 0.0
 
     def to_plane(self, P):
         """Plane coordinates (n, 2), world units, of world points P (n, 3)."""
@@ -126,36 +135,94 @@ class ImageFrame:
         return self.corner + 0.5 * self.extent
 
 
-def image_frame(image_ob):
-    """The plane, size and pixels of a reference-image empty.
+def _image_size(image, owner):
+    if image is None:
+        raise ReplaceError(f"'{owner}' shows no image")
+    w, h = (int(x) for x in image.size)
+    if w == 0 or h == 0:
+        raise ReplaceError(f"image '{image.name}' of '{owner}' has no pixels "
+                           f"(missing file {image.filepath!r}?)")
+    return w, h
+
+
+def _unscaled_axes(ob):
+    M = np.array(ob.matrix_world, dtype=np.float64)
+    lengths = np.linalg.norm(M[:3, :3], axis=0)
+    if not np.allclose(lengths, lengths[0], rtol=1e-4):
+        raise ReplaceError(f"'{ob.name}' is scaled unevenly {lengths.round(4)}; "
+                           "use one scale on all axes")
+    return M, M[:3, :3] / lengths, float(lengths[0])
+
+
+def _camera_background_frame(cam_ob, scene):
+    cam = cam_ob.data
+    bg = next((b for b in cam.background_images
+               if b.source == 'IMAGE' and b.image is not None and b.show_background_image), None)
+    if bg is None:
+        raise ReplaceError(f"camera '{cam_ob.name}' has no background image shown")
+    if cam.type != 'ORTHO':
+        raise ReplaceError(f"camera '{cam_ob.name}' is {cam.type.lower()}: the pose is read "
+                           "under orthographic projection, use an orthographic camera "
+                           "or an image empty")
+    if (tuple(bg.offset) != (0.0, 0.0) or bg.rotation != 0.0 or bg.scale != 1.0
+            or bg.use_flip_x or bg.use_flip_y or bg.frame_method not in ('FIT', 'STRETCH')):
+        raise ReplaceError(f"camera '{cam_ob.name}': the background image must be unmoved "
+                           "(no offset, rotation, scale or flip) and fit or stretched "
+                           "to the frame")
+    w, h = _image_size(bg.image, cam_ob.name)
+    r = scene.render
+    rw, rh = r.resolution_x * r.pixel_aspect_x, r.resolution_y * r.pixel_aspect_y
+    # Placing the camera sets the render size to the photo's; were the aspects to
+    # differ, the background would move in the view and the marks with it.
+    if abs(rw / rh - w / h) > 0.01 * (w / h):
+        raise ReplaceError(f"camera '{cam_ob.name}': the render size {r.resolution_x}x"
+                           f"{r.resolution_y} has not the shape of the photo ({w}x{h}); "
+                           "set it to the photo's size before marking")
+    _, axes, unit = _unscaled_axes(cam_ob)
+    # sensor_fit AUTO: ortho_scale spans the larger side of the frame, which the
+    # background fills (fit or stretched, same aspect). The camera's object scale
+    # does not enter its view.
+    extent = cam.ortho_scale * np.array([w, h], dtype=np.float64) / max(w, h)
+    shift = np.array([cam.shift_x, cam.shift_y]) * extent.max()
+    origin = np.array(cam_ob.matrix_world.translation, dtype=np.float64)
+    # New marks go half-way into the view, where the camera sees them.
+    front = -0.5 * (cam.clip_start + min(cam.clip_end, 20.0))
+    return ImageFrame(origin=origin, axes=axes, unit=1.0, corner=shift - 0.5 * extent,
+                      extent=extent, pixels=(w, h), image=bg.image, mark_height=front)
+
+
+def image_frame(image_ob, scene=None):
+    """The plane, size and pixels of the photograph.
+
+    Parameters
+    ----------
+    image_ob : bpy.types.Object
+        A reference-image empty, or an orthographic camera showing the
+        photograph as its (unmoved, fitted) background image: its view
+        plane is then the image plane.
+    scene : bpy.types.Scene, optional
+        For a camera, whose render size shapes its frame; default the
+        context's scene.
 
     Raises
     ------
     ReplaceError
-        If ``image_ob`` is not an image empty with an image of non-zero size,
-        or is scaled unevenly.
+        If there is no image with pixels, or the object is scaled unevenly,
+        or the camera is not orthographic.
     """
+    if image_ob is not None and image_ob.type == 'CAMERA':
+        return _camera_background_frame(image_ob, scene or bpy.context.scene)
     if image_ob is None or image_ob.type != 'EMPTY' or image_ob.empty_display_type != 'IMAGE':
         what = "nothing" if image_ob is None else f"'{image_ob.name}'"
-        raise ReplaceError(f"an image empty (Add > Image > Reference) is needed, got {what}")
-    image = image_ob.data
-    if image is None:
-        raise ReplaceError(f"image empty '{image_ob.name}' shows no image")
-    w, h = (int(x) for x in image.size)
-    if w == 0 or h == 0:
-        raise ReplaceError(f"image '{image.name}' of '{image_ob.name}' has no pixels "
-                           f"(missing file {image.filepath!r}?)")
-    M = np.array(image_ob.matrix_world, dtype=np.float64)
-    lengths = np.linalg.norm(M[:3, :3], axis=0)
-    if not np.allclose(lengths, lengths[0], rtol=1e-4):
-        raise ReplaceError(f"image empty '{image_ob.name}' is scaled unevenly {lengths.round(4)}; "
-                           "use one scale on all axes")
-    axes = M[:3, :3] / lengths
-    size = float(image_ob.empty_display_size) * lengths[0]
+        raise ReplaceError("an image empty (Add > Image > Reference) or an orthographic camera "
+                           f"with a background image is needed, got {what}")
+    w, h = _image_size(image_ob.data, image_ob.name)
+    M, axes, unit = _unscaled_axes(image_ob)
+    size = float(image_ob.empty_display_size) * unit
     extent = size * np.array([w, h], dtype=np.float64) / max(w, h)
     offset = np.array(image_ob.empty_image_offset, dtype=np.float64)
-    return ImageFrame(origin=M[:3, 3].copy(), axes=axes, unit=float(lengths[0]),
-                      corner=offset * extent, extent=extent, pixels=(w, h))
+    return ImageFrame(origin=M[:3, 3].copy(), axes=axes, unit=unit,
+                      corner=offset * extent, extent=extent, pixels=(w, h), image=image_ob.data)
 
 
 # ---------------------------------------------------------------------------
@@ -227,7 +294,7 @@ def add_missing_marks(arm_ob, image_ob, collection=None, size=None):
         ob = bpy.data.objects.new(JOINT_PREFIX + aliases[0], None)
         ob.empty_display_type = 'SPHERE'
         ob.empty_display_size = size or 0.01 * frame.extent[1]
-        ob.location = frame.to_world(placed[j])[0].tolist()
+        ob.location = frame.to_world(placed[j], frame.mark_height)[0].tolist()
         collection.objects.link(ob)
         made.append(ob)
     return made
@@ -363,7 +430,7 @@ def pose_from_marks(arm_ob, image_ob, scale=None, objects=None, signs=None, tole
     arm_io.apply_pose(arm_ob, local, root_translation=np.zeros(3), names=skel.names)
     return PoseResult(tree=tree, reconstruction=rec, frame=frame, marks=marks,
                       joints_world=joints_world, root_world=root_world, local_rotations=local,
-                      image=image_ob.data)
+                      image=frame.image)
 
 
 def place_camera(scene, result, name=CAMERA_NAME, distance=None):
@@ -545,8 +612,7 @@ def render_over_image(scene, image_ob, path, engine="WORKBENCH", samples=16):
     render : (h, w, 4) float32 array
         The transparent render alone.
     """
-    image_frame(image_ob)  # checks it is an image empty with pixels
-    photo = image_pixels(image_ob.data)
+    photo = image_pixels(image_frame(image_ob, scene).image)
     render = render_rgba(scene, engine=engine, samples=samples)
     composite = alpha_over(render, photo)
     save_png(composite, path)
@@ -572,15 +638,18 @@ def replace_in_image(scene, arm_ob, image_ob, path, scale=None, engine="WORKBENC
 # Blender classes
 
 
-def _is_image_empty(self, ob):
+def _is_image_source(self, ob):
+    if ob.type == 'CAMERA':
+        return any(b.image is not None for b in ob.data.background_images)
     return ob.type == 'EMPTY' and ob.empty_display_type == 'IMAGE'
 
 
 class DMORPH_PG_replace(PropertyGroup):
     """Settings of "Replace in Image" on the character's armature object."""
 
-    image: PointerProperty(name="Image", type=bpy.types.Object, poll=_is_image_empty,
-                           description="Reference-image empty holding the photograph")
+    image: PointerProperty(name="Image", type=bpy.types.Object, poll=_is_image_source,
+                           description="Reference-image empty holding the photograph, or an "
+                                       "orthographic camera showing it as background")
     use_scale: BoolProperty(name="Given Scale", default=False,
                             description="Use the scale below instead of the smallest feasible one")
     scale: FloatProperty(name="Scale", default=1.0, min=1e-6, soft_max=100.0,

@@ -309,6 +309,40 @@ def _dilate(mask, r):
     return out
 
 
+def test_photo_as_an_orthographic_camera_background(case, tmp_path):
+    """The other way in: the photograph behind the camera that took it; marks placed in
+    its view at any depth (here, the true joints themselves)."""
+    replace = case["replace"]
+    cam = case["photo_cam"]
+    bg = cam.data.background_images.new()
+    bg.image = case["image"].data
+    bg.frame_method = 'FIT'
+    cam.data.show_background_images = True
+    frame = replace.image_frame(cam, case["scene"])
+    # Pixel positions of the truth, put back at the camera's mark height.
+    marks = frame.to_world(frame.from_pixels(case["truth_px"]), frame.mark_height)
+    for aliases, p in zip(case["tree"].joint_names, marks):
+        ob = bpy.data.objects.new(replace.JOINT_PREFIX + aliases[0], None)
+        ob.location = p.tolist()
+        case["scene"].collection.objects.link(ob)
+    bpy.context.view_layer.update()
+    _set_true_signs(case)
+    settings = case["arm"].dmorph_replace
+    settings.image = cam
+    settings.output = str(tmp_path / "cam.png")
+    with bpy.context.temp_override(object=case["arm"], active_object=case["arm"]):
+        assert bpy.ops.dmorph.replace_render() == {'FINISHED'}
+    case["image"] = cam  # the frame the errors are measured in
+    err = _joint_error(case)
+    iou = _iou(case)
+    print(f"camera background: joint error max {100 * err.max():.3f}%, IoU {iou:.4f}")
+    assert err.max() < 0.01 and iou >= 0.95
+    # A render size of another shape would move the background under the marks: refused.
+    case["scene"].render.resolution_x = 300
+    with pytest.raises(replace.ReplaceError, match="shape of the photo"):
+        replace.image_frame(cam, case["scene"])
+
+
 def test_composite_keeps_the_photo_where_the_render_is_empty(case, tmp_path):
     _place_marks(case, case["truth_px"])
     _set_true_signs(case)
