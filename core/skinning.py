@@ -264,8 +264,10 @@ def skinning_matrices(skeleton, G):
 
 
 def _bone_points(V_rest, S):
-    """(n, b, 3): every rest vertex moved by every bone's skinning matrix."""
-    return np.einsum("kij,nj->nki", S[:, :3, :3], V_rest) + S[None, :, :3, 3]
+    """(n, b, 3): every rest vertex moved by every bone's skinning matrix (one GEMM)."""
+    b = len(S)
+    R = np.transpose(S[:, :3, :3], (2, 0, 1)).reshape(3, 3 * b)  # column block k: R_k^T
+    return (V_rest @ R).reshape(len(V_rest), b, 3) + S[None, :, :3, 3]
 
 
 def skin(V_rest, weights, S):
@@ -284,7 +286,7 @@ def skin(V_rest, weights, S):
     V : (n, 3) float64 array
     """
     V_rest = np.asarray(V_rest, dtype=np.float64)
-    M = np.einsum("nk,kij->nij", weights, S[:, :3, :])  # blended 3x4 per vertex
+    M = (weights @ S[:, :3, :].reshape(len(S), 12)).reshape(-1, 3, 4)  # blended 3x4 per vertex
     return np.einsum("nij,nj->ni", M[:, :, :3], V_rest) + M[:, :, 3]
 
 
@@ -477,7 +479,7 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
         G, W = forward_kinematics(skeleton, pose)
         S = skinning_matrices(skeleton, G)
         X = _bone_points(model.V_rest, S)  # (n, b, 3)
-        V = np.einsum("nk,nki->ni", model.weights, X)
+        V = np.einsum("nk,nki->ni", model.weights, X, optimize=True)
         N = vertex_normals(V, model.F)
         if visibility is not None and (visible is None or it % 4 == 1):
             visible = visibility(V)
@@ -496,12 +498,12 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
         # Jacobian: c_b(v) = sum_{k in subtree(b)} w_k (x_k - head_b); d r / d omega_b = c_b x n.
         uniq, inv = np.unique(vi, return_inverse=True)
         wx = model.weights[uniq, :, None] * X[uniq]  # (u, b, 3)
-        A = np.einsum("ak,ukc->uac", D, wx)
+        A = np.matmul(D, wx)  # (u, b, 3): sum over each bone's subtree
         s = model.weights[uniq] @ D.T
         heads = G[:, :3, 3]
         c = A - s[:, :, None] * heads[None]
         Jw = np.cross(c[inv], Nn[:, None, :])  # (m, b, 3) world axes
-        Jl = np.einsum("bji,mbj->mbi", W, Jw)  # local axes: omega = W delta
+        Jl = np.matmul(Jw.transpose(1, 0, 2), W).transpose(1, 0, 2)  # local axes: omega = W delta
         J = np.concatenate([Jl.reshape(len(vi), 3 * b), Nn], axis=1)[:, cols]
         Jt = J.T * w
         H = Jt @ J
