@@ -272,7 +272,15 @@ def run(args):
         raise BadInput("no template: give TEMPLATE or 'template' in --spec")
     sliders = check_sliders(spec, models, where_spec)
 
-    # Read and check every mesh before Blender is started.
+    from .meshio import split_blend_spec
+
+    if any(split_blend_spec(p)[1] is not None for p in [template_path, *models.values()]):
+        # A mesh read from a .blend starts bpy: enable the extension first, so
+        # bpy comes up with the throwaway user folder, not the user's own.
+        from ..bridge.session import extension_module
+
+        extension_module(__package__, prefix="dmorph-rig-")
+    # Read and check every mesh before the scene is made.
     template = load_mesh(template_path)
     F, _ = template.triangles()
     require_valid(template.V, F, template_path)

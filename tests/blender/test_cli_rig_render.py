@@ -267,3 +267,27 @@ def test_rig_and_render_on_shared_data(tmp_path):
     assert np.abs(evaluated(ob, 3) - pose1).max() < 1e-4 * diag
     mid = evaluated(ob, 2)
     assert np.abs(mid - reference).max() > 1e-3 * diag and np.abs(mid - pose1).max() > 1e-3 * diag
+
+
+def test_blend_objects_as_meshes_and_cycles_render(files, tmp_path):
+    """A rig's object read back from its .blend (check, and as a rig template),
+    and the render verb on Cycles (CPU)."""
+    d = files[0]
+    first = tmp_path / "first.blend"
+    assert dmorph("rig", d / "cat.obj", "--models", f"Horse={d / 'horse.ply'}", "--out", first,
+                  "--camera").returncode == 0
+    r = dmorph("check", f"{first}:cat", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)[0]["vertices"] == len(files[1])
+    r = dmorph("check", f"{first}:Horse")
+    assert r.returncode == 2 and "has no object named 'Horse'" in r.stderr, r.stderr
+    second = tmp_path / "second.blend"
+    r = dmorph("rig", f"{first}:cat", "--models", f"Horse={d / 'horse.ply'}", "--out", second,
+               "--camera", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["object"] == "cat"
+    r = dmorph("render", second, "--out", tmp_path / "c", "--engine", "cycles", "--samples", "1",
+               "--size", "16x12", "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["engine"] == "CYCLES" and len(report["frames"]) == 1
