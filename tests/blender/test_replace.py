@@ -489,25 +489,56 @@ def test_panel_lists_missing_joints_and_sign_toggles(case):
             "dmorph.replace_add_marks", "dmorph.bind_mesh", "image"} <= drawn
 
 
+def _cat_head(core_pose, heads, tails, names):
+    """The made cat's head (core.primitives.creature), cut at the neck, turned to face -y
+    and sat on the humanoid's head bone: (V, F)."""
+    from deformation_morph.core import primitives
+
+    V, F = primitives.creature(primitives.CAT)
+    keep = (V[F][:, :, 0] > 0.78).all(axis=1)      # faces of the head and ears
+    F = F[keep]
+    used = np.unique(F)
+    remap = np.full(len(V), -1)
+    remap[used] = np.arange(len(used))
+    V, F = V[used], remap[F]
+    V = V - np.array([V[:, 0].min(), 0.0, V[:, 2].min()])   # the neck cut at the origin
+    turn = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # +x -> -y
+    i = names.index("head")
+    return (V @ turn.T) * 1.15 + heads[i] + np.array([0.0, 0.08, -0.04]), F
+
+
 @pytest.mark.skipif(not os.environ.get("DMORPH_WRITE_DOCS"), reason="set DMORPH_WRITE_DOCS=1")
 @pytest.mark.parametrize("photo_size", [(288, 360)])
 def test_write_docs_image(case):
-    """docs/replace.png: the photograph, and the character rendered over it."""
+    """docs/replace.png: the photograph, and a cat-headed character rendered over it."""
     _place_marks(case, case["truth_px"])
     _set_true_signs(case)
-    body = case["body"]
-    mat = bpy.data.materials.new("Skin")
-    mat.diffuse_color = (0.85, 0.45, 0.2, 1.0)
-    body.data.materials.append(mat)
+    arm_io, core_pose = case["arm_io"], case["core_pose"]
+    mesh_io = importlib.import_module(case["replace"].__name__.rsplit(".", 2)[0] + ".bridge.mesh")
+    names, parents, heads, tails, radii = core_pose.humanoid_skeleton(HEIGHT)
+    # The character: the capsule body without its head capsule, and the cat's head.
+    case["body"].hide_render = True
+    V, F, owner = core_pose.capsule_body(heads, tails, radii)
+    head = names.index("head")
+    F = F[owner[F[:, 0]] != head]
+    body = mesh_io.new_mesh_object("Character Body", V, F)
+    arm_io.bind_mesh(body, case["arm"], 'AUTO')
+    HV, HF = _cat_head(core_pose, heads, tails, names)
+    cat = mesh_io.new_mesh_object("Cat Head", HV, HF)
+    order = [b.name for b in case["arm"].data.bones]
+    arm_io.bind_rigid(cat, case["arm"], np.full(len(HV), order.index("head")))
+    skin = bpy.data.materials.new("Suit")
+    skin.diffuse_color = (0.25, 0.4, 0.75, 1.0)
+    fur = bpy.data.materials.new("Fur")
+    fur.diffuse_color = (0.95, 0.55, 0.2, 1.0)
+    body.data.materials.append(skin)
+    cat.data.materials.append(fur)
     replace = case["replace"]
-    settings = case["arm"].dmorph_replace
-    settings.image = case["image"]
     result = replace.pose_from_marks(case["arm"], case["image"], objects=case["scene"].objects)
     replace.place_camera(case["scene"], result)
-    case["scene"].render.resolution_percentage = 100
     composite, _ = replace.render_over_image(case["scene"], case["image"],
                                              str(case["tmp"] / "c.png"))
     photo = replace.image_pixels(case["image"].data)
     gap = np.ones((photo.shape[0], 6, 4), dtype=np.float32)
-    replace.save_png(np.concatenate([photo, gap, composite], axis=1), str(REPO / "docs" /
-                                                                         "replace.png"))
+    replace.save_png(np.concatenate([photo, gap, composite], axis=1),
+                     str(REPO / "docs" / "replace.png"))
