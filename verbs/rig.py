@@ -149,6 +149,15 @@ def _pair(where, key, value):
     return a, b
 
 
+def _number(where, key, value, kind):
+    from . import BadInput
+
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        raise BadInput(f"{where}: {key} must be a number, got {value!r}") from None
+
+
 def check_sliders(spec, models, where_spec):
     """The slider descriptions, checked before anything is built.
 
@@ -180,7 +189,8 @@ def check_sliders(spec, models, where_spec):
              "axis": str(item.get("axis", "Z")).upper(),
              "ramp": _pair(where, "ramp", item.get("ramp", (0.0, 1.0))),
              "range": _pair(where, "range", item.get("range", (0.0, 1.0))),
-             "samples": int(item.get("samples", 8)), "size": float(item.get("size", 2.0)),
+             "samples": _number(where, "samples", item.get("samples", 8), int),
+             "size": _number(where, "size", item.get("size", 2.0), float),
              "merge": dict(item.get("merge", {}))}
         if s["kind"] == 'MORPH' and s["model"] not in models:
             raise BadInput(f"{where}: model {s['model']!r} is not among the models "
@@ -236,7 +246,10 @@ def group_weights(name, group, V, where):
                 raise BadInput(f"{where}: group {name!r}: {group['file']}: not a list of "
                                f"vertex indices ({error})") from None
         else:
-            indices = np.asarray(group["indices"], dtype=np.int64).ravel()
+            try:
+                indices = np.asarray(group["indices"], dtype=np.int64).ravel()
+            except (TypeError, ValueError):
+                raise BadInput(f"{where}: group {name!r}: indices must be whole numbers") from None
         if len(indices) and (indices.min() < 0 or indices.max() >= n):
             raise BadInput(f"{where}: group {name!r} has vertex indices outside 0..{n - 1}")
         w = np.zeros(n)
@@ -380,7 +393,7 @@ def build_blend(args, spec, template, template_path, shapes, groups, sliders, ou
         if s["keyframes"]:
             ob[prop] = s["keyframes"][0][1]
     if "frames" in spec:
-        start, end = (int(v) for v in spec["frames"])
+        start, end = (int(v) for v in _pair(args.spec, "frames", spec["frames"]))
     elif frames_seen:
         start, end = min(frames_seen), max(frames_seen)
     else:
@@ -390,7 +403,12 @@ def build_blend(args, spec, template, template_path, shapes, groups, sliders, ou
 
         raise BadInput(f"{args.spec}: frames {start}..{end} is an empty range")
     scene.frame_start, scene.frame_end = start, end
-    scene.render.fps = int(spec.get("fps", 24))
+    fps = spec.get("fps", 24)
+    if not isinstance(fps, int) or fps < 1:
+        from . import BadInput
+
+        raise BadInput(f"{args.spec}: fps must be a whole number of frames a second, got {fps!r}")
+    scene.render.fps = fps
     scene.frame_set(start)
 
     if args.camera or spec.get("camera"):

@@ -146,6 +146,8 @@ def test_rig_pose_slider_from_json_groups_and_render_range(files, tmp_path):
     ("bad spec key", "unknown key(s) ['colour']"),
     ("missing group", "which [groups] does not define"),
     ("bad toml", "cannot be read as TOML"),
+    ("bad frames", "frames must be two numbers"),
+    ("bad samples", "samples must be a number"),
 ])
 def test_rig_bad_input_exits_2(files, tmp_path, case, message):
     d = files[0]
@@ -172,7 +174,10 @@ def test_rig_bad_input_exits_2(files, tmp_path, case, message):
             "bad spec key": json.dumps({"colour": "red"}),
             "missing group": json.dumps({"sliders": [{"model": "Horse", "field": "part",
                                                       "part": "part.head"}]}),
-            "bad toml": "sliders = [[[\n"}[case])
+            "bad toml": "sliders = [[[\n",
+            "bad frames": json.dumps({"frames": [1]}),
+            "bad samples": json.dumps({"sliders": [{"model": "Horse", "samples": "many"}]}),
+            }[case])
         args += ["--spec", spec]
     r = dmorph("rig", *args)
     assert r.returncode == 2, (r.returncode, r.stderr)
