@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Depth driving: seconds per frame of the articulated fit, beside a plain nearest-point query.
 
-The model is the made humanoid at 12,584 vertices (core.humanoid, resolution
-1.7); SCAPE has no skeleton in the shared data, so it is not used here. The
-frames are a known motion ray cast by the numpy z-buffer at 640x480 through
+The model is SCAPE mesh000 (12,500 vertices) rigged from its landmarks with
+distance-to-bone weights (tests/drive_sequence.scape_body) when
+../shared/data is present, else the made humanoid at 12,584 vertices
+(core.humanoid, resolution 1.7); --made forces the latter. The frames are a known motion ray cast by the numpy z-buffer at 640x480 through
 Kinect-like intrinsics (fx = fy = 525) and written/read as 16-bit PNGs in mm,
 as the tests do. The reference is what every fitting iteration cannot do
 without: one cKDTree build on the posed vertices and one query of all the
@@ -35,8 +36,16 @@ WIDTH, HEIGHT = 640, 480
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=8)
+    parser.add_argument("--made", action="store_true", help="the made humanoid even with SCAPE present")
     args = parser.parse_args()
-    model = humanoid.humanoid(1.7)
+    import drive_sequence
+    from dmtest import SHARED_DATA
+
+    scape = SHARED_DATA / "scape" / "mesh000.off"
+    if scape.exists() and not args.made:
+        model, name = drive_sequence.scape_body(scape), "SCAPE mesh000 (landmark rig)"
+    else:
+        model, name = humanoid.humanoid(1.7), "made humanoid"
     poses = humanoid.walk_animation(model.skeleton, args.frames)
     M = np.eye(4)
     M[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]
@@ -85,7 +94,7 @@ def main():
 
     per_frame = float(np.mean(times))
     per_iteration = float(np.sum(times) / iterations.sum())
-    print(f"model: made humanoid, {len(model.V_rest)} vertices, {len(model.F)} triangles, "
+    print(f"model: {name}, {len(model.V_rest)} vertices, {len(model.F)} triangles, "
           f"{model.skeleton.count} bones")
     print(f"frames: {len(poses)} at {WIDTH}x{HEIGHT}, {points} depth points on average "
           f"(render {t_render:.3f} s, PNG read + back-project + normals {t_read:.3f} s per frame)")

@@ -19,7 +19,8 @@ import numpy as np
 
 from .skinning import Pose, Skeleton, SkinnedModel, euler_xyz_to_matrix
 
-__all__ = ["BONES", "bone_matrix", "humanoid_skeleton", "humanoid", "walk_animation"]
+__all__ = ["BONES", "bone_matrix", "humanoid_skeleton", "bone_distance_weights", "humanoid",
+           "walk_animation"]
 
 # name, parent, head, tail, (radius along bone X, radius along bone Z)
 BONES = (
@@ -130,6 +131,31 @@ def _segment_distances(P, heads, tails):
     return np.linalg.norm(P[:, None, :] - closest, axis=2)
 
 
+def bone_distance_weights(V, heads, tails, blend=0.02):
+    """Skinning weights from the distances to the bone segments (simple automatic weights).
+
+    A vertex belongs to its nearest bone, and to the others as far as they
+    are nearly as near: ``w_k ∝ exp(-((d_k - d_min) / blend)² / 2)``, cut at
+    ``3 blend``. So weights blend over about ``blend`` metres across a joint.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    heads, tails : (b, 3) float arrays
+    blend : float
+
+    Returns
+    -------
+    weights : (n, b) float64 array
+        Rows sum to 1.
+    """
+    dist = _segment_distances(np.asarray(V, dtype=np.float64), heads, tails)
+    excess = dist - dist.min(axis=1, keepdims=True)
+    weights = np.exp(-0.5 * (excess / blend) ** 2)
+    weights[excess > 3 * blend] = 0.0
+    return weights / weights.sum(axis=1, keepdims=True)
+
+
 def humanoid(resolution=1.0, limits=True, blend=0.02):
     """The made humanoid as a :class:`SkinnedModel` (1.8 m tall, metres).
 
@@ -161,11 +187,7 @@ def humanoid(resolution=1.0, limits=True, blend=0.02):
     V, F = np.concatenate(Vs), np.concatenate(Fs)
     heads = np.array([b[2] for b in BONES], float)
     tails = np.array([b[3] for b in BONES], float)
-    dist = _segment_distances(V, heads, tails)
-    excess = dist - dist.min(axis=1, keepdims=True)
-    weights = np.exp(-0.5 * (excess / blend) ** 2)
-    weights[excess > 3 * blend] = 0.0
-    return SkinnedModel(V, F, weights, skeleton)
+    return SkinnedModel(V, F, bone_distance_weights(V, heads, tails, blend), skeleton)
 
 
 def walk_animation(skeleton, frames, amount=1.0):

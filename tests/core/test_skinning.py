@@ -145,3 +145,14 @@ def test_an_empty_frame_is_an_error():
     model = humanoid.humanoid(0.6)
     with pytest.raises(skinning.SkinningError, match="only 3 depth points"):
         skinning.fit_pose(model, np.zeros((3, 3)), skinning.Pose.rest(model.skeleton))
+
+
+def test_fit_drives_scape_mesh000_with_automatic_weights(tmp_path):
+    from dmtest import shared_data
+    model = drive_sequence.scape_body(shared_data("scape", "mesh000.off"))
+    assert len(model.V_rest) == 12500
+    poses = humanoid.walk_animation(model.skeleton, 6)
+    angle, distance, _, _ = _fit_and_measure(tmp_path, model, poses)
+    print("SCAPE: angle (deg)", np.round(angle, 2), "distance (%)", np.round(100 * distance, 3))
+    assert np.all(angle < 5.0)
+    assert np.all(distance < 0.01)
