@@ -150,29 +150,42 @@ def _unfilter(raw, height, stride, bpp, path):
         elif kind == 2:
             cur = (line + previous) & 0xFF
         elif kind in (1, 3, 4):
-            # Left-dependent filters: vectorised over the bpp interleaved byte lanes,
-            # sequential along the row (each byte needs the decoded one bpp to its left).
+            # Left-dependent filters. Sub is a running sum per interleaved byte lane;
+            # Average and Paeth also mix in the row above, so they run byte by byte.
             cur = line.copy()
             if kind == 1:
                 cur = cur.reshape(-1, bpp)
                 cur = np.cumsum(cur, axis=0).reshape(-1) & 0xFF
             else:
-                for i in range(stride):
-                    left = cur[i - bpp] if i >= bpp else 0
-                    up = previous[i]
-                    if kind == 3:
-                        cur[i] = (line[i] + ((left + up) >> 1)) & 0xFF
-                    else:
-                        up_left = previous[i - bpp] if i >= bpp else 0
-                        p = left + up - up_left
-                        pa, pb, pc = abs(p - left), abs(p - up), abs(p - up_left)
-                        pred = left if (pa <= pb and pa <= pc) else (up if pb <= pc else up_left)
-                        cur[i] = (line[i] + pred) & 0xFF
+                cur = np.frombuffer(_unfilter_sequential(kind, line.astype(np.uint8).tobytes(),
+                                                         previous.astype(np.uint8).tobytes(), bpp),
+                                    dtype=np.uint8).astype(np.int32)
         else:
             raise DepthError(f"{path}: unknown PNG filter type {kind} in row {r}")
         out[r] = cur
         previous = cur
     return out.astype(np.uint8)
+
+
+def _unfilter_sequential(kind, line, previous, bpp):
+    """Average (3) and Paeth (4) rows on plain bytes: each byte needs the decoded one to its
+    left, so this is a loop; on Python ints it runs about 6x faster than on numpy scalars."""
+    out = bytearray(line)
+    n = len(out)
+    if kind == 3:
+        for i in range(bpp):
+            out[i] = (out[i] + (previous[i] >> 1)) & 0xFF
+        for i in range(bpp, n):
+            out[i] = (out[i] + ((out[i - bpp] + previous[i]) >> 1)) & 0xFF
+        return bytes(out)
+    for i in range(bpp):  # Paeth with no left neighbour predicts from above
+        out[i] = (out[i] + previous[i]) & 0xFF
+    for i in range(bpp, n):
+        a, b, c = out[i - bpp], previous[i], previous[i - bpp]
+        p = a + b - c
+        pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+        out[i] = (out[i] + (a if pa <= pb and pa <= pc else (b if pb <= pc else c))) & 0xFF
+    return bytes(out)
 
 
 def read_png16(path):
