@@ -267,9 +267,9 @@ def group_weights(name, group, V, where):
 
 
 def run(args):
-    from . import BadInput
+    from . import BadInput, stdout_to_stderr
     from ..core.mesh import require_valid
-    from .meshio import load_mesh
+    from .meshio import load_mesh, split_blend_spec
 
     out = os.path.abspath(args.out)
     if not out.lower().endswith(".blend"):
@@ -284,8 +284,6 @@ def run(args):
     if not template_path:
         raise BadInput("no template: give TEMPLATE or 'template' in --spec")
     sliders = check_sliders(spec, models, where_spec)
-
-    from .meshio import split_blend_spec
 
     if any(split_blend_spec(p)[1] is not None for p in [template_path, *models.values()]):
         # A mesh read from a .blend starts bpy: enable the extension first, so
@@ -313,8 +311,6 @@ def run(args):
             if group not in groups:
                 raise BadInput(f"{where_spec}: slider {s['name']!r} uses the vertex group "
                                f"{group!r}, which [groups] does not define")
-
-    from . import stdout_to_stderr
 
     with stdout_to_stderr():
         report = build_blend(args, spec, template, template_path, shapes, groups, sliders, out)
