@@ -181,3 +181,17 @@ def test_verb_drives_a_saved_rig(ext, tmp_path):
     assert cli.main(["drive", rig, str(tmp_path / "nowhere"), "--camera", "DepthCam",
                      "--out", out]) == 2
     assert cli.main(["drive", rig, str(tmp_path), "--camera", "NoCam", "--out", out]) == 2
+
+
+def test_rig_standing_off_the_subject_is_aligned_then_fitted(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    model, poses, _ = _truth(ext, arm, body, tmp_path)
+    # The rig starts 25 cm to the side of and 15 cm behind where the subject stands.
+    root = arm.pose.bones["pelvis"]
+    root.location = (np.array(root.bone.matrix_local)[:3, :3].T @ [0.25, 0.15, 0.0]).tolist()
+    bpy.context.view_layer.objects.active = body  # a bound mesh finds its armature too
+    assert bpy.ops.dmorph.drive_depth(directory=str(tmp_path), near=0.5, far=6.0) == {'FINISHED'}
+    angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path)
+    print("offset start: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
+    assert np.all(angles < 5.0)
+    assert np.all(distances < 0.01)
