@@ -91,7 +91,7 @@ class Intrinsics:
         sensor_fit : {"AUTO", "HORIZONTAL", "VERTICAL"}
             Which image axis the sensor size spans; AUTO is the larger one.
         shift_x, shift_y : float
-            Lens shift in units of the larger image side (Blender's convention).
+            Lens shift in units of the fitted image side (Blender's convention).
         pixel_aspect : float
             Pixel height over width (Blender's ``pixel_aspect_y / pixel_aspect_x``).
         """
@@ -107,10 +107,12 @@ class Intrinsics:
         else:
             fy = focal_mm / sensor_mm * height
             fx = fy * pixel_aspect
-        side = max(width, height)
-        # Pixel centres sit at integer coordinates, so the image centre is (W-1)/2.
-        cx = (width - 1) / 2.0 + shift_x * side
-        cy = (height - 1) / 2.0 - shift_y * side
+        # Blender measures the shift in the fitted side (its ``viewfac``), pixels of x.
+        side = width if fit == "HORIZONTAL" else height * pixel_aspect
+        # Pixel centres sit at integer coordinates, so the image centre is (W-1)/2. A shift
+        # moves the film the camera sees: +x to the right, so the scene lands further left.
+        cx = (width - 1) / 2.0 - shift_x * side
+        cy = (height - 1) / 2.0 + shift_y * side / pixel_aspect
         return cls(fx, fy, cx, cy)
 
 

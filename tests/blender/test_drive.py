@@ -195,3 +195,35 @@ def test_rig_standing_off_the_subject_is_aligned_then_fitted(ext, tmp_path):
     print("offset start: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
     assert np.all(angles < 5.0)
     assert np.all(distances < 0.01)
+
+
+@pytest.mark.parametrize("fit, shift", [('AUTO', (0.0, 0.0)), ('HORIZONTAL', (0.1, -0.05)),
+                                        ('VERTICAL', (-0.07, 0.12))])
+def test_camera_intrinsics_project_like_blender(ext, fit, shift):
+    from bpy_extras.object_utils import world_to_camera_view
+    from deformation_morph.core import depth as core_depth
+    depth_io = _bridge(ext, "depth_io")
+    scene = bpy.context.scene
+    scene.render.resolution_x, scene.render.resolution_y = 400, 300
+    scene.render.resolution_percentage = 100
+    data = bpy.data.cameras.new("C")
+    data.lens, data.sensor_width, data.sensor_height, data.sensor_fit = 35.0, 36.0, 20.0, fit
+    data.shift_x, data.shift_y = shift
+    cam = bpy.data.objects.new("C", data)
+    scene.collection.objects.link(cam)
+    cam.location, cam.rotation_euler = (0.5, -4.0, 1.2), (1.4, 0.1, 0.3)
+    arm = bpy.data.objects.new("A", bpy.data.armatures.new("A"))
+    scene.collection.objects.link(arm)
+    arm.location = (0.2, 0.1, -0.3)
+    bpy.context.view_layer.update()
+    view = depth_io.camera_view(arm, scene, cam)
+    rng = np.random.default_rng(1)
+    P_model = rng.uniform(-0.8, 0.8, size=(20, 3)) + [0, 0, 1]
+    uv = core_depth.project(view.to_camera(P_model), view.intrinsics)
+    from mathutils import Vector
+    for p, (u, v) in zip(P_model, uv):
+        world = np.array(arm.matrix_world) @ np.append(p, 1.0)
+        ndc = world_to_camera_view(scene, cam, Vector(world[:3]))
+        # Blender: 0..1 from the bottom-left corner; ours: pixel centres at integers, rows down.
+        assert u == pytest.approx(ndc.x * 400 - 0.5, abs=1e-3)
+        assert v == pytest.approx((1 - ndc.y) * 300 - 0.5, abs=1e-3)
