@@ -70,12 +70,15 @@ def read_depth_image(path):
 
 
 def write_depth_exr(path, depth):
-    """(H, W) metres -> a float EXR (depth in R, G and B) Blender and other tools read."""
+    """(H, W) metres -> a full-float EXR (depth in R, G and B) Blender and other tools read.
+
+    Full float, not half: half floats step by 2 mm at 4 m."""
     depth = np.asarray(depth, dtype=np.float32)
     height, width = depth.shape
     image = bpy.data.images.new("dmorph_depth_out", width, height, alpha=False, float_buffer=True)
     try:
         image.colorspace_settings.is_data = True
+        image.use_half_precision = False
         rgba = np.ones((height, width, 4), dtype=np.float32)
         rgba[..., :3] = depth[::-1, :, None]
         image.pixels.foreach_set(rgba.ravel())

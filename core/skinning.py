@@ -339,8 +339,10 @@ class FitReport:
     """How one frame's fit went.
 
     iterations : LM iterations run.
-    rms : root-mean-square point-to-plane residual of the last correspondences (m).
-    mean_distance : mean distance of the depth points to the nearest posed vertex (m).
+    rms : root-mean-square point-to-plane residual of the last correspondences (m), at the
+        pose the last iteration started from.
+    mean_distance : mean distance of the depth points to the nearest posed vertex (m), at
+        that same pose (an upper bound of the distance to the surface).
     points, matched_model : depth points used, model vertices matched to points.
     """
 

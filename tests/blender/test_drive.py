@@ -132,7 +132,7 @@ def test_exr_frames_read_in_metres(ext, tmp_path):
     depth_io.write_depth_exr(path, d)
     back = depth_io.read_depth_image(path)
     assert back.shape == d.shape
-    np.testing.assert_allclose(back, d, rtol=1e-3, atol=1e-3)  # half or full float, top row first
+    np.testing.assert_allclose(back, d, rtol=1e-6, atol=0)  # full float, top row first
 
 
 def test_operator_keys_the_armature_and_the_mesh_replays_the_motion(ext, tmp_path):
