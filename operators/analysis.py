@@ -32,6 +32,7 @@ from bpy.props import (
 from bpy.types import PropertyGroup
 
 from ..bridge import mesh as mesh_io
+from ..bridge.context import active_template as _template
 from ..bridge import shape_keys
 from ..core import analysis as core_analysis
 
@@ -143,11 +144,6 @@ class DMORPH_PG_analysis(PropertyGroup):
     @classmethod
     def unregister(cls):
         del bpy.types.Object.dmorph_analysis
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
 
 
 def gather_models(ob, settings, selected=()):

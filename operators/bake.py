@@ -45,6 +45,7 @@ from ..properties import ensure_slider_prop
 from .rig import (RigError, _check_sliders, _Context, _face_field, _merged_model,
                   _model_positions, _refined, _sampled_shapes, _where, is_rig_key, is_sampled,
                   read_template)
+from ..bridge.context import active_template as _template
 
 __all__ = ["BakeResult", "slider_values", "exact_positions", "bake_point_cache", "clear_bake",
            "DMORPH_OT_bake_point_cache", "DMORPH_OT_bake_clear"]
@@ -244,11 +245,6 @@ def clear_bake(ob):
                 block.mute = False
     ob.data.update()
     return mod is not None
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
 
 
 class DMORPH_OT_bake_point_cache(bpy.types.Operator):

@@ -19,15 +19,11 @@ from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ..bridge import markers as bm_markers
 from ..bridge.markers import MARKER_PREFIX, MarkerError
+from ..bridge.context import active_template as _template
 
 __all__ = ["pair_objects", "active_marker", "add_pair", "export_pairs", "import_pairs",
            "DMORPH_OT_marker_add", "DMORPH_OT_marker_rename", "DMORPH_OT_marker_remove",
            "DMORPH_OT_marker_select", "DMORPH_OT_markers_export", "DMORPH_OT_markers_import"]
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
 
 
 def pair_objects(context, target_name=""):

@@ -44,6 +44,7 @@ from ..core.deformation import matrices_to_models
 from ..core.mesh import MeshError, bounding_box_diagonal, require_valid
 from ..properties import (RIG_KEY_PREFIX, ensure_slider_prop, rig_key_name,
                           sample_key_name)
+from ..bridge.context import active_template as _template
 
 __all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "sample_values",
            "is_sampled", "build_rig", "clear_rig", "is_rig_key", "DMORPH_OT_rig_build",
@@ -515,11 +516,6 @@ def clear_rig(ob):
     removed = shape_keys.remove_keys(ob, is_rig_key)
     ob.data.update()
     return removed
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
 
 
 class DMORPH_OT_rig_build(bpy.types.Operator):

@@ -6,6 +6,7 @@ from bpy.props import StringProperty
 
 from ..bridge import compat, shape_keys
 from ..properties import ensure_slider_prop, slider_key_names, unique_slider_name
+from ..bridge.context import active_template as _template
 
 __all__ = ["add_slider", "remove_slider", "set_slider_value", "add_merge_part",
            "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove", "DMORPH_OT_merge_part_add",
@@ -116,11 +117,6 @@ def add_merge_part(slider, part, source='SHAPE_KEY', model_key="", model_object=
         row.model_object = model_object
     slider.active_merge_part = len(slider.merge_parts) - 1
     return row
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
 
 
 class DMORPH_OT_slider_add(bpy.types.Operator):

@@ -5,11 +5,7 @@ the paper's Fig. 3a) and the buttons. It only draws."""
 
 import bpy
 from bpy.props import EnumProperty
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
+from ..bridge.context import active_template as _template
 
 
 class DMORPH_UL_analysis(bpy.types.UIList):

@@ -7,11 +7,7 @@ stored fit report. It only draws."""
 import bpy
 
 from ..bridge.markers import MARKER_PREFIX
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
+from ..bridge.context import active_template as _template
 
 
 def _target(context, template):

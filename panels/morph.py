@@ -9,11 +9,7 @@ rig's drivers read.
 import bpy
 
 from ..properties import slider_prop_name
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
+from ..bridge.context import active_template as _template
 
 
 def _draw_value(layout, ob, slider, text=""):

@@ -5,11 +5,7 @@ selection, their ramps, and the geodesics the ramps use."""
 import bpy
 
 from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
-
-
-def _template(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'MESH' else None
+from ..bridge.context import active_template as _template
 
 
 class VIEW3D_PT_dmorph_parts(bpy.types.Panel):

@@ -50,10 +50,11 @@ def load_mesh(spec):
         arrays = read_blender_mesh(ob)
         return Polygons(arrays.V, arrays.loop_vertices, arrays.loop_starts, arrays.loop_totals)
     finally:
-        mesh = ob.data
+        data = ob.data
         bpy.data.objects.remove(ob)
-        if mesh is not None and mesh.users == 0:
-            bpy.data.meshes.remove(mesh)
+        # Only a mesh datablock is ours to drop (a camera's data is not a mesh).
+        if isinstance(data, bpy.types.Mesh) and data.users == 0:
+            bpy.data.meshes.remove(data)
 
 
 def save_mesh(path, V, template):
