@@ -52,9 +52,9 @@ def load_mesh(spec):
     finally:
         data = ob.data
         bpy.data.objects.remove(ob)
-        # Only a mesh datablock is ours to drop (a camera's data is not a mesh).
-        if isinstance(data, bpy.types.Mesh) and data.users == 0:
-            bpy.data.meshes.remove(data)
+        # The appended data (a mesh, or a camera's data) is ours to drop too.
+        if data is not None and data.users == 0:
+            bpy.data.batch_remove([data])
 
 
 def save_mesh(path, V, template):
