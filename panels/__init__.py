@@ -6,7 +6,7 @@ import importlib
 
 import bpy
 
-_MODULE_NAMES = ("morph", "parts", "analysis", "correspond", "replace")
+_MODULE_NAMES = ("morph", "parts", "output", "analysis", "correspond", "replace")
 _classes = []
 
 

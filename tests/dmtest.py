@@ -49,3 +49,56 @@ def bumpy(V, amount=0.3, seed=0):
     rng = np.random.default_rng(seed)
     k = rng.normal(size=(3, 3))
     return V * [1.3, 0.8, 1.1] + amount * np.sin(V @ k) + [0.5, -0.2, 0.1]
+
+
+class RecordingLayout:
+    """Stands in for a UILayout (panels cannot be drawn headless): every
+    property, search and operator a panel names must exist."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def _sub(self, *args, **kwargs):
+        return RecordingLayout(self.log)
+
+    row = column = box = split = _sub
+
+    def separator(self, **kwargs):
+        pass
+
+    def label(self, text="", **kwargs):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kwargs):
+        if not name.startswith('["'):
+            assert name in data.bl_rna.properties, (type(data).__name__, name)
+        elif name[2:-2] not in data.keys():
+            raise AssertionError(f"no custom property {name}")
+        self.log.append(("prop", name))
+
+    def prop_search(self, data, name, search_data, search_name, **kwargs):
+        assert name in data.bl_rna.properties, name
+        assert search_name in search_data.bl_rna.properties, search_name
+        self.log.append(("prop", name))
+
+    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
+        import bpy
+
+        assert hasattr(bpy.types, list_type), list_type
+        assert name in data.bl_rna.properties and active_name in active_data.bl_rna.properties
+        self.log.append(("list", name))
+
+    def operator(self, idname, **kwargs):
+        import bpy
+
+        category, name = idname.split(".")
+        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
+        self.log.append(("operator", idname))
+        allowed = set(getattr(getattr(bpy.ops, category), name).get_rna_type().properties.keys())
+
+        class Props:
+            def __setattr__(self, key, value):
+                assert key in allowed, (idname, key)
+                object.__setattr__(self, key, value)
+
+        return Props()

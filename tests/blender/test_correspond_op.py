@@ -11,6 +11,7 @@ same index) and markers come from that correspondence.
 import types
 
 import bpy
+from dmtest import RecordingLayout
 import numpy as np
 import pytest
 
@@ -283,40 +284,6 @@ def test_errors_name_the_object_and_change_nothing(api, scene, case):
     if template.mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')
     assert snapshot(api) == before
-
-
-class RecordingLayout:
-    """Stands in for a UILayout (panels cannot be drawn headless): every
-    property, list and operator the panel names must exist."""
-
-    def __init__(self, log):
-        self.log = log
-
-    def _sub(self, *args, **kwargs):
-        return RecordingLayout(self.log)
-
-    row = column = box = split = _sub
-
-    def separator(self, **kwargs):
-        pass
-
-    def label(self, text="", **kwargs):
-        self.log.append(("label", text))
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, (type(data).__name__, name)
-        self.log.append(("prop", name))
-
-    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
-        assert hasattr(bpy.types, list_type), list_type
-        assert name in data.bl_rna.properties and active_name in active_data.bl_rna.properties
-        self.log.append(("list", name))
-
-    def operator(self, idname, **kwargs):
-        category, name = idname.split(".")
-        assert getattr(getattr(bpy.ops, category), name).poll is not None
-        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
-        self.log.append(("operator", idname))
 
 
 def test_panel_draws_settings_markers_and_the_report(api, scene):

@@ -13,6 +13,7 @@ import textwrap
 
 import bmesh
 import bpy
+from dmtest import RecordingLayout
 import numpy as np
 import pytest
 
@@ -646,52 +647,6 @@ def test_demo_dog_ears_and_chimera(api):
           f"ω = 0.5: area {ratio:.3f} of the ends' mean")
     # The coarse resolution-1 mesh; 0.7% and 0.5% at the demo's resolution 2.
     assert errors[0] < 0.01 and errors[1] < 0.015
-
-
-class RecordingLayout:
-    """Stands in for a UILayout (panels cannot be drawn headless): every
-    property, search and operator a panel names must exist."""
-
-    def __init__(self, log):
-        self.log = log
-
-    def _sub(self, *args, **kwargs):
-        return RecordingLayout(self.log)
-
-    row = column = box = split = _sub
-
-    def label(self, **kwargs):
-        self.log.append(("label", kwargs.get("text")))
-
-    def prop(self, data, name, **kwargs):
-        if not name.startswith('["'):
-            assert name in data.bl_rna.properties, (type(data).__name__, name)
-        elif name[2:-2] not in data.keys():
-            raise AssertionError(f"no custom property {name}")
-        self.log.append(("prop", name))
-
-    def prop_search(self, data, name, search_data, search_name, **kwargs):
-        assert name in data.bl_rna.properties, name
-        assert search_name in search_data.bl_rna.properties, search_name
-        self.log.append(("prop", name))
-
-    def template_list(self, list_type, list_id, data, name, active_data, active_name, **kwargs):
-        assert hasattr(bpy.types, list_type), list_type
-        assert name in data.bl_rna.properties and active_name in active_data.bl_rna.properties
-        self.log.append(("list", name))
-
-    def operator(self, idname, **kwargs):
-        category, name = idname.split(".")
-        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
-        self.log.append(("operator", idname))
-        allowed = set(getattr(getattr(bpy.ops, category), name).get_rna_type().properties.keys())
-
-        class Props:
-            def __setattr__(self, key, value):
-                assert key in allowed, (idname, key)
-                object.__setattr__(self, key, value)
-
-        return Props()
 
 
 def test_panels_draw_every_slider_kind(api):

@@ -151,3 +151,18 @@ def test_render_operator_cycles_cpu_and_errors(ext, tmp_path):
     assert scene.render.engine == 'CYCLES' and scene.cycles.device == 'CPU'
     assert os.listdir(tmp_path / "c") == ["frame_0005.png"]
     assert _pixels(tmp_path / "c" / "frame_0005.png").shape[:2] == (24, 32)
+
+
+def test_output_panel_names_existing_operators(ext):
+    import types
+
+    from dmtest import RecordingLayout, uv_sphere
+    from deformation_morph.bridge.mesh import new_mesh_object
+
+    V, F = uv_sphere(8, 6)
+    ob = new_mesh_object("Template", V, F)
+    log = []
+    bpy.types.VIEW3D_PT_dmorph_output.draw(types.SimpleNamespace(layout=RecordingLayout(log)),
+                                           types.SimpleNamespace(object=ob))
+    drawn = {entry[1] for entry in log}
+    assert {"dmorph.render_animation", "dmorph.bake_point_cache", "dmorph.bake_clear"} <= drawn

@@ -23,6 +23,7 @@ import math
 import os
 
 import bpy
+from dmtest import RecordingLayout
 import numpy as np
 import pytest
 from mathutils import Euler
@@ -447,30 +448,6 @@ def test_flipping_a_sign_moves_that_limb_in_depth(case):
     assert np.allclose(after[others], before[others], atol=1e-6)
 
 
-class _RecordingLayout:
-    """Stands in for a UILayout: every property and operator drawn must exist."""
-
-    def __init__(self, log):
-        self.log = log
-
-    def _sub(self, *args, **kwargs):
-        return _RecordingLayout(self.log)
-
-    row = column = box = split = _sub
-
-    def label(self, **kwargs):
-        self.log.append(("label", kwargs.get("text")))
-
-    def prop(self, data, name, **kwargs):
-        assert name in data.bl_rna.properties, (type(data).__name__, name)
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kwargs):
-        _, name = idname.split(".")
-        assert hasattr(bpy.types, f"DMORPH_OT_{name}"), idname
-        self.log.append(("operator", idname))
-
-
 def test_panel_lists_missing_joints_and_sign_toggles(case):
     import types
 
@@ -480,7 +457,7 @@ def test_panel_lists_missing_joints_and_sign_toggles(case):
     arm.dmorph_replace.image = case["image"]
     log = []
     context = types.SimpleNamespace(object=arm, scene=case["scene"])
-    bpy.types.VIEW3D_PT_dmorph_replace.draw(types.SimpleNamespace(layout=_RecordingLayout(log)),
+    bpy.types.VIEW3D_PT_dmorph_replace.draw(types.SimpleNamespace(layout=RecordingLayout(log)),
                                             context)
     labels = [text for kind, text in log if kind == "label"]
     assert any(t.startswith(f"Joints: {case['tree'].n_joints - 1} of") for t in labels)
