@@ -343,7 +343,8 @@ class FitReport:
         pose the last iteration started from.
     mean_distance : mean distance of the depth points to the nearest posed vertex (m), at
         that same pose (an upper bound of the distance to the surface).
-    points, matched_model : depth points used, model vertices matched to points.
+    points : depth points within reach of the start pose (twice ``max_distance``), the ones used.
+    matched_model : model/point pairs of the last correspondences.
     """
 
     iterations: int
@@ -464,6 +465,16 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
                             "near/far cut and foreground threshold leave nothing")
     height = model.height
     max_distance = 0.1 * height if max_distance is None else max_distance
+    # Points out of reach of the start pose (a wall, a floor away from the feet, other
+    # people) can never pair up: drop them once rather than query them every iteration.
+    reach, _ = cKDTree(model.posed(pose)).query(points, distance_upper_bound=2 * max_distance)
+    near = np.isfinite(reach)
+    if not near.all():
+        points = points[near]
+        point_normals = None if point_normals is None else np.asarray(point_normals)[near]
+    if len(points) < 10:
+        raise SkinningError(f"only {len(points)} depth points lie within {2 * max_distance:.3f} of "
+                            "the model's start pose; check the camera placement and the start pose")
     tree_points = cKDTree(points)
     D = skeleton.subtree().astype(np.float64)
     b = skeleton.count
