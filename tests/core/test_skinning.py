@@ -156,3 +156,17 @@ def test_fit_drives_scape_mesh000_with_automatic_weights(tmp_path):
     print("SCAPE: angle (deg)", np.round(angle, 2), "distance (%)", np.round(100 * distance, 3))
     assert np.all(angle < 5.0)
     assert np.all(distance < 0.01)
+
+
+def test_a_wall_left_in_the_points_is_out_of_reach(tmp_path):
+    model = humanoid.humanoid(0.6)
+    truth = humanoid.walk_animation(model.skeleton, 4)[1]
+    view = drive_sequence.view()
+    d = view.render(model.posed(truth), model.F)
+    d[d == 0] = 4.5  # no foreground threshold: the wall stays in the cloud
+    frame = view.frame(d)
+    pose, report = skinning.fit_pose(model, frame["points"], skinning.Pose.rest(model.skeleton),
+                                     point_normals=frame["point_normals"],
+                                     visibility=view.visibility(model.F))
+    assert report.points < 0.2 * len(frame["points"])  # the body, not the wall
+    assert np.degrees(skinning.joint_angle_errors(pose, truth)).mean() < 5.0
