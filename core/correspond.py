@@ -33,6 +33,20 @@ solves are steps of an outer iteration that finds closest points afresh
 anyway; measured on every benchmark case, the fit is the same as with a
 factorisation per level, in about 20% less time.
 
+Folds: what the solve leaves facing away from the target is mostly pleats,
+single vertices pushed across their neighbours along the surface (on SCAPE
+the folded triangles' centroids lie within 0.03 edge lengths of the target,
+in clusters of one or two). A last step, no solve, smooths those out: around
+each triangle facing away, vertices go to their neighbours' mean and back
+onto the target, and each region keeps the move only if it mends folds
+(``untangle``). Measured on the benchmark's decimated and cross-shape cases,
+triangles facing away: SCAPE 0 -> decimated 3 103 -> 27 of 25,000, TOSCA
+dog 0 -> decimated 1 1402 -> 713 of 50,528, cat 1777 -> 1526 of 55,712,
+horse -> camel 407 -> 353 of 16,843; true error and distance to the target
+unchanged or slightly lower. What stays are parts on the wrong sheet of the
+target (a cat's unmarked tail lying on its back), which smoothing does not
+mend.
+
 Frames and units: the template is first brought onto the target by the
 similarity that best maps its markers onto theirs, then lengths are measured
 in the aligned template's mean edge length. In that unit ``w_C = 1`` pulls a
@@ -385,12 +399,78 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
     return X, max_sweeps, False
 
 
+def _facing_away(X, F, surface):
+    """Triangles of ``(X, F)`` whose normal points more than 90° away from
+    ``surface``'s normal at the closest point to their centroid, (m,) bool."""
+    _, faces, _ = surface.query(X[F].mean(axis=1))
+    return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
+
+
+def _untangle(X, F, surface, fixed, rounds, rings, smooth):
+    """Smooth out folds, keeping only the moves that mend them.
+
+    Most folds the solve leaves are pleats on the surface: a vertex pushed
+    across its neighbours along the target. Around every triangle facing
+    away from the target, vertices (``rings`` rings wide, markers excepted)
+    go to the mean of their neighbours ``smooth`` times, then onto the
+    target's closest point. Each connected region of moved vertices keeps
+    its move only if fewer of the triangles touching it face away after it;
+    repeated ``rounds`` times or until no region gains. Parts on the wrong
+    sheet of the target (a tail lying on the back) are not mended this way:
+    their regions gain nothing and stay as the solve left them.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(X)
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    W = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
+    W = ((W + W.T) > 0).astype(np.float64)
+    degree = np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
+    X = X.copy()
+    folded = _facing_away(X, F, surface)
+    for _ in range(rounds):
+        if not folded.any():
+            break
+        moving = np.zeros(n, dtype=bool)
+        moving[F[folded].ravel()] = True
+        for _ in range(rings):
+            moving |= (W @ moving.astype(np.float64)) > 0
+        moving &= ~fixed
+        if not moving.any():
+            break
+        trial = X.copy()
+        for _ in range(smooth):
+            trial[moving] = (W @ trial)[moving] / degree[moving, None]
+        trial[moving] = surface.query(trial[moving])[0]
+        # Only triangles touching a moved vertex change.
+        inside = W[moving][:, moving]
+        _, region = connected_components(inside, directed=False)
+        vertex_region = np.full(n, -1)
+        vertex_region[moving] = region
+        face_region = vertex_region[F].max(axis=1)
+        touched = np.flatnonzero(face_region >= 0)
+        trial_folded = _facing_away(trial, F[touched], surface)
+        # Keep the moves of each connected moving region that lowers the
+        # count of folded triangles touching it.
+        count = region.max() + 1
+        before = np.bincount(face_region[touched], weights=folded[touched], minlength=count)
+        after = np.bincount(face_region[touched], weights=trial_folded, minlength=count)
+        better = after < before
+        if not better.any():
+            break
+        take = moving & better[np.maximum(vertex_region, 0)]
+        X[take] = trial[take]
+        accepted = better[face_region[touched]]
+        folded[touched[accepted]] = trial_folded[accepted]
+    return X
+
+
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
                cg_sweeps=5, refactor_ratio=1000.0, reverse_reach=1.0, units="edge",
                progress=None, cancel=None, backend=None, name="template",
-               target_name="target"):
+               target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -447,6 +527,14 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         lengths) from their nearest template vertex pull: where the template
         already covers the target, a nearest-vertex pull would drag template
         vertices sideways towards clusters of a denser target's vertices.
+    untangle : int
+        Most rounds of the fold repair after the last solve (see the module
+        notes); 0 turns it off.
+    untangle_rings : int
+        How many rings of vertices around a folded triangle move with it.
+    untangle_smooth : int
+        Neighbour-mean steps per round before the moved vertices go back
+        onto the target.
     progress : callable(fraction, message), optional
         Told how far the run is, 0..1, after each solve.
     cancel : callable() -> bool, optional
@@ -471,8 +559,9 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         ``match_tolerance`` with a valid closest point), ``marker_mean``,
         ``marker_max`` (marker residuals, target units), ``coverage_mean_rel``,
         ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
-        the diagonal), ``flipped`` (share of triangles facing away from the
-        target surface at their centroid's closest point: folds), ``seconds``
+        the diagonal), ``flipped`` (share of triangles whose normal points
+        more than 90° away from the target surface normal at the closest
+        point to their centroid: folds; after ``untangle``), ``seconds``
         and ``solves``.
     """
     t_start = time.perf_counter()
@@ -651,6 +740,9 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                    for ph in schedule[:phase_index + 1])
 
     X = Y[:n]
+    if untangle > 0:
+        X = _untangle(X, F_template, surface, is_marker, untangle, untangle_rings,
+                      untangle_smooth)
     closest, cfaces, valid, _ = find_closest(X)
     dist = surface.distances(X)
     # Figures over the vertices of the surface: a loose vertex (in no
@@ -660,10 +752,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     wrapped = SurfaceQuery(X, F_template, neighbours)
     coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
     # Folded triangles: facing away from the target surface they lie on.
-    tri_normals = face_normals(X, F_template)
-    _, tri_faces, _ = surface.query(X[F_template].mean(axis=1))
-    flipped = float(np.mean(np.einsum("ij,ij->i", tri_normals,
-                                      surface.face_normals[tri_faces]) < 0))
+    flipped = float(np.mean(_facing_away(X, F_template, surface)))
     marker_err = np.linalg.norm(X[M[:, 0]] - marker_positions, axis=1) if len(M) else np.zeros(1)
 
     out = X * unit + centre

@@ -267,3 +267,32 @@ def test_degenerate_and_loose_vertices_stay_finite():
     # The loose vertex follows the markers' similarity and nothing else.
     assert np.allclose(result.vertices[-1], cc.apply_similarity(V2[-1:], result.similarity)[0],
                        atol=1e-6)
+
+
+def test_untangle_mends_a_pleat_and_keeps_the_rest():
+    """A vertex pushed across its neighbours along the surface (a pleat, the
+    fold the solve leaves most) is smoothed back; vertices far from it and
+    fixed ones do not move."""
+    V, F = icosphere(3)
+    surface = SurfaceQuery(V, F)
+    X = V.copy()
+    i = 0
+    ring = np.unique(F[np.any(F == i, axis=1)])
+    ring = ring[ring != i]
+    # Past the far side of its ring, then back onto the sphere: on the surface, folded.
+    pushed = V[i] + 2.5 * (V[ring[0]] - V[i])
+    X[i] = pushed / np.linalg.norm(pushed)
+    before = cc._facing_away(X, F, surface)
+    assert before.sum() >= 2
+    fixed = np.zeros(len(V), dtype=bool)
+    fixed[ring[1]] = True
+    out = cc._untangle(X, F, surface, fixed, rounds=5, rings=1, smooth=3)
+    assert not cc._facing_away(out, F, surface).any()
+    moved = np.any(out != X, axis=1)
+    assert moved.any() and surface.distances(out[moved]).max() < 1e-9  # back on the surface
+    far = np.linalg.norm(V - V[i], axis=1) > 0.6
+    np.testing.assert_array_equal(out[far], X[far])
+    np.testing.assert_array_equal(out[ring[1]], X[ring[1]])
+    # Off: the fold stays; the report counts it.
+    assert cc._untangle(X, F, surface, fixed, rounds=0, rings=1, smooth=3)[i].tolist() \
+        == X[i].tolist()
