@@ -81,15 +81,9 @@ def load_modules(use_blender):
     """The extension's modules: through Blender's loader when bpy is wanted
     (so the Blender rig can be timed), otherwise the plain package."""
     if use_blender:
-        os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="dmorph-bench-user-")
-        import bpy
-        import addon_utils
+        from deformation_morph.bridge.session import enable_checkout
 
-        repo_dir = tempfile.mkdtemp(prefix="dmorph-bench-repo-")
-        os.symlink(REPO, os.path.join(repo_dir, EXTENSION_ID))
-        bpy.context.preferences.extensions.repos.new(name="dev", module="dev",
-                                                     custom_directory=repo_dir)
-        addon_utils.enable(MODULE, default_set=True, handle_error=None)
+        enable_checkout(prefix="dmorph-bench-", cleanup=True)
         root = MODULE
     else:
         root = EXTENSION_ID

@@ -44,16 +44,9 @@ MODULE = "bl_ext.dev.deformation_morph"
 
 
 def enable_extension():
-    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="dmorph-bench-user-")
-    import bpy
-    import addon_utils  # importable once bpy is
+    from deformation_morph.bridge.session import enable_checkout
 
-    repo_dir = tempfile.mkdtemp(prefix="dmorph-bench-repo-")
-    os.symlink(REPO, os.path.join(repo_dir, "deformation_morph"))
-    bpy.context.preferences.extensions.repos.new(name="dev", module="dev",
-                                                 custom_directory=repo_dir)
-    addon_utils.enable(MODULE, default_set=True, handle_error=None)
-    return importlib.import_module(MODULE)
+    return enable_checkout(prefix="dmorph-bench-", cleanup=True)
 
 
 def best_of(fn, repeats):
