@@ -221,7 +221,7 @@ def keyframe_poses(arm_ob, names, poses, frame_start):
 
 
 def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
-          frame_start=1, align=True, progress=None, cancel=None, **options):
+          remove_floor=False, frame_start=1, align=True, progress=None, cancel=None, **options):
     """Fit the bound mesh to every depth frame and keyframe the armature.
 
     Parameters
@@ -232,6 +232,9 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
     view : core.depth.View
     near, far, threshold : float
         The near/far cut and the foreground threshold (metres).
+    remove_floor : bool
+        Drop the points of the floor (the plane facing the armature's +Z with next to
+        nothing below it, :func:`core.depth.floor_plane`), which the feet would snag on.
     frame_start : int
         Scene frame of the first depth frame.
     align : bool
@@ -256,7 +259,8 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
 
     def frames():
         for path in paths:
-            frame = view.frame(read_depth_image(path), near, far, threshold, path=path)
+            frame = view.frame(read_depth_image(path), near, far, threshold, path=path,
+                               remove_floor=remove_floor)
             if len(frame["points"]) < 10:
                 raise DriveError(f"{path}: only {len(frame['points'])} depth points within the "
                                  f"near/far cut [{near}, {far}] m and threshold {threshold}")
@@ -266,7 +270,8 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
     start = core_skinning.Pose(armature_io.read_pose(arm_ob), np.zeros(3))
     start.translation = _root_offset(arm_ob)
     if align and paths:
-        first = view.frame(read_depth_image(paths[0]), near, far, threshold, path=paths[0])
+        first = view.frame(read_depth_image(paths[0]), near, far, threshold, path=paths[0],
+                           remove_floor=remove_floor)
         V = model.posed(start)
         seen = visibility(V)
         if np.any(seen) and len(first["points"]):

@@ -39,6 +39,7 @@ __all__ = [
     "project",
     "render_depth",
     "vertex_visibility",
+    "floor_plane",
     "View",
 ]
 
@@ -512,6 +513,75 @@ def vertex_visibility(V, F, intrinsics, width, height, tolerance=0.01, depth=Non
     return visible
 
 
+def floor_plane(points, up=(0.0, 0.0, 1.0), tolerance=0.015, max_tilt=30.0, min_share=0.05,
+                iterations=300, seed=0):
+    """The floor under the subject: the plane facing ``up`` that holds the most points with
+    next to none below it (RANSAC).
+
+    Parameters
+    ----------
+    points : (k, 3) float array
+        Points in a space where ``up`` is known (the model's).
+    up : (3,) float array
+        Rough up direction; only planes within ``max_tilt`` degrees of facing it count, so a
+        flat back or chest is never taken for the floor.
+    tolerance : float
+        Inlier distance to the plane (m).
+    min_share : float
+        A plane with fewer inliers than this share of the points is no floor (None returned).
+    iterations : int
+        Random 3-point hypotheses, scored together on a subsample.
+
+    Returns
+    -------
+    (normal (3,), offset) or None
+        The plane ``normal · x = offset`` with ``normal`` towards ``up``, refined by least
+        squares on its inliers; None when no floor is found.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if len(P) < 3:
+        return None
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    rng = np.random.default_rng(seed)
+    sample = P[rng.choice(len(P), size=min(len(P), 4000), replace=False)]
+    tri = P[rng.integers(0, len(P), size=(iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 1e-12
+    n[ok] /= length[ok, None]
+    n *= np.sign(n @ up)[:, None]
+    ok &= n @ up > np.cos(np.radians(max_tilt))
+    if not ok.any():
+        return None
+    n, a = n[ok], tri[ok, 0]
+    d = np.einsum("ij,ij->i", n, a)
+    height = sample @ n.T - d
+    counts = (np.abs(height) < tolerance).sum(axis=0)
+    # A floor holds things up: next to nothing lies below it (this rules out the flat top
+    # of outstretched arms or shoulders, which face up too).
+    below = (height < -3 * tolerance).mean(axis=0)
+    counts[below > 0.01] = 0
+    best = int(np.argmax(counts))
+    inliers = np.abs(P @ n[best] - d[best]) < tolerance
+    if inliers.sum() < max(3, min_share * len(P)):
+        return None
+    # Least-squares refinement: the plane through the inliers' centroid along their
+    # smallest principal direction.
+    Q = P[inliers]
+    centroid = Q.mean(axis=0)
+    normal = np.linalg.svd(Q - centroid, full_matrices=False)[2][-1]
+    normal = normal * np.sign(normal @ up)
+    offset = float(normal @ centroid)
+    # The refined plane must still be a floor (a hypothesis that only grazed a body's
+    # lower edge refines into whatever flat patch its few inliers were on).
+    height = P @ normal - offset
+    if (np.mean(height < -3 * tolerance) > 0.01 or np.mean(np.abs(height) < tolerance) < min_share
+            or normal @ up < np.cos(np.radians(max_tilt))):
+        return None
+    return normal, offset
+
+
 @dataclass
 class View:
     """A depth camera placed in the model's space.
@@ -555,14 +625,27 @@ class View:
             raise DepthError(f"{path}: is {depth.shape[1]}x{depth.shape[0]} pixels, the camera "
                              f"expects {self.width}x{self.height}")
 
-    def frame(self, depth, near=0.0, far=np.inf, threshold=None, path="depth frame"):
-        """One depth frame -> points and normals in model space (``fit_pose`` keywords)."""
+    def frame(self, depth, near=0.0, far=np.inf, threshold=None, path="depth frame",
+              remove_floor=False, floor_tolerance=0.015):
+        """One depth frame -> points and normals in model space (``fit_pose`` keywords).
+
+        With ``remove_floor`` the model-space floor (:func:`floor_plane` with the model's
+        +Z as up) is found and its points, and any below it, are dropped; the plane found
+        is returned under ``"floor"`` (None when there was none).
+        """
         self.check_frame(depth, path)
         mask = foreground_mask(depth, near, far, threshold)
         points, pixels = backproject(depth, self.intrinsics, mask)
         normals = depth_normals(depth, self.intrinsics, mask)[pixels[:, 0], pixels[:, 1]]
-        return {"points": self.to_model(points), "point_normals": self.to_model(normals, True),
-                "pixels": pixels}
+        points, normals = self.to_model(points), self.to_model(normals, True)
+        frame = {"points": points, "point_normals": normals, "pixels": pixels, "floor": None}
+        if remove_floor:
+            plane = floor_plane(points, tolerance=floor_tolerance)
+            if plane is not None:
+                keep = points @ plane[0] - plane[1] > floor_tolerance
+                frame.update(points=points[keep], point_normals=normals[keep],
+                             pixels=pixels[keep], floor=plane)
+        return frame
 
     def visibility(self, F, tolerance=0.01):
         """``visibility(V) -> (n,) bool`` for :func:`core.skinning.fit_pose`."""

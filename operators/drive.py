@@ -55,8 +55,8 @@ def armature_and_mesh(ob, mesh_name=""):
 
 
 def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None, near=0.0,
-              far=np.inf, threshold=None, frame_start=None, align=True, progress=None,
-              cancel=None, **options):
+              far=np.inf, threshold=None, remove_floor=False, frame_start=None, align=True,
+              progress=None, cancel=None, **options):
     """Fit and key every frame of ``directory``; returns (poses, reports, paths).
 
     ``intrinsics`` is a :class:`core.depth.Intrinsics` or ``"fx,fy,cx,cy"``;
@@ -74,7 +74,8 @@ def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None
     view = depth_io.camera_view(arm_ob, scene, camera, intrinsics, size)
     start = scene.frame_start if frame_start is None else int(frame_start)
     poses, reports = depth_io.drive(arm_ob, mesh_ob, paths, view, near=near, far=far,
-                                    threshold=threshold, frame_start=start, align=align,
+                                    threshold=threshold, remove_floor=remove_floor,
+                                    frame_start=start, align=align,
                                     progress=progress, cancel=cancel, **options)
     scene.frame_start = min(scene.frame_start, start)
     scene.frame_end = max(scene.frame_end, start + len(poses) - 1)
@@ -104,6 +105,9 @@ class DMORPH_OT_drive_depth(bpy.types.Operator):
     threshold: FloatProperty(name="Foreground", default=0.0, min=0.0, unit='LENGTH',
                              description="Keep only depths nearer than this (the subject before "
                                          "the wall); 0 keeps everything within near/far")
+    remove_floor: BoolProperty(name="Remove Floor", default=False,
+                               description="Drop the floor's points (the lowest plane facing the "
+                                           "armature's up) so the feet do not snag on it")
     frame_start: IntProperty(name="Start Frame", default=-1,
                              description="Frame of the first depth image (-1: the scene's start)")
     align: BoolProperty(name="Align First Frame", default=True,
@@ -139,7 +143,7 @@ class DMORPH_OT_drive_depth(bpy.types.Operator):
                 poses, reports, _ = run_drive(
                     arm_ob, mesh_ob, scene, directory, camera=camera,
                     intrinsics=self.intrinsics or None, near=self.near, far=self.far,
-                    threshold=self.threshold or None,
+                    threshold=self.threshold or None, remove_floor=self.remove_floor,
                     frame_start=None if self.frame_start < 0 else self.frame_start,
                     align=self.align, progress=progress, iterations=self.iterations)
             finally:

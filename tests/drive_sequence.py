@@ -65,6 +65,17 @@ def write_sequence(directory, model, poses, noise=0.0, dropout=0.0, seed=0, back
     return paths
 
 
+def with_floor(view, d, height=0.0):
+    """Depth of the floor plane z = height where the body leaves the frame empty."""
+    M = view.camera_to_model
+    v, u = np.mgrid[0:d.shape[0], 0:d.shape[1]]
+    k = view.intrinsics
+    ray = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones_like(u, float)], -1) @ M[:3, :3].T
+    t = (height - M[2, 3]) / np.where(np.abs(ray[..., 2]) > 1e-9, ray[..., 2], np.nan)
+    floor = np.where(t > 0, t, 0.0)  # t is the camera depth since the ray has z_cam = 1
+    return np.where((d == 0) & (floor < 8.0), floor, d)
+
+
 SCAPE_LANDMARKS = {  # 0-based vertex ids of landmarks/1.pid with their names in 1.info
     "toe.R": 361, "toe.L": 459, "heel.R": 335, "heel.L": 375, "knee.R": 2707, "knee.L": 2854,
     "knee_in.R": 2776, "knee_in.L": 2694, "crotch": 12498, "finger.R": 4848, "finger.L": 5213,

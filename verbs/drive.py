@@ -38,6 +38,8 @@ def add_arguments(parser):
     parser.add_argument("--far", type=float, default=10.0, help="far cut in metres (default 10)")
     parser.add_argument("--threshold", type=float, default=None, metavar="M",
                         help="foreground: keep only depths nearer than this (metres)")
+    parser.add_argument("--remove-floor", action="store_true",
+                        help="drop the floor's points (the lowest plane facing the armature's +Z)")
     parser.add_argument("--frame-start", type=int, default=None,
                         help="frame of the first depth image (default: the scene's start)")
     parser.add_argument("--iterations", type=int, default=30, help="most iterations per frame")
@@ -93,7 +95,8 @@ def run(args):
         arm_ob, mesh_ob = armature_and_mesh(arm_ob, args.mesh or "")
         poses, reports, _ = run_drive(
             arm_ob, mesh_ob, scene, args.depth_dir, camera=camera, intrinsics=intrinsics,
-            near=args.near, far=args.far, threshold=args.threshold, frame_start=args.frame_start,
+            near=args.near, far=args.far, threshold=args.threshold,
+            remove_floor=args.remove_floor, frame_start=args.frame_start,
             align=not args.no_align, iterations=args.iterations,
             progress=lambda done, total, rep: progress.step(
                 f"frame {done}: {rep.points} points, {rep.iterations} iterations, "

@@ -71,7 +71,7 @@ def _make_rig(ext, resolution=0.6):
     return arm, body, cam
 
 
-def _truth(ext, arm, body, directory):
+def _truth(ext, arm, body, directory, floor=False):
     """Pose the rig through the known motion in Blender; write the depth frames it shows."""
     armature_io, depth_io = _bridge(ext, "armature"), _bridge(ext, "depth_io")
     model = depth_io.skinned_model(body, arm)
@@ -83,7 +83,10 @@ def _truth(ext, arm, body, directory):
         V = _evaluated_vertices(body)  # Blender's own skinning
         seen.append(V)
         from deformation_morph.core import depth as core_depth
-        core_depth.write_depth_png(f"{directory}/frame_{i + 1:04d}.png", view.render(V, model.F))
+        d = view.render(V, model.F)
+        if floor:
+            d = drive_sequence.with_floor(view, d)
+        core_depth.write_depth_png(f"{directory}/frame_{i + 1:04d}.png", d)
     armature_io.reset_pose(arm)
     return model, poses, seen
 
@@ -98,7 +101,7 @@ def _check_replay(ext, arm, body, model, poses, directory, frame_start=1):
         pose = skinning.Pose(armature_io.read_pose(arm))
         angles.append(np.degrees(skinning.joint_angle_errors(pose, truth)).mean())
         d = core_depth.read_depth_png(f"{directory}/frame_{i + 1:04d}.png")
-        points = view.frame(d)["points"]
+        points = view.frame(d, remove_floor=True)["points"]
         distances.append(SurfaceQuery(_evaluated_vertices(body), model.F).distances(points).mean()
                          / model.height)
     return np.array(angles), np.array(distances)
@@ -164,12 +167,13 @@ def test_operator_errors_leave_no_keys(ext, tmp_path):
 def test_verb_drives_a_saved_rig(ext, tmp_path):
     from deformation_morph import cli
     arm, body, cam = _make_rig(ext)
-    model, poses, _ = _truth(ext, arm, body, tmp_path)
+    model, poses, _ = _truth(ext, arm, body, tmp_path, floor=True)  # the feet stand on a floor
     rig = str(tmp_path / "rig.blend")
     bpy.ops.wm.save_as_mainfile(filepath=rig, check_existing=False)
     out = str(tmp_path / "out" / "driven.blend")
     code = cli.main(["drive", rig, str(tmp_path), "--intrinsics", "260,260,159.5,119.5",
-                     "--near", "0.5", "--far", "6", "--frame-start", "10", "--out", out, "--json"])
+                     "--near", "0.5", "--far", "6", "--remove-floor", "--frame-start", "10",
+                     "--out", out, "--json"])
     assert code == 0
     bpy.ops.wm.open_mainfile(filepath=out, load_ui=False)
     arm, body = bpy.data.objects["Body"], bpy.data.objects["BodyMesh"]

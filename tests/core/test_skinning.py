@@ -170,3 +170,26 @@ def test_a_wall_left_in_the_points_is_out_of_reach(tmp_path):
                                      visibility=view.visibility(model.F))
     assert report.points < 0.2 * len(frame["points"])  # the body, not the wall
     assert np.degrees(skinning.joint_angle_errors(pose, truth)).mean() < 5.0
+
+
+def test_the_floor_is_found_and_removed_from_the_points():
+    model = humanoid.humanoid(0.6)
+    poses = humanoid.walk_animation(model.skeleton, 4)
+    view = drive_sequence.view()
+    frames = []
+    for pose in poses:
+        d = drive_sequence.with_floor(view, view.render(model.posed(pose), model.F))
+        frame = view.frame(d, remove_floor=True)
+        normal, offset = frame["floor"]
+        # The floor is z = 0 (the rest feet's lowest point): found to a millimetre.
+        np.testing.assert_allclose(normal, [0, 0, 1], atol=1e-3)
+        assert abs(offset) < 1e-3
+        assert frame["points"][:, 2].min() > 0.01
+        frame["visibility"] = view.visibility(model.F)
+        frames.append(frame)
+    fitted, _ = skinning.fit_sequence(model, frames)
+    for pose, truth in zip(fitted, poses):
+        assert np.degrees(skinning.joint_angle_errors(pose, truth)).mean() < 5.0
+    # Without a floor in view nothing is taken for one (the flat chest faces the camera).
+    d = view.render(model.posed(poses[0]), model.F)
+    assert view.frame(d, remove_floor=True)["floor"] is None
