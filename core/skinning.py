@@ -415,7 +415,7 @@ def _correspondences(V, N, points, point_normals, tree_points, visible, max_dist
 
 def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterations=30,
              max_distance=None, min_cos=0.3, damping=1e-3, prior=0.1, fit_translation=True,
-             tolerance=1e-5):
+             tolerance=3e-4):
     """Pose the skinned model onto a point cloud (articulated ICP with LM).
 
     Parameters
@@ -451,7 +451,8 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
     fit_translation : bool
         Also solve for the root translation.
     tolerance : float
-        Stop when the largest update is below this (radians / metres per height).
+        Stop when the largest update is below this (radians / metres per height); on the
+        test sequences 3e-4 fits as well as 1e-5 in two thirds of the time.
 
     Returns
     -------
