@@ -4,15 +4,16 @@
 The model is SCAPE mesh000 (12,500 vertices) rigged from its landmarks with
 distance-to-bone weights (tests/drive_sequence.scape_body) when
 ../shared/data is present, else the made humanoid at 12,584 vertices
-(core.humanoid, resolution 1.7); --made forces the latter. The frames are a known motion ray cast by the numpy z-buffer at 640x480 through
-Kinect-like intrinsics (fx = fy = 525) and written/read as 16-bit PNGs in mm,
+(core.humanoid, resolution 1.7); --made forces the latter. The frames are a
+known motion ray cast by the numpy z-buffer at 640x480 through Kinect-like
+intrinsics (fx = fy = 525) and written/read as 16-bit PNGs in mm,
 as the tests do. The reference is what every fitting iteration cannot do
 without: one cKDTree build on the posed vertices and one query of all the
 frame's points (and the reverse pair), the same sizes; the fit runs up to 30
 such iterations a frame, plus the Jacobian, the z-buffer for visibility every
 4th iteration and the LM trials.
 
-Run: .venv/5.0/bin/python benchmarks/bench_drive.py [--frames N]
+Run: .venv/5.0/bin/python benchmarks/bench_drive.py [--frames N] [--made]
 """
 
 import argparse
@@ -36,7 +37,8 @@ WIDTH, HEIGHT = 640, 480
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=8)
-    parser.add_argument("--made", action="store_true", help="the made humanoid even with SCAPE present")
+    parser.add_argument("--made", action="store_true",
+                        help="the made humanoid even with SCAPE present")
     args = parser.parse_args()
     import drive_sequence
     from dmtest import SHARED_DATA

@@ -134,7 +134,8 @@ def camera_view(arm_ob, scene, camera=None, intrinsics=None, size=None):
                                                      cam.shift_x, cam.shift_y, aspect)
     world_camera = np.eye(4) if camera is None else np.array(camera.matrix_world, dtype=np.float64)
     flip = np.diag([1.0, -1.0, -1.0, 1.0])  # computer-vision axes -> Blender camera axes
-    camera_to_model = np.linalg.inv(np.array(arm_ob.matrix_world, dtype=np.float64)) @ world_camera @ flip
+    model_world = np.array(arm_ob.matrix_world, dtype=np.float64)
+    camera_to_model = np.linalg.inv(model_world) @ world_camera @ flip
     return core_depth.View(intrinsics, width, height, camera_to_model)
 
 
@@ -183,7 +184,8 @@ def skinned_model(mesh_ob, arm_ob):
     if not order_ok:
         raise DriveError(f"armature '{arm_ob.name}': a bone comes before its parent in the bone "
                          "list; re-parent the bones in order")
-    skeleton = core_skinning.Skeleton(names, skel.parents, rest, skel.lengths, _limits(arm_ob, names))
+    skeleton = core_skinning.Skeleton(names, skel.parents, rest, skel.lengths,
+                                      _limits(arm_ob, names))
     ensure_object_mode_data(mesh_ob)
     V = read_vertices(mesh_ob)
     M = np.linalg.inv(np.array(arm_ob.matrix_world)) @ np.array(mesh_ob.matrix_world)
@@ -279,8 +281,9 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
     count = len(paths)
     report_progress = None if progress is None else (lambda done, rep: progress(done, count, rep))
     try:
-        poses, reports = core_skinning.fit_sequence(model, frames(), start, progress=report_progress,
-                                                    cancel=cancel, **options)
+        poses, reports = core_skinning.fit_sequence(model, frames(), start,
+                                                    progress=report_progress, cancel=cancel,
+                                                    **options)
     except core_skinning.FitCancelled as stop:
         keyframe_poses(arm_ob, names, stop.poses, frame_start)
         raise

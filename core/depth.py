@@ -75,7 +75,8 @@ class Intrinsics:
         except ValueError:
             raise DepthError(f"intrinsics {text!r}: not four comma-separated numbers") from None
         if len(values) != 4:
-            raise DepthError(f"intrinsics {text!r}: need four numbers fx,fy,cx,cy, got {len(values)}")
+            raise DepthError(f"intrinsics {text!r}: need four numbers fx,fy,cx,cy, "
+                             f"got {len(values)}")
         return cls(*values)
 
     @classmethod
@@ -141,7 +142,8 @@ def _unfilter(raw, height, stride, bpp, path):
     """Undo the PNG row filters (none, sub, up, average, Paeth) -> (height, stride) uint8."""
     rows = np.frombuffer(raw, dtype=np.uint8)
     if len(rows) != height * (stride + 1):
-        raise DepthError(f"{path}: image data has {len(rows)} bytes, expected {height * (stride + 1)}")
+        raise DepthError(f"{path}: image data has {len(rows)} bytes, "
+                         f"expected {height * (stride + 1)}")
     rows = rows.reshape(height, stride + 1)
     kinds, rows = rows[:, 0], rows[:, 1:].astype(np.int32)
     out = np.zeros((height, stride), dtype=np.int32)
@@ -258,7 +260,8 @@ def read_depth_png(path, scale=0.001):
     """A 16-bit depth PNG in millimetres -> (H, W) float64 metres (0 = no reading)."""
     image = read_png16(path)
     if image.dtype != np.uint16:
-        raise DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; need 16-bit greyscale")
+        raise DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; "
+                         "need 16-bit greyscale")
     return image.astype(np.float64) * scale
 
 
@@ -278,7 +281,10 @@ def depth_frame_paths(directory):
     names = [n for n in os.listdir(directory) if n.lower().endswith(DEPTH_EXTENSIONS)]
     if not names:
         raise DepthError(f"{directory}: holds no .png or .exr depth images")
-    key = lambda n: [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", n)]  # noqa: E731
+
+    def key(name):
+        return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", name)]
+
     return [os.path.join(directory, n) for n in sorted(names, key=key)]
 
 

@@ -112,7 +112,8 @@ def matrix_to_euler_xyz(R):
     y = np.arcsin(sy)
     cy = np.sqrt(R[..., 0, 0] ** 2 + R[..., 1, 0] ** 2)
     regular = cy > 1e-9
-    x = np.where(regular, np.arctan2(R[..., 2, 1], R[..., 2, 2]), np.arctan2(-R[..., 1, 2], R[..., 1, 1]))
+    x = np.where(regular, np.arctan2(R[..., 2, 1], R[..., 2, 2]),
+                 np.arctan2(-R[..., 1, 2], R[..., 1, 1]))
     z = np.where(regular, np.arctan2(R[..., 1, 0], R[..., 0, 0]), 0.0)
     return np.stack([x, y, z], axis=-1)
 
@@ -184,7 +185,8 @@ class Skeleton:
             bad = np.nonzero(self.limits[..., 0] > self.limits[..., 1])
             if len(bad[0]):
                 i = bad[0][0]
-                raise SkinningError(f"bone {self.names[i]!r}: joint limit min > max on axis {'XYZ'[bad[1][0]]}")
+                raise SkinningError(f"bone {self.names[i]!r}: joint limit min > max on axis "
+                                    f"{'XYZ'[bad[1][0]]}")
 
     @property
     def count(self):
@@ -402,7 +404,8 @@ def _correspondences(V, N, points, point_normals, tree_points, visible, max_dist
         if point_normals is not None:
             pn = point_normals[pj]
             good_n = np.isfinite(pn[:, 0])
-            ok2 &= good_n & (np.einsum("ij,ij->i", N[mv], np.where(good_n[:, None], pn, 0)) > min_cos)
+            agree = np.einsum("ij,ij->i", N[mv], np.where(good_n[:, None], pn, 0)) > min_cos
+            ok2 &= good_n & agree
             normal2 = np.where(good_n[:, None], pn, N[mv])[ok2]  # model -> data: the data's plane
         else:
             normal2 = N[mv][ok2]

@@ -96,7 +96,8 @@ class DMORPH_OT_drive_depth(bpy.types.Operator):
     camera: StringProperty(
         name="Camera", description="Camera the frames were taken with (default: the scene camera)")
     intrinsics: StringProperty(
-        name="Intrinsics", description="fx,fy,cx,cy in pixels; empty takes them from the camera lens")
+        name="Intrinsics",
+        description="fx,fy,cx,cy in pixels; empty takes them from the camera lens")
     mesh: StringProperty(name="Mesh", description="Bound mesh to fit (default: the largest)")
     near: FloatProperty(name="Near", default=0.1, min=0.0, unit='LENGTH',
                         description="Depths nearer than this are dropped (metres)")

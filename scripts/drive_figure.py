@@ -90,7 +90,8 @@ def load_rgb(path):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs", "drive.png"))
+    parser.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "docs",
+                                                      "drive.png"))
     args = parser.parse_args()
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene

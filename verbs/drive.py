@@ -25,14 +25,18 @@ HELP = "fit a rigged model to a depth-image sequence and keyframe its armature"
 
 
 def add_arguments(parser):
-    parser.add_argument("rig", metavar="RIG.blend", help="file with the armature and its bound mesh")
-    parser.add_argument("depth_dir", metavar="DEPTH_DIR", help="folder of depth frames (.png mm, .exr m)")
+    parser.add_argument("rig", metavar="RIG.blend",
+                        help="file with the armature and its bound mesh")
+    parser.add_argument("depth_dir", metavar="DEPTH_DIR",
+                        help="folder of depth frames (.png mm, .exr m)")
     cam = parser.add_mutually_exclusive_group(required=True)
     cam.add_argument("--intrinsics", metavar="FX,FY,CX,CY",
                      help="pinhole intrinsics in pixels (camera placed at the scene camera)")
     cam.add_argument("--camera", metavar="NAME", help="camera object of RIG.blend")
-    parser.add_argument("--out", required=True, metavar="OUT.blend", help="where the keyed file goes")
-    parser.add_argument("--armature", metavar="NAME", help="armature object (default: the only one)")
+    parser.add_argument("--out", required=True, metavar="OUT.blend",
+                        help="where the keyed file goes")
+    parser.add_argument("--armature", metavar="NAME",
+                        help="armature object (default: the only one)")
     parser.add_argument("--mesh", metavar="NAME", help="bound mesh to fit (default: the largest)")
     parser.add_argument("--near", type=float, default=0.1, help="near cut in metres (default 0.1)")
     parser.add_argument("--far", type=float, default=10.0, help="far cut in metres (default 10)")

@@ -65,7 +65,8 @@ def _make_rig(ext, resolution=0.6):
     cam.rotation_euler = (math.pi / 2, 0.0, 0.0)
     scene = bpy.context.scene
     scene.camera = cam
-    scene.render.resolution_x, scene.render.resolution_y = drive_sequence.WIDTH, drive_sequence.HEIGHT
+    scene.render.resolution_x = drive_sequence.WIDTH
+    scene.render.resolution_y = drive_sequence.HEIGHT
     scene.render.resolution_percentage = 100
     bpy.context.view_layer.update()
     return arm, body, cam
@@ -148,7 +149,8 @@ def test_operator_keys_the_armature_and_the_mesh_replays_the_motion(ext, tmp_pat
     scene = bpy.context.scene
     assert (scene.frame_start, scene.frame_end) == (1, max(250, FRAMES))
     angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path)
-    print("operator: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
+    print("operator: angle (deg)", np.round(angles, 2),
+          "distance (%)", np.round(100 * distances, 3))
     assert np.all(angles < 5.0)
     assert np.all(distances < 0.01)
 
@@ -196,7 +198,8 @@ def test_rig_standing_off_the_subject_is_aligned_then_fitted(ext, tmp_path):
     bpy.context.view_layer.objects.active = body  # a bound mesh finds its armature too
     assert bpy.ops.dmorph.drive_depth(directory=str(tmp_path), near=0.5, far=6.0) == {'FINISHED'}
     angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path)
-    print("offset start: angle (deg)", np.round(angles, 2), "distance (%)", np.round(100 * distances, 3))
+    print("offset start: angle (deg)", np.round(angles, 2),
+          "distance (%)", np.round(100 * distances, 3))
     assert np.all(angles < 5.0)
     assert np.all(distances < 0.01)
 

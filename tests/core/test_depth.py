@@ -46,7 +46,8 @@ def _png_with_filters(image, filters):
         prev = line
 
     def chunk(kind, body):
-        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        return (struct.pack(">I", len(body)) + kind + body
+                + struct.pack(">I", zlib.crc32(kind + body)))
 
     # Two IDAT chunks: the decoder must join them.
     data = zlib.compress(bytes(out))

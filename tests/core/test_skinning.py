@@ -20,7 +20,8 @@ def test_euler_and_axis_angle():
     rng = np.random.default_rng(0)
     e = rng.uniform(-1.4, 1.4, size=(50, 3))
     R = skinning.euler_xyz_to_matrix(e)
-    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
     np.testing.assert_allclose(skinning.matrix_to_euler_xyz(R), e, atol=1e-10)
     # XYZ order: X applied first, R = Rz Ry Rx.
     Rx, Ry, Rz = (skinning.axis_angle_to_matrix(np.eye(3)[i] * a) for i, a in enumerate(e[0]))
@@ -45,7 +46,8 @@ def test_rest_pose_is_identity_and_children_turn_about_their_heads():
     np.testing.assert_allclose(V[upper], model.V_rest[upper], atol=1e-12)
     # Root translation moves everything.
     pose.translation = np.array([0.1, 0.2, 0.3])
-    np.testing.assert_allclose(model.posed(pose)[upper], model.V_rest[upper] + [0.1, 0.2, 0.3], atol=1e-12)
+    np.testing.assert_allclose(model.posed(pose)[upper], model.V_rest[upper] + [0.1, 0.2, 0.3],
+                               atol=1e-12)
 
 
 def test_bad_skeletons_and_weights_are_refused():
@@ -128,8 +130,8 @@ def test_cancel_between_frames_keeps_the_frames_done(tmp_path):
     model = humanoid.humanoid(0.6)
     poses = humanoid.walk_animation(model.skeleton, 4)
     view = drive_sequence.view()
-    frames = [dict(view.frame(view.render(model.posed(p), model.F)), visibility=view.visibility(model.F))
-              for p in poses]
+    frames = [dict(view.frame(view.render(model.posed(p), model.F)),
+                   visibility=view.visibility(model.F)) for p in poses]
     asked = []
 
     def cancel():
