@@ -253,41 +253,26 @@ def system_matrix(rec):
 def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
     """Where one ``Reconstructor.solve`` spends its time, step by step.
 
-    Uses the reconstructor's internals, whichever of its two layouts it has
-    (``_rhs``/``_shift`` on a reduced system, or ``_rhs_operator``/``_mean``
-    on the pinned n x n one); a layout it no longer has is reported, not timed.
+    Uses the reconstructor's internals (the pinned n x n system whose
+    right-hand side also places every piece, see ``core/reconstruct.py``);
+    if they change, the breakdown is reported as skipped, not timed wrongly.
     """
-    ref = np.broadcast_to(reference, (1,) + reference.shape)
-    if hasattr(rec, "_rhs_operator") and hasattr(rec, "_mean"):
-        flat = edges.reshape(-1)
-        B = (rec._rhs_operator @ flat).reshape(rec.n, 3)
-        X = rec.factor.solve(B)
-
-        def shift():
-            Y = X.copy()
-            Y += (rec._mean @ reference - rec._mean @ Y)[0]
-            return Y
-
-        steps = [
-            ("  of which: right-hand side (one sparse product, edges in place)",
-             lambda: rec._rhs_operator @ flat),
-            ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),
-            ("  of which: centroid shift (copy + 2 means + add)", shift),
-        ]
-    elif hasattr(rec, "_rhs") and hasattr(rec, "_shift"):
-        E = edges[None]
-        B = rec._rhs(E)
-        Bf = B[rec.free]
-        X = np.zeros((1, rec.n, 3))
-        steps = [
-            ("  of which: right-hand side Dᵀe (layout + sparse product)", lambda: rec._rhs(E)),
-            ("  of which: gather the free rows B[free]", lambda: B[rec.free]),
-            ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(Bf)),
-            ("  of which: centroid shift (_shift)", lambda: rec._shift(X, ref, "centroid")),
-        ]
-    else:
+    if not all(hasattr(rec, a) for a in ("_rhs_operator", "_mean", "_pinned_means", "_shift")):
         print("  (solve breakdown skipped: the Reconstructor's internals changed)")
         return
+    flat = edges.reshape(-1)
+    B = (rec._rhs_operator @ flat).reshape(rec.n, 3)
+
+    def place():
+        delta = rec._mean @ reference - rec._pinned_means @ B
+        return B + rec._shift @ delta
+
+    steps = [
+        ("  of which: right-hand side (one sparse product, edges in place)",
+         lambda: rec._rhs_operator @ flat),
+        ("  of which: place the pieces (centroids from the RHS, shift)", place),
+        ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),
+    ]
     for what, fn in steps:
         t, _ = best_of(fn, repeats)
         table.add(label, what, t)

@@ -87,16 +87,27 @@ class Reconstructor:
         # diagonal and zero right-hand side instead of being cut out: the system
         # stays n x n, so its solution is the whole mesh with no gather/scatter.
         keep = sp.diags((~pinned).astype(np.float64))
-        L = keep @ (self.D.T @ self.D) @ keep + sp.diags(pinned.astype(np.float64))
+        DtD = (self.D.T @ self.D).tocsc()
+        L = keep @ DtD @ keep + sp.diags(pinned.astype(np.float64))
         self.factor = factorize(L.tocsc(), backend)
-        self._rhs_operator = self._rhs_operator_for(keep)
+        self._rhs_operator = self._rhs_operator_for(keep).tocsc()
         counts = np.bincount(self.component[used], minlength=self.n_components)
         used_idx = np.flatnonzero(used)
         # (c, n) averaging matrix: row j takes the mean of component j's vertices.
         self._mean = sp.csr_matrix(
             (1.0 / counts[self.component[used]], (self.component[used], used_idx)),
             shape=(self.n_components, self.n))
-        self._all_one_piece = self.n_components == 1 and used.all()
+        # Placing each piece is folded into the right-hand side, so one solve
+        # gives the final vertices. Moving piece j by δ_j changes the system's
+        # right-hand side by S[:, j] δ_j (the anchor's row takes δ_j, its free
+        # neighbours lose its column of DᵀD); and the pinned solution's centroids
+        # are Wᵀ B with W = L⁻¹ Meanᵀ, known before solving.
+        E_anchor = sp.csc_matrix((np.ones(self.n_components), (self.anchors,
+                                  np.arange(self.n_components))),
+                                 shape=(self.n, self.n_components))
+        self._shift = (E_anchor - keep @ DtD @ E_anchor).tocsr()
+        self._pinned_means = self.factor.solve(self._mean.T.toarray()).T.copy()  # (c, n)
+        self._loose = np.flatnonzero(~used)
 
     def _rhs_operator_for(self, keep):
         """``Dᵀ`` without the pinned rows, reading edges in their natural layout.
@@ -147,23 +158,24 @@ class Reconstructor:
         if hold not in ("centroid", "anchor"):
             raise ValueError(f"hold must be 'centroid' or 'anchor', not {hold!r}")
         flat = target_edges.reshape(k, -1)
-        if k == 1:
-            X = self.factor.solve((self._rhs_operator @ flat[0]).reshape(self.n, 3))[None]
+        n, c = self.n, self.n_components
+        if k == 1:  # the live-morph path: no stacking or transposes
+            B = (self._rhs_operator @ flat[0]).reshape(n, 3)
+            delta = (self._mean @ reference[0] - self._pinned_means @ B) if hold == "centroid" \
+                else reference[0, self.anchors]
         else:
-            B = (self._rhs_operator @ flat.T).reshape(self.n, 3 * k)  # columns (coordinate, shape)
-            X = np.ascontiguousarray(self.factor.solve(B).reshape(self.n, 3, k).transpose(2, 0, 1))
-        for b in range(k):
-            # The pinned solution is right up to one translation per piece.
+            # Columns are (coordinate, shape), i.e. B is laid out as (n, 3, k).
+            B = (self._rhs_operator @ flat.T).reshape(n, 3 * k)
             if hold == "centroid":
-                delta = self._mean @ reference[b] - self._mean @ X[b]
+                wanted = np.stack([self._mean @ reference[b] for b in range(k)], axis=2)
+                delta = wanted.reshape(c, 3 * k) - self._pinned_means @ B
             else:
-                delta = reference[b, self.anchors]
-            if self._all_one_piece:
-                X[b] += delta[0]
-            else:
-                X[b, self.used] += delta[self.component[self.used]]
-        if not self.used.all():
-            X[:, ~self.used] = reference[:, ~self.used]
+                delta = reference[:, self.anchors].transpose(1, 2, 0).reshape(c, 3 * k)
+        B += self._shift @ delta
+        if len(self._loose):
+            B.reshape(n, 3, k)[self._loose] = reference[:, self._loose].transpose(1, 2, 0)
+        X = self.factor.solve(B)
+        X = X[None] if k == 1 else np.ascontiguousarray(X.reshape(n, 3, k).transpose(2, 0, 1))
         return X[0] if single else X
 
 
