@@ -122,6 +122,13 @@ class DMORPH_OT_drive_depth(bpy.types.Operator):
         ob = context.object
         return ob is not None and ob.type in {'ARMATURE', 'MESH'}
 
+    def invoke(self, context, event):
+        # From a button: choose the folder of depth frames first.
+        if not self.directory:
+            context.window_manager.fileselect_add(self)
+            return {'RUNNING_MODAL'}
+        return self.execute(context)
+
     def execute(self, context):
         scene = context.scene
         try:

@@ -83,6 +83,8 @@ class VIEW3D_PT_dmorph_replace(bpy.types.Panel):
         col.operator("dmorph.replace_pose", icon='ARMATURE_DATA')
         col.operator("dmorph.replace_render", icon='RENDER_STILL')
         col.operator("dmorph.bind_mesh", icon='MOD_ARMATURE')
+        layout.label(text="Driven by a depth-image sequence:")
+        layout.operator("dmorph.drive_depth", icon='CAMERA_DATA')
         if settings.status:
             layout.label(text=settings.status,
                          icon='ERROR' if settings.status.startswith("Error") else 'INFO')

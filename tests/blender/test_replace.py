@@ -463,7 +463,8 @@ def test_panel_lists_missing_joints_and_sign_toggles(case):
     assert any(t.startswith(f"Joints: {case['tree'].n_joints - 1} of") for t in labels)
     drawn = {text for _, text in log}
     assert {"dmorph_flip_depth", "dmorph_flip_head_depth", "dmorph.replace_render",
-            "dmorph.replace_add_marks", "dmorph.bind_mesh", "image"} <= drawn
+            "dmorph.replace_add_marks", "dmorph.bind_mesh", "dmorph.drive_depth",
+            "image"} <= drawn
 
 
 def _cat_head(core_pose, heads, tails, names):
