@@ -297,6 +297,9 @@ def run_ours(case, schedule_name):
     if schedule_name == "paper":
         # The paper as written: its weights, the 90 degree test, one-way closest points.
         options = dict(schedule=cc.paper_schedule(), max_angle=90.0, reverse=0.0)
+    elif schedule_name == "rot":
+        # The defaults plus the nearest-rotation term, for poses of one body.
+        options = dict(w_rotation=0.3)
     else:
         options = {}
     result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
@@ -438,7 +441,8 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--only", help="comma-separated case names: " + ", ".join(CASES))
     parser.add_argument("--schedules", default="default,paper",
-                        help="our schedules to run: default, paper or both")
+                        help="ours to run, comma-separated: default, paper (the paper as written), "
+                        "rot (the defaults with w_rotation=0.3)")
     parser.add_argument("--no-trimesh", action="store_true", help="skip trimesh's runs")
     parser.add_argument("--trimesh-repeat", type=int, default=1,
                         help="run each of trimesh's w_C levels this many times")

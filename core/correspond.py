@@ -18,7 +18,10 @@ template and ``Ṽ_k`` the same of the unknowns. The terms are
   plus a pull from target vertices the template does not reach yet on their
   nearest compatible template vertex (see ``reverse``),
 * ``E_M = sum_k ||x̂_{s_k} - m_k||²``        markers reach their partners
-  (a marker vertex has no closest-point term: it knows where it goes).
+  (a marker vertex has no closest-point term: it knows where it goes),
+* optionally (``w_rotation``, not in the paper) ``E_R = sum_k ||T_k - R_k||²``
+  with ``R_k`` the rotation nearest to ``T_k`` of the last iteration: an
+  as-rigid-as-possible pull for targets that are poses of the same body.
 
 Every coordinate is a separate least-squares problem with one matrix
 ``A = G^T (w_S K + w_I I) G + diag(w_C c + w_M m)`` over the ``n + m``
@@ -470,7 +473,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
                cg_sweeps=5, refactor_ratio=1000.0, reverse_reach=1.0, units="edge",
                progress=None, cancel=None, backend=None, name="template",
-               target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3):
+               target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
+               w_rotation=0.0):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -527,6 +531,18 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         lengths) from their nearest template vertex pull: where the template
         already covers the target, a nearest-vertex pull would drag template
         vertices sideways towards clusters of a denser target's vertices.
+    w_rotation : float or sequence of float
+        Weight of a term that holds every triangle's map to its nearest
+        rotation (found from the last iteration; not in the paper, an
+        as-rigid-as-possible pull with the matrix of ``E_I``), in the
+        closest-point levels; a sequence gives one weight per such level.
+        For targets that are poses of the template's own body it cuts the
+        sliding along the surface: 0.3 measured true error SCAPE 0 ->
+        decimated 3 0.0068 -> 0.0057 of the diagonal, TOSCA cat 0.0185 ->
+        0.0168, dog 0.0133 -> 0.0117, horse -> camel held-out markers
+        0.0343 -> 0.0337 (distance to the camel 0.00048 -> 0.00059); but a
+        shape that is not a pose of the template (the made cat onto the made
+        dog) fits worse (0.0029 -> 0.0038), so it is off by default.
     untangle : int
         Most rounds of the fold repair after the last solve (see the module
         notes); 0 turns it off.
@@ -680,7 +696,14 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
 
     for phase_index, phase in enumerate(schedule):
         iterations = 1 if phase.w_closest == 0 else max(1, int(phase.iterations))
-        base = (phase.w_smooth * GtKG + phase.w_identity * GtG).tocsr()
+        closest_levels = sum(ph.w_closest > 0 for ph in schedule[:phase_index])
+        if phase.w_closest <= 0:
+            w_rot = 0.0
+        elif np.ndim(w_rotation):
+            w_rot = float(w_rotation[min(closest_levels, len(w_rotation) - 1)])
+        else:
+            w_rot = float(w_rotation)
+        base = (phase.w_smooth * GtKG + (phase.w_identity + w_rot) * GtG).tocsr()
         for it in range(iterations):
             if cancel is not None and cancel():
                 raise CorrespondenceCancelled(f"correspondence {name}->{target_name} cancelled")
@@ -688,6 +711,13 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             X = Y[:n]
             diag_w = np.full(n + m, damping)
             rhs = phase.w_identity * identity_rhs + damping * Y
+            if w_rot > 0:
+                # Each map held to its nearest rotation, lagged one iteration.
+                TT = (G @ Y).reshape(m, 3, 3)
+                U, _, Vt = np.linalg.svd(TT)
+                flip = np.linalg.det(U @ Vt) < 0
+                U[flip, :, 2] *= -1
+                rhs += w_rot * (G.T @ (U @ Vt).reshape(3 * m, 3))
             if phase.w_closest > 0:
                 closest, cfaces, valid, template_normals = find_closest(X)
                 # A marker vertex knows where it goes: no closest point for it.

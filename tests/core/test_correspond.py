@@ -296,3 +296,28 @@ def test_untangle_mends_a_pleat_and_keeps_the_rest():
     # Off: the fold stays; the report counts it.
     assert cc._untangle(X, F, surface, fixed, rounds=0, rings=1, smooth=3)[i].tolist() \
         == X[i].tolist()
+
+
+def test_rotation_term_holds_a_bent_pose():
+    """A pose of the same body (the cat's front half turned 80° about a
+    near-vertical axis, blended over a band), with only 6 markers: the
+    nearest-rotation term fits the true places better than the default
+    (measured 0.034 against 0.048) and still reaches the surface; given per
+    level it is read as such."""
+    V, F = creature(CAT, resolution=1)
+    x = V[:, 0]
+    mid, band = np.median(x), 0.15 * np.ptp(x)
+    t = np.clip((x - mid) / band + 0.5, 0.0, 1.0)[:, None]
+    R = rotation([0.0, 0.3, 1.0], np.radians(80))
+    centre = V.mean(axis=0)
+    turned = (V - centre) @ R.T + centre
+    target = (1 - t) * V + t * turned
+    picked = farthest_points(V, 6)
+    Vt, Ft = subdivide(target, F, 1, method="midpoint")  # another topology
+    errors = {}
+    for w in (0.0, 0.3, (0.3, 0.3, 0.3)):
+        result = cc.correspond(V, F, Vt, Ft, np.c_[picked, picked], w_rotation=w)
+        errors[str(w)] = float(np.mean(np.linalg.norm(result.vertices - target, axis=1)))
+        assert result.report["mean_distance_rel"] < 2e-3, (w, result.report)
+    assert errors["0.3"] < 0.85 * errors["0.0"], errors
+    assert errors["(0.3, 0.3, 0.3)"] == pytest.approx(errors["0.3"], rel=1e-9), errors
