@@ -102,3 +102,79 @@ class RecordingLayout:
                 object.__setattr__(self, key, value)
 
         return Props()
+
+
+def evaluated_vertices(ob, frame=None):
+    """Vertices of ``ob`` as Blender evaluates them (shape keys, drivers,
+    modifiers), at ``frame`` if given: (n, 3) float32."""
+    import bpy
+    import numpy as np
+
+    if frame is not None:
+        bpy.context.scene.frame_set(frame)
+    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = evaluated.to_mesh()
+    co = np.empty(3 * len(me.vertices), dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    return co.reshape(-1, 3)
+
+
+_PLAY_CHILD = '''
+import json, sys
+import bpy
+import numpy as np
+
+path, out, name, frames = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+bpy.ops.wm.open_mainfile(filepath=path)
+ob = bpy.data.objects[name]
+report = {
+    "extension_enabled": any("deformation_morph" in a.module
+                             for a in bpy.context.preferences.addons),
+    "dmorph_registered": hasattr(bpy.types.Object, "dmorph"),
+    "auto_exec": bpy.context.preferences.filepaths.use_scripts_auto_execute,
+    "frames": {},
+}
+for frame in frames:
+    bpy.context.scene.frame_set(frame)
+    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = evaluated.to_mesh()
+    co = np.empty(3 * len(me.vertices), dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    evaluated.to_mesh_clear()
+    report["frames"][str(frame)] = co.tolist()
+with open(out, "w") as f:
+    json.dump(report, f)
+'''
+
+
+def play_without_extension(tmp_path, blend, object_name, frames):
+    """Open ``blend`` in a fresh Python with an empty Blender user folder (so
+    the extension is not installed and scripts may not auto-run) and evaluate
+    ``object_name`` at ``frames``.
+
+    Returns
+    -------
+    report : dict
+        ``extension_enabled``, ``dmorph_registered``, ``auto_exec`` as the child saw them.
+    vertices : dict of frame -> (n, 3) float32 array
+    """
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    script, out = tmp_path / "play_child.py", tmp_path / "play_child.json"
+    script.write_text(_PLAY_CHILD)
+    user = tmp_path / "empty-user-resources"
+    user.mkdir(exist_ok=True)
+    run = subprocess.run([sys.executable, str(script), str(blend), str(out), object_name,
+                          json.dumps(list(frames))], capture_output=True, text=True, timeout=180,
+                         env=dict(os.environ, BLENDER_USER_RESOURCES=str(user)))
+    assert run.returncode == 0, run.stderr[-2000:]
+    report = json.loads(out.read_text())
+    vertices = {int(f): np.array(v, dtype=np.float32).reshape(-1, 3)
+                for f, v in report.pop("frames").items()}
+    return report, vertices

@@ -16,7 +16,7 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", _user_dir)
 
 import bpy  # noqa: E402
 
-from deformation_morph.bridge.session import MODULE, enable_checkout  # noqa: E402,F401
+from deformation_morph.bridge.session import enable_checkout  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -3,40 +3,14 @@
 per frame, played by a Mesh Cache modifier, with or without the extension."""
 
 import importlib
-import json
-import os
 import struct
-import subprocess
-import sys
-import textwrap
 
 import bpy
 import numpy as np
 import pytest
+from dmtest import play_without_extension
 
 FRAMES = range(1, 10)
-
-CHILD = textwrap.dedent("""
-    import json, sys
-    import bpy
-    import numpy as np
-
-    bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
-    ob = bpy.data.objects["Dog"]
-    frames = {}
-    for frame in json.loads(sys.argv[3]):
-        bpy.context.scene.frame_set(frame)
-        depsgraph = bpy.context.evaluated_depsgraph_get()
-        me = ob.evaluated_get(depsgraph).to_mesh()
-        co = np.empty(3 * len(me.vertices), dtype=np.float32)
-        me.vertices.foreach_get("co", co)
-        ob.evaluated_get(depsgraph).to_mesh_clear()
-        frames[str(frame)] = co.tolist()
-    with open(sys.argv[2], "w") as f:
-        json.dump({"dmorph_registered": hasattr(bpy.types.Object, "dmorph"),
-                   "frames": frames}, f)
-""")
-
 
 def _mod(ext, name):
     return importlib.import_module(f"{ext.__name__}.{name}")
@@ -141,19 +115,10 @@ def test_baked_file_plays_in_a_fresh_process_without_the_extension(ext, dog, tmp
     assert ob.modifiers[0].filepath == "//Dog.pc2" and (tmp_path / "Dog.pc2").is_file()
     here = {f: evaluated(ob, f) for f in FRAMES}
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    script, out = tmp_path / "child.py", tmp_path / "child.json"
-    script.write_text(CHILD)
-    user = tmp_path / "empty-user"
-    user.mkdir()
-    run = subprocess.run([sys.executable, str(script), str(blend), str(out),
-                          json.dumps(list(FRAMES))], capture_output=True, text=True,
-                         timeout=120, env=dict(os.environ, BLENDER_USER_RESOURCES=str(user)))
-    assert run.returncode == 0, run.stderr[-2000:]
-    child = json.loads(out.read_text())
+    child, there = play_without_extension(tmp_path, blend, "Dog", FRAMES)
     assert child["dmorph_registered"] is False
     for f in FRAMES:
-        there = np.array(child["frames"][str(f)], dtype=np.float32).reshape(-1, 3)
-        assert np.array_equal(there, here[f]), f
+        assert np.array_equal(there[f], here[f]), f
 
 
 def test_pc2_round_trip_and_header(ext, tmp_path):

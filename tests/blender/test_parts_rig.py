@@ -5,15 +5,10 @@ in-between shape keys, interpenetration refinement on the samples, and a
 saved file that plays without the extension."""
 
 import importlib
-import json
-import os
-import subprocess
-import sys
-import textwrap
 
 import bmesh
 import bpy
-from dmtest import RecordingLayout
+from dmtest import RecordingLayout, play_without_extension
 import numpy as np
 import pytest
 
@@ -542,32 +537,6 @@ def test_parts_panel_names_existing_properties_and_operators(ext):
 
 # ---------------------------------------------------------------- without the extension
 
-CHILD = textwrap.dedent("""
-    import json, sys
-    import bpy
-    import numpy as np
-
-    path, out = sys.argv[1], sys.argv[2]
-    bpy.ops.wm.open_mainfile(filepath=path)
-    ob = bpy.data.objects["Arm"]
-    report = {
-        "extension_enabled": any("deformation_morph" in a.module
-                                 for a in bpy.context.preferences.addons),
-        "dmorph_registered": hasattr(bpy.types.Object, "dmorph"),
-        "auto_exec": bpy.context.preferences.filepaths.use_scripts_auto_execute,
-        "frames": {},
-    }
-    for frame in json.loads(sys.argv[3]):
-        bpy.context.scene.frame_set(frame)
-        ev = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-        me = ev.to_mesh()
-        co = np.empty(3 * len(me.vertices), dtype=np.float32)
-        me.vertices.foreach_get("co", co)
-        ev.to_mesh_clear()
-        report["frames"][str(frame)] = co.tolist()
-    with open(out, "w") as f:
-        json.dump(report, f)
-""")
 FRAMES = (1, 7, 13, 20, 31, 40)
 
 
@@ -591,19 +560,11 @@ def test_saved_sampled_rig_plays_without_the_extension(api, tmp_path):
     assert np.abs(here[40] - here[1]).max() > 0.5
     path = tmp_path / "parts_rig.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    out, script = tmp_path / "child.json", tmp_path / "child.py"
-    script.write_text(CHILD)
-    user = tmp_path / "empty-user-resources"
-    user.mkdir()
-    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
-    subprocess.run([sys.executable, str(script), str(path), str(out), json.dumps(FRAMES)],
-                   env=env, check=True, timeout=120, capture_output=True)
-    child = json.loads(out.read_text())
+    child, there = play_without_extension(tmp_path, path, "Arm", FRAMES)
     assert not child["extension_enabled"] and not child["dmorph_registered"]
     assert child["auto_exec"] is False
     for frame in FRAMES:
-        there = np.array(child["frames"][str(frame)], dtype=np.float32).reshape(-1, 3)
-        assert np.array_equal(there, here[frame]), frame
+        assert np.array_equal(there[frame], here[frame]), frame
 
 
 # ---------------------------------------------------------------- the demo's creatures
