@@ -155,7 +155,9 @@ def default_schedule(iterations=4):
     triangles folded against 5.6%; FAUST person to person 0.0051 against
     0.0063; made cat onto dog 0.0023 against 0.0041; markers kept within
     0.0001 against 0.001, in about the same time (both reuse factors as
-    :func:`correspond` does: two factorisations a run).
+    :func:`correspond` does: two factorisations a run). Folded shares here
+    are from before the fold repair :func:`correspond` now runs after the
+    last solve (module notes), which lowers them further.
 
     Parameters
     ----------

@@ -138,10 +138,10 @@ def not_met(figure):
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param("scape", marks=not_met("0.0068 of the diagonal")),
-    pytest.param("tosca-cat", marks=not_met("0.0185 (the unmarked tail lands on the back; "
-                                            "median 0.012)")),
-    pytest.param("tosca-dog", marks=not_met("0.0133")),
+    pytest.param("scape", marks=not_met("0.0068 of the diagonal (0.0057 with w_rotation=0.3)")),
+    pytest.param("tosca-cat", marks=not_met("0.0185 (0.0168 with w_rotation=0.3); median "
+                                            "0.012, the unmarked tail lies on the back")),
+    pytest.param("tosca-dog", marks=not_met("0.0133 (0.0117 with w_rotation=0.3)")),
 ])
 def test_vertex_to_its_true_place(name):
     """Mean distance of template vertex i to pose B's vertex i < 0.5% of the diagonal."""
@@ -157,9 +157,10 @@ def test_pose_on_decimated_surface(name):
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param("scape", marks=not_met("110 of 25000 triangles (0.44%)")),
-    pytest.param("tosca-cat", marks=not_met("about 3% of the triangles")),
-    pytest.param("tosca-dog", marks=not_met("about 2.6% of the triangles")),
+    pytest.param("scape", marks=not_met("0.16% of 25,000 triangles (0.44% before the fold "
+                                        "repair)")),
+    pytest.param("tosca-cat", marks=not_met("2.8% of 55,712 triangles, mostly the tail")),
+    pytest.param("tosca-dog", marks=not_met("1.4% of 50,528 triangles")),
 ])
 def test_pose_no_flipped_triangles(name):
     """No triangle faces away from the true surface (the undecimated B); see
@@ -174,7 +175,8 @@ def test_horse_on_camel_surface():
     assert figures["surface"] < 0.0027, figures
 
 
-@not_met("407 of 16843 triangles (2.4%), on toes, ears and the tail")
+@not_met("2.1% of 16,843 triangles, in clusters on toes, ears and the tail "
+         "off the camel's surface")
 def test_horse_camel_no_flipped_triangles():
     figures = horse_camel()
     assert figures["flipped"] == 0, figures
