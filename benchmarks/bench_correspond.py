@@ -52,6 +52,31 @@ closest point to the triangle's centroid (the report's ``flipped``);
 itself scores 0 (against the decimated B it does not: there thin parts are
 collapsed, and the truth's own triangles score 0.7% on SCAPE).
 
+Measured here (2 shared cores, busy; ``--only scape-0-3-dec,horse-camel,
+tosca-cat-0-1-dec,tosca-dog-0-1-dec --schedules default,rot``), ours with
+the defaults against trimesh's defaults; error = true error, or held-out
+markers for horse -> camel; dist = mean distance to the target; shares of
+the diagonal; RSS = MB the solve adds to a child's peak:
+
+    case                ours s  trimesh s  speed-up   error ours / tm    dist ours / tm     folded ours / tm  RSS ours / tm
+    SCAPE 0 -> dec 3      3.2     15.2       4.7x     0.0068 / 0.0092   0.00021 / 0.00180   0.11% / 8.5%      145 / 1177
+    horse -> camel        2.6      8.3       3.2x     0.0343 / 0.0389   0.00048 / 0.00269   2.1%  / 4.1%      117 /  710
+    TOSCA cat 0 -> dec 1  8.8     40.6       4.6x     0.0185 / 0.0174   0.00028 / 0.00147   2.7%  / 11%       332 / 2275
+    TOSCA dog 0 -> dec 1  8.1     32.4       4.0x     0.0133 / 0.0137   0.00019 / 0.00179   1.4%  / 9.9%      301 / 1955
+
+With ``rot`` (``w_rotation=0.3``) the true errors are 0.0057, 0.0168 and
+0.0117, every one below trimesh's, in 3.9, 10.2 and 9.3 s. So: the 28k-vertex
+TOSCA cat wraps in under 20 s; ours is closer to the surface (5-9x), folds
+far less and needs 6-8x less memory; the true error is lower on SCAPE and the
+dog, and on the cat only with ``rot``; but the speed-up is 3-5x, not the 10x
+the issue asks. Where ours spends it (SCAPE, 3.2 s): two CHOLMOD
+factorisations of the 37,500-unknown system (vertices and Sumner's normal
+vertices) 0.85 s, 25 closest-point queries 1.2 s, 68 back-substitutions (in
+the preconditioned CG of the later iterations) 0.4 s. Solving the
+markers-only step by CG on the next level's factor (one factorisation a run)
+was tried and saved nothing on SCAPE: the CG sweeps cost as much as the
+factorisation.
+
 Cases: made creatures (cat template onto a 1:4 re-tessellated, moved dog;
 true answer known by construction) at three resolutions, always; then, when
 ``../shared/data`` is present (research data, not redistributable), horse →
