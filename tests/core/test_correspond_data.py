@@ -49,7 +49,7 @@ def test_horse_onto_camel():
     rep = result.report
     assert rep["mean_distance_rel"] < 1e-3 and rep["coverage_max_rel"] < 0.02, rep   # 0.0005, 0.011
     assert rep["marker_max"] / rep["target_diagonal"] < 0.005, rep
-    assert rep["flipped"] < 0.035, rep                                                 # 0.024
+    assert rep["flipped"] < 0.035, rep                                  # 0.021 (0.024 unrepaired)
     # Measured 0.034: these pairs (toes, ears) are where the shapes differ most.
     assert held_out_error(result, Vc, pairs[107:]).mean() < 0.045
 
