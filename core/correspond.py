@@ -423,6 +423,12 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
     repeated ``rounds`` times or until no region gains. Parts on the wrong
     sheet of the target (a tail lying on the back) are not mended this way:
     their regions gain nothing and stay as the solve left them.
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+    folded : (m,) bool array
+        Triangles of the returned ``X`` still facing away.
     """
     from scipy.sparse.csgraph import connected_components
 
@@ -467,7 +473,7 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
         X[take] = trial[take]
         accepted = better[face_region[touched]]
         folded[touched[accepted]] = trial_folded[accepted]
-    return X
+    return X, folded
 
 
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
@@ -773,8 +779,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
 
     X = Y[:n]
     if untangle > 0:
-        X = _untangle(X, F_template, surface, is_marker, untangle, untangle_rings,
-                      untangle_smooth)
+        X, folded = _untangle(X, F_template, surface, is_marker, untangle, untangle_rings,
+                              untangle_smooth)
+    else:
+        folded = _facing_away(X, F_template, surface)
     closest, cfaces, valid, _ = find_closest(X)
     dist = surface.distances(X)
     # Figures over the vertices of the surface: a loose vertex (in no
@@ -784,7 +792,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     wrapped = SurfaceQuery(X, F_template, neighbours)
     coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
     # Folded triangles: facing away from the target surface they lie on.
-    flipped = float(np.mean(_facing_away(X, F_template, surface)))
+    flipped = float(np.mean(folded))
     marker_err = np.linalg.norm(X[M[:, 0]] - marker_positions, axis=1) if len(M) else np.zeros(1)
 
     out = X * unit + centre

@@ -286,16 +286,17 @@ def test_untangle_mends_a_pleat_and_keeps_the_rest():
     assert before.sum() >= 2
     fixed = np.zeros(len(V), dtype=bool)
     fixed[ring[1]] = True
-    out = cc._untangle(X, F, surface, fixed, rounds=5, rings=1, smooth=3)
-    assert not cc._facing_away(out, F, surface).any()
+    out, folded = cc._untangle(X, F, surface, fixed, rounds=5, rings=1, smooth=3)
+    assert not cc._facing_away(out, F, surface).any() and not folded.any()
     moved = np.any(out != X, axis=1)
     assert moved.any() and surface.distances(out[moved]).max() < 1e-9  # back on the surface
     far = np.linalg.norm(V - V[i], axis=1) > 0.6
     np.testing.assert_array_equal(out[far], X[far])
     np.testing.assert_array_equal(out[ring[1]], X[ring[1]])
     # Off: the fold stays; the report counts it.
-    assert cc._untangle(X, F, surface, fixed, rounds=0, rings=1, smooth=3)[i].tolist() \
-        == X[i].tolist()
+    kept, folded = cc._untangle(X, F, surface, fixed, rounds=0, rings=1, smooth=3)
+    assert kept[i].tolist() == X[i].tolist()
+    np.testing.assert_array_equal(folded, before)
 
 
 def test_rotation_term_holds_a_bent_pose():
