@@ -69,7 +69,10 @@ With ``rot`` (``w_rotation=0.3``) the true errors are 0.0057, 0.0168 and
 TOSCA cat wraps in under 20 s; ours is closer to the surface (5-9x), folds
 far less and needs 6-8x less memory; the true error is lower on SCAPE and the
 dog, and on the cat only with ``rot``; but the speed-up is 3-5x, not the 10x
-the issue asks. Where ours spends it (SCAPE, 3.2 s): two CHOLMOD
+the issue asks. At the speed end, ``fast`` (one ICP iteration per level)
+took 1.8 s on SCAPE (7.3x, true error 0.0078, still below trimesh's 0.0092,
+but 2.0% of triangles folded) and 1.4 s on horse -> camel (5.2x, held-out
+0.0361 against 0.0389). Where ours spends it (SCAPE, 3.2 s): two CHOLMOD
 factorisations of the 37,500-unknown system (vertices and Sumner's normal
 vertices) 0.85 s, 25 closest-point queries 1.2 s, 68 back-substitutions (in
 the preconditioned CG of the later iterations) 0.4 s. Solving the
@@ -86,7 +89,7 @@ out), cat → lion (every 5th of 55 pairs held out), the low-poly cat → dog
 FAUST person 0 → person 2 (shared numbering: true error), TOSCA cat 0 → 1.
 
     .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...]
-        [--schedules default,paper] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
+        [--schedules default,paper,rot,fast] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
         [--json FILE]
 """
 
@@ -322,6 +325,9 @@ def run_ours(case, schedule_name):
     if schedule_name == "paper":
         # The paper as written: its weights, the 90 degree test, one-way closest points.
         options = dict(schedule=cc.paper_schedule(), max_angle=90.0, reverse=0.0)
+    elif schedule_name == "fast":
+        # One ICP iteration per level: the speed end of default_schedule(iterations).
+        options = dict(schedule=cc.default_schedule(1))
     elif schedule_name == "rot":
         # The defaults plus the nearest-rotation term, for poses of one body.
         options = dict(w_rotation=0.3)
@@ -467,7 +473,7 @@ def main(argv=None):
     parser.add_argument("--only", help="comma-separated case names: " + ", ".join(CASES))
     parser.add_argument("--schedules", default="default,paper",
                         help="ours to run, comma-separated: default, paper (the paper as written), "
-                        "rot (the defaults with w_rotation=0.3)")
+                        "rot (the defaults with w_rotation=0.3), fast (one iteration per level)")
     parser.add_argument("--no-trimesh", action="store_true", help="skip trimesh's runs")
     parser.add_argument("--trimesh-repeat", type=int, default=1,
                         help="run each of trimesh's w_C levels this many times")
@@ -508,8 +514,9 @@ def main(argv=None):
             rows.append(row)
             by_method[method] = row
             print_row(row, one_factor)
-        if "trimesh" in by_method and "default" in by_method:
-            pairs.append((name, by_method["default"], by_method["trimesh"]))
+        if "trimesh" in by_method:
+            pairs.extend((name, ours, by_method["trimesh"]) for method, ours in by_method.items()
+                         if method != "trimesh")
     print()
     print("true: mean distance of every vertex to where it truly belongs; held: mean error at "
           "marker pairs the fit never saw; dist/distmax: template to target surface; marker: "
@@ -520,8 +527,8 @@ def main(argv=None):
           "set of a child process holding only the case; MB: tracemalloc peak (--traced).")
     if pairs:
         print()
-        print("ours (default) against trimesh.registration.nricp_sumner, same pair, same markers:")
-        head = (f"{'case':17} {'ours s':>7} {'tm s':>7} {'speed-up':>8} {'error':>7} {'ours':>8} "
+        print("ours against trimesh.registration.nricp_sumner, same pair, same markers:")
+        head = (f"{'case':17} {'ours':7} {'ours s':>7} {'tm s':>7} {'speed-up':>8} {'error':>7} {'ours':>8} "
                 f"{'trimesh':>8} {'ratio':>6} {'dist ours':>9} {'dist tm':>8} {'ratio':>6} "
                 f"{'flip ours':>9} {'flip tm':>8} {'RSS ours':>8} {'RSS tm':>7}")
         print(head)
@@ -529,7 +536,7 @@ def main(argv=None):
         for name, ours, theirs in pairs:
             kind = "true" if "true_mean" in ours else "held" if "held_mean" in ours else "dist"
             key = {"true": "true_mean", "held": "held_mean", "dist": "mean_distance"}[kind]
-            line = (f"{name:17} {ours['seconds']:7.2f} {theirs['seconds']:7.2f} "
+            line = (f"{name:17} {ours['schedule']:7} {ours['seconds']:7.2f} {theirs['seconds']:7.2f} "
                     f"{fmt(ratio(theirs['seconds'], ours['seconds']), 7, 1)}x {kind:>7} "
                     f"{fmt(ours[key], 8)} {fmt(theirs[key], 8)} {fmt(ratio(ours[key], theirs[key]), 6, 2)} "
                     f"{fmt(ours['mean_distance'], 9, 5)} {fmt(theirs['mean_distance'], 8, 5)} "
