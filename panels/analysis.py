@@ -6,6 +6,7 @@ the paper's Fig. 3a) and the buttons. It only draws."""
 import bpy
 from bpy.props import EnumProperty
 from ..bridge.context import active_template as _template
+from .status import draw_status
 
 
 class DMORPH_UL_analysis(bpy.types.UIList):
@@ -110,24 +111,7 @@ class VIEW3D_PT_dmorph_analysis(bpy.types.Panel):
                                f"({item.nearest_distance:.4g})")
                 box.label(text=f"from {item.source}")
             box.operator("dmorph.analysis_export", icon='EXPORT')
-        if settings.status:
-            icon = 'ERROR' if settings.status.startswith("Error") else 'INFO'
-            for line in _wrap(settings.status, 60):
-                layout.label(text=line, icon=icon)
-                icon = 'BLANK1'
-
-
-def _wrap(text, width):
-    words, lines, line = text.split(), [], ""
-    for word in words:
-        if line and len(line) + 1 + len(word) > width:
-            lines.append(line)
-            line = word
-        else:
-            line = f"{line} {word}" if line else word
-    if line:
-        lines.append(line)
-    return lines
+        draw_status(layout, settings.status, 60)
 
 
 classes = (DMORPH_UL_analysis, VIEW3D_PT_dmorph_analysis)

@@ -4,10 +4,13 @@ pairs (a list of the template's ``marker.*`` groups flagging those with no
 partner), the fit settings with the paper's weights, the Wrap button and the
 stored fit report. It only draws."""
 
+import textwrap
+
 import bpy
 
 from ..bridge.markers import MARKER_PREFIX
 from ..bridge.context import active_template as _template
+from .status import draw_status
 
 
 def _target(context, template):
@@ -128,26 +131,10 @@ class VIEW3D_PT_dmorph_correspond(bpy.types.Panel):
             report = fit_report(ob, name)
             box = layout.box()
             box.label(text=f"Fit '{name}'", icon='SHAPEKEY_DATA')
-            for line in _wrap(summary(report), 48):
+            for line in textwrap.wrap(summary(report), 48):
                 box.label(text=line)
-        if settings.status and (not shown or settings.status.startswith("Error")):
-            icon = 'ERROR' if settings.status.startswith("Error") else 'INFO'
-            for line in _wrap(settings.status, 48):
-                layout.label(text=line, icon=icon)
-                icon = 'BLANK1'
-
-
-def _wrap(text, width):
-    words, lines, line = text.split(), [], ""
-    for word in words:
-        if line and len(line) + 1 + len(word) > width:
-            lines.append(line)
-            line = word
-        else:
-            line = f"{line} {word}" if line else word
-    if line:
-        lines.append(line)
-    return lines
+        if not shown or settings.status.startswith("Error"):
+            draw_status(layout, settings.status)
 
 
 classes = (DMORPH_UL_markers, VIEW3D_PT_dmorph_correspond)

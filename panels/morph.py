@@ -10,6 +10,7 @@ import bpy
 
 from ..properties import slider_prop_name
 from ..bridge.context import active_template as _template
+from .status import draw_status
 
 
 def _draw_value(layout, ob, slider, text=""):
@@ -82,9 +83,7 @@ class VIEW3D_PT_dmorph(bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("dmorph.rig_build", icon='SHAPEKEY_DATA')
         row.operator("dmorph.rig_clear", icon='X')
-        if settings.status:
-            icon = 'ERROR' if settings.status.startswith("Error") else 'INFO'
-            layout.label(text=settings.status, icon=icon)
+        draw_status(layout, settings.status)
 
     @staticmethod
     def _draw_slider(layout, ob, slider):

@@ -4,6 +4,7 @@ marks (which are still missing), the per-bone depth signs and the buttons.
 It only draws; the work is in :mod:`operators.replace`."""
 
 import bpy
+from .status import draw_status
 
 # Rows of the joint list drawn before it folds the rest into a count.
 MAX_ROWS = 40
@@ -85,9 +86,7 @@ class VIEW3D_PT_dmorph_replace(bpy.types.Panel):
         col.operator("dmorph.bind_mesh", icon='MOD_ARMATURE')
         layout.label(text="Driven by a depth-image sequence:")
         layout.operator("dmorph.drive_depth", icon='CAMERA_DATA')
-        if settings.status:
-            layout.label(text=settings.status,
-                         icon='ERROR' if settings.status.startswith("Error") else 'INFO')
+        draw_status(layout, settings.status)
 
 
 classes = (VIEW3D_PT_dmorph_replace,)
