@@ -366,7 +366,8 @@ def test_composite_keeps_the_photo_where_the_render_is_empty(case, tmp_path):
 @pytest.mark.parametrize("given_scale", [False, True], ids=["smallest-scale", "given-scale"])
 def test_noisy_marks_stay_close(case, given_scale):
     """Marks moved by noise of 1% of the height (RMS length of the 2D error per joint),
-    the mark tolerance set to twice that; the scale Taylor's or the true one."""
+    the mark tolerance set to twice that; the scale the likeliest or the true one, then
+    the whole skeleton refined (core.pose.refine)."""
     rng = np.random.default_rng(7)
     px_per_metre = max(PHOTO_SIZE) / PHOTO_ORTHO
     height_px = HEIGHT * px_per_metre
@@ -386,8 +387,11 @@ def test_noisy_marks_stay_close(case, given_scale):
     print(f"noisy marks, {'given' if given_scale else 'smallest'} scale (2D noise RMS "
           f"{100 * noise_rms:.2f}% of the height): joint error mean {100 * err.mean():.3f}% "
           f"max {100 * err.max():.3f}%, IoU {iou:.4f}")
-    assert err.mean() < 0.05
-    assert iou >= 0.75
+    # Measured with the refinement: mean 3.21% / 2.84%, max 6.5% / 5.6%, IoU 0.887 / 0.891
+    # (Taylor alone: mean 4.26% / 3.99%, max 8.9% / 9.5%, IoU 0.827 / 0.884).
+    assert err.mean() < 0.04
+    assert err.max() < 0.08
+    assert iou >= 0.85
 
 
 def test_missing_marks_are_listed_and_refused(case):

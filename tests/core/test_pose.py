@@ -2,6 +2,8 @@
 """core.pose: Taylor's scaled orthographic reconstruction, joints of a bone
 tree, rotations for posing, on made skeletons whose answer is known."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -104,7 +106,7 @@ def test_given_scale_recovers_any_pose(humanoid):
     signs = pose.depth_signs(tree, cam)
     exact = pose.reconstruct(tree, points, signs, scale=2.0)
     assert np.abs(exact.joints - cam).max() < 1e-6
-    flat = pose.reconstruct(tree, points, signs)
+    flat = pose.reconstruct(tree, points, signs, refine=False)
     assert flat.scale < 2.0
     assert flat.slack.min() == 0.0  # the smallest scale puts one segment in the plane
 
@@ -125,8 +127,9 @@ def test_flipping_one_sign_mirrors_that_segment_only(humanoid):
     assert np.allclose(a.joints[others], b.joints[others])
 
 
-def test_noise_of_one_percent_of_the_height(humanoid):
-    """Measured, not ideal: depth is ill-conditioned for segments near the image plane,
+def test_noise_of_one_percent_of_the_height_taylor_alone(humanoid):
+    """Taylor's closed form alone (refine=False). Measured, not ideal: depth is
+    ill-conditioned for segments near the image plane,
     so 2D noise of 1% of the height gives a few % of 3D error; the tolerance keeps the
     short segments from inflating the scale."""
     tree = humanoid["tree"]
@@ -136,14 +139,95 @@ def test_noise_of_one_percent_of_the_height(humanoid):
         cam = posed_camera_joints(humanoid, random_pose(seed, len(humanoid["names"])))
         signs = pose.depth_signs(tree, cam)
         noisy = cam[:, :2] + rng.normal(scale=0.018 / np.sqrt(2), size=(tree.n_joints, 2))
-        rec = pose.reconstruct(tree, noisy, signs, tolerance=0.036)
+        rec = pose.reconstruct(tree, noisy, signs, tolerance=0.036, refine=False)
         errors.append(np.linalg.norm(rec.joints - cam, axis=1).mean() / 1.8)
-        taylor = pose.reconstruct(tree, noisy, signs)
+        taylor = pose.reconstruct(tree, noisy, signs, refine=False)
         errors_taylor.append(np.linalg.norm(taylor.joints - cam, axis=1).mean() / 1.8)
     print(f"1% noise: mean joint error {100 * np.mean(errors):.2f}% of the height with a "
           f"2% tolerance, {100 * np.mean(errors_taylor):.2f}% with Taylor's bare scale")
     assert np.mean(errors) < 0.05
     assert np.mean(errors) < np.mean(errors_taylor)
+
+
+def noisy_cases(humanoid, seeds, noise=0.01):
+    """(truth (J, 3), noisy marks (J, 2), true signs) per seed: 2D noise of ``noise`` of the
+    height (RMS length of the 2D error per joint)."""
+    tree = humanoid["tree"]
+    for seed in seeds:
+        rng = np.random.default_rng(100 + seed)
+        cam = posed_camera_joints(humanoid, random_pose(seed, len(humanoid["names"])))
+        noisy = cam[:, :2] + rng.normal(scale=noise * 1.8 / np.sqrt(2), size=(tree.n_joints, 2))
+        yield cam, noisy, pose.depth_signs(tree, cam)
+
+
+def test_refinement_of_noisy_marks_beats_taylor(humanoid):
+    """The default: the likeliest scale, then the whole rigid skeleton fitted to all the
+    marks. Measured on these 20 poses: mean joint error 3.77% of the height (Taylor with
+    the same tolerance 4.38%), worst joint 15.6% (18.3%). Depth near the image plane
+    stays ill-conditioned (a segment of length l whose image is off by e has its depth
+    off by about sqrt(2 l e)), so the issue's 1% is out of reach at this noise."""
+    tree = humanoid["tree"]
+    refined, taylor, worst_refined, worst_taylor = [], [], [], []
+    for cam, noisy, signs in noisy_cases(humanoid, range(20)):
+        rec = pose.reconstruct(tree, noisy, signs, tolerance=0.036)
+        start = pose.reconstruct(tree, noisy, signs, tolerance=0.036, refine=False)
+        assert rec.refined and not start.refined
+        e = np.linalg.norm(rec.joints - cam, axis=1) / 1.8
+        e0 = np.linalg.norm(start.joints - cam, axis=1) / 1.8
+        refined.append(e.mean())
+        taylor.append(e0.mean())
+        worst_refined.append(e.max())
+        worst_taylor.append(e0.max())
+        # Rigid bones: every segment keeps its length, the root stays at the origin.
+        lengths = np.linalg.norm(rec.joints[tree.segment_end] - rec.joints[tree.segment_start],
+                                 axis=1)
+        assert np.allclose(lengths, tree.segment_length, rtol=1e-9)
+        assert np.allclose(rec.joints[tree.root_joint], 0.0)
+        # The fitted projection stays near the marks (noise 0.018 per joint).
+        fitted = rec.scale * rec.joints[:, :2] + rec.root_point
+        assert np.allclose(np.linalg.norm(fitted - noisy, axis=1), rec.reprojection)
+        assert np.sqrt(np.mean(rec.reprojection ** 2)) < 0.018
+    print(f"1% noise: mean joint error {100 * np.mean(refined):.2f}% refined, "
+          f"{100 * np.mean(taylor):.2f}% Taylor; worst {100 * np.max(worst_refined):.2f}% "
+          f"against {100 * np.max(worst_taylor):.2f}%")
+    assert np.mean(refined) < 0.04
+    assert np.mean(refined) < 0.9 * np.mean(taylor)
+    assert np.max(worst_refined) < 0.17
+
+
+def test_likeliest_scale_is_nearer_the_truth(humanoid):
+    """Taylor's smallest scale is set by the worst noisy segment; the marginal likelihood
+    (every direction integrated out) uses all of them. Measured: mean |s - 1| 0.031
+    against 0.052 for the smallest scale with a 2-sigma tolerance."""
+    tree = humanoid["tree"]
+    ours, smallest = [], []
+    for cam, noisy, signs in noisy_cases(humanoid, range(20)):
+        ours.append(abs(pose.likeliest_scale(tree, noisy, noise=0.018) - 1.0))
+        smallest.append(abs(pose.smallest_scale(tree, noisy, tolerance=0.036) - 1.0))
+    print(f"scale error: likeliest {np.mean(ours):.4f}, smallest {np.mean(smallest):.4f}")
+    assert np.mean(ours) < 0.8 * np.mean(smallest)
+    # No noise: Taylor's scale.
+    cam, _, _ = next(noisy_cases(humanoid, [0]))
+    assert pose.likeliest_scale(tree, cam[:, :2], noise=0.0) == pose.smallest_scale(tree,
+                                                                                 cam[:, :2])
+
+
+def test_refinement_keeps_exact_marks_and_honours_the_signs(humanoid):
+    tree = humanoid["tree"]
+    cam = posed_camera_joints(humanoid, random_pose(2, len(humanoid["names"])))
+    signs = pose.depth_signs(tree, cam)
+    rec = pose.reconstruct(tree, cam[:, :2], signs)
+    assert rec.refined and np.abs(rec.joints - cam).max() < 1e-6 * 1.8
+    # Noisy marks: the depths keep the given signs wherever they are not tiny.
+    for cam, noisy, signs in noisy_cases(humanoid, range(5)):
+        rec = pose.reconstruct(tree, noisy, signs, tolerance=0.036)
+        wrong = rec.signs * rec.depths < 0
+        assert np.all(np.abs(rec.depths[wrong]) < 0.02)
+    # A tree made by hand without rest joints is not refined.
+    bare = dataclasses.replace(tree, rest_joints=None)
+    assert not pose.reconstruct(bare, noisy, signs, tolerance=0.036).refined
+    with pytest.raises(pose.PoseError, match="rest joints"):
+        pose.refine(bare, noisy, pose.reconstruct(bare, noisy, signs))
 
 
 def test_clear_errors(humanoid):
