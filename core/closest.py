@@ -18,6 +18,15 @@ is a candidate search, not a proof: a point near the middle of a long sliver
 whose corners and centroid are all far can miss it and get a slightly
 farther point; on the test meshes the answers equal brute force over every
 triangle.
+
+Speed: the closest-point test runs on one contiguous array per coordinate
+(the triangles' corners, edges and normals stored as rows, gathered in one
+``np.take``), the k nearest-centroid candidates of a query meet it by
+broadcasting instead of repeating it, and the ring triangles already among
+those candidates (two in three on SCAPE) are not tested again. The sums are
+done in the order numpy's ``einsum`` does them, so the answers are the same
+to the last bit as those of the plain per-pair version; measured on SCAPE
+(12,500 queries against the decimated pose) 67 -> 37 ms per query.
 """
 
 import numpy as np
@@ -33,27 +42,36 @@ def _dot(a, b):
     return np.einsum("ij,ij->i", a, b)
 
 
-def closest_points_on_triangles(P, A, B, C):
-    """Closest point of each triangle to each point, pairwise.
+def _dot3(x, y):
+    """Dot products of 3-vectors given as coordinate sequences. The order of
+    the sums is einsum's (``(x0 y0 + x2 y2) + x1 y1``), so the answers are
+    the same to the last bit as those of ``np.einsum("ij,ij->i")``."""
+    return (x[0] * y[0] + x[2] * y[2]) + x[1] * y[1]
 
-    Parameters
-    ----------
-    P, A, B, C : (q, 3) float arrays
-        Query points and the corners of the triangle paired with each.
+
+def _closest_on_triangles(p, a, b, c, ab, ac):
+    """Closest points and squared distances, one coordinate array at a time.
+
+    Each argument is a sequence of the 3 coordinate arrays of the query
+    points, the triangles' corners ``A, B, C`` and edges ``AB = B - A``,
+    ``AC = C - A``: arrays that broadcast together, so a query meets its k
+    candidate triangles as ``(q, 1)`` against ``(q, k)`` without being
+    repeated k times, and every array is contiguous, which numpy's
+    element-wise loops run fastest on.
 
     Returns
     -------
-    X : (q, 3) float64 array
-        Closest point on triangle ``(A[i], B[i], C[i])`` to ``P[i]``.
-        Degenerate triangles give their closest corner or edge point.
+    X : tuple of 3 arrays
+        Coordinates of the closest points, broadcast shape.
+    d2 : array
+        Squared distances.
     """
-    P, A, B, C = (np.asarray(a, dtype=np.float64) for a in (P, A, B, C))
-    ab, ac, ap = B - A, C - A, P - A
-    d1, d2 = _dot(ab, ap), _dot(ac, ap)
-    bp = P - B
-    d3, d4 = _dot(ab, bp), _dot(ac, bp)
-    cp = P - C
-    d5, d6 = _dot(ab, cp), _dot(ac, cp)
+    ap = [p[i] - a[i] for i in range(3)]
+    d1, d2 = _dot3(ab, ap), _dot3(ac, ap)
+    bp = [p[i] - b[i] for i in range(3)]
+    d3, d4 = _dot3(ab, bp), _dot3(ac, bp)
+    cp = [p[i] - c[i] for i in range(3)]
+    d5, d6 = _dot3(ab, cp), _dot3(ac, cp)
     va = d3 * d6 - d5 * d4
     vb = d5 * d2 - d1 * d6
     vc = d1 * d4 - d3 * d2
@@ -77,15 +95,48 @@ def closest_points_on_triangles(P, A, B, C):
         v, w = np.where(at_b, 1.0, v), np.where(at_b, 0.0, w)
         at_a = (d1 <= 0) & (d2 <= 0)
         v, w = np.where(at_a, 0.0, v), np.where(at_a, 0.0, w)
-        X = A + ab * v[:, None] + ac * w[:, None]
-    bad = ~np.isfinite(X).all(axis=1)
+        X = tuple(a[i] + ab[i] * v + ac[i] * w for i in range(3))
+        dist2 = ((X[0] - p[0]) ** 2 + (X[1] - p[1]) ** 2) + (X[2] - p[2]) ** 2
+    bad = ~np.isfinite(dist2)
     if bad.any():
         # Zero-length edges of a degenerate triangle: fall back to its
         # nearest corner, which is finite and at worst a little farther.
-        corners = np.stack([A[bad], B[bad], C[bad]], axis=1)
-        d = np.linalg.norm(corners - P[bad][:, None], axis=2)
-        X[bad] = corners[np.arange(bad.sum()), np.argmin(d, axis=1)]
-    return X
+        shape = dist2.shape
+        flat = np.flatnonzero(bad.ravel())
+
+        def rows(coords):  # (len(flat), 3): the coordinates at the bad places
+            return np.stack([np.broadcast_to(x, shape).ravel()[flat] for x in coords], axis=1)
+
+        P = rows(p)
+        corners = np.stack([rows(x) for x in (a, b, c)], axis=1)
+        pick = np.argmin(np.linalg.norm(corners - P[:, None], axis=2), axis=1)
+        Xbad = corners[np.arange(len(flat)), pick]
+        X = [np.array(np.broadcast_to(x, shape)) for x in X]
+        dist2 = np.array(dist2)
+        for i in range(3):
+            X[i].ravel()[flat] = Xbad[:, i]
+        dist2.ravel()[flat] = np.sum((Xbad - P) ** 2, axis=1)
+        X = tuple(X)
+    return X, dist2
+
+
+def closest_points_on_triangles(P, A, B, C):
+    """Closest point of each triangle to each point, pairwise.
+
+    Parameters
+    ----------
+    P, A, B, C : (q, 3) float arrays
+        Query points and the corners of the triangle paired with each.
+
+    Returns
+    -------
+    X : (q, 3) float64 array
+        Closest point on triangle ``(A[i], B[i], C[i])`` to ``P[i]``.
+        Degenerate triangles give their closest corner or edge point.
+    """
+    P, A, B, C = (np.asarray(a, dtype=np.float64) for a in (P, A, B, C))
+    X, _ = _closest_on_triangles(P.T, A.T, B.T, C.T, (B - A).T, (C - A).T)
+    return np.column_stack(X)
 
 
 class SurfaceQuery:
@@ -113,6 +164,13 @@ class SurfaceQuery:
             raise ValueError("cannot query a surface with no triangles")
         self.neighbours = max(1, min(int(neighbours), m))
         self.face_normals = face_normals(self.V, self.F)
+        # Per triangle, its corners, edges AB and AC and unit normal, one row
+        # per coordinate (18, m): one gather brings everything a candidate
+        # test reads, each coordinate contiguous.
+        corners = self.V[self.F]
+        self._packed = np.ascontiguousarray(np.concatenate(
+            [corners[:, 0], corners[:, 1], corners[:, 2], corners[:, 1] - corners[:, 0],
+             corners[:, 2] - corners[:, 0], self.face_normals], axis=1).T)
         # Vertex -> triangles as CSR: row v lists the triangles using v.
         inc = sp.csr_matrix((np.ones(3 * m), (self.F.ravel(), np.repeat(np.arange(m), 3))),
                             shape=(len(self.V), m))
@@ -123,16 +181,24 @@ class SurfaceQuery:
         self._vertex_tree = cKDTree(self.V[used])
         self._centroid_tree = cKDTree(self.V[self.F].mean(axis=1))
 
-    def _candidates_distance(self, P, normals, cos_min, faces):
-        """Closest points and squared distances (masked by normals) for pairs."""
-        P_rep = P if faces.ndim == 1 else np.repeat(P, faces.shape[1], axis=0)
-        flat = faces.ravel()
-        tri = self.V[self.F[flat]]
-        X = closest_points_on_triangles(P_rep, tri[:, 0], tri[:, 1], tri[:, 2])
-        d2 = np.sum((X - P_rep) ** 2, axis=1)
+    def _candidates(self, P, normals, cos_min, faces):
+        """Closest points and squared distances (masked by normals) of queries
+        against candidate triangles.
+
+        ``faces`` is (q, k) (k candidates per query: the queries broadcast, no
+        copies) or (q,) (one per query, the queries already repeated).
+        Returns the points' coordinates (3 arrays) and squared distances,
+        each shaped like ``faces``.
+        """
+        # One gather of every candidate's corners and normal, in columns.
+        cols = np.take(self._packed, faces, axis=1)
+        p = [P[:, a, None] if faces.ndim == 2 else P[:, a] for a in range(3)]
+        X, d2 = _closest_on_triangles(p, cols[0:3], cols[3:6], cols[6:9], cols[9:12],
+                                      cols[12:15])
         if normals is not None:
-            n_rep = normals if faces.ndim == 1 else np.repeat(normals, faces.shape[1], axis=0)
-            d2 = np.where(_dot(self.face_normals[flat], n_rep) > cos_min, d2, np.inf)
+            nq = [normals[:, a, None] if faces.ndim == 2 else normals[:, a] for a in range(3)]
+            agree = _dot3(cols[15:18], nq)
+            d2 = np.where(agree > cos_min, d2, np.inf)
         return X, d2
 
     def query(self, P, normals=None, max_angle=90.0):
@@ -168,11 +234,10 @@ class SurfaceQuery:
         # Candidates 1: the triangles with the nearest centroids, (q, k).
         _, near_faces = self._centroid_tree.query(P, k=self.neighbours)
         near_faces = near_faces.reshape(q, -1)
-        Xc, d2c = self._candidates_distance(P, normals, cos_min, near_faces)
-        k = near_faces.shape[1]
-        best_c = np.argmin(d2c.reshape(q, k), axis=1)
-        flat_c = rows * k + best_c
-        best_X, best_d2 = Xc[flat_c], d2c[flat_c]
+        Xc, d2c = self._candidates(P, normals, cos_min, near_faces)
+        best_c = np.argmin(d2c, axis=1)
+        best_X = np.column_stack([x[rows, best_c] for x in Xc])
+        best_d2 = d2c[rows, best_c]
         best_face = near_faces[rows, best_c]
 
         # Candidates 2: the ring of the nearest vertex, ragged, in query order.
@@ -182,10 +247,18 @@ class SurfaceQuery:
         starts, counts = self._ptr[nv], self._ptr[nv + 1] - self._ptr[nv]
         group_start = np.cumsum(counts) - counts
         pair_query = np.repeat(rows, counts)
-        ring = self._faces[np.repeat(starts, counts) + np.arange(counts.sum())
-                           - np.repeat(group_start, counts)]
-        Xr, d2r = self._candidates_distance(P[pair_query], None if normals is None
-                                            else normals[pair_query], cos_min, ring)
+        ring = self._faces[np.repeat(starts - group_start, counts) + np.arange(counts.sum())]
+        # Most of the ring (two in three pairs on SCAPE) is among the nearest
+        # centroids' triangles already: same point, same distance, and the
+        # ring only wins when strictly nearer, so those pairs are skipped.
+        fresh = np.flatnonzero(~(near_faces[pair_query] == ring[:, None]).any(axis=1))
+        fq = pair_query[fresh]
+        Xf, d2f = self._candidates(P[fq], None if normals is None else normals[fq],
+                                   cos_min, ring[fresh])
+        Xr = np.zeros((len(ring), 3))
+        Xr[fresh] = np.column_stack(Xf)
+        d2r = np.full(len(ring), np.inf)
+        d2r[fresh] = d2f
         ring_min = np.minimum.reduceat(d2r, group_start)
         # First pair of each group that reaches the minimum.
         hit = np.flatnonzero(d2r == ring_min[pair_query])
@@ -193,9 +266,10 @@ class SurfaceQuery:
         better = ring_min < best_d2
         qs = pair_query[first_hit]
         take = better[qs]
-        best_X[qs[take]] = Xr[first_hit[take]]
-        best_d2[qs[take]] = d2r[first_hit[take]]
-        best_face[qs[take]] = ring[first_hit[take]]
+        pick = first_hit[take]
+        best_X[qs[take]] = Xr[pick]
+        best_d2[qs[take]] = d2r[pick]
+        best_face[qs[take]] = ring[pick]
 
         ok = np.isfinite(best_d2)
         points = np.where(ok[:, None], best_X, P)

@@ -370,6 +370,15 @@ def _face_laplacian(pairs, m):
     return sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W
 
 
+def _diagonal_positions(A):
+    """Index into ``A.data`` of every diagonal entry of a CSC matrix, or None
+    when some are not stored (a loose vertex, in no triangle, has none)."""
+    n = A.shape[0]
+    col = np.repeat(np.arange(n), np.diff(A.indptr))
+    where = np.flatnonzero(A.indices == col)
+    return where if len(where) == n else None
+
+
 def _pcg(A, B, X0, precondition, tol, max_sweeps):
     """Independent preconditioned conjugate-gradient solves ``A X = B``, one
     per column, all advanced together.
@@ -387,19 +396,22 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
     Z = precondition(R)
     P = Z.copy()
     rz = np.sum(R * Z, axis=0)
+    work = np.empty_like(P)  # scratch for the products of each sweep
     for sweep in range(max_sweeps + 1):
         if np.all(np.linalg.norm(R, axis=0) <= limit):
             return X, sweep, True
         if sweep == max_sweeps:
             break
         AP = A @ P
-        pap = np.sum(P * AP, axis=0)
+        pap = np.sum(np.multiply(P, AP, out=work), axis=0)
         alpha = rz / np.where(pap > 0, pap, 1.0)
-        X += P * alpha
-        R -= AP * alpha
+        X += np.multiply(P, alpha, out=work)
+        R -= np.multiply(AP, alpha, out=AP)
         Z = precondition(R)
-        rz_new = np.sum(R * Z, axis=0)
-        P = Z + P * (rz_new / np.where(rz > 0, rz, 1.0))
+        rz_new = np.sum(np.multiply(R, Z, out=work), axis=0)
+        # In place, the same sums as Z + P * beta (a + b is b + a exactly).
+        P *= rz_new / np.where(rz > 0, rz, 1.0)
+        P += Z
         rz = rz_new
     return X, max_sweeps, False
 
@@ -711,7 +723,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             w_rot = float(w_rotation[min(closest_levels, len(w_rotation) - 1)])
         else:
             w_rot = float(w_rotation)
-        base = (phase.w_smooth * GtKG + (phase.w_identity + w_rot) * GtG).tocsr()
+        base = (phase.w_smooth * GtKG + (phase.w_identity + w_rot) * GtG).tocsc()
+        base.sum_duplicates()  # canonical: sorted, one entry per place
+        # Only the diagonal changes between solves: it is added in place on
+        # a copy of the level's matrix (the same sums as base + diag, without
+        # a sparse addition and a conversion per solve).
+        base_diagonal = _diagonal_positions(base)
         for it in range(iterations):
             if cancel is not None and cancel():
                 raise CorrespondenceCancelled(f"correspondence {name}->{target_name} cancelled")
@@ -740,7 +757,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             if phase.w_marker > 0 and len(M):
                 np.add.at(diag_w, M[:, 0], phase.w_marker)
                 np.add.at(rhs, M[:, 0], phase.w_marker * marker_positions)
-            A = (base + sp.diags(diag_w)).tocsc()
+            if base_diagonal is None:
+                A = (base + sp.diags(diag_w)).tocsc()
+            else:
+                A = base.copy()
+                A.data[base_diagonal] += diag_w
             sweeps = 0
             if it == 0 and (factor is None or phase.w_closest > refactor_ratio * factor_closest
                             or (factor_closest == 0 and phase.w_closest > 0)):

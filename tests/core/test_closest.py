@@ -101,3 +101,27 @@ def test_surface_query_on_a_sphere_gives_radial_distances():
     dist = SurfaceQuery(V, F).distances(P)
     # The polyhedron lies within its chord sag (about 1e-3 here) inside the sphere.
     assert np.allclose(dist, np.abs(np.linalg.norm(P, axis=1) - 1.0), atol=3e-3)
+
+
+def test_degenerate_triangles_among_a_surfaces_candidates():
+    """Zero-area triangles (segments, points) among good ones, as decimated
+    and badly exported meshes have: queries near them get finite points, at
+    the distances brute force over every triangle finds."""
+    rng = np.random.default_rng(5)
+    V, F = icosphere(2)
+    segments = np.column_stack([F[:20, 0], F[:20, 0], F[:20, 1]])
+    points_only = np.column_stack([F[20:40, 2]] * 3)
+    F = np.vstack([segments, F, points_only])
+    P = np.vstack([V[F[:40, 0]] * 1.02 + 0.01 * rng.normal(size=(40, 3)),
+                   1.3 * rng.normal(size=(50, 3))])
+    surface = SurfaceQuery(V, F, neighbours=4)
+    points, faces, dist = surface.query(P)
+    assert np.isfinite(points).all() and np.all(faces >= 0)
+    brute = np.min([np.linalg.norm(closest_points_on_triangles(
+        P, *(np.broadcast_to(V[F[j, c]], P.shape) for c in range(3))) - P, axis=1)
+        for j in range(len(F))], axis=0)
+    assert np.allclose(dist, brute, atol=1e-12)
+    assert np.allclose(np.linalg.norm(points - P, axis=1), dist)
+    # The degenerate triangles themselves give finite answers, pairwise too.
+    X = closest_points_on_triangles(P[:40], V[F[:40, 0]], V[F[:40, 1]], V[F[:40, 2]])
+    assert np.isfinite(X).all()
