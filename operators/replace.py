@@ -34,14 +34,16 @@ its PNG holds the colours Blender shows.
 
 Marking error: Taylor's smallest scale ``max d/l`` is set by the worst
 segment, and with noisy marks that is a short one (neck, hips) looking too
-long, which flattens the whole pose. The "Mark Tolerance" (pixels) lets a
-segment look longer than it can by that much (it then lies in the image
-plane) and keeps it from setting the scale. Depth stays ill-conditioned for
-segments near the image plane whatever the scale: measured on the made
+long, which flattens the whole pose. With a "Mark Tolerance" (pixels; best
+about twice the marks' RMS error) the scale is the likeliest one for all
+image lengths at once (``core.pose.likeliest_scale``), and Taylor's pose is
+then refined by least squares over the rigid skeleton (``core.pose.refine``,
+bone lengths exact, the chosen depth signs kept). Depth stays ill-conditioned
+for segments near the image plane whatever the method: measured on the made
 humanoid with 2D noise of 1% of the height (tests/blender/test_replace.py),
-the 3D joints are off by about 4% of the height on average and the
-silhouette IoU drops to 0.83-0.88; with exact marks they are within 0.01%
-and the IoU is 0.998.
+the 3D joints are off by 3.2% of the height on average (2.8% with the scale
+given) and the silhouette IoU is 0.887 (0.891); with exact marks they are
+within 0.01% and the IoU is 0.998.
 
 Everything runs headless from the functions; the operators only call them.
 """
