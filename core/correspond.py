@@ -393,20 +393,22 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
     X = X0.copy()
     R = B - A @ X
     limit = tol * np.maximum(np.linalg.norm(B, axis=0), 1e-300)
+    if np.all(np.linalg.norm(R, axis=0) <= limit):
+        return X, 0, True
     Z = precondition(R)
     P = Z.copy()
     rz = np.sum(R * Z, axis=0)
     work = np.empty_like(P)  # scratch for the products of each sweep
-    for sweep in range(max_sweeps + 1):
-        if np.all(np.linalg.norm(R, axis=0) <= limit):
-            return X, sweep, True
-        if sweep == max_sweeps:
-            break
+    for sweep in range(1, max_sweeps + 1):
         AP = A @ P
         pap = np.sum(np.multiply(P, AP, out=work), axis=0)
         alpha = rz / np.where(pap > 0, pap, 1.0)
         X += np.multiply(P, alpha, out=work)
         R -= np.multiply(AP, alpha, out=AP)
+        if np.all(np.linalg.norm(R, axis=0) <= limit):
+            return X, sweep, True
+        if sweep == max_sweeps:
+            break  # the next direction would go unused: no back-substitution for it
         Z = precondition(R)
         rz_new = np.sum(np.multiply(R, Z, out=work), axis=0)
         # In place, the same sums as Z + P * beta (a + b is b + a exactly).
