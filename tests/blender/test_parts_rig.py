@@ -8,7 +8,7 @@ import importlib
 
 import bmesh
 import bpy
-from dmtest import RecordingLayout, play_without_extension
+from dmtest import RecordingLayout, bend, play_without_extension, tube
 import numpy as np
 import pytest
 
@@ -32,40 +32,10 @@ def api(ext):
 
 # ---------------------------------------------------------------- made meshes
 
-def tube(n_around=16, n_along=41, radius=0.2, length=3.2):
-    """Open tube along z, (V, F)."""
-    t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
-    z = np.linspace(0, length, n_along)
-    V = np.stack([np.tile(radius * np.cos(t), n_along), np.tile(radius * np.sin(t), n_along),
-                  np.repeat(z, n_around)], 1)
-    i = np.arange(n_along - 1)[:, None] * n_around
-    j = np.arange(n_around)[None]
-    a, b = (i + j).ravel(), (i + (j + 1) % n_around).ravel()
-    return V, np.concatenate([np.stack([a, b, b + n_around], 1),
-                              np.stack([a, b + n_around, a + n_around], 1)])
-
-
-def bend(V, z0, rho, theta):
-    """Bend a z-tube at height z0 round an arc of radius rho by angle theta;
-    above the arc the tube is carried rigidly."""
-    y, z = V[:, 1], V[:, 2]
-    s, L = z - z0, rho * theta
-    out = V.copy()
-    arc = (s > 0) & (s <= L)
-    phi = s[arc] / rho
-    out[arc, 1] = -rho + (rho + y[arc]) * np.cos(phi)
-    out[arc, 2] = z0 + (rho + y[arc]) * np.sin(phi)
-    end = s > L
-    r = s[end] - L
-    out[end, 1] = -rho + (rho + y[end]) * np.cos(theta) - r * np.sin(theta)
-    out[end, 2] = z0 + (rho + y[end]) * np.sin(theta) + r * np.cos(theta)
-    return out
-
-
 def bent_tube(api, degrees=120.0, z0=1.4, rho=0.4):
     """A tube object 'Arm' with its end turned by ``degrees`` as shape key
     'Bent'; masks of the base, the end and the joint between."""
-    V, F = tube()
+    V, F = tube(n_around=16, n_along=41)
     M = bend(V, z0, rho, np.radians(degrees))
     ob = api.mesh.new_mesh_object("Arm", V, F)
     api.keys.ensure_basis(ob)

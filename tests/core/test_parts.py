@@ -4,40 +4,10 @@ import pytest
 
 from deformation_morph.core import mesh, parts, regions, rotation
 from deformation_morph.core.meshfile import read_mesh
-from dmtest import shared_data
+from dmtest import bend, shared_data, tube
 
 
 # ---------------------------------------------------------------- made meshes
-
-def tube(n_around=24, n_along=65, radius=0.2, length=3.2):
-    """Open tube along z, (V, F)."""
-    t = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
-    z = np.linspace(0, length, n_along)
-    V = np.stack([np.tile(radius * np.cos(t), n_along), np.tile(radius * np.sin(t), n_along),
-                  np.repeat(z, n_around)], 1)
-    i = np.arange(n_along - 1)[:, None] * n_around
-    j = np.arange(n_around)[None]
-    a, b = (i + j).ravel(), (i + (j + 1) % n_around).ravel()
-    return V, np.concatenate([np.stack([a, b, b + n_around], 1),
-                              np.stack([a, b + n_around, a + n_around], 1)])
-
-
-def bend(V, z0, rho, theta):
-    """Bend a z-tube at height z0 round an arc of radius rho by angle theta
-    (about the x axis); above the arc the tube is carried rigidly."""
-    y, z = V[:, 1], V[:, 2]
-    s, L = z - z0, rho * theta
-    out = V.copy()
-    arc = (s > 0) & (s <= L)
-    phi = s[arc] / rho
-    out[arc, 1] = -rho + (rho + y[arc]) * np.cos(phi)
-    out[arc, 2] = z0 + (rho + y[arc]) * np.sin(phi)
-    end = s > L
-    r = s[end] - L
-    out[end, 1] = -rho + (rho + y[end]) * np.cos(theta) - r * np.sin(theta)
-    out[end, 2] = z0 + (rho + y[end]) * np.sin(theta) + r * np.cos(theta)
-    return out
-
 
 def bent_tube_pair(degrees=120.0, z0=1.4, rho=0.4):
     """A straight tube and the same tube with its end part turned about a
