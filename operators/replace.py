@@ -60,6 +60,7 @@ from mathutils import Matrix
 
 from ..bridge import armature as arm_io
 from ..core import pose as core_pose
+from ..bridge.context import active_armature as _armature
 
 __all__ = ["JOINT_PREFIX", "ReplaceError", "ImageFrame", "image_frame", "joint_tree_of",
            "joint_marks", "missing_marks", "add_missing_marks", "PoseResult",
@@ -687,28 +688,34 @@ class DMORPH_PG_replace(PropertyGroup):
         del bpy.types.Object.dmorph_replace
 
 
-def _armature(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'ARMATURE' else None
-
-
 def _report_error(op, settings, exc):
     settings.status = f"Error: {exc}"
     op.report({'ERROR'}, str(exc))
     return {'CANCELLED'}
 
 
-class DMORPH_OT_replace_add_marks(bpy.types.Operator):
-    """Add an empty on the image for every joint of the armature not marked yet"""
+class _MarkedImageOperator:
+    """What the operators working from the marked photograph share: they need
+    an armature with an image, and end by showing their outcome as the status."""
 
-    bl_idname = "dmorph.replace_add_marks"
-    bl_label = "Add Missing Marks"
     bl_options = {'REGISTER', 'UNDO'}
 
     @classmethod
     def poll(cls, context):
         ob = _armature(context)
         return ob is not None and ob.dmorph_replace.image is not None
+
+    def finish(self, settings, message):
+        settings.status = message
+        self.report({'INFO'}, message)
+        return {'FINISHED'}
+
+
+class DMORPH_OT_replace_add_marks(_MarkedImageOperator, bpy.types.Operator):
+    """Add an empty on the image for every joint of the armature not marked yet"""
+
+    bl_idname = "dmorph.replace_add_marks"
+    bl_label = "Add Missing Marks"
 
     def execute(self, context):
         ob = _armature(context)
@@ -717,22 +724,14 @@ class DMORPH_OT_replace_add_marks(bpy.types.Operator):
             made = add_missing_marks(ob, settings.image)
         except ReplaceError as exc:
             return _report_error(self, settings, exc)
-        settings.status = f"{len(made)} mark(s) added"
-        self.report({'INFO'}, settings.status)
-        return {'FINISHED'}
+        return self.finish(settings, f"{len(made)} mark(s) added")
 
 
-class DMORPH_OT_replace_pose(bpy.types.Operator):
+class DMORPH_OT_replace_pose(_MarkedImageOperator, bpy.types.Operator):
     """Pose the armature like the joints marked on the image (bone rotations)"""
 
     bl_idname = "dmorph.replace_pose"
     bl_label = "Pose From Marks"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        ob = _armature(context)
-        return ob is not None and ob.dmorph_replace.image is not None
 
     def execute(self, context):
         ob = _armature(context)
@@ -745,23 +744,15 @@ class DMORPH_OT_replace_pose(bpy.types.Operator):
             place_camera(context.scene, result)
         except ReplaceError as exc:
             return _report_error(self, settings, exc)
-        settings.status = f"posed, scale {result.scale:.4g} image units per model unit"
-        self.report({'INFO'}, settings.status)
-        return {'FINISHED'}
+        return self.finish(settings, f"posed, scale {result.scale:.4g} image units per model unit")
 
 
-class DMORPH_OT_replace_render(bpy.types.Operator):
+class DMORPH_OT_replace_render(_MarkedImageOperator, bpy.types.Operator):
     """Pose from the marks, place an orthographic camera on the image and render the
     character over the photograph to the output PNG"""
 
     bl_idname = "dmorph.replace_render"
     bl_label = "Replace in Image"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        ob = _armature(context)
-        return ob is not None and ob.dmorph_replace.image is not None
 
     def execute(self, context):
         ob = _armature(context)
@@ -775,9 +766,7 @@ class DMORPH_OT_replace_render(bpy.types.Operator):
                                       engine=settings.engine, tolerance_px=settings.tolerance)
         except ReplaceError as exc:
             return _report_error(self, settings, exc)
-        settings.status = f"written {path} (scale {result.scale:.4g})"
-        self.report({'INFO'}, settings.status)
-        return {'FINISHED'}
+        return self.finish(settings, f"written {path} (scale {result.scale:.4g})")
 
 
 class DMORPH_OT_bind_mesh(bpy.types.Operator):

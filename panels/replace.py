@@ -4,15 +4,11 @@ marks (which are still missing), the per-bone depth signs and the buttons.
 It only draws; the work is in :mod:`operators.replace`."""
 
 import bpy
+from ..bridge.context import active_armature as _armature
 from .status import draw_status
 
 # Rows of the joint list drawn before it folds the rest into a count.
 MAX_ROWS = 40
-
-
-def _armature(context):
-    ob = context.object
-    return ob if ob is not None and ob.type == 'ARMATURE' else None
 
 
 class VIEW3D_PT_dmorph_replace(bpy.types.Panel):
