@@ -132,29 +132,11 @@ def landmarks(*parts):
 
 
 def decimated(V, F, ratio=0.5):
-    """``(V, F)`` after Blender's Decimate modifier (collapse, ``ratio``),
-    read from the evaluated mesh: another topology for the same surface."""
-    import bpy
+    """``(V, F)`` after Blender's Decimate modifier: another topology for the
+    same surface (``bridge.mesh.decimated``)."""
+    from deformation_morph.bridge.mesh import decimated as blender_decimated
 
-    from deformation_morph.bridge.mesh import new_mesh_object
-
-    ob = new_mesh_object("bench_decimate", V, F)
-    modifier = ob.modifiers.new("decimate", "DECIMATE")
-    modifier.ratio = ratio
-    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    me = evaluated.to_mesh()
-    try:
-        Vd = np.empty(3 * len(me.vertices))
-        me.vertices.foreach_get("co", Vd)
-        me.calc_loop_triangles()
-        Fd = np.empty(3 * len(me.loop_triangles), dtype=np.int32)
-        me.loop_triangles.foreach_get("vertices", Fd)
-    finally:
-        evaluated.to_mesh_clear()
-        mesh = ob.data
-        bpy.data.objects.remove(ob)
-        bpy.data.meshes.remove(mesh)
-    return Vd.reshape(-1, 3), Fd.reshape(-1, 3).astype(np.int64)
+    return blender_decimated(V, F, ratio)
 
 
 def case_decimated(template, target, marker_ids):

@@ -27,27 +27,15 @@ import importlib
 import os
 import pathlib
 import sys
-import tempfile
 import time
 
 import numpy as np
+from timing import best_of
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 SCAPE = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data")) / "scape"
 EXTENSION_ID = "deformation_morph"
 MODULE = f"bl_ext.dev.{EXTENSION_ID}"
-
-
-def best_of(fn, repeats, setup=None):
-    """Smallest wall time of ``repeats`` calls of ``fn()``, and its last result."""
-    best, result = float("inf"), None
-    for _ in range(max(1, repeats)):
-        if setup is not None:
-            setup()
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
 
 
 class Table:

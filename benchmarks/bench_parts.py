@@ -32,26 +32,13 @@ import argparse
 import os
 import pathlib
 import sys
-import time
 
 import numpy as np
+from timing import best_of, fmt
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
 SCAPE = DATA / "scape"
-
-
-def best_of(fn, repeats):
-    best, result = float("inf"), None
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
-
-
-def fmt(seconds):
-    return f"{seconds * 1e3:8.1f} ms"
 
 
 def landmarks():

@@ -32,10 +32,10 @@ import importlib
 import os
 import pathlib
 import sys
-import tempfile
 import time
 
 import numpy as np
+from timing import best_of, fmt
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
@@ -47,19 +47,6 @@ def enable_extension():
     from deformation_morph.bridge.session import enable_checkout
 
     return enable_checkout(prefix="dmorph-bench-", cleanup=True)
-
-
-def best_of(fn, repeats):
-    best, result = float("inf"), None
-    for _ in range(max(1, repeats)):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
-
-
-def fmt(seconds):
-    return f"{seconds * 1e3:8.1f} ms"
 
 
 def scape_case(regions, kabsch, rotation_angle, read_mesh):

@@ -22,6 +22,7 @@ __all__ = [
     "read_mesh",
     "write_vertices",
     "new_mesh_object",
+    "decimated",
     "matrix_world",
     "vertices_in_space_of",
     "ensure_object_mode_data",
@@ -231,3 +232,41 @@ def vertices_in_space_of(source_ob, target_ob):
     # Non-finite input stays non-finite; callers check and name the object.
     with np.errstate(invalid="ignore", over="ignore"):
         return V @ M[:3, :3].T + M[:3, 3]
+
+
+def decimated(V, F, ratio=0.5):
+    """A surface remeshed by Blender's Decimate modifier (collapse): another
+    topology for the same shape, as correspondence tests and benchmarks need.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    ratio : float
+        Share of the faces to keep.
+
+    Returns
+    -------
+    Vd : (p, 3) float64 array
+    Fd : (q, 3) int64 array
+        Read from the evaluated mesh; the temporary object and mesh are removed.
+    """
+    ob = new_mesh_object("dmorph_decimate", V, F)
+    mesh = ob.data
+    try:
+        modifier = ob.modifiers.new("decimate", 'DECIMATE')
+        modifier.ratio = ratio
+        evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        me = evaluated.to_mesh()
+        try:
+            Vd = np.empty(3 * len(me.vertices))
+            me.vertices.foreach_get("co", Vd)
+            me.calc_loop_triangles()
+            Fd = np.empty(3 * len(me.loop_triangles), dtype=np.int32)
+            me.loop_triangles.foreach_get("vertices", Fd)
+        finally:
+            evaluated.to_mesh_clear()
+    finally:
+        bpy.data.objects.remove(ob)
+        bpy.data.meshes.remove(mesh)
+    return Vd.reshape(-1, 3), Fd.reshape(-1, 3).astype(np.int64)

@@ -161,3 +161,18 @@ def test_compat_fcurves_of_a_custom_property(bridge):
     assert bridge.compat.rename_fcurves(ob, '["dm_b"]', '["dm_c"]') == 1
     assert bridge.compat.remove_fcurves(ob, '["dm_a"]') == 1
     assert [fc.data_path for fc in bridge.compat.action_fcurves(ob)] == ['["dm_c"]']
+
+
+def test_decimated_remeshes_and_leaves_nothing_behind(ext):
+    import numpy as np
+
+    from dmtest import uv_sphere
+    from deformation_morph.bridge.mesh import decimated
+
+    V, F = uv_sphere(24, 16)
+    before = (len(bpy.data.objects), len(bpy.data.meshes))
+    Vd, Fd = decimated(V, F, 0.5)
+    assert 0.4 * len(F) <= len(Fd) <= 0.6 * len(F)
+    assert Fd.dtype == np.int64 and Fd.max() < len(Vd)
+    assert np.allclose(np.linalg.norm(Vd, axis=1), 1.0, atol=0.1)
+    assert (len(bpy.data.objects), len(bpy.data.meshes)) == before

@@ -56,21 +56,7 @@ def load(*parts):
 
 def decimated(V, F, ratio=0.5):
     """``(V, F)`` through Blender's Decimate modifier, from the evaluated mesh."""
-    mesh_io = importlib.import_module(f"{EXT}.bridge.mesh")
-    ob = mesh_io.new_mesh_object("decimate_me", V, F)
-    modifier = ob.modifiers.new("decimate", "DECIMATE")
-    modifier.ratio = ratio
-    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    me = evaluated.to_mesh()
-    try:
-        Vd = np.empty(3 * len(me.vertices))
-        me.vertices.foreach_get("co", Vd)
-        me.calc_loop_triangles()
-        Fd = np.empty(3 * len(me.loop_triangles), dtype=np.int32)
-        me.loop_triangles.foreach_get("vertices", Fd)
-    finally:
-        evaluated.to_mesh_clear()
-    return Vd.reshape(-1, 3), Fd.reshape(-1, 3).astype(np.int64)
+    return importlib.import_module(f"{EXT}.bridge.mesh").decimated(V, F, ratio)
 
 
 def flipped(X, F, V_surface, F_surface):
