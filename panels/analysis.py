@@ -6,7 +6,7 @@ the paper's Fig. 3a) and the buttons. It only draws."""
 import bpy
 from bpy.props import EnumProperty
 from ..bridge.context import active_template as _template
-from .status import draw_status
+from .common import MorphTabPanel, draw_status
 
 
 class DMORPH_UL_analysis(bpy.types.UIList):
@@ -57,14 +57,11 @@ class DMORPH_UL_analysis(bpy.types.UIList):
         return flags, new_order
 
 
-class VIEW3D_PT_dmorph_analysis(bpy.types.Panel):
+class VIEW3D_PT_dmorph_analysis(MorphTabPanel, bpy.types.Panel):
     """PCA over the deformation matrices of the template's unified models"""
 
     bl_idname = "VIEW3D_PT_dmorph_analysis"
     bl_label = "Analysis"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):

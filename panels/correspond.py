@@ -10,7 +10,7 @@ import bpy
 
 from ..bridge.markers import MARKER_PREFIX
 from ..bridge.context import active_template as _template
-from .status import draw_status
+from .common import MorphTabPanel, draw_status
 
 
 def _target(context, template):
@@ -48,14 +48,11 @@ class DMORPH_UL_markers(bpy.types.UIList):
         return flags, []
 
 
-class VIEW3D_PT_dmorph_correspond(bpy.types.Panel):
+class VIEW3D_PT_dmorph_correspond(MorphTabPanel, bpy.types.Panel):
     """Wrap the template onto a target by marker pairs (a unified model as a shape key)"""
 
     bl_idname = "VIEW3D_PT_dmorph_correspond"
     bl_label = "Correspondence"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
     bl_parent_id = "VIEW3D_PT_dmorph"
     bl_options = {'DEFAULT_CLOSED'}
 

@@ -10,7 +10,7 @@ import bpy
 
 from ..properties import slider_prop_name
 from ..bridge.context import active_template as _template
-from .status import draw_status
+from .common import MorphTabPanel, draw_status
 
 
 def _draw_value(layout, ob, slider, text=""):
@@ -48,14 +48,11 @@ class DMORPH_UL_merge_parts(bpy.types.UIList):
             row.prop(item, "model_object", text="")
 
 
-class VIEW3D_PT_dmorph(bpy.types.Panel):
+class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
     """Deformation-matrix morph of the active mesh object"""
 
     bl_idname = "VIEW3D_PT_dmorph"
     bl_label = "Deformation Morph"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
 
     def draw(self, context):
         layout = self.layout

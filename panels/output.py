@@ -5,16 +5,14 @@ to a point cache for animations shape keys cannot hold exactly."""
 import bpy
 
 from ..bridge.context import active_template as _template
+from .common import MorphTabPanel
 
 
-class VIEW3D_PT_dmorph_output(bpy.types.Panel):
+class VIEW3D_PT_dmorph_output(MorphTabPanel, bpy.types.Panel):
     """Render frames and video; bake several non-linear sliders to a PC2 cache"""
 
     bl_idname = "VIEW3D_PT_dmorph_output"
     bl_label = "Output"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
     bl_parent_id = "VIEW3D_PT_dmorph"
     bl_options = {'DEFAULT_CLOSED'}
 

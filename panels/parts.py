@@ -6,16 +6,14 @@ import bpy
 
 from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
 from ..bridge.context import active_template as _template
+from .common import MorphTabPanel
 
 
-class VIEW3D_PT_dmorph_parts(bpy.types.Panel):
+class VIEW3D_PT_dmorph_parts(MorphTabPanel, bpy.types.Panel):
     """Rigid parts (part.*), conjunctions (blend.*) and their ramps (ramp.*)"""
 
     bl_idname = "VIEW3D_PT_dmorph_parts"
     bl_label = "Parts"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
     bl_parent_id = "VIEW3D_PT_dmorph"
     bl_options = {'DEFAULT_CLOSED'}
 

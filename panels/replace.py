@@ -5,20 +5,17 @@ It only draws; the work is in :mod:`operators.replace`."""
 
 import bpy
 from ..bridge.context import active_armature as _armature
-from .status import draw_status
+from .common import MorphTabPanel, draw_status
 
 # Rows of the joint list drawn before it folds the rest into a count.
 MAX_ROWS = 40
 
 
-class VIEW3D_PT_dmorph_replace(bpy.types.Panel):
+class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
     """Pose a character like a person marked on a photograph and render it over the photo"""
 
     bl_idname = "VIEW3D_PT_dmorph_replace"
     bl_label = "Replace in Image"
-    bl_space_type = 'VIEW_3D'
-    bl_region_type = 'UI'
-    bl_category = "Morph"
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):

@@ -1,7 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The status line every panel ends with: wrapped, with an error or info icon."""
+"""What every panel of the Morph tab shares: where it sits, and its status line."""
 
 import textwrap
+
+
+class MorphTabPanel:
+    """Mixin placing a panel in the 3D view's sidebar, tab "Morph"."""
+
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Morph"
 
 
 def draw_status(layout, status, width=48):
