@@ -394,6 +394,54 @@ def test_noisy_marks_stay_close(case, given_scale):
     assert iou >= 0.85
 
 
+def test_noisy_marks_against_an_oracle(case, monkeypatch):
+    """The floor under the noisy case: the operator's own least-squares fit
+    (core.pose.refine) started from the true pose at the true scale, which no user
+    has, on the same noisy marks. Measured: both settle in the same minimum, joint
+    error mean 2.83% of the height, IoU 0.891. So at 1% noise neither the 1% joint
+    error nor IoU 0.95 is in the marks: the fit that best explains them is that far
+    from the truth, and only a prior on poses could do better."""
+    rng = np.random.default_rng(7)
+    px_per_metre = max(PHOTO_SIZE) / PHOTO_ORTHO
+    height_px = HEIGHT * px_per_metre
+    noise = rng.normal(scale=0.01 * height_px / math.sqrt(2), size=case["truth_px"].shape)
+    _place_marks(case, case["truth_px"] + noise)
+    _set_true_signs(case)
+    settings = case["arm"].dmorph_replace
+    settings.tolerance = 2 * 0.01 * height_px
+    frame = case["replace"].image_frame(case["image"])
+    settings.use_scale = True
+    settings.scale = px_per_metre * frame.extent[0] / frame.pixels[0]
+    _run_operator(case, case["tmp"] / "ours.png")
+    ours_err, ours_iou = _joint_error(case), _iou(case)
+
+    core_pose, tree = case["core_pose"], case["tree"]
+    truth = case["truth_cam"] - case["truth_cam"][tree.root_joint]
+    # In the armature's units: the operator's scale maps them to the image plane.
+    truth = truth / np.linalg.norm(np.array(case["arm"].matrix_world)[:3, 0])
+
+    calls = []
+
+    def oracle(tree, marks, signs, scale=None, tolerance=0.0, **_):
+        calls.append(scale)
+        segments = truth[tree.segment_end] - truth[tree.segment_start]
+        start = core_pose.Reconstruction(
+            joints=truth.copy(), scale=float(scale), depths=segments[:, 2],
+            signs=np.asarray(signs, dtype=float), slack=np.zeros(len(segments)),
+            root_point=np.asarray(marks)[tree.root_joint].copy())
+        return core_pose.refine(tree, marks, start)
+
+    monkeypatch.setattr(core_pose, "reconstruct", oracle)
+    _run_operator(case, case["tmp"] / "oracle.png")
+    best_err, best_iou = _joint_error(case), _iou(case)
+    assert len(calls) == 1
+    print(f"noisy marks, given scale: ours mean {100 * ours_err.mean():.2f}% IoU {ours_iou:.4f}; "
+          f"oracle mean {100 * best_err.mean():.2f}% IoU {best_iou:.4f}")
+    assert best_err.mean() > 0.01 and best_iou < 0.95  # the issue's goals are below the floor
+    assert ours_err.mean() < 1.05 * best_err.mean()
+    assert ours_iou > best_iou - 0.01
+
+
 def test_missing_marks_are_listed_and_refused(case):
     _place_marks(case, case["truth_px"])
     replace = case["replace"]

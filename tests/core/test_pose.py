@@ -195,6 +195,33 @@ def test_refinement_of_noisy_marks_beats_taylor(humanoid):
     assert np.max(worst_refined) < 0.17
 
 
+def test_what_the_marks_cannot_tell_the_floor_at_one_percent_noise(humanoid):
+    """How close any fit to the marks alone can come: the same least-squares fit
+    started from the *true* pose with the *true* scale (an oracle no user has) settles
+    where the noisy marks put it. Measured on these 20 poses: oracle 2.24% of the
+    height, ours given the true scale 2.34%, ours with the likeliest scale 3.77%; the
+    error within the image plane alone is 1.2%. So the issue's 1% at 1% noise needs
+    knowledge beyond the marks (a prior on poses), and the refinement is within a
+    few % of the oracle once the scale is right."""
+    tree = humanoid["tree"]
+    oracle, given = [], []
+    for cam, noisy, signs in noisy_cases(humanoid, range(20)):
+        segments = cam[tree.segment_end] - cam[tree.segment_start]
+        truth = pose.Reconstruction(joints=cam.copy(), scale=1.0, depths=segments[:, 2],
+                                    signs=signs, slack=np.zeros(len(signs)),
+                                    root_point=np.zeros(2))
+        best = pose.refine(tree, noisy, truth)
+        oracle.append(np.linalg.norm(best.joints - cam, axis=1).mean() / 1.8)
+        # Taylor with the true scale (every segment allowed into the image plane).
+        ours = pose.reconstruct(tree, noisy, signs, scale=1.0, tolerance=np.inf)
+        given.append(np.linalg.norm(ours.joints - cam, axis=1).mean() / 1.8)
+    print(f"1% noise: oracle fit {100 * np.mean(oracle):.2f}% of the height, ours with the "
+          f"true scale {100 * np.mean(given):.2f}%")
+    assert np.mean(given) < 1.1 * np.mean(oracle)
+    # The floor itself: well above 1%, so the goal is beyond the information in the marks.
+    assert np.mean(oracle) > 0.015
+
+
 def test_likeliest_scale_is_nearer_the_truth(humanoid):
     """Taylor's smallest scale is set by the worst noisy segment; the marginal likelihood
     (every direction integrated out) uses all of them. Measured: mean |s - 1| 0.031
