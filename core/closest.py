@@ -187,21 +187,23 @@ class SurfaceQuery:
 
         ``faces`` is (q, k) (k candidates per query: the queries broadcast, no
         copies) or (q,) (one per query, the queries already repeated).
-        Returns the points' coordinates (3 arrays) and squared distances,
-        each shaped like ``faces``.
+        Returns the points' coordinates (3 arrays), squared distances (inf
+        where the normals disagree) and squared distances without the normal
+        test, each shaped like ``faces``.
         """
         # One gather of every candidate's corners and normal, in columns.
         cols = np.take(self._packed, faces, axis=1)
         p = [P[:, a, None] if faces.ndim == 2 else P[:, a] for a in range(3)]
-        X, d2 = _closest_on_triangles(p, cols[0:3], cols[3:6], cols[6:9], cols[9:12],
-                                      cols[12:15])
+        X, raw = _closest_on_triangles(p, cols[0:3], cols[3:6], cols[6:9], cols[9:12],
+                                       cols[12:15])
+        d2 = raw
         if normals is not None:
             nq = [normals[:, a, None] if faces.ndim == 2 else normals[:, a] for a in range(3)]
             agree = _dot3(cols[15:18], nq)
-            d2 = np.where(agree > cos_min, d2, np.inf)
-        return X, d2
+            d2 = np.where(agree > cos_min, raw, np.inf)
+        return X, d2, raw
 
-    def query(self, P, normals=None, max_angle=90.0):
+    def query(self, P, normals=None, max_angle=90.0, unfiltered=False):
         """Closest (compatible) surface point of every query point.
 
         Parameters
@@ -212,6 +214,10 @@ class SurfaceQuery:
             only if the angle between its normal and the query's is below
             ``max_angle`` degrees.
         max_angle : float
+        unfiltered : bool
+            Also return each query's distance to the surface without the
+            normal test, from the same candidates (so equal to
+            :meth:`distances`, at the cost of one query instead of two).
 
         Returns
         -------
@@ -221,11 +227,15 @@ class SurfaceQuery:
             Its triangle, -1 where no candidate was compatible.
         distances : (q,) float64 array
             Distance to it, ``inf`` where there is none.
+        surface_distances : (q,) float64 array
+            Only with ``unfiltered``: the distance to the surface, no normal
+            test.
         """
         P = np.ascontiguousarray(P, dtype=np.float64)
         q = len(P)
         if q == 0:
-            return np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0)
+            empty = (np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros(0))
+            return empty + (np.zeros(0),) if unfiltered else empty
         if normals is not None:
             normals = np.ascontiguousarray(normals, dtype=np.float64)
         cos_min = np.cos(np.radians(max_angle))
@@ -234,7 +244,7 @@ class SurfaceQuery:
         # Candidates 1: the triangles with the nearest centroids, (q, k).
         _, near_faces = self._centroid_tree.query(P, k=self.neighbours)
         near_faces = near_faces.reshape(q, -1)
-        Xc, d2c = self._candidates(P, normals, cos_min, near_faces)
+        Xc, d2c, raw_c = self._candidates(P, normals, cos_min, near_faces)
         best_c = np.argmin(d2c, axis=1)
         best_X = np.column_stack([x[rows, best_c] for x in Xc])
         best_d2 = d2c[rows, best_c]
@@ -253,8 +263,8 @@ class SurfaceQuery:
         # ring only wins when strictly nearer, so those pairs are skipped.
         fresh = np.flatnonzero(~(near_faces[pair_query] == ring[:, None]).any(axis=1))
         fq = pair_query[fresh]
-        Xf, d2f = self._candidates(P[fq], None if normals is None else normals[fq],
-                                   cos_min, ring[fresh])
+        Xf, d2f, raw_f = self._candidates(P[fq], None if normals is None else normals[fq],
+                                          cos_min, ring[fresh])
         Xr = np.zeros((len(ring), 3))
         Xr[fresh] = np.column_stack(Xf)
         d2r = np.full(len(ring), np.inf)
@@ -275,7 +285,15 @@ class SurfaceQuery:
         points = np.where(ok[:, None], best_X, P)
         faces = np.where(ok, best_face, -1).astype(np.int64)
         distances = np.where(ok, np.sqrt(np.where(ok, best_d2, 0.0)), np.inf)
-        return points, faces, distances
+        if not unfiltered:
+            return points, faces, distances
+        if normals is None:
+            return points, faces, distances, distances.copy()
+        raw_r = np.full(len(ring), np.inf)
+        raw_r[fresh] = raw_f
+        # Same candidates, same sums: the minimum a query without normals finds.
+        raw = np.minimum(raw_c.min(axis=1), np.minimum.reduceat(raw_r, group_start))
+        return points, faces, distances, np.sqrt(raw)
 
     def distances(self, P):
         """Unsigned distance (q,) of each point to the surface, no normal test."""

@@ -6,15 +6,27 @@ each correspondence step) is ``A x = B`` with ``A`` sparse SPD and fixed
 while ``B`` changes. So ``A`` is factored once and the factor is reused for
 many right-hand sides at once.
 
-Two back-ends, chosen by measurement (``benchmarks/bench_morph.py``):
+Three back-ends, chosen by measurement (``benchmarks/bench_morph.py``,
+``benchmarks/bench_solve.py``):
 
 ``"cholespy"``
-    CHOLMOD's supernodal Cholesky through the ``cholespy`` wheel. The fast one.
+    CHOLMOD's supernodal Cholesky through the ``cholespy`` wheel: the fastest
+    back-substitution, so the default where one factor serves many solves
+    (reconstruction, sliders).
+``"cvxopt"``
+    CHOLMOD through ``cvxopt``, whose wheel links OpenBLAS (cholespy's links
+    the reference BLAS) and which keeps the symbolic analysis, so a matrix
+    of the same pattern is factored again numerically only
+    (:meth:`Factorization.refactor`). Measured on the correspondence matrix
+    of SCAPE (37,500 unknowns): first factorisation 0.11 s against 0.44 s,
+    a refactorisation 0.05 s, but a 3-column solve 9-10 ms against 6.7 ms.
+    So the default where matrices are factored often (:func:`core.correspond`,
+    ``default_backend(refactoring=True)``).
 ``"scipy"``
     SuperLU from scipy with a symmetric ordering. Always available; the
-    fallback when cholespy cannot be imported.
+    fallback when neither wheel can be imported.
 
-Both give the same solutions to round-off (tests check 1e-8).
+All give the same solutions to round-off (tests check 1e-8).
 """
 
 import numpy as np
@@ -27,16 +39,33 @@ try:  # A compiled wheel: absent on a platform it was not built for.
     import cholespy as _cholespy
 except ImportError:  # pragma: no cover - depends on the installation
     _cholespy = None
+try:  # Another compiled wheel, optional the same way.
+    from cvxopt import cholmod as _cvx_cholmod, matrix as _cvx_matrix, spmatrix as _cvx_spmatrix
+except ImportError:  # pragma: no cover - depends on the installation
+    _cvx_cholmod = None
 
 
 def available_backends():
-    """Names of the back-ends importable here, fastest first."""
-    return (["cholespy"] if _cholespy is not None else []) + ["scipy"]
+    """Names of the back-ends importable here, fastest solves first."""
+    return ((["cholespy"] if _cholespy is not None else [])
+            + (["cvxopt"] if _cvx_cholmod is not None else []) + ["scipy"])
 
 
-def default_backend():
-    """The back-end :func:`factorize` uses when none is asked for."""
-    return available_backends()[0]
+def default_backend(refactoring=False):
+    """The back-end :func:`factorize` uses when none is asked for.
+
+    Parameters
+    ----------
+    refactoring : bool
+        The caller factors matrices of one pattern again and again (and
+        solves each a few times): prefer ``"cvxopt"``, whose factorisations
+        are 4x faster and reuse the symbolic analysis. Otherwise prefer the
+        fastest back-substitution, ``"cholespy"``.
+    """
+    names = available_backends()
+    if refactoring and "cvxopt" in names:
+        return "cvxopt"
+    return names[0]
 
 
 class Factorization:
@@ -46,7 +75,7 @@ class Factorization:
     ----------
     A : (n, n) scipy sparse matrix
         Symmetric positive definite. Only its values are read, never changed.
-    backend : {"cholespy", "scipy"} or None
+    backend : {"cholespy", "cvxopt", "scipy"} or None
         None picks :func:`default_backend`.
     """
 
@@ -56,7 +85,13 @@ class Factorization:
             raise ValueError(f"matrix must be square, got {A.shape}")
         self.n = A.shape[0]
         self.backend = backend or default_backend()
-        if self.backend == "cholespy":
+        self._pattern = None
+        if self.backend == "cvxopt":
+            if _cvx_cholmod is None:
+                raise ImportError("cvxopt is not installed")
+            self._symbolic = None
+            self.refactor(A)
+        elif self.backend == "cholespy":
             if _cholespy is None:
                 raise ImportError("cholespy is not installed")
             coo = A.tocoo()
@@ -76,6 +111,51 @@ class Factorization:
             )
         else:
             raise ValueError(f"unknown solver backend {self.backend!r}")
+
+    def refactor(self, A):
+        """Factor ``A`` in place of the factored matrix.
+
+        With ``"cvxopt"`` and the same sparsity pattern (the same stored
+        entries, as a sparse matrix canonical in scipy's sense holds them)
+        only the numeric factorisation is redone; any other case factors
+        afresh.
+
+        Parameters
+        ----------
+        A : (n, n) scipy sparse matrix
+            Symmetric positive definite, of this factor's size.
+
+        Returns
+        -------
+        Factorization
+            ``self``.
+        """
+        if self.backend != "cvxopt":
+            self.__init__(A, self.backend)
+            return self
+        lower = sp.tril(sp.csc_matrix(A, dtype=np.float64), format="csc")
+        lower.sum_duplicates()
+        if lower.shape != (self.n, self.n):
+            raise ValueError(f"matrix must be {self.n} x {self.n}, got {lower.shape}")
+        pattern = (lower.indptr, lower.indices)
+        same = (self._pattern is not None and np.array_equal(pattern[0], self._pattern[0])
+                and np.array_equal(pattern[1], self._pattern[1]))
+        columns = np.repeat(np.arange(self.n), np.diff(lower.indptr))
+        M = _cvx_spmatrix(lower.data, lower.indices.astype(np.int64), columns, (self.n, self.n))
+        options = dict(_cvx_cholmod.options)
+        try:
+            # Supernodal; the options are cvxopt-wide, so restored after.
+            _cvx_cholmod.options["supernodal"] = 2
+            if not same:
+                self._symbolic = _cvx_cholmod.symbolic(M, uplo="L")
+                self._pattern = pattern
+            _cvx_cholmod.numeric(M, self._symbolic)
+        except ArithmeticError as exc:
+            raise np.linalg.LinAlgError(f"matrix is not positive definite: {exc}") from None
+        finally:
+            _cvx_cholmod.options.clear()
+            _cvx_cholmod.options.update(options)
+        return self
 
     def solve(self, B):
         """Solve ``A X = B``.
@@ -98,6 +178,10 @@ class Factorization:
             X = np.empty_like(B)
             self._solver.solve(B, X)
             return X
+        if self.backend == "cvxopt":
+            X = _cvx_matrix(B.reshape(self.n, -1))
+            _cvx_cholmod.solve(self._symbolic, X)
+            return np.array(X).reshape(B.shape)
         return self._solver.solve(B)
 
 

@@ -92,6 +92,25 @@ def test_normal_test_picks_the_compatible_side():
     assert faces[0] == -1 and np.isinf(dist[0]) and np.allclose(points, P)
 
 
+def test_one_query_gives_the_filtered_answer_and_the_plain_distance():
+    """``unfiltered`` adds the distance without the normal test, from the same
+    candidates: bit-equal to a second query without normals."""
+    V, F = creature(CAT, resolution=1)
+    rng = np.random.default_rng(4)
+    P = V[rng.integers(0, len(V), 400)] + rng.normal(scale=0.05, size=(400, 3))
+    N = rng.normal(size=(400, 3))
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    q = SurfaceQuery(V, F)
+    points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True)
+    for got, want in zip((points, faces, dist), q.query(P, N, 60.0)):
+        assert np.array_equal(got, want)
+    assert np.array_equal(plain, q.distances(P))
+    # Random normals: many queries have no compatible point, all have a distance.
+    assert np.any(faces < 0) and np.all(np.isfinite(plain)) and np.all(plain <= dist)
+    assert np.array_equal(q.query(P, unfiltered=True)[3], plain)
+    assert [a.shape for a in q.query(P[:0], N[:0], unfiltered=True)] == [(0, 3), (0,), (0,), (0,)]
+
+
 def test_surface_query_on_a_sphere_gives_radial_distances():
     V, F = icosphere(level=4)
     rng = np.random.default_rng(3)

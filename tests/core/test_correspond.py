@@ -134,18 +134,24 @@ def test_progress_and_cancel(cat_dog):
 
 
 def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
-    """Two factorisations (markers only, first closest level), the rest are
-    conjugate gradients on them; factoring every level gives the same fit."""
+    """By default a factorisation per weight level where the back-end keeps its
+    symbolic analysis (cvxopt: only the numbers are redone), else two a run (the
+    markers-only solve, the first closest level); the other solves are conjugate
+    gradients on the last factor. Either way the fit is about the same."""
+    from deformation_morph.core.solve import default_backend
+
+    levels = len(cc.default_schedule())
+    per_level = default_backend(refactoring=True) == "cvxopt"
     solvers = [entry["solver"] for entry in wrapped.log]
-    assert solvers.count("factor") == 2
-    assert solvers.count("pcg") + solvers.count("reuse") == len(solvers) - 2
+    assert solvers.count("factor") == (levels if per_level else 2)
+    assert solvers.count("pcg") + solvers.count("reuse") == len(solvers) - solvers.count("factor")
     assert all(entry["cg_sweeps"] <= 5 for entry in wrapped.log)
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
-    exact = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1.0)
-    assert [e["solver"] for e in exact.log].count("factor") == len(cc.default_schedule())
+    other = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1000.0 if per_level else 1.0)
+    assert [e["solver"] for e in other.log].count("factor") == (2 if per_level else levels)
     diag = bounding_box_diagonal(Vt)
-    assert np.abs(exact.vertices - wrapped.vertices).max() / diag < 0.01
-    assert abs(truth_error(exact, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
+    assert np.abs(other.vertices - wrapped.vertices).max() / diag < 0.01
+    assert abs(truth_error(other, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
 
 
 def test_pcg_solves_an_spd_system():
