@@ -35,7 +35,7 @@ def step(report, name, fn):
 
 def before():
     return {name: importlib.util.find_spec(name) is not None
-            for name in ("scipy", "cholespy", "deformation_morph")}
+            for name in ("scipy", "cholespy", "cvxopt", "deformation_morph")}
 
 
 def install(zip_path):
@@ -45,6 +45,7 @@ def install(zip_path):
         filepath=zip_path, repo="user_default", enable_on_install=True)
     ext = importlib.import_module(MODULE)
     import cholespy
+    import cvxopt
     import scipy
 
     site = os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".local", "lib",
@@ -58,7 +59,9 @@ def install(zip_path):
         "scipy_file": scipy.__file__,
         "scipy_version": scipy.__version__,
         "cholespy_file": cholespy.__file__,
+        "cvxopt_file": cvxopt.__file__,
         "backend": solve.default_backend(),
+        "refactoring_backend": solve.default_backend(refactoring=True),
         "has_rig_operators": all(hasattr(bpy.types, c) for c in ("DMORPH_OT_slider_add", "DMORPH_OT_rig_build")),
     }
 

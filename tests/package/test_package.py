@@ -199,7 +199,7 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zips):
     wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
     assert wheels == sorted(summary["zips"][path.name]["wheels"])
     assert all("manylinux" in w for w in wheels)
-    assert {w.split("-")[0] for w in wheels} == {"scipy", "cholespy"}
+    assert {w.split("-")[0] for w in wheels} == {"scipy", "cholespy", "cvxopt"}
     assert {w.split("-")[2] for w in wheels} == {"cp311"}
     # What Blender will install from: only this Python's wheels, this Blender range.
     assert sorted(manifest["wheels"]) == [f"./wheels/{w}" for w in wheels]
@@ -215,7 +215,7 @@ def test_python_313_zip_is_for_blender_5_1_on(linux_zips):
     (name,) = [n for n in linux_zips["zips"] if "-py313-" in n]
     manifest, names = zip_manifest_and_names(linux_zips["zips"][name]["path"])
     wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
-    assert [w.split("-")[0] for w in wheels] == ["cholespy", "scipy"]
+    assert [w.split("-")[0] for w in wheels] == ["cholespy", "cvxopt", "scipy"]
     assert {tuple(w.split("-")[2:4]) for w in wheels} == {("cp312", "abi3"), ("cp313", "cp313")}
     assert manifest["blender_version_min"] == "5.1.0" and "blender_version_max" not in manifest
 
@@ -259,7 +259,7 @@ def test_combined_layout_keeps_both_pythons(tmp_path):
 @pytest.fixture(scope="module")
 def minenv(tmp_path_factory):
     """A venv that sees bpy, numpy and bpy's dependencies only (no scipy,
-    no cholespy, no link to this checkout): symlinks in one folder that a
+    no cholespy or cvxopt, no link to this checkout): symlinks in one folder that a
     .pth puts on sys.path."""
     root = tmp_path_factory.mktemp("minenv")
     subprocess.run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", "--without-pip",
@@ -279,7 +279,7 @@ def minenv(tmp_path_factory):
             req = Requirement(text)
             if req.marker is None or req.marker.evaluate({"extra": ""}):
                 todo.append(req.name)
-    assert not wanted & {"scipy", "cholespy"}, wanted
+    assert not wanted & {"scipy", "cholespy", "cvxopt"}, wanted
     for key in sorted(wanted):
         dist = importlib.metadata.distribution(key)
         base = pathlib.Path(dist.locate_file(""))
@@ -318,7 +318,8 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
         assert "error" not in (r[stage] if isinstance(r[stage], dict) else {}), f"{stage}:\n{r[stage]['error']}"
 
     # The clean interpreter really had none of it.
-    assert r["before"] == {"scipy": False, "cholespy": False, "deformation_morph": False}, r["before"]
+    assert r["before"] == {"scipy": False, "cholespy": False, "cvxopt": False,
+                           "deformation_morph": False}, r["before"]
     python_dir = f"python{sys.version_info[0]}.{sys.version_info[1]}"
     assert r["python"].startswith(python_dir[len("python"):])
 
@@ -327,15 +328,17 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
     site = pathlib.Path(inst["site_packages"]).resolve()
     assert str(site).startswith(str(user.resolve()))
     assert site.parts[-4:] == (".local", "lib", python_dir, "site-packages")
-    # scipy and cholespy come from the bundled wheels, extracted by Blender.
+    # scipy, cholespy and cvxopt come from the bundled wheels, extracted by Blender.
     assert pathlib.Path(inst["scipy_file"]).resolve().is_relative_to(site)
     assert pathlib.Path(inst["cholespy_file"]).resolve().is_relative_to(site)
+    assert pathlib.Path(inst["cvxopt_file"]).resolve().is_relative_to(site)
     assert inst["scipy_version"] == "1.15.3"
-    assert inst["backend"] == "cholespy"
+    assert inst["backend"] == "cholespy" and inst["refactoring_backend"] == "cvxopt"
     assert pathlib.Path(inst["module_file"]).resolve().is_relative_to(user.resolve())
     # Only this Python's wheels were extracted.
     extracted = sorted(p.name for p in site.glob("*.dist-info"))
-    assert extracted == ["cholespy-2.2.0.dist-info", "scipy-1.15.3.dist-info"], extracted
+    assert extracted == ["cholespy-2.2.0.dist-info", "cvxopt-1.3.3.dist-info",
+                         "scipy-1.15.3.dist-info"], extracted
 
     rig = r["rig"]
     assert rig["slider_add"] == ["FINISHED"] and rig["rig_build"] == ["FINISHED"]
