@@ -728,6 +728,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             ok &= dist * rel <= max_distance
         return (pts, faces, ok, normals) + tuple(surface_distance)
 
+    bases = {}
     for phase_index, phase in enumerate(schedule):
         iterations = 1 if phase.w_closest == 0 else max(1, int(phase.iterations))
         closest_levels = sum(ph.w_closest > 0 for ph in schedule[:phase_index])
@@ -737,12 +738,15 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             w_rot = float(w_rotation[min(closest_levels, len(w_rotation) - 1)])
         else:
             w_rot = float(w_rotation)
-        base = (phase.w_smooth * GtKG + (phase.w_identity + w_rot) * GtG).tocsc()
-        base.sum_duplicates()  # canonical: sorted, one entry per place
-        # Only the diagonal changes between solves: it is added in place on
-        # a copy of the level's matrix (the same sums as base + diag, without
-        # a sparse addition and a conversion per solve).
-        base_diagonal = _diagonal_positions(base)
+        weights = (phase.w_smooth, phase.w_identity + w_rot)
+        if weights not in bases:  # levels of one schedule mostly share them
+            base = (weights[0] * GtKG + weights[1] * GtG).tocsc()
+            base.sum_duplicates()  # canonical: sorted, one entry per place
+            # Only the diagonal changes between solves: it is added in place on
+            # a copy of the level's matrix (the same sums as base + diag,
+            # without a sparse addition and a conversion per solve).
+            bases[weights] = base, _diagonal_positions(base)
+        base, base_diagonal = bases[weights]
         for it in range(iterations):
             if cancel is not None and cancel():
                 raise CorrespondenceCancelled(f"correspondence {name}->{target_name} cancelled")

@@ -117,8 +117,8 @@ class Factorization:
 
         With ``"cvxopt"`` and the same sparsity pattern (the same stored
         entries, as a sparse matrix canonical in scipy's sense holds them)
-        only the numeric factorisation is redone; any other case factors
-        afresh.
+        only the numeric factorisation is redone, on the values poured into
+        the cvxopt matrix already built; any other case factors afresh.
 
         Parameters
         ----------
@@ -133,24 +133,33 @@ class Factorization:
         if self.backend != "cvxopt":
             self.__init__(A, self.backend)
             return self
-        lower = sp.tril(sp.csc_matrix(A, dtype=np.float64), format="csc")
-        lower.sum_duplicates()
-        if lower.shape != (self.n, self.n):
-            raise ValueError(f"matrix must be {self.n} x {self.n}, got {lower.shape}")
-        pattern = (lower.indptr, lower.indices)
-        same = (self._pattern is not None and np.array_equal(pattern[0], self._pattern[0])
-                and np.array_equal(pattern[1], self._pattern[1]))
-        columns = np.repeat(np.arange(self.n), np.diff(lower.indptr))
-        M = _cvx_spmatrix(lower.data, lower.indices.astype(np.int64), columns, (self.n, self.n))
+        A = sp.csc_matrix(A, dtype=np.float64)
+        if not A.has_canonical_format:
+            A = A.copy()
+            A.sum_duplicates()
+        if A.shape != (self.n, self.n):
+            raise ValueError(f"matrix must be {self.n} x {self.n}, got {A.shape}")
+        same = (self._pattern is not None and np.array_equal(A.indptr, self._pattern[0])
+                and np.array_equal(A.indices, self._pattern[1]))
         options = dict(_cvx_cholmod.options)
         try:
             # Supernodal; the options are cvxopt-wide, so restored after.
             _cvx_cholmod.options["supernodal"] = 2
-            if not same:
-                self._symbolic = _cvx_cholmod.symbolic(M, uplo="L")
-                self._pattern = pattern
-            _cvx_cholmod.numeric(M, self._symbolic)
+            if same:
+                # cvxopt stores the lower triangle column by column, rows
+                # sorted: the order of those entries in a canonical CSC matrix.
+                self._lower_matrix.V = _cvx_matrix(A.data[self._lower])
+            else:
+                columns = np.repeat(np.arange(self.n), np.diff(A.indptr))
+                self._lower = np.flatnonzero(A.indices >= columns)
+                self._lower_matrix = _cvx_spmatrix(
+                    A.data[self._lower], A.indices[self._lower].astype(np.int64),
+                    columns[self._lower], (self.n, self.n))
+                self._symbolic = _cvx_cholmod.symbolic(self._lower_matrix, uplo="L")
+                self._pattern = (A.indptr.copy(), A.indices.copy())
+            _cvx_cholmod.numeric(self._lower_matrix, self._symbolic)
         except ArithmeticError as exc:
+            self._pattern = None  # the factor is unusable: the next call starts afresh
             raise np.linalg.LinAlgError(f"matrix is not positive definite: {exc}") from None
         finally:
             _cvx_cholmod.options.clear()

@@ -82,18 +82,26 @@ def _pip_tags(platform, python):
 def test_each_platform_zip_gets_one_loadable_wheel_per_package(be, bext):
     """Independently of the script's rules: what Blender's --split-platforms
     puts in each zip holds, for each Python, exactly one wheel per package
-    that pip's tag rules (packaging.tags) accept there."""
+    that pip's tag rules (packaging.tags) accept there (an optional package,
+    cvxopt on macOS, at most one)."""
     from packaging.utils import parse_wheel_filename
 
     listed = be.manifest_wheels(be.read_manifest())
-    names = {be.normal_name(n) for n, _, _ in be.read_requirements()}
+    requirements = be.read_requirements()
+    names = {be.normal_name(n) for n, _, _ in requirements}
+    required = {be.normal_name(n) for n, _, optional in requirements if not optional}
     for platform in be.PLATFORMS:
         in_zip = be.wheels_for_platform(bext, listed, platform)
         for python in be.PYTHONS:
             ok = _pip_tags(platform, python)
             loadable = [f for f in in_zip if parse_wheel_filename(f)[3] & ok]
             got = sorted(be.normal_name(parse_wheel_filename(f)[0]) for f in loadable)
-            assert got == sorted(names), (platform, python, loadable)
+            assert len(got) == len(set(got)), (platform, python, loadable)
+            assert required <= set(got) <= names, (platform, python, loadable)
+    # Where the wheels exist (linux, windows), every package is there.
+    for platform in ("linux-x64", "windows-x64"):
+        in_zip = be.wheels_for_platform(bext, listed, platform)
+        assert {be.normal_name(parse_wheel_filename(f)[0]) for f in in_zip} == names
 
 
 def test_requirements_pin_the_test_venv_scipy(be):
