@@ -313,6 +313,9 @@ def run_ours(case, schedule_name):
     elif schedule_name == "rot":
         # The defaults plus the nearest-rotation term, for poses of one body.
         options = dict(w_rotation=0.3)
+    elif schedule_name == "rigid":
+        # The UI's / CLI's Rigidity 1 with 8 iterations: the accurate end for poses.
+        options = dict(w_rotation=1.0, schedule=cc.default_schedule(8))
     else:
         options = {}
     result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
@@ -455,7 +458,8 @@ def main(argv=None):
     parser.add_argument("--only", help="comma-separated case names: " + ", ".join(CASES))
     parser.add_argument("--schedules", default="default,paper",
                         help="ours to run, comma-separated: default, paper (the paper as written), "
-                        "rot (the defaults with w_rotation=0.3), fast (one iteration per level)")
+                        "rot (the defaults with w_rotation=0.3), rigid (Rigidity 1 with 8 "
+                        "iterations per level), fast (one iteration per level: --iterations 1)")
     parser.add_argument("--no-trimesh", action="store_true", help="skip trimesh's runs")
     parser.add_argument("--trimesh-repeat", type=int, default=1,
                         help="run each of trimesh's w_C levels this many times")

@@ -571,7 +571,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         0.0168, dog 0.0133 -> 0.0117, horse -> camel held-out markers
         0.0343 -> 0.0337 (distance to the camel 0.00048 -> 0.00059); but a
         shape that is not a pose of the template (the made cat onto the made
-        dog) fits worse (0.0029 -> 0.0038), so it is off by default.
+        dog) fits worse (0.0029 -> 0.0038), so it is off by default. The
+        rotations lag one iteration, so a stiffer term wants more of them:
+        1.0 with ``default_schedule(8)`` measured SCAPE 0.0045 (folded 0.18%),
+        TOSCA dog 0.0088, and with 12 iterations SCAPE 0.0041 (UI and
+        command line: "Rigidity").
     untangle : int
         Most rounds of the fold repair after the last solve (see the module
         notes); 0 turns it off.

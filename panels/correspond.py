@@ -113,6 +113,7 @@ class VIEW3D_PT_dmorph_correspond(MorphTabPanel, bpy.types.Panel):
         col.prop(settings, "max_angle")
         col.prop(settings, "max_distance")
         col.prop(settings, "reverse")
+        col.prop(settings, "rigidity")
         col.prop(settings, "frame")
         layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
 

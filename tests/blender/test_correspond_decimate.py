@@ -77,10 +77,17 @@ POSE_PAIRS = {
 _RESULTS = {}
 
 
-def pose_pair(name):
-    """The fit of pose A onto decimated pose B and its figures (cached)."""
-    if name in _RESULTS:
-        return _RESULTS[name]
+# The "Rigidity" setting for poses of one body (UI, --rigidity): the
+# nearest-rotation term, with the iterations it needs.
+RIGID = {"w_rotation": 1.0, "iterations": 8}
+
+
+def pose_pair(name, rigid=False):
+    """The fit of pose A onto decimated pose B and its figures (cached); with
+    ``rigid``, the Rigidity setting (``RIGID``)."""
+    key = (name, rigid)
+    if key in _RESULTS:
+        return _RESULTS[key]
     from scipy.spatial import cKDTree
 
     template, target, pid = POSE_PAIRS[name]
@@ -89,8 +96,11 @@ def pose_pair(name):
     Vd, Fd = decimated(Vb, Fb)
     assert len(Vd) < 0.6 * len(Vb), "the decimate modifier did not re-mesh pose B"
     _, near = cKDTree(Vd).query(Vb[ids])
-    result = core("correspond").correspond(Va, Fa, Vd, Fd, np.c_[ids, near],
-                                           name=f"{name} A", target_name=f"{name} B decimated")
+    cc = core("correspond")
+    options = dict(w_rotation=RIGID["w_rotation"],
+                   schedule=cc.default_schedule(RIGID["iterations"])) if rigid else {}
+    result = cc.correspond(Va, Fa, Vd, Fd, np.c_[ids, near], name=f"{name} A",
+                           target_name=f"{name} B decimated", **options)
     diag = result.report["target_diagonal"]
     figures = {
         "true": float(np.mean(np.linalg.norm(result.vertices - Vb, axis=1)) / diag),
@@ -100,7 +110,7 @@ def pose_pair(name):
         "truth_flipped_decimated": flipped(Vb, Fb, Vd, Fd),
         "triangles": len(Fa), "seconds": result.report["seconds"],
     }
-    _RESULTS[name] = figures
+    _RESULTS[key] = figures
     return figures
 
 
@@ -124,15 +134,24 @@ def not_met(figure):
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param("scape", marks=not_met("0.0068 of the diagonal (0.0057 with w_rotation=0.3)")),
-    pytest.param("tosca-cat", marks=not_met("0.0185 (0.0168 with w_rotation=0.3); median "
-                                            "0.012, the unmarked tail lies on the back")),
-    pytest.param("tosca-dog", marks=not_met("0.0133 (0.0117 with w_rotation=0.3)")),
+    pytest.param("scape", marks=not_met("0.0069 of the diagonal with the defaults; see the "
+                                        "rigid test")),
+    pytest.param("tosca-cat", marks=not_met("0.0185 (0.0149 with Rigidity 1, 6 iterations); "
+                                            "median 0.012, the unmarked tail lies on the back")),
+    pytest.param("tosca-dog", marks=not_met("0.0133 (0.0088 with Rigidity 1, 8 iterations)")),
 ])
 def test_vertex_to_its_true_place(name):
     """Mean distance of template vertex i to pose B's vertex i < 0.5% of the diagonal."""
     figures = pose_pair(name)
     assert figures["true"] < 0.005, figures
+
+
+def test_scape_vertex_to_its_true_place_with_rigidity():
+    """The same target for SCAPE with the setting meant for poses of one body
+    (Rigidity 1, 8 iterations). Measured 0.0045, on the surface 0.00018."""
+    figures = pose_pair("scape", rigid=True)
+    assert figures["true"] < 0.005, figures
+    assert figures["surface"] < 0.0015, figures
 
 
 @pytest.mark.parametrize("name", ["scape", "tosca-cat", "tosca-dog"])

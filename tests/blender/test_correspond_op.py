@@ -173,6 +173,19 @@ def test_rerun_overwrites_its_own_key_only(api, scene):
     assert report["mean_distance_rel"] < 0.005, report
 
 
+def test_rigidity_is_the_cores_rotation_term(api, scene):
+    cat, dog, _ = scene
+    cat.dmorph_correspond.iterations = 1
+    assert run(cat, dog) == {'FINISHED'}
+    plain = api.keys.read_key(cat, "Dog")
+    cat.dmorph_correspond.rigidity = 0.5
+    assert run(cat, dog) == {'FINISHED'}
+    rigid = api.keys.read_key(cat, "Dog")
+    assert api.op.fit_report(cat, "Dog")["setting_rigidity"] == 0.5
+    diag = np.linalg.norm(plain.max(0) - plain.min(0))
+    assert np.abs(rigid - plain).max() > 1e-3 * diag
+
+
 def test_unpaired_markers_warn_and_the_pairs_are_used(api, scene, capfd):
     cat, dog, _ = scene
     api.markers.add_marker(cat, "marker.lonely", 5)
@@ -298,7 +311,7 @@ def test_panel_draws_settings_markers_and_the_report(api, scene):
             types.SimpleNamespace(layout=RecordingLayout(log)), context)
     drawn = {entry[1] for entry in log}
     assert {"target", "vertex_groups", "schedule", "iterations", "w_smooth", "closest_last",
-            "marker_after", "max_angle", "max_distance", "reverse", "frame",
+            "marker_after", "max_angle", "max_distance", "reverse", "rigidity", "frame",
             "dmorph.correspond", "dmorph.marker_add", "dmorph.markers_import",
             "Fit 'Dog'"} <= drawn
     assert any(t.startswith("mean distance") for t in drawn if isinstance(t, str))

@@ -77,6 +77,30 @@ def test_template_frame_and_plain_summary(files):
     assert np.allclose(similarity[1], TURN[1], atol=0.1)
 
 
+def test_rigidity_reaches_the_core(files, tmp_path):
+    """--rigidity is the core's w_rotation: the same fit as calling it, and refused below 0."""
+    from deformation_morph.core import correspond as core
+
+    d, Vc, Fc, _ = files
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", tmp_path / "rigid.obj", "--iterations", "1", "--rigidity", "0.5")
+    assert r.returncode == 0, r.stderr
+    target = meshfile.read_mesh(d / "dog.off")
+    markers = core.read_markers(d / "pairs.cons")
+    want = core.correspond(Vc, Fc, target.V, target.triangles()[0], markers,
+                           schedule=core.default_schedule(1), w_rotation=0.5)
+    plain = core.correspond(Vc, Fc, target.V, target.triangles()[0], markers,
+                            schedule=core.default_schedule(1))
+    got = meshfile.read_mesh(tmp_path / "rigid.obj").V
+    diag = bounding_box_diagonal(target.V)
+    assert np.abs(got - want.vertices).max() < 1e-5 * diag  # OBJ keeps enough digits
+    assert np.abs(got - plain.vertices).max() > 1e-3 * diag  # and it does change the fit
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", tmp_path / "no.obj", "--rigidity", "-1")
+    assert r.returncode == 2 and "--rigidity" in r.stderr
+    assert not (tmp_path / "no.obj").exists()
+
+
 def test_help():
     r = dmorph("--help")
     assert r.returncode == 0 and "correspond" in r.stdout
