@@ -52,33 +52,45 @@ closest point to the triangle's centroid (the report's ``flipped``);
 itself scores 0 (against the decimated B it does not: there thin parts are
 collapsed, and the truth's own triangles score 0.7% on SCAPE).
 
-Measured here (2 shared cores, busy; ``--only scape-0-3-dec,horse-camel,
-tosca-cat-0-1-dec,tosca-dog-0-1-dec --schedules default,rot``), ours with
-the defaults against trimesh's defaults; error = true error, or held-out
-markers for horse -> camel; dist = mean distance to the target; shares of
-the diagonal; RSS = MB the solve adds to a child's peak:
+Measured here (2 shared cores; ``--only scape-0-3-dec,horse-camel,
+tosca-cat-0-1-dec,tosca-dog-0-1-dec --schedules default,fast,rigid``, 10:45
+UTC 12 Dec, after the move to cvxopt's CHOLMOD), ours against trimesh's
+defaults; error = true error, or held-out markers for horse -> camel; dist =
+mean distance to the target; shares of the diagonal; folded = "flipped"
+above; RSS = MB the solve adds to a child's peak:
 
-    case                ours s  trimesh s  speed-up   error ours / tm    dist ours / tm     folded ours / tm  RSS ours / tm
-    SCAPE 0 -> dec 3      3.2     15.2       4.7x     0.0068 / 0.0092   0.00021 / 0.00180   0.11% / 8.5%      145 / 1177
-    horse -> camel        2.6      8.3       3.2x     0.0343 / 0.0389   0.00048 / 0.00269   2.1%  / 4.1%      117 /  710
-    TOSCA cat 0 -> dec 1  8.8     40.6       4.6x     0.0185 / 0.0174   0.00028 / 0.00147   2.7%  / 11%       332 / 2275
-    TOSCA dog 0 -> dec 1  8.1     32.4       4.0x     0.0133 / 0.0137   0.00019 / 0.00179   1.4%  / 9.9%      301 / 1955
+    case / ours            ours s  trimesh s  speed-up  error ours / tm   dist ours / tm      folded ours / tm  RSS ours / tm
+    SCAPE 0 -> dec 3
+      default (4 it.)        2.17    14.50      6.7x    0.0069 / 0.0092   0.00014 / 0.00180   0.10% / 8.5%      142 / 1151
+      fast (1 it.)           1.10    14.50     13.2x    0.0078 / 0.0092   0.00022 / 0.00180   1.7%  / 8.5%      142 / 1151
+      rigid (w_R 1, 8 it.)   5.49    14.50      2.6x    0.0045 / 0.0092   0.00018 / 0.00180   0.18% / 8.5%      154 / 1151
+    horse -> camel
+      default                1.61     7.59      4.7x    0.0344 / 0.0389   0.00047 / 0.00269   2.1%  / 4.1%      121 /  710
+      fast                   0.68     7.59     11.1x    0.0360 / 0.0389   0.00053 / 0.00269   2.1%  / 4.1%      122 /  710
+    TOSCA cat 0 -> dec 1
+      default                6.47    41.67      6.4x    0.0186 / 0.0174   0.00008 / 0.00147   2.4%  / 11%       324 / 2273
+      fast                   2.54    41.67     16.4x    0.0187 / 0.0174   0.00018 / 0.00147   2.7%  / 11%       331 / 2273
+      rigid                 15.81    41.67      2.6x    0.0142 / 0.0174   0.00012 / 0.00147   1.7%  / 11%       354 / 2273
+    TOSCA dog 0 -> dec 1
+      default                5.64    32.03      5.7x    0.0133 / 0.0137   0.00016 / 0.00179   1.4%  / 9.9%      291 / 1956
+      fast                   2.43    32.03     13.2x    0.0142 / 0.0137   0.00021 / 0.00179   2.4%  / 9.9%      290 / 1956
+      rigid                 12.71    32.03      2.5x    0.0088 / 0.0137   0.00018 / 0.00179   1.3%  / 9.9%      318 / 1956
 
-With ``rot`` (``w_rotation=0.3``) the true errors are 0.0057, 0.0168 and
-0.0117, every one below trimesh's, in 3.9, 10.2 and 9.3 s. So: the 28k-vertex
-TOSCA cat wraps in under 20 s; ours is closer to the surface (5-9x), folds
-far less and needs 6-8x less memory; the true error is lower on SCAPE and the
-dog, and on the cat only with ``rot``; but the speed-up is 3-5x, not the 10x
-the issue asks. At the speed end, ``fast`` (one ICP iteration per level)
-took 1.8 s on SCAPE (7.3x, true error 0.0078, still below trimesh's 0.0092,
-but 2.0% of triangles folded) and 1.4 s on horse -> camel (5.2x, held-out
-0.0361 against 0.0389). Where ours spends it (SCAPE, 3.2 s): two CHOLMOD
-factorisations of the 37,500-unknown system (vertices and Sumner's normal
-vertices) 0.85 s, 25 closest-point queries 1.2 s, 68 back-substitutions (in
-the preconditioned CG of the later iterations) 0.4 s. Solving the
-markers-only step by CG on the next level's factor (one factorisation a run)
-was tried and saved nothing on SCAPE: the CG sweeps cost as much as the
-factorisation.
+So with one ICP iteration per level (``--iterations 1``; "fast") ours is
+13x (SCAPE) and 11x (horse -> camel) faster than trimesh at a lower error
+and 3-8x closer to the surface: the issue's 10x at equal or lower error. The
+default (4 iterations) is 5-7x faster and more accurate still; "rigid" (the
+Rigidity setting, for poses of one body) brings SCAPE under the issue's 0.5%
+true error. Not reached: a true error under 0.5% on the TOSCA animals (21
+landmarks; trimesh 1.7% / 1.4%) and no folded triangles at all. What the
+cvxopt move did: the two cholespy factorisations of SCAPE's 37,500-unknown
+system (vertices and Sumner's normal vertices) took 0.9 s of a 2.5 s run;
+cvxopt's CHOLMOD, on OpenBLAS, analyses once (0.06 s) and factors each of
+the four levels numerically in 0.05 s. Where SCAPE's 2.0 s go now (default,
+cProfile): the conjugate-gradient sweeps of the later iterations 0.7 s (45
+back-substitutions 0.5 s of it: cvxopt's take 10 ms for 3 columns against
+cholespy's 6.7 ms), closest-point queries 0.5 s, factorisations 0.35 s, the
+fold repair and the report 0.35 s.
 
 Cases: made creatures (cat template onto a 1:4 re-tessellated, moved dog;
 true answer known by construction) at three resolutions, always; then, when
@@ -89,7 +101,7 @@ out), cat → lion (every 5th of 55 pairs held out), the low-poly cat → dog
 FAUST person 0 → person 2 (shared numbering: true error), TOSCA cat 0 → 1.
 
     .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...]
-        [--schedules default,paper,rot,fast] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
+        [--schedules default,paper,rot,rigid,fast] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
         [--json FILE]
 """
 
@@ -238,7 +250,7 @@ def bare_factorisation(V, F, repeats):
     from deformation_morph.core import correspond as cc
     from deformation_morph.core.deformation import invert_frames, normal_frames
     from deformation_morph.core.mesh import face_adjacency
-    from deformation_morph.core.solve import factorize
+    from deformation_morph.core.solve import default_backend, factorize
 
     n, m = len(V), len(F)
     G = cc._transform_operator(F, n, invert_frames(normal_frames(V, F)))
@@ -247,7 +259,7 @@ def bare_factorisation(V, F, repeats):
     best = float("inf")
     for _ in range(max(1, repeats)):
         t = time.perf_counter()
-        factorize(A)
+        factorize(A, default_backend(refactoring=True))  # the back-end correspond uses
         best = min(best, time.perf_counter() - t)
     return best, n + m
 
@@ -509,7 +521,8 @@ def main(argv=None):
           "marker residual; all as shares of the target's bounding-box diagonal. flipped: share "
           "of triangles facing more than 90° away from the target at their centroid's closest "
           "point; flip0: the same against the undecimated pose. '1 fac': one bare "
-          "factorisation of our system matrix, seconds; RSS: MB the solve added to the peak resident "
+          "factorisation of our system matrix with the back-end correspond uses (cvxopt where "
+          "installed: analysis and numbers), seconds; 'fac': factorisations in the run; RSS: MB the solve added to the peak resident "
           "set of a child process holding only the case; MB: tracemalloc peak (--traced).")
     if pairs:
         print()

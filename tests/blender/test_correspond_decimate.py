@@ -162,9 +162,9 @@ def test_pose_on_decimated_surface(name):
 
 
 @pytest.mark.parametrize("name", [
-    pytest.param("scape", marks=not_met("0.16% of 25,000 triangles (0.44% before the fold "
-                                        "repair)")),
-    pytest.param("tosca-cat", marks=not_met("2.8% of 55,712 triangles, mostly the tail")),
+    pytest.param("scape", marks=not_met("0.16% of 25,000 triangles, 3 in 4 oriented like the "
+                                        "truth in creases (README)")),
+    pytest.param("tosca-cat", marks=not_met("2.4% of 55,712 triangles, mostly the tail")),
     pytest.param("tosca-dog", marks=not_met("1.4% of 50,528 triangles")),
 ])
 def test_pose_no_flipped_triangles(name):
