@@ -51,6 +51,7 @@ __all__ = [
     "joint_angle_errors",
     "fit_pose",
     "fit_sequence",
+    "iter_fit_sequence",
 ]
 
 
@@ -594,16 +595,42 @@ def fit_sequence(model, frames, pose=None, *, progress=None, cancel=None, **opti
     poses : list of Pose
     reports : list of FitReport
     """
-    pose = Pose.rest(model.skeleton) if pose is None else pose.copy()
     poses, reports = [], []
-    for frame in frames:
+    steps = iter_fit_sequence(model, frames, pose, **options)
+    while True:
+        # Asked before each frame is read and fitted, as the docstring says.
         if cancel is not None and cancel():
             raise FitCancelled(poses)
-        pose, report = fit_pose(model, frame["points"], pose,
-                                point_normals=frame.get("point_normals"),
-                                visibility=frame.get("visibility"), **options)
+        try:
+            pose, report = next(steps)
+        except StopIteration:
+            return poses, reports
         poses.append(pose)
         reports.append(report)
         if progress is not None:
             progress(len(poses), report)
-    return poses, reports
+
+
+def iter_fit_sequence(model, frames, pose=None, **options):
+    """:func:`fit_sequence` one frame at a time: a generator of ``(pose, report)``.
+
+    A caller that must keep control between frames (a modal operator
+    stepping on timer events) advances it with ``next``; nothing is read or
+    fitted until it asks.
+
+    Parameters
+    ----------
+    model, frames, pose, **options
+        As for :func:`fit_sequence`.
+
+    Yields
+    ------
+    pose : Pose
+    report : FitReport
+    """
+    pose = Pose.rest(model.skeleton) if pose is None else pose.copy()
+    for frame in frames:
+        pose, report = fit_pose(model, frame["points"], pose,
+                                point_normals=frame.get("point_normals"),
+                                visibility=frame.get("visibility"), **options)
+        yield pose, report

@@ -41,6 +41,7 @@ from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
 from ..bridge.markers import MarkerError
 from ..bridge.mesh import read_mesh, vertices_in_space_of
+from .modal import ModalProgress
 
 __all__ = ["CorrespondError", "Job", "prepare", "run_job", "write_result", "fit_report",
            "FIT_PROPERTY", "DMORPH_PG_correspond", "DMORPH_OT_correspond"]
@@ -429,7 +430,7 @@ class _Worker:
             self.error = exc
 
 
-class DMORPH_OT_correspond(bpy.types.Operator):
+class DMORPH_OT_correspond(ModalProgress, bpy.types.Operator):
     """Wrap the template (active object) onto the target by its marker pairs: the result is a
     shape key on the template named after the target. Esc cancels"""
 
@@ -446,7 +447,6 @@ class DMORPH_OT_correspond(bpy.types.Operator):
                     "(0: never)")
 
     _worker = None
-    _timer = None
 
     @classmethod
     def poll(cls, context):
@@ -517,13 +517,10 @@ class DMORPH_OT_correspond(bpy.types.Operator):
         except (CorrespondError, MarkerError) as exc:
             return self._fail(context, exc)
         self._worker = _Worker(job)
-        wm = context.window_manager
-        wm.progress_begin(0, 100)
-        self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.modal_handler_add(self)
+        result = self._begin_modal(context, 100, 0.1)
         self._worker.thread.start()
         self._status(context)
-        return {'RUNNING_MODAL'}
+        return result
 
     def _status(self, context):
         worker = self._worker
@@ -533,14 +530,6 @@ class DMORPH_OT_correspond(bpy.types.Operator):
             f"Wrapping '{job.template_name}' onto '{job.target_name}': "
             f"{100 * worker.fraction:.0f}%, {state} (Esc to cancel)")
         context.window_manager.progress_update(int(100 * worker.fraction))
-
-    def _cleanup(self, context):
-        wm = context.window_manager
-        if self._timer is not None:
-            wm.event_timer_remove(self._timer)
-            self._timer = None
-        wm.progress_end()
-        context.workspace.status_text_set(None)
 
     def modal(self, context, event):
         from ..core.correspond import CorrespondenceCancelled

@@ -6,10 +6,14 @@ frames are the ``.png`` (16-bit, millimetres) and ``.exr`` (float, metres)
 files of a folder in natural order; the camera is a scene camera (its lens
 gives the intrinsics unless they are typed in, its placement the view).
 Every frame is fitted starting from the previous one and keyed from
-``frame_start`` on, so the mesh replays the motion and renders. Progress
-shows in the window-manager progress bar; Esc between frames is not
-available headless (no events), so :func:`run_drive` takes a ``cancel``
-callback for scripts.
+``frame_start`` on, so the mesh replays the motion and renders.
+
+In the UI the run is modal: a timer fits one frame per tick on the main
+thread (EXR frames are read through ``bpy``, which a worker thread must
+not touch), the status bar and progress bar follow, and Esc stops it
+between frames writing nothing. Headless (no events) and from scripts,
+:meth:`DMORPH_OT_drive_depth.execute` runs to the end, and
+:func:`run_drive` takes ``progress`` and ``cancel`` callbacks.
 """
 
 import os
@@ -21,8 +25,10 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 from ..bridge import depth_io
 from ..core import depth as core_depth
 from ..core import skinning as core_skinning
+from .modal import ModalProgress
 
-__all__ = ["DriveInputError", "armature_and_mesh", "run_drive", "DMORPH_OT_drive_depth"]
+__all__ = ["DriveInputError", "armature_and_mesh", "start_drive", "finish_drive", "run_drive",
+           "DMORPH_OT_drive_depth"]
 
 
 class DriveInputError(ValueError):
@@ -54,15 +60,8 @@ def armature_and_mesh(ob, mesh_name=""):
     return ob, meshes[0]
 
 
-def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None, near=0.0,
-              far=np.inf, threshold=None, remove_floor=False, frame_start=None, align=True,
-              progress=None, cancel=None, **options):
-    """Fit and key every frame of ``directory``; returns (poses, reports, paths).
-
-    ``intrinsics`` is a :class:`core.depth.Intrinsics` or ``"fx,fy,cx,cy"``;
-    ``camera`` a camera object (default the scene's). The scene's frame
-    range is extended to cover the keyed frames.
-    """
+def _drive_inputs(arm_ob, scene, directory, camera=None, intrinsics=None, frame_start=None):
+    """(frame paths, core.depth.View, first scene frame) for a folder of depth frames."""
     try:
         paths = core_depth.depth_frame_paths(directory)
     except core_depth.DepthError as exc:
@@ -73,6 +72,37 @@ def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None
     size = (first.shape[1], first.shape[0])
     view = depth_io.camera_view(arm_ob, scene, camera, intrinsics, size)
     start = scene.frame_start if frame_start is None else int(frame_start)
+    return paths, view, start
+
+
+def start_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None,
+                frame_start=None, **options):
+    """A :class:`bridge.depth_io.DriveRun` over ``directory``, nothing fitted or written yet.
+
+    Arguments as for :func:`run_drive` (without the callbacks).
+    """
+    paths, view, start = _drive_inputs(arm_ob, scene, directory, camera, intrinsics, frame_start)
+    return depth_io.DriveRun(arm_ob, mesh_ob, paths, view, frame_start=start, **options)
+
+
+def finish_drive(run, scene):
+    """Key the frames ``run`` fitted, extend the scene's range over them, go to the first."""
+    run.write()
+    scene.frame_start = min(scene.frame_start, run.frame_start)
+    scene.frame_end = max(scene.frame_end, run.frame_start + len(run.poses) - 1)
+    scene.frame_set(run.frame_start)
+
+
+def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None, near=0.0,
+              far=np.inf, threshold=None, remove_floor=False, frame_start=None, align=True,
+              progress=None, cancel=None, **options):
+    """Fit and key every frame of ``directory``; returns (poses, reports, paths).
+
+    ``intrinsics`` is a :class:`core.depth.Intrinsics` or ``"fx,fy,cx,cy"``;
+    ``camera`` a camera object (default the scene's). The scene's frame
+    range is extended to cover the keyed frames.
+    """
+    paths, view, start = _drive_inputs(arm_ob, scene, directory, camera, intrinsics, frame_start)
     poses, reports = depth_io.drive(arm_ob, mesh_ob, paths, view, near=near, far=far,
                                     threshold=threshold, remove_floor=remove_floor,
                                     frame_start=start, align=align,
@@ -83,8 +113,12 @@ def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None
     return poses, reports, paths
 
 
-class DMORPH_OT_drive_depth(bpy.types.Operator):
-    """Fit the armature's bound mesh to every frame of a depth-image folder and keyframe the pose"""
+_ERRORS = (DriveInputError, depth_io.DriveError, core_depth.DepthError, core_skinning.SkinningError)
+
+
+class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
+    """Fit the armature's bound mesh to every frame of a depth-image folder and keyframe the
+    pose. Esc cancels between frames"""
 
     bl_idname = "dmorph.drive_depth"
     bl_label = "Drive by Depth"
@@ -117,54 +151,113 @@ class DMORPH_OT_drive_depth(bpy.types.Operator):
     iterations: IntProperty(name="Iterations", default=30, min=1, max=200,
                             description="Most fitting iterations per frame")
 
+    _SETTINGS = ("directory", "camera", "intrinsics", "mesh", "near", "far", "threshold",
+                 "remove_floor", "frame_start", "align", "iterations")
+    _run = None
+    _after_browser = False
+
     @classmethod
     def poll(cls, context):
         ob = context.object
         return ob is not None and ob.type in {'ARMATURE', 'MESH'}
 
-    def invoke(self, context, event):
-        # From a button: choose the folder of depth frames first.
-        if not self.directory:
-            context.window_manager.fileselect_add(self)
-            return {'RUNNING_MODAL'}
-        return self.execute(context)
+    def _start(self, context):
+        """A DriveRun from the settings; raises one of ``_ERRORS``."""
+        arm_ob, mesh_ob = armature_and_mesh(context.object, self.mesh)
+        camera = None
+        if self.camera:
+            camera = bpy.data.objects.get(self.camera)
+            if camera is None:
+                raise DriveInputError(f"no camera object named '{self.camera}'")
+        directory = bpy.path.abspath(self.directory)
+        if not self.directory or not os.path.isdir(directory):
+            raise DriveInputError(f"'{self.directory}' is not a folder of depth frames")
+        return start_drive(arm_ob, mesh_ob, context.scene, directory, camera=camera,
+                           intrinsics=self.intrinsics or None, near=self.near, far=self.far,
+                           threshold=self.threshold or None, remove_floor=self.remove_floor,
+                           frame_start=None if self.frame_start < 0 else self.frame_start,
+                           align=self.align, iterations=self.iterations)
 
-    def execute(self, context):
-        scene = context.scene
-        try:
-            arm_ob, mesh_ob = armature_and_mesh(context.object, self.mesh)
-            camera = None
-            if self.camera:
-                camera = bpy.data.objects.get(self.camera)
-                if camera is None:
-                    raise DriveInputError(f"no camera object named '{self.camera}'")
-            directory = bpy.path.abspath(self.directory)
-            if not self.directory or not os.path.isdir(directory):
-                raise DriveInputError(f"'{self.directory}' is not a folder of depth frames")
-            wm = context.window_manager
-            wm.progress_begin(0, 100)
-
-            def progress(done, total, report):
-                wm.progress_update(int(100 * done / max(total, 1)))
-
-            try:
-                poses, reports, _ = run_drive(
-                    arm_ob, mesh_ob, scene, directory, camera=camera,
-                    intrinsics=self.intrinsics or None, near=self.near, far=self.far,
-                    threshold=self.threshold or None, remove_floor=self.remove_floor,
-                    frame_start=None if self.frame_start < 0 else self.frame_start,
-                    align=self.align, progress=progress, iterations=self.iterations)
-            finally:
-                wm.progress_end()
-        except (DriveInputError, depth_io.DriveError, core_depth.DepthError,
-                core_skinning.SkinningError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        worst = max(r.mean_distance for r in reports)
-        self.report({'INFO'}, f"keyed {len(poses)} frames of '{arm_ob.name}' from "
-                              f"'{mesh_ob.name}'; mean point-to-vertex distance at most "
+    def _finish(self, context, run):
+        finish_drive(run, context.scene)
+        worst = max(r.mean_distance for r in run.reports)
+        self.report({'INFO'}, f"keyed {len(run.poses)} frames of '{run.armature_name}' from "
+                              f"'{run.mesh_name}'; mean point-to-vertex distance at most "
                               f"{100 * worst:.1f} cm")
         return {'FINISHED'}
+
+    def _fail(self, exc):
+        self.report({'ERROR'}, str(exc))
+        return {'CANCELLED'}
+
+    def invoke(self, context, event):
+        if not self.directory:
+            # From a button: choose the folder first; the browser then calls execute().
+            self._after_browser = True
+            context.window_manager.fileselect_add(self)
+            return {'RUNNING_MODAL'}
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            self._run = self._start(context)
+        except _ERRORS as exc:
+            return self._fail(exc)
+        # One frame per tick: the handler returns between frames, so the
+        # window redraws and an Esc is seen before the next one.
+        result = self._begin_modal(context, max(self._run.total, 1), 0.05)
+        self._status(context)
+        return result
+
+    def _status(self, context):
+        run = self._run
+        context.workspace.status_text_set(
+            f"Driving '{run.armature_name}' by depth: frame {len(run.poses)}/{run.total} "
+            f"(Esc cancels before the next frame, nothing written)")
+        context.window_manager.progress_update(len(run.poses))
+
+    def modal(self, context, event):
+        run = self._run
+        if event.type == 'ESC' and event.value == 'PRESS':
+            self._cleanup(context)
+            self.report({'WARNING'}, f"cancelled after {len(run.poses)} of {run.total} frames: "
+                                     f"nothing keyed on '{run.armature_name}'")
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            if not run.finished:
+                run.step()
+                self._status(context)
+                return {'RUNNING_MODAL'}
+            self._cleanup(context)
+            return self._finish(context, run)
+        except _ERRORS as exc:
+            self._cleanup(context)
+            return self._fail(exc)
+
+    def cancel(self, context):
+        # Blender ends the operator (file load, window closed): drop the run, write nothing.
+        self._cleanup(context)
+
+    def execute(self, context):
+        if self._after_browser and context.window is not None and not bpy.app.background:
+            # Back from the file browser: start the modal run (progress, Esc) by invoking.
+            self._after_browser = False
+            settings = {name: getattr(self, name) for name in self._SETTINGS}
+            return bpy.ops.dmorph.drive_depth('INVOKE_DEFAULT', **settings)
+        wm = context.window_manager
+        try:
+            run = self._start(context)
+            wm.progress_begin(0, max(run.total, 1))
+            try:
+                while not run.finished:
+                    run.step()
+                    wm.progress_update(len(run.poses))
+            finally:
+                wm.progress_end()
+            return self._finish(context, run)
+        except _ERRORS as exc:
+            return self._fail(exc)
 
 
 classes = (DMORPH_OT_drive_depth,)

@@ -166,6 +166,79 @@ def test_operator_errors_leave_no_keys(ext, tmp_path):
     assert not bpy.ops.dmorph.drive_depth.poll()
 
 
+def _event(kind, value='NOTHING'):
+    import types
+    return types.SimpleNamespace(type=kind, value=value)
+
+
+def _drive_modal(run, events):
+    """The operator's modal() on a stand-in for the operator instance (headless
+    Blender makes none: it runs no invoke), fed ``events`` then timer ticks."""
+    import functools
+    import types
+
+    cls = bpy.types.DMORPH_OT_drive_depth
+    reports = []
+    fake = types.SimpleNamespace(_run=run, _timer=None,
+                                 report=lambda kind, text: reports.append((kind, text)))
+    for name in ("_status", "_cleanup", "_finish", "_fail"):
+        setattr(fake, name, functools.partial(getattr(cls, name), fake))
+    bpy.context.window_manager.progress_begin(0, run.total)
+    results = []
+    for event in list(events) + [_event('TIMER')] * (run.total + 2):
+        results.append(cls.modal(fake, bpy.context, event))
+        if results[-1] not in ({'RUNNING_MODAL'}, {'PASS_THROUGH'}):
+            break
+    return results, reports
+
+
+def _start(ext, arm, body, tmp_path):
+    """What invoke() makes before its first tick: a DriveRun, nothing fitted."""
+    import importlib
+    op = importlib.import_module(f"{ext.__name__}.operators.drive")
+    return op.start_drive(arm, body, bpy.context.scene, str(tmp_path),
+                          camera=bpy.data.objects["DepthCam"], near=0.5, far=6.0, frame_start=1)
+
+
+def test_modal_fits_a_frame_per_tick_and_keys_at_the_end(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    model, poses, _ = _truth(ext, arm, body, tmp_path)
+    bpy.context.view_layer.objects.active = arm
+    run = _start(ext, arm, body, tmp_path)
+    assert arm.animation_data is None  # made, nothing fitted or written yet
+    results, reports = _drive_modal(run, [_event('MOUSEMOVE')])
+    assert results[0] == {'PASS_THROUGH'}                    # the viewport stays usable
+    assert results[1:FRAMES + 1] == [{'RUNNING_MODAL'}] * FRAMES   # one frame per tick
+    assert results[-1] == {'FINISHED'}, reports
+    assert len(run.poses) == FRAMES and any("keyed 6 frames" in t for _, t in reports)
+    angles, distances = _check_replay(ext, arm, body, model, poses, tmp_path)
+    assert np.all(angles < 5.0) and np.all(distances < 0.01)
+
+
+def test_modal_escape_between_frames_keys_nothing(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    _truth(ext, arm, body, tmp_path)
+    bpy.context.view_layer.objects.active = arm
+    run = _start(ext, arm, body, tmp_path)
+    tick = _event('TIMER')
+    results, reports = _drive_modal(run, [tick, tick, _event('ESC', 'PRESS')])
+    assert results == [{'RUNNING_MODAL'}, {'RUNNING_MODAL'}, {'CANCELLED'}]
+    assert len(run.poses) == 2
+    assert any("cancelled after 2 of 6 frames: nothing keyed on 'Body'" in t for _, t in reports)
+    assert arm.animation_data is None or arm.animation_data.action is None
+
+
+def test_modal_reports_an_armature_deleted_meanwhile(ext, tmp_path):
+    arm, body, cam = _make_rig(ext)
+    _truth(ext, arm, body, tmp_path)
+    bpy.context.view_layer.objects.active = body
+    run = _start(ext, arm, body, tmp_path)
+    bpy.data.objects.remove(arm)
+    results, reports = _drive_modal(run, [])
+    assert results[-1] == {'CANCELLED'}
+    assert any("the armature 'Body' is gone: nothing keyed" in t for _, t in reports)
+
+
 def test_verb_drives_a_saved_rig(ext, tmp_path):
     from deformation_morph import cli
     arm, body, cam = _make_rig(ext)
