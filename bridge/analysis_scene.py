@@ -19,6 +19,7 @@ import numpy as np
 from mathutils import Vector
 
 from ..core.chart import PALETTE
+from . import compat
 
 __all__ = ["COLLECTION_NAME", "TAG", "build_scatter", "clear_scatter", "scatter_objects"]
 
@@ -74,11 +75,7 @@ def _material(name, rgb):
     mat[TAG] = True
     rgba = (*[float(c) for c in rgb], 1.0)
     mat.diffuse_color = rgba          # Workbench (color_type MATERIAL) and the viewport
-    if mat.node_tree is None:
-        # 4.2 makes materials without nodes; 5.0 always gives a node tree (and
-        # deprecates use_nodes), so it is only touched where needed.
-        mat.use_nodes = True
-    tree = mat.node_tree
+    tree = compat.node_tree(mat)
     if tree is not None:
         for node in tree.nodes:
             if node.type == 'BSDF_PRINCIPLED':

@@ -22,7 +22,7 @@ Differences handled without a branch, noted here so nobody adds one:
 import bpy
 
 __all__ = ["action_fcurves", "remove_fcurves", "rename_fcurves", "clear_driver_curve",
-           "blender_version"]
+           "node_tree", "BLEND_RELATIVE_PATH", "blender_version"]
 
 
 def _fcurve_owner(id_data):
@@ -86,6 +86,23 @@ def clear_driver_curve(fcurve):
     else:
         while len(points):
             points.remove(points[0], fast=True)
+
+
+# Options for a path property whose default starts with "//": 5.0 warns when a
+# path property without PATH_SUPPORTS_BLEND_RELATIVE is given one; 4.2 refuses
+# the option at registration. (Between the two it was not checked here, so
+# only 5.0 and later get it.)
+BLEND_RELATIVE_PATH = (frozenset({'PATH_SUPPORTS_BLEND_RELATIVE'})
+                       if tuple(bpy.app.version) >= (5, 0, 0) else frozenset())
+
+
+def node_tree(id_data):
+    """The node tree of a new material or world, made where the Blender has
+    none yet: 4.2 makes them without nodes (``use_nodes`` switches them on),
+    5.0 always gives one and deprecates ``use_nodes`` (to go in 6.0)."""
+    if id_data.node_tree is None:
+        id_data.use_nodes = True
+    return id_data.node_tree
 
 
 def blender_version():

@@ -31,6 +31,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..bridge import compat
 from ..bridge import mesh as mesh_io
 from ..bridge.context import active_template as _template
 from ..bridge import shape_keys
@@ -119,6 +120,7 @@ class DMORPH_PG_analysis(PropertyGroup):
         description="Write the CSV tables and PNG charts to the output folder")
     directory: StringProperty(
         name="Folder", subtype='DIR_PATH', default="//dm_analysis",
+        options=set(compat.BLEND_RELATIVE_PATH),
         description="Where the CSV tables and PNG charts go ('//' is the .blend's folder; "
                     "a temporary folder for an unsaved file)")
 

@@ -12,7 +12,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 
-from ..bridge import render
+from ..bridge import compat, render
 
 __all__ = ["RenderError", "render_animation", "DMORPH_OT_render_animation"]
 
@@ -80,6 +80,7 @@ class DMORPH_OT_render_animation(bpy.types.Operator):
     bl_options = {'REGISTER'}
 
     directory: StringProperty(name="Folder", subtype='DIR_PATH', default="//render/",
+                              options=set(compat.BLEND_RELATIVE_PATH),
                               description="Where the frames and the video go")
     engine: EnumProperty(
         name="Engine",

@@ -59,6 +59,7 @@ from bpy.types import PropertyGroup
 from mathutils import Matrix
 
 from ..bridge import armature as arm_io
+from ..bridge import compat
 from ..core import pose as core_pose
 from ..bridge.context import active_armature as _armature
 
@@ -663,6 +664,7 @@ class DMORPH_PG_replace(PropertyGroup):
                                          "look too long by this much lie flat instead of "
                                          "raising the scale (0: Taylor's method exactly)")
     output: StringProperty(name="Output", subtype='FILE_PATH', default="//replace.png",
+                           options=set(compat.BLEND_RELATIVE_PATH),
                            description="PNG the character over the photograph is written to")
     engine: EnumProperty(name="Engine", default='WORKBENCH',
                          items=[('WORKBENCH', "Workbench", "Fast preview shading"),

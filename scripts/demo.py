@@ -73,8 +73,8 @@ def _material(bpy, name, rgb, roughness=0.6):
     mat = bpy.data.materials.new(name)
     mat.diffuse_color = (*rgb, 1.0)          # what Workbench shows
     mat.roughness = roughness
-    mat.use_nodes = True                     # what Cycles shows
-    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    tree = importlib.import_module("deformation_morph.bridge.compat").node_tree(mat)
+    bsdf = tree.nodes.get("Principled BSDF")  # what Cycles shows
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = (*rgb, 1.0)
         bsdf.inputs["Roughness"].default_value = roughness
@@ -247,8 +247,8 @@ def _light_and_world(bpy, scene):
     sun.rotation_euler = (0.75, 0.2, 0.6)
     scene.collection.objects.link(sun)
     world = bpy.data.worlds.new("World")
-    world.use_nodes = True
-    bg = world.node_tree.nodes.get("Background")
+    tree = importlib.import_module("deformation_morph.bridge.compat").node_tree(world)
+    bg = tree.nodes.get("Background")
     if bg is not None:
         bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
         bg.inputs["Strength"].default_value = 0.35
