@@ -34,6 +34,7 @@ from bpy.types import PropertyGroup
 from ..bridge import compat
 from ..bridge import mesh as mesh_io
 from ..bridge.context import active_template as _template
+from .template_operator import TemplateOperator
 from ..bridge import shape_keys
 from ..core import analysis as core_analysis
 
@@ -323,29 +324,23 @@ def run_analysis(ob, scene, selected=()):
     return analysis, paths
 
 
-class DMORPH_OT_analysis_run(bpy.types.Operator):
+class DMORPH_OT_analysis_run(TemplateOperator, bpy.types.Operator):
     """Compare the template's unified models by PCA over their deformation matrices"""
 
     bl_idname = "dmorph.analysis_run"
     bl_label = "Analyze Models"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
+    status_owner = "dmorph_analysis"
 
     def execute(self, context):
         ob = _template(context)
-        if ob.mode == 'EDIT':
-            self.report({'ERROR'}, f"'{ob.name}' is in Edit Mode: leave it to analyze")
-            return {'CANCELLED'}
+        refused = self._refuse_in_edit_mode(ob, "analyze")
+        if refused:
+            return refused
         selected = list(getattr(context, "selected_objects", None) or [])
         try:
             analysis, paths = run_analysis(ob, context.scene, selected)
         except AnalysisInputError as exc:
-            ob.dmorph_analysis.status = f"Error: {exc}"
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
+            return self._refused(ob, exc)
         for note in analysis.pca.notes:
             self.report({'WARNING'}, note)
         message = ob.dmorph_analysis.status
@@ -388,16 +383,11 @@ class DMORPH_OT_analysis_export(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class DMORPH_OT_analysis_clear(bpy.types.Operator):
+class DMORPH_OT_analysis_clear(TemplateOperator, bpy.types.Operator):
     """Remove the analysis result and its scatter objects (collection 'DM Analysis')"""
 
     bl_idname = "dmorph.analysis_clear"
     bl_label = "Clear Analysis"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
 
     def execute(self, context):
         from ..bridge import analysis_scene

@@ -40,12 +40,11 @@ import numpy as np
 from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ..bridge import compat, pointcache
-from ..core import morph
 from ..properties import ensure_slider_prop
-from .rig import (RigError, _check_sliders, _Context, _face_field, _merged_model,
-                  _model_positions, _refined, _sampled_shapes, _where, is_rig_key, is_sampled,
-                  read_template)
+from .rig import (RigError, _check_sliders, _Context, _refined, _sampled_shapes, is_rig_key,
+                  is_sampled, read_template, slider_plan)
 from ..bridge.context import active_template as _template
+from .template_operator import TemplateOperator
 
 __all__ = ["BakeResult", "slider_values", "exact_positions", "bake_point_cache", "clear_bake",
            "DMORPH_OT_bake_point_cache", "DMORPH_OT_bake_clear"]
@@ -132,29 +131,11 @@ def exact_positions(ob, frames, backend=None):
     omegas = slider_values(ob, frames)
     X = np.repeat(V[None], len(frames), axis=0)
     try:
-        inputs = []
-        for slider in sliders:
-            if not np.any(omegas[slider.name] != 0.0):
-                continue  # at rest over the whole range: adds nothing
-            where = _where(ob, slider)
-            model = None
-            if slider.kind == 'MORPH':
-                model = _model_positions(ob, slider, len(V))
-            elif slider.kind == 'MERGE':
-                model = _merged_model(ctx, slider, where)
-            field_ = _face_field(ob, slider, V, F) if slider.kind != 'SIZE' else None
-            inputs.append((slider, where, model, field_))
-        with_model = [i for i, item in enumerate(inputs) if item[2] is not None]
-        Q = dict(zip(with_model, ctx.matrices(np.stack([inputs[i][2] for i in with_model]))))\
-            if with_model else {}
-        linear = [i for i in with_model if not is_sampled(inputs[i][0])]
-        if linear:
-            deltas = morph.slider_deltas(
-                V, F, np.stack([inputs[i][2] for i in linear]),
-                np.stack([inputs[i][3] for i in linear]), method=method, backend=backend,
-                Q=np.stack([Q[i] for i in linear]))
-            for i, delta in zip(linear, deltas):
-                X += omegas[inputs[i][0].name][:, None, None] * delta[None]
+        # A slider at rest over the whole range adds nothing.
+        moving = [slider for slider in sliders if np.any(omegas[slider.name] != 0.0)]
+        inputs, Q, linear_deltas = slider_plan(ctx, ob, moving, V, F)
+        for i, delta in linear_deltas.items():
+            X += omegas[inputs[i][0].name][:, None, None] * delta[None]
         for i, (slider, where, model, field_) in enumerate(inputs):
             if not is_sampled(slider):
                 continue
@@ -247,12 +228,11 @@ def clear_bake(ob):
     return mod is not None
 
 
-class DMORPH_OT_bake_point_cache(bpy.types.Operator):
+class DMORPH_OT_bake_point_cache(TemplateOperator, bpy.types.Operator):
     """Bake the sliders' exact morph per frame to a PC2 cache; renders without the extension"""
 
     bl_idname = "dmorph.bake_point_cache"
     bl_label = "Bake Point Cache"
-    bl_options = {'REGISTER', 'UNDO'}
 
     filepath: StringProperty(name="File", subtype='FILE_PATH', default="",
                              description="The .pc2 to write (default: //<object>.pc2)")
@@ -275,32 +255,20 @@ class DMORPH_OT_bake_point_cache(bpy.types.Operator):
         try:
             result = bake_point_cache(ob, path, first, last)
         except (RigError, pointcache.PointCacheError) as error:
-            ob.dmorph.status = f"Error: {error}"
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
-        ob.dmorph.status = (f"Baked {len(result.frames)} frame(s) to {result.path} in "
-                            f"{result.seconds:.2f} s; {len(result.muted)} rig key(s) muted")
-        self.report({'INFO'}, ob.dmorph.status)
-        return {'FINISHED'}
+            return self._refused(ob, error)
+        return self._finished(ob, f"Baked {len(result.frames)} frame(s) to {result.path} in "
+                                  f"{result.seconds:.2f} s; {len(result.muted)} rig key(s) muted")
 
 
-class DMORPH_OT_bake_clear(bpy.types.Operator):
+class DMORPH_OT_bake_clear(TemplateOperator, bpy.types.Operator):
     """Remove the baked point cache's modifier and play the rig's shape keys again"""
 
     bl_idname = "dmorph.bake_clear"
     bl_label = "Clear Bake"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
 
     def execute(self, context):
         ob = _template(context)
-        removed = clear_bake(ob)
-        ob.dmorph.status = "Bake cleared" if removed else "No bake to clear"
-        self.report({'INFO'}, ob.dmorph.status)
-        return {'FINISHED'}
+        return self._finished(ob, "Bake cleared" if clear_bake(ob) else "No bake to clear")
 
 
 classes = (DMORPH_OT_bake_point_cache, DMORPH_OT_bake_clear)

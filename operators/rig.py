@@ -45,8 +45,9 @@ from ..core.mesh import MeshError, bounding_box_diagonal, require_valid
 from ..properties import (RIG_KEY_PREFIX, ensure_slider_prop, rig_key_name,
                           sample_key_name)
 from ..bridge.context import active_template as _template
+from .template_operator import TemplateOperator
 
-__all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "sample_values",
+__all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "slider_plan", "sample_values",
            "is_sampled", "build_rig", "clear_rig", "is_rig_key", "DMORPH_OT_rig_build",
            "DMORPH_OT_rig_clear"]
 
@@ -209,6 +210,54 @@ def slider_inputs(ob, V, F):
         models.append(_model_positions(ob, slider, len(V)))
         fields.append(_face_field(ob, slider, V, F))
     return np.stack(models), np.stack(fields)
+
+
+def slider_plan(ctx, ob, sliders, V, F):
+    """What every slider needs before its keys or frames are made.
+
+    Parameters
+    ----------
+    ctx : _Context
+    ob : bpy.types.Object
+    sliders : sequence of the template's slider items
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
+
+    Returns
+    -------
+    inputs : list of (slider, where, model, field)
+        ``where`` names the slider in messages; ``model`` (n, 3) is its
+        model's positions (None for a Size slider); ``field`` (m,) its ω
+        field over the faces (None for a Size slider).
+    Q : dict of int -> (m, 3, 3) float64 array
+        The deformation matrices of each input that has a model.
+    linear_deltas : dict of int -> (n, 3) float64 array
+        For each linear slider, its exact offset at ω = 1 (one batched
+        solve for all of them).
+    """
+    inputs = []
+    for slider in sliders:
+        where = _where(ob, slider)
+        model = None
+        if slider.kind == 'MORPH':
+            model = _model_positions(ob, slider, len(V))
+        elif slider.kind == 'MERGE':
+            model = _merged_model(ctx, slider, where)
+        field_ = _face_field(ob, slider, V, F) if slider.kind != 'SIZE' else None
+        inputs.append((slider, where, model, field_))
+    with_model = [i for i, (_, _, model, _) in enumerate(inputs) if model is not None]
+    Q = {}
+    if with_model:
+        Q = dict(zip(with_model, ctx.matrices(np.stack([inputs[i][2] for i in with_model]))))
+    linear = [i for i in with_model if not is_sampled(inputs[i][0])]
+    linear_deltas = {}
+    if linear:
+        deltas = morph.slider_deltas(
+            V, F, np.stack([inputs[i][2] for i in linear]),
+            np.stack([inputs[i][3] for i in linear]), method=ctx.method, backend=ctx.backend,
+            Q=np.stack([Q[i] for i in linear]))
+        linear_deltas = dict(zip(linear, deltas))
+    return inputs, Q, linear_deltas
 
 
 def is_sampled(slider):
@@ -436,30 +485,10 @@ def build_rig(ob, backend=None):
     planned = {slider.name: [] for slider in sliders}
     samples = {}
     try:
-        inputs = []
-        for slider in sliders:
-            where = _where(ob, slider)
-            model = None
-            if slider.kind == 'MORPH':
-                model = _model_positions(ob, slider, len(V))
-            elif slider.kind == 'MERGE':
-                model = _merged_model(ctx, slider, where)
-            field_ = _face_field(ob, slider, V, F) if slider.kind != 'SIZE' else None
-            inputs.append((slider, where, model, field_))
-        with_model = [i for i, (_, _, model, _) in enumerate(inputs) if model is not None]
-        Q = {}
-        if with_model:
-            Qs = ctx.matrices(np.stack([inputs[i][2] for i in with_model]))
-            Q = dict(zip(with_model, Qs))
-        linear = [i for i in with_model if not is_sampled(inputs[i][0])]
-        if linear:
-            deltas = morph.slider_deltas(
-                V, F, np.stack([inputs[i][2] for i in linear]),
-                np.stack([inputs[i][3] for i in linear]), method=method, backend=backend,
-                Q=np.stack([Q[i] for i in linear]))
-            for i, delta in zip(linear, deltas):
-                slider = inputs[i][0]
-                planned[slider.name].append((rig_key_name(slider.name), V + delta, None))
+        inputs, Q, linear_deltas = slider_plan(ctx, ob, sliders, V, F)
+        for i, delta in linear_deltas.items():
+            slider = inputs[i][0]
+            planned[slider.name].append((rig_key_name(slider.name), V + delta, None))
         for i, (slider, where, model, field_) in enumerate(inputs):
             if not is_sampled(slider):
                 continue
@@ -518,16 +547,11 @@ def clear_rig(ob):
     return removed
 
 
-class DMORPH_OT_rig_build(bpy.types.Operator):
+class DMORPH_OT_rig_build(TemplateOperator, bpy.types.Operator):
     """Write one shape key per slider holding its least-squares morph, driven by the slider"""
 
     bl_idname = "dmorph.rig_build"
     bl_label = "Build Rig"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
 
     def execute(self, context):
         ob = _template(context)
@@ -538,9 +562,7 @@ class DMORPH_OT_rig_build(bpy.types.Operator):
         try:
             result = build_rig(ob)
         except RigError as error:
-            ob.dmorph.status = f"Error: {error}"
-            self.report({'ERROR'}, str(error))
-            return {'CANCELLED'}
+            return self._refused(ob, error)
         finally:
             if was_editing:
                 bpy.ops.object.mode_set(mode='EDIT')
@@ -548,33 +570,25 @@ class DMORPH_OT_rig_build(bpy.types.Operator):
             self.report({'WARNING'}, message)
         sampled = (f" ({len(result.samples)} sampled slider(s) with in-betweens)"
                    if result.samples else "")
-        ob.dmorph.status = (f"Rig: {len(result.keys)} slider key(s) in {result.seconds:.2f} s"
-                            + sampled
-                            + (f", {len(result.warnings)} warning(s)" if result.warnings else ""))
-        self.report({'INFO'}, ob.dmorph.status)
-        return {'FINISHED'}
+        return self._finished(ob, f"Rig: {len(result.keys)} slider key(s) in "
+                                  f"{result.seconds:.2f} s" + sampled
+                                  + (f", {len(result.warnings)} warning(s)"
+                                     if result.warnings else ""))
 
 
-class DMORPH_OT_rig_clear(bpy.types.Operator):
+class DMORPH_OT_rig_clear(TemplateOperator, bpy.types.Operator):
     """Remove the rig's shape keys (dmorph:*) and their drivers; your own keys stay"""
 
     bl_idname = "dmorph.rig_clear"
     bl_label = "Clear Rig"
-    bl_options = {'REGISTER', 'UNDO'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
 
     def execute(self, context):
         ob = _template(context)
-        if ob.mode == 'EDIT':
-            self.report({'ERROR'}, f"'{ob.name}' is in Edit Mode: leave it to clear the rig")
-            return {'CANCELLED'}
+        refused = self._refuse_in_edit_mode(ob, "clear the rig")
+        if refused:
+            return refused
         removed = clear_rig(ob)
-        ob.dmorph.status = f"Rig cleared: {len(removed)} key(s) removed"
-        self.report({'INFO'}, ob.dmorph.status)
-        return {'FINISHED'}
+        return self._finished(ob, f"Rig cleared: {len(removed)} key(s) removed")
 
 
 classes = (DMORPH_OT_rig_build, DMORPH_OT_rig_clear)

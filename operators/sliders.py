@@ -7,6 +7,7 @@ from bpy.props import StringProperty
 from ..bridge import compat, shape_keys
 from ..properties import ensure_slider_prop, slider_key_names, unique_slider_name
 from ..bridge.context import active_template as _template
+from .template_operator import TemplateOperator
 
 __all__ = ["add_slider", "remove_slider", "set_slider_value", "add_merge_part",
            "DMORPH_OT_slider_add", "DMORPH_OT_slider_remove", "DMORPH_OT_merge_part_add",
@@ -119,19 +120,14 @@ def add_merge_part(slider, part, source='SHAPE_KEY', model_key="", model_object=
     return row
 
 
-class DMORPH_OT_slider_add(bpy.types.Operator):
+class DMORPH_OT_slider_add(TemplateOperator, bpy.types.Operator):
     """Add an ω-slider to the template; its value is a keyframable custom property"""
 
     bl_idname = "dmorph.slider_add"
     bl_label = "Add Slider"
-    bl_options = {'REGISTER', 'UNDO'}
 
     name: StringProperty(name="Name", default="")
     model_key: StringProperty(name="Shape Key", default="")
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
 
     def execute(self, context):
         ob = _template(context)
