@@ -47,9 +47,9 @@ from ..properties import (RIG_KEY_PREFIX, ensure_slider_prop, rig_key_name,
 from ..bridge.context import active_template as _template
 from .template_operator import TemplateOperator
 
-__all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "slider_plan", "sample_values",
-           "is_sampled", "build_rig", "clear_rig", "is_rig_key", "DMORPH_OT_rig_build",
-           "DMORPH_OT_rig_clear"]
+__all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "slider_plan",
+           "sample_values", "is_sampled", "build_rig", "clear_rig", "is_rig_key",
+           "DMORPH_OT_rig_build", "DMORPH_OT_rig_clear"]
 
 # Warnings worth a user's attention; boundaries and several pieces are normal.
 WARN_KINDS = ("degenerate", "non-manifold")
