@@ -14,6 +14,7 @@ from deformation_morph.core import correspond as cc
 from deformation_morph.core.closest import SurfaceQuery
 from deformation_morph.core.mesh import MeshError, bounding_box_diagonal
 from deformation_morph.core.primitives import CAT, DOG, creature, icosphere, subdivide
+from deformation_morph.core.solve import available_backends
 
 
 def farthest_points(V, k):
@@ -149,6 +150,19 @@ def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
     other = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1000.0 if per_level else 1.0)
     assert [e["solver"] for e in other.log].count("factor") == (2 if per_level else levels)
+    diag = bounding_box_diagonal(Vt)
+    assert np.abs(other.vertices - wrapped.vertices).max() / diag < 0.01
+    assert abs(truth_error(other, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
+
+
+@pytest.mark.parametrize("backend", [b for b in ("cholespy", "scipy")
+                                     if b in available_backends()])
+def test_every_back_end_wraps_alike(cat_dog, wrapped, backend):
+    """Where cvxopt has no wheel (macOS) the fit factors with cholespy, or SuperLU:
+    two factorisations a run instead of one per level, about the same fit."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    other = cc.correspond(Vc, Fc, Vt, Ft, markers, backend=backend)
+    assert [e["solver"] for e in other.log].count("factor") == 2
     diag = bounding_box_diagonal(Vt)
     assert np.abs(other.vertices - wrapped.vertices).max() / diag < 0.01
     assert abs(truth_error(other, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
