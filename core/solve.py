@@ -29,6 +29,8 @@ Three back-ends, chosen by measurement (``benchmarks/bench_morph.py``,
 All give the same solutions to round-off (tests check 1e-8).
 """
 
+import threading
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -43,6 +45,9 @@ try:  # Another compiled wheel, optional the same way.
     from cvxopt import cholmod as _cvx_cholmod, matrix as _cvx_matrix, spmatrix as _cvx_spmatrix
 except ImportError:  # pragma: no cover - depends on the installation
     _cvx_cholmod = None
+# cvxopt keeps CHOLMOD's settings and workspace module-wide: one caller at a
+# time (threads of ``dmorph correspond --jobs`` off Linux, the modal worker).
+_cvx_lock = threading.Lock()
 
 
 def available_backends():
@@ -141,6 +146,12 @@ class Factorization:
             raise ValueError(f"matrix must be {self.n} x {self.n}, got {A.shape}")
         same = (self._pattern is not None and np.array_equal(A.indptr, self._pattern[0])
                 and np.array_equal(A.indices, self._pattern[1]))
+        with _cvx_lock:
+            self._cvx_factor(A, same)
+        return self
+
+    def _cvx_factor(self, A, same):
+        """The cvxopt part of :meth:`refactor`, under ``_cvx_lock``."""
         options = dict(_cvx_cholmod.options)
         try:
             # Supernodal; the options are cvxopt-wide, so restored after.
@@ -164,7 +175,6 @@ class Factorization:
         finally:
             _cvx_cholmod.options.clear()
             _cvx_cholmod.options.update(options)
-        return self
 
     def solve(self, B):
         """Solve ``A X = B``.
@@ -189,7 +199,8 @@ class Factorization:
             return X
         if self.backend == "cvxopt":
             X = _cvx_matrix(B.reshape(self.n, -1))
-            _cvx_cholmod.solve(self._symbolic, X)
+            with _cvx_lock:
+                _cvx_cholmod.solve(self._symbolic, X)
             return np.array(X).reshape(B.shape)
         return self._solver.solve(B)
 

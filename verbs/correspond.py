@@ -47,7 +47,8 @@ def add_arguments(parser):
     parser.add_argument("--suffix", default=".obj", choices=(".obj", ".ply", ".off"),
                         help="file type of the --out-dir results (default .obj)")
     parser.add_argument("--jobs", type=int, default=1, metavar="N",
-                        help="targets solved at once, each in its own process (default 1)")
+                        help="targets solved at once, each in its own process on Linux, in "
+                             "threads elsewhere (default 1)")
     parser.add_argument("--frame", choices=("target", "template"), default="target",
                         help="put the result where the target is (default) or map it back by the "
                              "inverse of the markers' similarity, to where the template is")
@@ -138,8 +139,7 @@ def run(args):
     else:
         import concurrent.futures
 
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(args.jobs, len(plans))) \
-                as pool:
+        with executor(min(args.jobs, len(plans))) as pool:
             futures = {pool.submit(_job, options, plan): k for k, plan in enumerate(plans)}
             for future in concurrent.futures.as_completed(futures):
                 k = futures[future]
@@ -164,6 +164,26 @@ def run(args):
         else:
             print(f"dmorph correspond: {r['target']}: {r['error']}", file=sys.stderr)
     return max(r["status"] for r in results)
+
+
+def executor(jobs, platform=None):
+    """The pool ``--jobs`` runs targets on.
+
+    Processes where they can be forked (Linux): each target in its own
+    interpreter, no GIL shared. Threads elsewhere: a spawned worker (macOS,
+    Windows) starts a fresh interpreter that must import this module again,
+    by a path (``bl_ext.<repo>.deformation_morph``) that only Blender's own
+    start-up puts on ``sys.path``; the core's heavy parts (numpy, scipy's
+    k-d trees, the factorisations) run in C, so threads still overlap.
+    """
+    import concurrent.futures
+    import multiprocessing
+
+    platform = sys.platform if platform is None else platform
+    if platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods():
+        return concurrent.futures.ProcessPoolExecutor(
+            max_workers=jobs, mp_context=multiprocessing.get_context("fork"))
+    return concurrent.futures.ThreadPoolExecutor(max_workers=jobs)
 
 
 def _summary(result):

@@ -111,3 +111,32 @@ def test_help_names_the_batch_options():
     r = dmorph("correspond", "--help")
     assert r.returncode == 0
     assert "--jobs" in r.stdout and "--out-dir" in r.stdout and "{stem}" in r.stdout
+
+
+def test_jobs_use_threads_where_processes_cannot_be_forked(files, tmp_path, monkeypatch, capsys):
+    """macOS and Windows spawn workers, which could not import the extension inside
+    Blender: there --jobs runs the targets on threads, with the same results."""
+    import concurrent.futures
+
+    from deformation_morph import cli
+    from deformation_morph.verbs import correspond as verb
+
+    assert isinstance(verb.executor(2, platform="darwin"), concurrent.futures.ThreadPoolExecutor)
+    assert isinstance(verb.executor(2, platform="win32"), concurrent.futures.ThreadPoolExecutor)
+    assert isinstance(verb.executor(2, platform="linux"), concurrent.futures.ProcessPoolExecutor)
+    real = verb.executor
+    monkeypatch.setattr(verb, "executor", lambda jobs: real(jobs, platform="darwin"))
+    d, Vc, Fc, truth = files
+    out = tmp_path / "threads"
+    out.mkdir()
+    code = cli.main(["correspond", str(d / "cat.obj"), str(d / "dog.off"), str(d / "horse.off"),
+                     "--markers", str(d / "{stem}.txt"), "--out-dir", str(out), "--jobs", "2",
+                     "--iterations", "1", "--json"])
+    assert code == 0, capsys.readouterr().err
+    for name in ("dog", "horse"):
+        X = meshfile.read_mesh(out / f"{name}.obj")
+        r = dmorph("correspond", d / "cat.obj", d / f"{name}.off", "--markers", d / f"{name}.txt",
+                   "--out", tmp_path / f"{name}-alone.obj", "--iterations", "1")
+        assert r.returncode == 0, r.stderr
+        alone = meshfile.read_mesh(tmp_path / f"{name}-alone.obj")
+        assert np.abs(X.V - alone.V).max() < 1e-6 * bounding_box_diagonal(alone.V)
