@@ -17,8 +17,9 @@ examples:
 
 Many targets: give --out-dir DIR (DIR/<target stem><suffix>) or an --out with
 '{stem}' in it; --markers and --report may hold '{stem}' too (one marker file
-per target). --jobs N runs N targets at once in separate processes. A target
-that fails does not stop the others; the exit code is the worst of them.
+per target). --jobs N runs N targets at once (in separate processes on Linux,
+threads elsewhere). A target that fails does not stop the others; the exit
+code is the worst of them.
 
 The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 """
