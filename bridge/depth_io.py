@@ -255,6 +255,7 @@ class DriveRun:
                  remove_floor=False, frame_start=1, align=True, **options):
         model = skinned_model(mesh_ob, arm_ob)
         self.armature_name, self.mesh_name = arm_ob.name, mesh_ob.name
+        self.paths = list(paths)
         self.names = model.skeleton.names
         self.frame_start = int(frame_start)
         self.total = len(paths)
@@ -302,6 +303,30 @@ class DriveRun:
             raise DriveError(f"the armature '{self.armature_name}' is gone: nothing keyed")
         keyframe_poses(arm_ob, self.names, self.poses, self.frame_start)
 
+    def run(self, progress=None, cancel=None):
+        """Fit every frame left and key them all: :func:`drive`'s loop.
+
+        ``progress(done, total, report)`` after each frame; ``cancel()``
+        asked before each: True keys the frames done, then raises
+        :class:`core.skinning.FitCancelled` (a script keeps what it paid for;
+        the modal operator, which must write nothing when cancelled, calls
+        :meth:`step` itself).
+
+        Returns
+        -------
+        poses : list of core.skinning.Pose
+        reports : list of core.skinning.FitReport
+        """
+        while not self.finished:
+            if cancel is not None and cancel():
+                self.write()
+                raise core_skinning.FitCancelled(self.poses)
+            report = self.step()
+            if progress is not None:
+                progress(len(self.poses), self.total, report)
+        self.write()
+        return self.poses, self.reports
+
 
 def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
           remove_floor=False, frame_start=1, align=True, progress=None, cancel=None, **options):
@@ -323,13 +348,9 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
     align : bool
         Before the first frame, move the root so the visible model's centre
         meets the points' centre (the rig need not stand exactly there).
-    progress : callable or None
-        ``progress(done, total, report)`` after each frame.
-    cancel : callable or None
-        ``cancel() -> bool`` asked between frames; the frames done are
-        keyed before :class:`core.skinning.FitCancelled` propagates (a
-        script keeps what it paid for; the modal operator, which must write
-        nothing when cancelled, steps a :class:`DriveRun` itself).
+    progress, cancel : callable or None
+        As for :meth:`DriveRun.run`: the frames done are keyed before a
+        cancel's :class:`core.skinning.FitCancelled` propagates.
     **options
         Passed to :func:`core.skinning.fit_pose`.
 
@@ -338,17 +359,9 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
     poses : list of core.skinning.Pose
     reports : list of core.skinning.FitReport
     """
-    run = DriveRun(arm_ob, mesh_ob, paths, view, near=near, far=far, threshold=threshold,
-                   remove_floor=remove_floor, frame_start=frame_start, align=align, **options)
-    while not run.finished:
-        if cancel is not None and cancel():
-            run.write()
-            raise core_skinning.FitCancelled(run.poses)
-        report = run.step()
-        if progress is not None:
-            progress(len(run.poses), run.total, report)
-    run.write()
-    return run.poses, run.reports
+    return DriveRun(arm_ob, mesh_ob, paths, view, near=near, far=far, threshold=threshold,
+                    remove_floor=remove_floor, frame_start=frame_start, align=align,
+                    **options).run(progress, cancel)
 
 
 def _root_offset(arm_ob):

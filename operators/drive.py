@@ -27,8 +27,8 @@ from ..core import depth as core_depth
 from ..core import skinning as core_skinning
 from .modal import ModalProgress
 
-__all__ = ["DriveInputError", "armature_and_mesh", "start_drive", "finish_drive", "run_drive",
-           "DMORPH_OT_drive_depth"]
+__all__ = ["DriveInputError", "armature_and_mesh", "start_drive", "show_keyed_frames",
+           "run_drive", "DMORPH_OT_drive_depth"]
 
 
 class DriveInputError(ValueError):
@@ -85,9 +85,8 @@ def start_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=No
     return depth_io.DriveRun(arm_ob, mesh_ob, paths, view, frame_start=start, **options)
 
 
-def finish_drive(run, scene):
-    """Key the frames ``run`` fitted, extend the scene's range over them, go to the first."""
-    run.write()
+def show_keyed_frames(run, scene):
+    """Extend the scene's frame range over the frames ``run`` keyed and go to the first."""
     scene.frame_start = min(scene.frame_start, run.frame_start)
     scene.frame_end = max(scene.frame_end, run.frame_start + len(run.poses) - 1)
     scene.frame_set(run.frame_start)
@@ -102,15 +101,12 @@ def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None
     ``camera`` a camera object (default the scene's). The scene's frame
     range is extended to cover the keyed frames.
     """
-    paths, view, start = _drive_inputs(arm_ob, scene, directory, camera, intrinsics, frame_start)
-    poses, reports = depth_io.drive(arm_ob, mesh_ob, paths, view, near=near, far=far,
-                                    threshold=threshold, remove_floor=remove_floor,
-                                    frame_start=start, align=align,
-                                    progress=progress, cancel=cancel, **options)
-    scene.frame_start = min(scene.frame_start, start)
-    scene.frame_end = max(scene.frame_end, start + len(poses) - 1)
-    scene.frame_set(start)
-    return poses, reports, paths
+    run = start_drive(arm_ob, mesh_ob, scene, directory, camera=camera, intrinsics=intrinsics,
+                      near=near, far=far, threshold=threshold, remove_floor=remove_floor,
+                      frame_start=frame_start, align=align, **options)
+    poses, reports = run.run(progress, cancel)
+    show_keyed_frames(run, scene)
+    return poses, reports, run.paths
 
 
 _ERRORS = (DriveInputError, depth_io.DriveError, core_depth.DepthError, core_skinning.SkinningError)
@@ -179,7 +175,8 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
                            align=self.align, iterations=self.iterations)
 
     def _finish(self, context, run):
-        finish_drive(run, context.scene)
+        """Report a run whose frames are keyed; ``{'FINISHED'}``."""
+        show_keyed_frames(run, context.scene)
         worst = max(r.mean_distance for r in run.reports)
         self.report({'INFO'}, f"keyed {len(run.poses)} frames of '{run.armature_name}' from "
                               f"'{run.mesh_name}'; mean point-to-vertex distance at most "
@@ -230,6 +227,7 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
                 self._status(context)
                 return {'RUNNING_MODAL'}
             self._cleanup(context)
+            run.write()
             return self._finish(context, run)
         except _ERRORS as exc:
             self._cleanup(context)
@@ -250,9 +248,7 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
             run = self._start(context)
             wm.progress_begin(0, max(run.total, 1))
             try:
-                while not run.finished:
-                    run.step()
-                    wm.progress_update(len(run.poses))
+                run.run(progress=lambda done, total, report: wm.progress_update(done))
             finally:
                 wm.progress_end()
             return self._finish(context, run)
