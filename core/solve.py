@@ -7,7 +7,7 @@ while ``B`` changes. So ``A`` is factored once and the factor is reused for
 many right-hand sides at once.
 
 Three back-ends, chosen by measurement (``benchmarks/bench_morph.py``,
-``benchmarks/bench_solve.py``):
+``benchmarks/bench_correspond.py``):
 
 ``"cholespy"``
     CHOLMOD's supernodal Cholesky through the ``cholespy`` wheel: the fastest

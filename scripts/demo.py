@@ -73,8 +73,9 @@ def _material(bpy, name, rgb, roughness=0.6):
     mat = bpy.data.materials.new(name)
     mat.diffuse_color = (*rgb, 1.0)          # what Workbench shows
     mat.roughness = roughness
-    tree = importlib.import_module("deformation_morph.bridge.compat").node_tree(mat)
-    bsdf = tree.nodes.get("Principled BSDF")  # what Cycles shows
+    from deformation_morph.bridge.compat import node_tree
+
+    bsdf = node_tree(mat).nodes.get("Principled BSDF")  # what Cycles shows
     if bsdf is not None:
         bsdf.inputs["Base Color"].default_value = (*rgb, 1.0)
         bsdf.inputs["Roughness"].default_value = roughness
@@ -247,8 +248,9 @@ def _light_and_world(bpy, scene):
     sun.rotation_euler = (0.75, 0.2, 0.6)
     scene.collection.objects.link(sun)
     world = bpy.data.worlds.new("World")
-    tree = importlib.import_module("deformation_morph.bridge.compat").node_tree(world)
-    bg = tree.nodes.get("Background")
+    from deformation_morph.bridge.compat import node_tree
+
+    bg = node_tree(world).nodes.get("Background")
     if bg is not None:
         bg.inputs["Color"].default_value = (0.62, 0.72, 0.85, 1.0)
         bg.inputs["Strength"].default_value = 0.35
