@@ -3,6 +3,8 @@
 
 import textwrap
 
+from ..bridge.context import active_template
+
 
 class MorphTabPanel:
     """Mixin placing a panel in the 3D view's sidebar, tab "Morph"."""
@@ -10,6 +12,18 @@ class MorphTabPanel:
     bl_space_type = 'VIEW_3D'
     bl_region_type = 'UI'
     bl_category = "Morph"
+
+
+class TemplateSubPanel(MorphTabPanel):
+    """Mixin for a sub-panel of the Morph panel, closed at first, shown while
+    there is an active template."""
+
+    bl_parent_id = "VIEW3D_PT_dmorph"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    @classmethod
+    def poll(cls, context):
+        return active_template(context) is not None
 
 
 def draw_status(layout, status, width=48):

@@ -10,7 +10,7 @@ import bpy
 
 from ..bridge.markers import MARKER_PREFIX
 from ..bridge.context import active_template as _template
-from .common import MorphTabPanel, draw_status
+from .common import TemplateSubPanel, draw_status
 
 
 def _target(context, template):
@@ -48,18 +48,11 @@ class DMORPH_UL_markers(bpy.types.UIList):
         return flags, []
 
 
-class VIEW3D_PT_dmorph_correspond(MorphTabPanel, bpy.types.Panel):
+class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
     """Wrap the template onto a target by marker pairs (a unified model as a shape key)"""
 
     bl_idname = "VIEW3D_PT_dmorph_correspond"
     bl_label = "Correspondence"
-    bl_parent_id = "VIEW3D_PT_dmorph"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
-
     def draw(self, context):
         from ..operators.correspond import fit_report, summary
 

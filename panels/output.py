@@ -4,22 +4,14 @@ to a point cache for animations shape keys cannot hold exactly."""
 
 import bpy
 
-from ..bridge.context import active_template as _template
-from .common import MorphTabPanel
+from .common import TemplateSubPanel
 
 
-class VIEW3D_PT_dmorph_output(MorphTabPanel, bpy.types.Panel):
+class VIEW3D_PT_dmorph_output(TemplateSubPanel, bpy.types.Panel):
     """Render frames and video; bake several non-linear sliders to a PC2 cache"""
 
     bl_idname = "VIEW3D_PT_dmorph_output"
     bl_label = "Output"
-    bl_parent_id = "VIEW3D_PT_dmorph"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
-
     def draw(self, context):
         layout = self.layout
         col = layout.column(align=True)

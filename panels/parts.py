@@ -6,21 +6,14 @@ import bpy
 
 from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
 from ..bridge.context import active_template as _template
-from .common import MorphTabPanel
+from .common import TemplateSubPanel
 
 
-class VIEW3D_PT_dmorph_parts(MorphTabPanel, bpy.types.Panel):
+class VIEW3D_PT_dmorph_parts(TemplateSubPanel, bpy.types.Panel):
     """Rigid parts (part.*), conjunctions (blend.*) and their ramps (ramp.*)"""
 
     bl_idname = "VIEW3D_PT_dmorph_parts"
     bl_label = "Parts"
-    bl_parent_id = "VIEW3D_PT_dmorph"
-    bl_options = {'DEFAULT_CLOSED'}
-
-    @classmethod
-    def poll(cls, context):
-        return _template(context) is not None
-
     def draw(self, context):
         layout = self.layout
         ob = _template(context)
