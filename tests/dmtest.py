@@ -212,3 +212,27 @@ def bend(V, z0, rho, theta):
     out[end, 1] = -rho + (rho + y[end]) * np.cos(theta) - r * np.sin(theta)
     out[end, 2] = z0 + (rho + y[end]) * np.sin(theta) + r * np.cos(theta)
     return out
+
+
+def modal_stand_in(cls, **state):
+    """A stand-in for an instance of the modal operator class ``cls``: headless
+    Blender runs no invoke, so it makes no operator instance whose ``modal()``
+    a test could feed events. ``state`` becomes its attributes (what invoke
+    would have set); its helper methods are ``cls``'s, bound to it; its
+    ``report`` records ``(kind, text)`` pairs.
+
+    Returns
+    -------
+    fake : types.SimpleNamespace
+        Pass it as ``self``: ``cls.modal(fake, context, event)``.
+    reports : list of (set, str)
+    """
+    import functools
+    import types
+
+    reports = []
+    fake = types.SimpleNamespace(
+        _timer=None, report=lambda kind, text: reports.append((kind, text)), **state)
+    for name in ("_status", "_cleanup", "_finish", "_fail"):
+        setattr(fake, name, functools.partial(getattr(cls, name), fake))
+    return fake, reports

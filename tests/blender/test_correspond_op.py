@@ -348,15 +348,12 @@ def drive_modal(api, job, events):
     """Run the operator's modal() on a stand-in for the operator instance
     (Blender makes instances only for a real invoke, which headless Blender
     does not run), feeding it events until it ends."""
-    import functools
     import time
 
+    from dmtest import modal_stand_in
+
     cls = bpy.types.DMORPH_OT_correspond
-    reports = []
-    fake = types.SimpleNamespace(_worker=api.op._Worker(job), _timer=None,
-                                 report=lambda kind, text: reports.append((kind, text)))
-    for name in ("_status", "_cleanup", "_finish", "_fail"):
-        setattr(fake, name, functools.partial(getattr(cls, name), fake))
+    fake, reports = modal_stand_in(cls, _worker=api.op._Worker(job))
     bpy.context.window_manager.progress_begin(0, 100)
     fake._worker.thread.start()
     results = []

@@ -174,15 +174,10 @@ def _event(kind, value='NOTHING'):
 def _drive_modal(run, events):
     """The operator's modal() on a stand-in for the operator instance (headless
     Blender makes none: it runs no invoke), fed ``events`` then timer ticks."""
-    import functools
-    import types
+    from dmtest import modal_stand_in
 
     cls = bpy.types.DMORPH_OT_drive_depth
-    reports = []
-    fake = types.SimpleNamespace(_run=run, _timer=None,
-                                 report=lambda kind, text: reports.append((kind, text)))
-    for name in ("_status", "_cleanup", "_finish", "_fail"):
-        setattr(fake, name, functools.partial(getattr(cls, name), fake))
+    fake, reports = modal_stand_in(cls, _run=run)
     bpy.context.window_manager.progress_begin(0, run.total)
     results = []
     for event in list(events) + [_event('TIMER')] * (run.total + 2):
