@@ -26,8 +26,8 @@ from mathutils import Matrix
 from . import vertex_groups
 
 __all__ = ["Skeleton", "ArmatureError", "read_skeleton", "apply_pose", "read_pose",
-           "posed_joints", "reset_pose", "new_armature", "bind_mesh", "bind_rigid",
-           "distance_weights"]
+           "posed_joints", "reset_pose", "new_armature", "new_humanoid_rig", "bind_mesh",
+           "bind_rigid", "distance_weights"]
 
 
 class ArmatureError(ValueError):
@@ -258,11 +258,43 @@ def distance_weights(V, heads, tails, falloff=8.0, cutoff=0.01, chunk=20000):
     return W
 
 
-def _write_weight_matrix(mesh_ob, names, W):
-    # Quantised to 1/1000 so VertexGroup.add runs once per distinct value.
-    W = np.round(W * 1000.0) / 1000.0
+def _write_weight_matrix(mesh_ob, names, W, levels=1000.0):
+    # Quantised to 1/levels so VertexGroup.add runs once per distinct value.
+    W = np.round(W * levels) / levels
     for b, name in enumerate(names):
         vertex_groups.write_weights(mesh_ob, name, W[:, b])
+
+
+def new_humanoid_rig(made, armature_name="Body", mesh_name="BodyMesh", weight_levels=200.0):
+    """A :func:`core.humanoid.humanoid` model as a Blender rig, as a user's would be.
+
+    The armature of :data:`core.humanoid.BONES`, a Limit Rotation constraint
+    (local space) on every hinge of :data:`core.humanoid.HINGES`, and the
+    model's rest mesh with its weights as vertex groups (quantised to
+    ``1/weight_levels``) and an Armature modifier.
+
+    Returns
+    -------
+    arm_ob, mesh_ob : bpy.types.Object
+    """
+    from ..core import humanoid
+    from .mesh import new_mesh_object
+
+    names = made.skeleton.names
+    heads = np.array([b[2] for b in humanoid.BONES])
+    tails = np.array([b[3] for b in humanoid.BONES])
+    arm_ob = new_armature(armature_name, names, made.skeleton.parents, heads, tails)
+    for name, (axis, (lo, hi)) in humanoid.HINGES.items():
+        con = arm_ob.pose.bones[name].constraints.new('LIMIT_ROTATION')
+        con.owner_space = 'LOCAL'
+        for k, letter in enumerate("xyz"):
+            setattr(con, f"use_limit_{letter}", True)
+            setattr(con, f"min_{letter}", lo if k == axis else 0.0)
+            setattr(con, f"max_{letter}", hi if k == axis else 0.0)
+    mesh_ob = new_mesh_object(mesh_name, made.V_rest, made.F)
+    _write_weight_matrix(mesh_ob, names, made.weights, weight_levels)
+    mesh_ob.modifiers.new("Armature", 'ARMATURE').object = arm_ob
+    return arm_ob, mesh_ob
 
 
 def _mesh_in_armature_space(mesh_ob, arm_ob):

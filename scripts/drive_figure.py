@@ -22,9 +22,7 @@ import bpy
 import numpy as np
 
 from deformation_morph.bridge import armature as armature_io
-from deformation_morph.bridge import mesh as mesh_io
 from deformation_morph.bridge import render as render_io
-from deformation_morph.bridge import vertex_groups
 from deformation_morph.core import depth as core_depth
 from deformation_morph.core import humanoid, skinning
 from deformation_morph.operators.drive import run_drive
@@ -37,22 +35,7 @@ K = core_depth.Intrinsics(260.0, 260.0, 159.5, 119.5)
 
 def build_rig():
     made = humanoid.humanoid(1.0)
-    names = made.skeleton.names
-    heads = np.array([b[2] for b in humanoid.BONES])
-    tails = np.array([b[3] for b in humanoid.BONES])
-    arm = armature_io.new_armature("Body", names, made.skeleton.parents, heads, tails)
-    for name, (axis, (lo, hi)) in humanoid.HINGES.items():
-        con = arm.pose.bones[name].constraints.new('LIMIT_ROTATION')
-        con.owner_space = 'LOCAL'
-        for k, letter in enumerate("xyz"):
-            setattr(con, f"use_limit_{letter}", True)
-            setattr(con, f"min_{letter}", lo if k == axis else 0.0)
-            setattr(con, f"max_{letter}", hi if k == axis else 0.0)
-    body = mesh_io.new_mesh_object("BodyMesh", made.V_rest, made.F)
-    W = np.round(made.weights * 200) / 200
-    for k, name in enumerate(names):
-        vertex_groups.write_weights(body, name, W[:, k])
-    body.modifiers.new("Armature", 'ARMATURE').object = arm
+    arm, body = armature_io.new_humanoid_rig(made)
     for p in body.data.polygons:
         p.use_smooth = True
     mat = bpy.data.materials.new("Skin")

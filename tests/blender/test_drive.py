@@ -37,26 +37,7 @@ def _evaluated_vertices(ob):
 
 def _make_rig(ext, resolution=0.6):
     """Armature + bound capsule mesh + depth camera, as a user's rig would be."""
-    armature_io, mesh_io = _bridge(ext, "armature"), _bridge(ext, "mesh")
-    vertex_groups = _bridge(ext, "vertex_groups")
-    made = humanoid.humanoid(resolution)
-    names = made.skeleton.names
-    heads = np.array([b[2] for b in humanoid.BONES])
-    tails = np.array([b[3] for b in humanoid.BONES])
-    arm = armature_io.new_armature("Body", names, made.skeleton.parents, heads, tails)
-    for name, (axis, (lo, hi)) in humanoid.HINGES.items():
-        con = arm.pose.bones[name].constraints.new('LIMIT_ROTATION')
-        con.owner_space = 'LOCAL'
-        for k, letter in enumerate("xyz"):
-            setattr(con, f"use_limit_{letter}", True)
-            setattr(con, f"min_{letter}", lo if k == axis else 0.0)
-            setattr(con, f"max_{letter}", hi if k == axis else 0.0)
-    body = mesh_io.new_mesh_object("BodyMesh", made.V_rest, made.F)
-    W = np.round(made.weights * 200) / 200  # fewer distinct values: fewer VertexGroup.add calls
-    for k, name in enumerate(names):
-        vertex_groups.write_weights(body, name, W[:, k])
-    mod = body.modifiers.new("Armature", 'ARMATURE')
-    mod.object = arm
+    arm, body = _bridge(ext, "armature").new_humanoid_rig(humanoid.humanoid(resolution))
     cam_data = bpy.data.cameras.new("Depth")
     cam_data.lens, cam_data.sensor_width = 260.0 * 36.0 / 320.0, 36.0
     cam = bpy.data.objects.new("DepthCam", cam_data)
