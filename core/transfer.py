@@ -1,0 +1,624 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Deformation transfer between meshes of different topology (Sumner & Popović 2004, §3-5).
+
+A source in its rest shape ``S0`` and in poses ``S1 .. Sk`` (shape keys, an
+animation's frames), a target ``T0`` with other vertices and triangles. Each
+pose is carried onto the target as a *deformation*, not a displacement:
+
+1. **Triangle correspondence** (§5, :func:`triangle_correspondence`): the
+   source is wrapped onto the target with :func:`core.correspond.correspond`
+   (the markers' similarity, then the marker-guided non-rigid ICP), and
+   triangles are paired by centroid proximity with compatible normals, both
+   ways: every target triangle takes its nearest compatible wrapped-source
+   triangle, every source triangle its nearest compatible target triangle.
+   So every target triangle has at least one source triangle, and every
+   source triangle is used. A target triangle with no compatible partner
+   within reach (a wrap fold, a piece inside another) still takes its
+   nearest source triangle, so the solve stays defined, and is reported.
+2. **Transfer** (§3-4, :class:`TransferSetup`): for every source triangle
+   the deformation gradient ``Q_i = S̃_i S̃0_i⁻¹`` of each pose (frames
+   completed by Sumner's normal vertex, :mod:`core.deformation`); the
+   target's vertices ``x`` minimise ``Σ_j Σ_{i∈M_j} ||T_j(x) - Q_i||²_F``
+   with ``T_j = T̃_j T̃0_j⁻¹`` linear in the target's vertices and normal
+   vertices.
+
+The matrix depends on the target and the pairs only, so it is built once
+and factored once, and every pose is a right-hand side of one batched solve.
+Each normal vertex appears in its own triangle's term alone, so it is
+eliminated per triangle in closed form before anything is assembled: with
+``k`` the normal vertex's row of ``T̃0_j⁻¹`` and ``P_j = I - k̂k̂ᵀ``, the term
+of triangle j on its three corners is ``w_j K_j P_j K_jᵀ`` (``K_j`` the
+corners' rows) and its right-hand side ``w_j K_j P_j Q̄_jᵀ``. The system is
+then over the target's vertices only (21,887 unknowns on the camel, not
+65,701), and the part of a gradient along the normal-vertex direction,
+which the free normal vertex absorbs exactly, never enters it. The sum over
+``M_j`` is ``|M_j| ||T_j - Q̄_j||²`` plus a constant, ``Q̄_j`` the mean of the
+partners' gradients; so the source gradients pass through one sparse map to
+the right-hand side, built once as well.
+
+The gradients fix everything but one translation per connected piece of the
+target. Each piece is placed where the pose's own movement takes it: its
+centroid moves by the mean, over its vertices, of the displacement of their
+nearest wrapped-source vertex carried through the wrap's similarity (the
+same displacement :meth:`TransferSetup.displacement_copy` copies vertex by
+vertex). A piece of the target (eyes, teeth) thus follows the part of the
+source it lies on, and its shape follows the gradients of the source
+triangles nearest to it. Triangles of zero area carry no gradient and are
+left out; a vertex in no other triangle (or in none) moves with the
+displacement copy. Non-manifold edges and duplicated triangles need nothing
+special: each triangle is a term of its own.
+
+Frames: gradients are taken in world coordinates, as Sumner does for his
+horse, camel, cat and lion, which stand in one frame (same up and forward).
+For a source and target posed in different frames, ``frame="markers"``
+conjugates every gradient by the rotation of the markers' similarity.
+
+Everything here is numpy and scipy. A :class:`TransferSetup` pickles
+without its factor, which is rebuilt when first needed (a worker that
+receives it pays one factorisation, no correspondence).
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .correspond import correspond, default_schedule
+from .deformation import invert_frames, normal_frames
+from .errors import InputError
+from .mesh import bounding_box_diagonal, face_adjacency, face_normals, vertex_components
+from .solve import default_backend, factorize
+
+__all__ = [
+    "TransferError",
+    "TriangleCorrespondence",
+    "transfer_wrap_options",
+    "pair_triangles",
+    "triangle_correspondence",
+    "TransferSetup",
+    "transfer",
+    "displacement_copy",
+]
+
+
+class TransferError(InputError):
+    """A source, target or pose the transfer cannot use; the message names it."""
+
+
+def transfer_wrap_options():
+    """The options of :func:`core.correspond.correspond` the transfer wraps with.
+
+    The correspondence's defaults plus its rigidity term (``w_rotation=1``,
+    eight iterations per level, as its documentation pairs them): each
+    source triangle is held near a rotation while it slides onto the
+    target, so the source's parts keep their proportions between the
+    markers and a joint lands where the markers around it put it, instead
+    of wherever the closest points drag it. Measured on the development
+    poses (horse-01 onto the camel, cat-01 onto the lion), mean distance to
+    Sumner's own transfer as a share of the target's diagonal: camel
+    0.0149 -> 0.0137, lion 0.0079 -> 0.0063, for about twice the wrap time.
+
+    Returns
+    -------
+    dict
+    """
+    return {"w_rotation": 1.0, "schedule": default_schedule(8)}
+
+
+def _check_mesh(V, F, name):
+    """Vertices (n, 3) float64 and triangles (m, 3) int64, or a TransferError."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
+        raise TransferError(f"{name}: vertices must be a non-empty (n, 3) array, got shape {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise TransferError(f"{name}: has no triangles")
+    if not np.issubdtype(F.dtype, np.integer):
+        raise TransferError(f"{name}: triangle indices must be integers, got {F.dtype}")
+    F = F.astype(np.int64)
+    if F.min() < 0 or F.max() >= len(V):
+        raise TransferError(f"{name}: triangles use vertex indices outside 0..{len(V) - 1}")
+    bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
+    if len(bad):
+        raise TransferError(f"{name}: {len(bad)} vertices have NaN or infinite coordinates "
+                            f"(first: {bad[:5].tolist()})")
+    return V, F
+
+
+def _regular_triangles(V, F, rcond=1e-10):
+    """Triangles whose normal frame is invertible, (m,) bool: not of zero
+    area, not with a repeated corner (the test of :func:`invert_frames`)."""
+    X = normal_frames(V, F)
+    det = np.abs(np.linalg.det(X))
+    return det > rcond * np.prod(np.linalg.norm(X, axis=1), axis=1)
+
+
+def _nearest_compatible(query_points, query_normals, points, normals, cos_min, reach, candidates):
+    """For each query, the nearest of ``points`` (by a k-d tree, among the
+    ``candidates`` nearest) whose normal is within the angle and which lies
+    within ``reach``; -1 where none is. Returns (q,) int64."""
+    k = min(candidates, len(points))
+    dist, idx = cKDTree(points).query(query_points, k=k, distance_upper_bound=reach)
+    dist, idx = dist.reshape(len(query_points), k), idx.reshape(len(query_points), k)
+    found = idx < len(points)
+    safe = np.where(found, idx, 0)
+    ok = found & (np.einsum("qkd,qd->qk", normals[safe], query_normals) > cos_min)
+    first = np.argmax(ok, axis=1)
+    rows = np.arange(len(query_points))
+    return np.where(ok[rows, first], safe[rows, first], -1).astype(np.int64)
+
+
+def pair_triangles(X_source, F_source, V_target, F_target, max_angle=90.0, reach=0.02,
+                   candidates=16, source_mask=None, target_mask=None):
+    """Sumner's triangle correspondence between a wrapped source and a target.
+
+    Parameters
+    ----------
+    X_source : (n_s, 3) float array
+        The source wrapped onto the target (in the target's frame).
+    F_source : (m_s, 3) int array
+    V_target : (n_t, 3) float array
+    F_target : (m_t, 3) int array
+    max_angle : float
+        Two triangles are compatible when their normals differ by less than
+        this (degrees; Sumner's 90).
+    reach : float
+        ... and their centroids are nearer than this share of the target's
+        bounding-box diagonal.
+    candidates : int
+        Nearest centroids searched for a compatible one.
+    source_mask, target_mask : (m,) bool arrays, optional
+        Triangles that may be paired (regular ones); the others get no pairs.
+
+    Returns
+    -------
+    pairs : (p, 2) int64 array
+        ``(source triangle, target triangle)``, unique, sorted. Each source
+        triangle's nearest compatible target triangle and each target
+        triangle's nearest compatible source triangle; a target triangle with
+        none takes its nearest source triangle whatever its normal or
+        distance.
+    unpaired : (u,) int64 array
+        Those target triangles with no compatible partner.
+    """
+    X_source = np.asarray(X_source, dtype=np.float64)
+    V_target = np.asarray(V_target, dtype=np.float64)
+    ms, mt = len(F_source), len(F_target)
+    s_ids = np.arange(ms) if source_mask is None else np.flatnonzero(source_mask)
+    t_ids = np.arange(mt) if target_mask is None else np.flatnonzero(target_mask)
+    if len(s_ids) == 0 or len(t_ids) == 0:
+        return np.zeros((0, 2), dtype=np.int64), t_ids
+    Cs, Ns = X_source[F_source[s_ids]].mean(axis=1), face_normals(X_source, F_source[s_ids])
+    Ct, Nt = V_target[F_target[t_ids]].mean(axis=1), face_normals(V_target, F_target[t_ids])
+    cos_min = np.cos(np.radians(max_angle))
+    distance = reach * bounding_box_diagonal(V_target)
+    to_target = _nearest_compatible(Cs, Ns, Ct, Nt, cos_min, distance, candidates)
+    to_source = _nearest_compatible(Ct, Nt, Cs, Ns, cos_min, distance, candidates)
+    found_s, found_t = to_target >= 0, to_source >= 0
+    lonely = np.flatnonzero(~found_t)
+    _, fallback = cKDTree(Cs).query(Ct[lonely])
+    pairs = np.concatenate([
+        np.column_stack([s_ids[found_s], t_ids[to_target[found_s]]]),
+        np.column_stack([s_ids[to_source[found_t]], t_ids[found_t]]),
+        np.column_stack([s_ids[np.asarray(fallback, dtype=np.int64).reshape(-1)], t_ids[lonely]]),
+    ]).astype(np.int64)
+    return np.unique(pairs, axis=0), t_ids[lonely]
+
+
+def _clusters(F, faces, V, limit=5):
+    """The largest edge-connected clusters among ``faces`` of (V, F): size,
+    centroid and first triangle of each, for a report."""
+    if len(faces) == 0:
+        return []
+    sub = F[faces]
+    adjacency = face_adjacency(sub)
+    graph = sp.coo_matrix((np.ones(len(adjacency)), (adjacency[:, 0], adjacency[:, 1])),
+                          shape=(len(faces), len(faces)))
+    count, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=count)
+    out = []
+    for c in np.argsort(-sizes)[:limit]:
+        members = faces[labels == c]
+        out.append({"triangles": int(sizes[c]), "first": int(members[0]),
+                    "centroid": V[F[members]].mean(axis=(0, 1)).tolist()})
+    return out
+
+
+@dataclass
+class TriangleCorrespondence:
+    """Source and target triangles paired through a wrap; reusable for every pose.
+
+    Attributes
+    ----------
+    pairs : (p, 2) int64 array
+        ``(source triangle, target triangle)``.
+    unpaired : (u,) int64 array
+        Target triangles with no compatible source triangle (they took the
+        nearest one; see :func:`pair_triangles`).
+    wrapped : (n_s, 3) float64 array
+        The source wrapped onto the target, source vertex order, target frame.
+    similarity : (float, (3, 3) array, (3,) array)
+        ``(s, R, t)`` taking the source's frame to the target's (markers).
+    nearest_vertex : (n_t,) int64 array
+        Each target vertex's nearest wrapped-source vertex.
+    n_source, n_target : int
+        Vertex counts it was made for.
+    report : dict
+        The wrap's report (see :func:`core.correspond.correspond`) under
+        ``"wrap"``, and ``pairs``, ``unpaired``, ``unpaired_share``,
+        ``unpaired_clusters`` (the largest connected groups of unpaired
+        target triangles: size, first triangle, centroid), ``seconds``.
+    """
+
+    pairs: np.ndarray
+    unpaired: np.ndarray
+    wrapped: np.ndarray
+    similarity: tuple
+    nearest_vertex: np.ndarray
+    n_source: int
+    n_target: int
+    report: dict = field(default_factory=dict)
+
+
+def triangle_correspondence(V_source, F_source, V_target, F_target, markers, *,
+                            max_angle=90.0, reach=0.02, wrap_options=None, progress=None,
+                            cancel=None, backend=None, source_name="source",
+                            target_name="target"):
+    """Wrap the source onto the target and pair their triangles (Sumner §5).
+
+    Parameters
+    ----------
+    V_source : (n_s, 3) float array
+        The source's rest shape.
+    F_source : (m_s, 3) int array
+    V_target : (n_t, 3) float array
+    F_target : (m_t, 3) int array
+    markers : (k, 2) int array
+        ``(source vertex, target vertex)`` pairs, 0-based, as for
+        :func:`core.correspond.correspond`.
+    max_angle, reach : float
+        Pair compatibility, see :func:`pair_triangles`.
+    wrap_options : dict, optional
+        Options of :func:`core.correspond.correspond`; default
+        :func:`transfer_wrap_options`.
+    progress, cancel : callable, optional
+        Passed to the wrap (which is nearly all the time).
+    backend : str, optional
+        Solver back-end of the wrap.
+    source_name, target_name : str
+        Used in messages and the report.
+
+    Returns
+    -------
+    TriangleCorrespondence
+    """
+    t0 = time.perf_counter()
+    V_source, F_source = _check_mesh(V_source, F_source, source_name)
+    V_target, F_target = _check_mesh(V_target, F_target, target_name)
+    options = dict(transfer_wrap_options() if wrap_options is None else wrap_options)
+    wrap = correspond(V_source, F_source, V_target, F_target, markers, progress=progress,
+                      cancel=cancel, backend=backend, name=source_name,
+                      target_name=target_name, **options)
+    X = wrap.vertices
+    pairs, unpaired = pair_triangles(X, F_source, V_target, F_target, max_angle, reach,
+                                     source_mask=_regular_triangles(V_source, F_source),
+                                     target_mask=_regular_triangles(V_target, F_target))
+    _, nearest = cKDTree(X).query(V_target)
+    report = {
+        "wrap": wrap.report, "source": source_name, "target": target_name,
+        "pairs": int(len(pairs)), "unpaired": int(len(unpaired)),
+        "unpaired_share": float(len(unpaired) / len(F_target)),
+        "unpaired_clusters": _clusters(F_target, unpaired, V_target),
+        "seconds": time.perf_counter() - t0,
+    }
+    return TriangleCorrespondence(pairs, unpaired, X, wrap.similarity,
+                                  np.asarray(nearest, dtype=np.int64), len(V_source),
+                                  len(V_target), report)
+
+
+def _check_poses(poses, n, source_name, names):
+    """Poses as a (k, n, 3) float64 array, or a TransferError naming the bad one."""
+    try:
+        P = np.asarray(poses, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TransferError(f"{source_name}: poses cannot be read as coordinates: {exc}") from None
+    if P.ndim == 2:
+        P = P[None]
+
+    def label(i):
+        return f"pose '{names[i]}'" if names is not None and i < len(names) else f"pose {i}"
+
+    if P.ndim != 3 or P.shape[2] != 3:
+        raise TransferError(f"{source_name}: poses must be (k, {n}, 3) coordinates, "
+                            f"got shape {P.shape}")
+    if P.shape[1] != n:
+        raise TransferError(f"{source_name}: {label(0)} has {P.shape[1]} vertices, "
+                            f"the source has {n}")
+    bad = np.flatnonzero(~np.isfinite(P).all(axis=(1, 2)))
+    if len(bad):
+        i = int(bad[0])
+        rows = np.flatnonzero(~np.isfinite(P[i]).all(axis=1))
+        raise TransferError(f"{source_name}: {label(i)} has NaN or infinite coordinates at "
+                            f"{len(rows)} vertices (first: {rows[:5].tolist()})")
+    return P
+
+
+class TransferSetup:
+    """Everything a transfer needs that does not depend on the pose.
+
+    The source's inverse rest frames, the sparse map from source gradients to
+    the right-hand side, the target's matrix and its factor, and how each
+    target piece is placed. Build it once per (source, target, markers);
+    :meth:`transfer` then costs a few sparse products and one batched
+    back-substitution per pose.
+
+    Parameters
+    ----------
+    V_source : (n_s, 3) float array
+        The source's rest shape (the one the correspondence was made from).
+    F_source : (m_s, 3) int array
+    V_target : (n_t, 3) float array
+        The target's rest shape; the transfer keeps its vertex order.
+    F_target : (m_t, 3) int array
+    correspondence : TriangleCorrespondence
+    frame : {"world", "markers"}
+        ``"world"``: gradients as they are (source and target stand in one
+        frame, as Sumner's meshes do). ``"markers"``: each gradient ``Q`` is
+        taken as ``R Q Rᵀ`` with ``R`` the markers' similarity rotation, for
+        meshes posed in different frames.
+    backend : str, optional
+        Solver back-end, see :mod:`core.solve`.
+    source_name, target_name : str
+
+    Attributes
+    ----------
+    report : dict
+        The correspondence's report plus ``components`` (target pieces),
+        ``loose`` (target vertices moved by the displacement copy: in no
+        triangle of non-zero area), ``frame_rotation_degrees`` (angle of the
+        markers' similarity rotation), ``warnings`` and ``factor_seconds``.
+    """
+
+    def __init__(self, V_source, F_source, V_target, F_target, correspondence, frame="world",
+                 backend=None, source_name="source", target_name="target"):
+        t0 = time.perf_counter()
+        V_source, F_source = _check_mesh(V_source, F_source, source_name)
+        V_target, F_target = _check_mesh(V_target, F_target, target_name)
+        c = correspondence
+        if (c.n_source, c.n_target) != (len(V_source), len(V_target)):
+            raise TransferError(
+                f"{source_name} -> {target_name}: the correspondence was made for meshes of "
+                f"{c.n_source} and {c.n_target} vertices, these have {len(V_source)} and "
+                f"{len(V_target)}")
+        if frame not in ("world", "markers"):
+            raise ValueError(f"frame must be 'world' or 'markers', not {frame!r}")
+        self.source_name, self.target_name = source_name, target_name
+        self.V_source, self.F_source = V_source, F_source
+        self.V_target, self.F_target = V_target, F_target
+        self.backend = backend or default_backend()
+        self.similarity = c.similarity
+        self.nearest_vertex = c.nearest_vertex
+        s, R, _ = c.similarity
+        self.rotation = R if frame == "markers" else None
+        self.source_inverse = invert_frames(normal_frames(V_source, F_source))
+
+        n, mt, ms = len(V_target), len(F_target), len(F_source)
+        pairs = c.pairs
+        counts = np.bincount(pairs[:, 1], minlength=mt).astype(np.float64)
+        regular = _regular_triangles(V_target, F_target) & (counts > 0)
+        # The mean of each target triangle's partners' gradients, (mt, ms);
+        # the term then weighs |M_j| (module notes).
+        keep_pair = regular[pairs[:, 1]]
+        pairs = pairs[keep_pair]
+        mean = sp.csr_matrix((1.0 / counts[pairs[:, 1]], (pairs[:, 1], pairs[:, 0])),
+                             shape=(mt, ms))
+        weight = np.where(regular, counts, 0.0)
+
+        # Per triangle: K (3 corners x 3 columns), the corners' rows of T in
+        # terms of the unknowns, and the projector off the normal vertex's row.
+        W = invert_frames(normal_frames(V_target, F_target))  # (mt, 3, 3)
+        K = np.concatenate([-W.sum(axis=1)[:, None, :], W[:, :2, :]], axis=1)
+        k4 = W[:, 2, :]
+        norm2 = np.einsum("ij,ij->i", k4, k4)
+        k_hat = k4 / np.sqrt(np.where(norm2 > 0, norm2, 1.0))[:, None]
+        P = np.eye(3) - k_hat[:, :, None] * k_hat[:, None, :]
+        KP = weight[:, None, None] * (K @ P)  # (mt, 3, 3): rhs operator of each triangle
+        local = KP @ K.transpose(0, 2, 1)      # (mt, 3, 3): its block of the matrix
+
+        used = np.zeros(n, dtype=bool)
+        used[F_target[regular].ravel()] = True
+        _, labels = vertex_components(F_target[regular], n)
+        uniq, first = np.unique(labels[used], return_index=True)
+        remap = np.full(labels.max() + 1, -1)
+        remap[uniq] = np.arange(len(uniq))
+        self.component = np.where(used, remap[labels], -1)
+        self.n_components = len(uniq)
+        anchors = np.flatnonzero(used)[first]
+        pinned = ~used
+        pinned[anchors] = True
+        free = (~pinned).astype(np.float64)
+
+        rows = np.repeat(F_target, 3, axis=1).ravel()   # corner a, repeated per b
+        cols = np.tile(F_target, (1, 3)).ravel()         # corner b
+        A = sp.coo_matrix((local.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+        # Pinned vertices (an anchor per piece, vertices in no regular
+        # triangle) keep a unit row and a zero right-hand side: the system
+        # stays n x n and the solve gives the whole mesh.
+        keep = sp.diags(free)
+        self.matrix = (keep @ A @ keep + sp.diags(1.0 - free)).tocsc()
+        # Right-hand side per coordinate r: Σ_j KP_j Q̄_j[r, :], with Q̄ = mean @ Q;
+        # as one map from the source gradients laid out [3 i + c] = Q_i[r, c].
+        H = sp.coo_matrix((KP.ravel(), (np.repeat(F_target, 3, axis=1).ravel(),
+                                        (3 * np.arange(mt)[:, None, None]
+                                         + np.arange(3)[None, None, :]).repeat(3, axis=1).ravel())),
+                          shape=(n, 3 * mt)).tocsr()
+        self.rhs_operator = (keep @ H @ sp.kron(mean, sp.identity(3), format="csr")).tocsr()
+        counts_c = np.bincount(self.component[used], minlength=self.n_components)
+        used_idx = np.flatnonzero(used)
+        self.piece_mean = sp.csr_matrix(
+            (1.0 / counts_c[self.component[used]], (self.component[used], used_idx)),
+            shape=(self.n_components, n))
+        self.loose = np.flatnonzero(~used)
+        self._factor = None
+        self._factor_seconds = 0.0
+        self._factor_now()
+
+        angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
+        warnings = []
+        if frame == "world" and angle > 30:
+            warnings.append(f"the markers turn {source_name} by {angle:.0f} degrees onto "
+                            f"{target_name}: if the two do not stand in one frame, "
+                            "use frame='markers'")
+        if c.report.get("unpaired", 0):
+            warnings.append(f"{c.report['unpaired']} triangles of {target_name} have no source "
+                            "triangle facing their way nearby; they follow the nearest one")
+        self.report = dict(c.report, components=int(self.n_components),
+                           loose=int(len(self.loose)), frame=frame,
+                           frame_rotation_degrees=angle, warnings=warnings,
+                           setup_seconds=time.perf_counter() - t0,
+                           factor_seconds=self._factor_seconds)
+
+    @classmethod
+    def build(cls, V_source, F_source, V_target, F_target, markers, *, frame="world",
+              max_angle=90.0, reach=0.02, wrap_options=None, progress=None, cancel=None,
+              backend=None, source_name="source", target_name="target"):
+        """Correspondence and set-up in one call (see :func:`triangle_correspondence`)."""
+        c = triangle_correspondence(V_source, F_source, V_target, F_target, markers,
+                                    max_angle=max_angle, reach=reach, wrap_options=wrap_options,
+                                    progress=progress, cancel=cancel, backend=backend,
+                                    source_name=source_name, target_name=target_name)
+        return cls(V_source, F_source, V_target, F_target, c, frame=frame, backend=backend,
+                   source_name=source_name, target_name=target_name)
+
+    def _factor_now(self):
+        t0 = time.perf_counter()
+        self._factor = factorize(self.matrix, self.backend)
+        self._factor_seconds = time.perf_counter() - t0
+
+    def __getstate__(self):
+        # The factor is a compiled object: send the matrix, refactor on arrival.
+        state = self.__dict__.copy()
+        state["_factor"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    @property
+    def n_source(self):
+        return len(self.V_source)
+
+    @property
+    def n_target(self):
+        return len(self.V_target)
+
+    def source_gradients(self, poses):
+        """Deformation gradients of the source's triangles in each pose.
+
+        Parameters
+        ----------
+        poses : (k, n_s, 3) float array
+
+        Returns
+        -------
+        Q : (k, m_s, 3, 3) float64 array
+            In the target's frame when ``frame="markers"``.
+        """
+        k, ns = len(poses), self.n_source
+        F = (self.F_source[None] + ns * np.arange(k)[:, None, None]).reshape(-1, 3)
+        frames = normal_frames(np.reshape(poses, (-1, 3)), F).reshape(k, -1, 3, 3)
+        Q = frames @ self.source_inverse
+        if self.rotation is not None:
+            Q = self.rotation @ Q @ self.rotation.T
+        return Q
+
+    def displacement(self, poses):
+        """Each target vertex's share of the pose's movement: the displacement
+        of its nearest wrapped-source vertex, through the similarity, (k, n_t, 3)."""
+        s, R, _ = self.similarity
+        j = self.nearest_vertex
+        return s * (poses[:, j] - self.V_source[j]) @ R.T
+
+    def displacement_copy(self, poses, names=None):
+        """The nearest-point displacement copy: the reference a transfer must beat.
+
+        Each target vertex moves by the displacement of its nearest vertex on
+        the wrapped source, carried through the wrap's similarity.
+
+        Parameters
+        ----------
+        poses : (k, n_s, 3) or (n_s, 3) float array
+        names : sequence of str, optional
+            Pose names, for messages.
+
+        Returns
+        -------
+        (k, n_t, 3) float64 array (or (n_t, 3) for one pose given as (n_s, 3))
+        """
+        P = _check_poses(poses, self.n_source, self.source_name, names)
+        out = self.V_target + self.displacement(P)
+        return out[0] if np.ndim(poses) == 2 else out
+
+    def transfer(self, poses, names=None, chunk=16):
+        """The target in each pose of the source.
+
+        Parameters
+        ----------
+        poses : (k, n_s, 3) or (n_s, 3) float array
+            Source poses, source vertex order.
+        names : sequence of str, optional
+            Pose names, for messages.
+        chunk : int
+            Poses solved together (one back-substitution of ``3 chunk``
+            columns); bounds the memory of the gradients.
+
+        Returns
+        -------
+        (k, n_t, 3) float64 array (or (n_t, 3) for one pose given as (n_s, 3))
+            Target vertices in the target's own order.
+
+        Raises
+        ------
+        TransferError
+            A pose with another vertex count than the source, or NaNs.
+        """
+        P = _check_poses(poses, self.n_source, self.source_name, names)
+        if self._factor is None:
+            self._factor_now()
+        out = np.empty((len(P), self.n_target, 3))
+        for start in range(0, len(P), max(1, int(chunk))):
+            out[start:start + chunk] = self._solve(P[start:start + chunk])
+        return out[0] if np.ndim(poses) == 2 else out
+
+    def _solve(self, P):
+        k, n = len(P), self.n_target
+        Q = self.source_gradients(P)
+        # Columns (pose, r); rows [3 i + c] = Q_i[r, c].
+        q = np.ascontiguousarray(Q.transpose(1, 3, 0, 2).reshape(-1, 3 * k))
+        X = self._factor.solve(self.rhs_operator @ q)          # (n, 3k)
+        moved = self.V_target[:, None, :] + self.displacement(P).transpose(1, 0, 2)
+        moved = moved.reshape(n, 3 * k)
+        # Each piece: its centroid where the pose's movement takes it.
+        shift = self.piece_mean @ moved - self.piece_mean @ X
+        on = self.component >= 0
+        X[on] += shift[self.component[on]]
+        X[self.loose] = moved[self.loose]
+        return X.reshape(n, k, 3).transpose(1, 0, 2)
+
+
+def transfer(setup, poses, names=None):
+    """The target in each source pose: :meth:`TransferSetup.transfer`.
+
+    Returns
+    -------
+    (k, n_t, 3) float64 array
+    """
+    return setup.transfer(poses, names=names)
+
+
+def displacement_copy(setup, poses, names=None):
+    """The reference: :meth:`TransferSetup.displacement_copy`."""
+    return setup.displacement_copy(poses, names=names)
