@@ -88,24 +88,34 @@ class TransferError(InputError):
     """A source, target or pose the transfer cannot use; the message names it."""
 
 
-def transfer_wrap_options():
+def transfer_wrap_options(quality="accurate"):
     """The options of :func:`core.correspond.correspond` the transfer wraps with.
 
-    The correspondence's defaults plus its rigidity term (``w_rotation=1``,
-    eight iterations per level, as its documentation pairs them): each
-    source triangle is held near a rotation while it slides onto the
-    target, so the source's parts keep their proportions between the
-    markers and a joint lands where the markers around it put it, instead
-    of wherever the closest points drag it. Measured on the development
-    poses (horse-01 onto the camel, cat-01 onto the lion), mean distance to
-    Sumner's own transfer as a share of the target's diagonal: camel
-    0.0149 -> 0.0137, lion 0.0079 -> 0.0063, for about twice the wrap time.
+    Parameters
+    ----------
+    quality : {"accurate", "fast"}
+        ``"accurate"``: the correspondence's defaults plus its rigidity term
+        (``w_rotation=1``, eight iterations per level, as its documentation
+        pairs them). Each source triangle is held near a rotation while it
+        slides onto the target, so the source's parts keep their proportions
+        between the markers and a joint lands where the markers around it put
+        it, instead of wherever the closest points drag it. Measured on the
+        development poses (horse-01 onto the camel, cat-01 onto the lion),
+        mean distance to Sumner's own transfer as a share of the target's
+        diagonal: camel 0.0149 -> 0.0137, lion 0.0079 -> 0.0063; and on the
+        poses kept for checking (02) 0.0183 -> 0.0161 and 0.0065 -> 0.0060.
+        ``"fast"``: one ICP iteration per level and no rigidity, four to five
+        times less wrap time (``benchmarks/bench_transfer.py`` prints both).
 
     Returns
     -------
     dict
     """
-    return {"w_rotation": 1.0, "schedule": default_schedule(8)}
+    if quality == "accurate":
+        return {"w_rotation": 1.0, "schedule": default_schedule(8)}
+    if quality == "fast":
+        return {"schedule": default_schedule(1)}
+    raise ValueError(f"quality must be 'accurate' or 'fast', not {quality!r}")
 
 
 def _check_mesh(V, F, name):
@@ -319,6 +329,34 @@ def triangle_correspondence(V_source, F_source, V_target, F_target, markers, *,
                                   len(V_target), report)
 
 
+def _scaled_normals(P, F):
+    """Sumner's normal column ``c / sqrt(|c|)`` of every triangle in every pose,
+    ``c = (v2 - v1) x (v3 - v1)``, zero on degenerate triangles.
+
+    Parameters
+    ----------
+    P : (k, n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m, 3 k) float64 array
+        Columns (pose, coordinate), the layout of the right-hand sides.
+    """
+    # One coordinate at a time on contiguous (k, n) arrays, gathered with
+    # np.take: several times faster than (k, m, 3) corner arrays and np.cross.
+    x, y, z = np.ascontiguousarray(np.moveaxis(P, 2, 0))
+    corners = [np.ascontiguousarray(F[:, i]) for i in range(3)]
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = ([np.take(c, i, axis=1) for i in corners]
+                                                  for c in (x, y, z))
+    ax, ay, az = x1 - x0, y1 - y0, z1 - z0
+    bx, by, bz = x2 - x0, y2 - y0, z2 - z0
+    c = np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=2)  # (k, m, 3)
+    length = np.sqrt(np.sqrt(np.einsum("kmi,kmi->km", c, c)))[:, :, None]
+    c = np.divide(c, length, out=np.zeros_like(c), where=length > 0)
+    return c.transpose(1, 0, 2).reshape(len(F), -1)
+
+
 def _check_poses(poses, n, source_name, names):
     """Poses as a (k, n, 3) float64 array, or a TransferError naming the bad one."""
     try:
@@ -403,7 +441,9 @@ class TransferSetup:
         self.nearest_vertex = c.nearest_vertex
         s, R, _ = c.similarity
         self.rotation = R if frame == "markers" else None
-        self.source_inverse = invert_frames(normal_frames(V_source, F_source))
+        # R Q Rᵀ is the gradient of the source turned by R: turn rest and poses.
+        rest = V_source if self.rotation is None else V_source @ R.T
+        source_inverse = invert_frames(normal_frames(rest, F_source))  # (ms, 3, 3)
 
         n, mt, ms = len(V_target), len(F_target), len(F_source)
         pairs = c.pairs
@@ -411,8 +451,7 @@ class TransferSetup:
         regular = _regular_triangles(V_target, F_target) & (counts > 0)
         # The mean of each target triangle's partners' gradients, (mt, ms);
         # the term then weighs |M_j| (module notes).
-        keep_pair = regular[pairs[:, 1]]
-        pairs = pairs[keep_pair]
+        pairs = pairs[regular[pairs[:, 1]]]
         mean = sp.csr_matrix((1.0 / counts[pairs[:, 1]], (pairs[:, 1], pairs[:, 0])),
                              shape=(mt, ms))
         weight = np.where(regular, counts, 0.0)
@@ -441,26 +480,45 @@ class TransferSetup:
         pinned[anchors] = True
         free = (~pinned).astype(np.float64)
 
-        rows = np.repeat(F_target, 3, axis=1).ravel()   # corner a, repeated per b
-        cols = np.tile(F_target, (1, 3)).ravel()         # corner b
-        A = sp.coo_matrix((local.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+        corner_a = np.repeat(F_target, 3, axis=1).ravel()  # [j, 3a + b] -> F[j, a]
+        corner_b = np.tile(F_target, (1, 3)).ravel()       # [j, 3a + b] -> F[j, b]
+        A = sp.csr_matrix((local.ravel(), (corner_a, corner_b)), shape=(n, n))
         # Pinned vertices (an anchor per piece, vertices in no regular
         # triangle) keep a unit row and a zero right-hand side: the system
         # stays n x n and the solve gives the whole mesh.
         keep = sp.diags(free)
         self.matrix = (keep @ A @ keep + sp.diags(1.0 - free)).tocsc()
-        # Right-hand side per coordinate r: Σ_j KP_j Q̄_j[r, :], with Q̄ = mean @ Q;
-        # as one map from the source gradients laid out [3 i + c] = Q_i[r, c].
-        H = sp.coo_matrix((KP.ravel(), (np.repeat(F_target, 3, axis=1).ravel(),
-                                        (3 * np.arange(mt)[:, None, None]
-                                         + np.arange(3)[None, None, :]).repeat(3, axis=1).ravel())),
-                          shape=(n, 3 * mt)).tocsr()
-        self.rhs_operator = (keep @ H @ sp.kron(mean, sp.identity(3), format="csr")).tocsr()
+        # Right-hand side per coordinate r: Σ_j KP_j Q̄_j[r, :] with Q̄ = mean @ Q,
+        # laid out [3 j + c] = Q̄_j[r, c].
+        slot = lambda m: 3 * np.arange(m)[:, None, None] + np.arange(3)[None, :, None]  # noqa: E731
+        H = sp.csr_matrix((KP.ravel(), (corner_a, np.broadcast_to(slot(mt).transpose(0, 2, 1),
+                                                                  (mt, 3, 3)).ravel())),
+                          shape=(n, 3 * mt))
+        to_rhs = keep @ H @ sp.kron(mean, sp.identity(3), format="csr")  # (n, 3 ms)
+        # A source gradient is linear in the pose's vertices but for its normal
+        # column: Q_i[r, c] = Σ_corners a_icv p_v[r] + Sinv_i[2, c] ñ_i[r], with ñ
+        # the scaled normal. So the right-hand side is two sparse products, one
+        # of the pose's vertices, one of its scaled normals.
+        Si = source_inverse
+        edge_coef = np.stack([-(Si[:, 0] + Si[:, 1]), Si[:, 0], Si[:, 1]], axis=2)  # (ms, c, v)
+        edges = sp.csr_matrix((edge_coef.ravel(), (np.broadcast_to(slot(ms), (ms, 3, 3)).ravel(),
+                                                   np.broadcast_to(F_source[:, None, :],
+                                                                   (ms, 3, 3)).ravel())),
+                              shape=(3 * ms, len(V_source)))
+        normals = sp.csr_matrix((Si[:, 2].ravel(), (slot(ms).ravel(), np.repeat(np.arange(ms), 3))),
+                                shape=(3 * ms, ms))
+        self.vertex_operator = (to_rhs @ edges).tocsr()    # (n, n_s)
+        self.normal_operator = (to_rhs @ normals).tocsr()  # (n, m_s)
         counts_c = np.bincount(self.component[used], minlength=self.n_components)
         used_idx = np.flatnonzero(used)
-        self.piece_mean = sp.csr_matrix(
+        piece_mean = sp.csr_matrix(
             (1.0 / counts_c[self.component[used]], (self.component[used], used_idx)),
             shape=(self.n_components, n))
+        self.piece_mean = piece_mean
+        self.piece_rest = piece_mean @ V_target                      # (c, 3)
+        nearest = sp.csr_matrix((np.ones(n), (np.arange(n), self.nearest_vertex)),
+                                shape=(n, len(V_source)))
+        self.piece_nearest = (piece_mean @ nearest).tocsr()          # (c, n_s)
         self.loose = np.flatnonzero(~used)
         self._factor = None
         self._factor_seconds = 0.0
@@ -515,31 +573,22 @@ class TransferSetup:
     def n_target(self):
         return len(self.V_target)
 
-    def source_gradients(self, poses):
-        """Deformation gradients of the source's triangles in each pose.
+    def displacement(self, poses, vertices=None):
+        """Each target vertex's share of the pose's movement: the displacement
+        of its nearest wrapped-source vertex, through the similarity.
 
         Parameters
         ----------
         poses : (k, n_s, 3) float array
+        vertices : (v,) int array, optional
+            Only these target vertices.
 
         Returns
         -------
-        Q : (k, m_s, 3, 3) float64 array
-            In the target's frame when ``frame="markers"``.
+        (k, n_t, 3) or (k, v, 3) float64 array
         """
-        k, ns = len(poses), self.n_source
-        F = (self.F_source[None] + ns * np.arange(k)[:, None, None]).reshape(-1, 3)
-        frames = normal_frames(np.reshape(poses, (-1, 3)), F).reshape(k, -1, 3, 3)
-        Q = frames @ self.source_inverse
-        if self.rotation is not None:
-            Q = self.rotation @ Q @ self.rotation.T
-        return Q
-
-    def displacement(self, poses):
-        """Each target vertex's share of the pose's movement: the displacement
-        of its nearest wrapped-source vertex, through the similarity, (k, n_t, 3)."""
         s, R, _ = self.similarity
-        j = self.nearest_vertex
+        j = self.nearest_vertex if vertices is None else self.nearest_vertex[vertices]
         return s * (poses[:, j] - self.V_source[j]) @ R.T
 
     def displacement_copy(self, poses, names=None):
@@ -594,18 +643,23 @@ class TransferSetup:
         return out[0] if np.ndim(poses) == 2 else out
 
     def _solve(self, P):
-        k, n = len(P), self.n_target
-        Q = self.source_gradients(P)
-        # Columns (pose, r); rows [3 i + c] = Q_i[r, c].
-        q = np.ascontiguousarray(Q.transpose(1, 3, 0, 2).reshape(-1, 3 * k))
-        X = self._factor.solve(self.rhs_operator @ q)          # (n, 3k)
-        moved = self.V_target[:, None, :] + self.displacement(P).transpose(1, 0, 2)
-        moved = moved.reshape(n, 3 * k)
+        k, n, ns = len(P), self.n_target, self.n_source
+        turned = P if self.rotation is None else P @ self.rotation.T
+        # Columns are (pose, coordinate) throughout.
+        vertices = turned.transpose(1, 0, 2).reshape(ns, 3 * k)
+        normals = _scaled_normals(turned, self.F_source)
+        X = self._factor.solve(self.vertex_operator @ vertices
+                               + self.normal_operator @ normals)          # (n, 3k)
         # Each piece: its centroid where the pose's movement takes it.
-        shift = self.piece_mean @ moved - self.piece_mean @ X
+        s, R, _ = self.similarity
+        moved = s * (self.piece_nearest @ (P - self.V_source).transpose(1, 0, 2).reshape(ns, 3 * k))
+        moved = (moved.reshape(-1, k, 3) @ R.T + self.piece_rest[:, None, :]).reshape(-1, 3 * k)
+        shift = moved - self.piece_mean @ X
         on = self.component >= 0
         X[on] += shift[self.component[on]]
-        X[self.loose] = moved[self.loose]
+        if len(self.loose):
+            loose = self.V_target[self.loose] + self.displacement(P, self.loose)
+            X[self.loose] = loose.transpose(1, 0, 2).reshape(len(self.loose), 3 * k)
         return X.reshape(n, k, 3).transpose(1, 0, 2)
 
 
