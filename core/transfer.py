@@ -427,6 +427,9 @@ class TransferSetup:
 
     Attributes
     ----------
+    unpaired : (u,) int64 array
+        Target triangles with no compatible source triangle (see
+        :func:`pair_triangles`), to show the user where.
     report : dict
         The correspondence's report plus ``components`` (target pieces),
         ``loose`` (target vertices moved by the displacement copy: in no
@@ -453,6 +456,7 @@ class TransferSetup:
         self.backend = backend or default_backend()
         self.similarity = c.similarity
         self.nearest_vertex = c.nearest_vertex
+        self.unpaired = c.unpaired
         s, R, _ = c.similarity
         self.rotation = R if frame == "markers" else None
         # R Q Rᵀ is the gradient of the source turned by R: turn rest and poses.
@@ -649,12 +653,32 @@ class TransferSetup:
             A pose with another vertex count than the source, or NaNs.
         """
         P = _check_poses(poses, self.n_source, self.source_name, names)
+        out = np.empty((len(P), self.n_target, 3))
+        for where, block in self._blocks(P, chunk):
+            out[where] = block
+        return out[0] if np.ndim(poses) == 2 else out
+
+    def iter_transfer(self, poses, names=None, chunk=16):
+        """:meth:`transfer` a block of poses at a time, for progress and cancel.
+
+        Every pose is checked before the first block is solved, so a bad one
+        stops the run before anything is given out.
+
+        Yields
+        ------
+        where : slice
+            The poses of this block.
+        block : (len, n_t, 3) float64 array
+        """
+        P = _check_poses(poses, self.n_source, self.source_name, names)
+        yield from self._blocks(P, chunk)
+
+    def _blocks(self, P, chunk):
         if self._factor is None:
             self._factor_now()
-        out = np.empty((len(P), self.n_target, 3))
-        for start in range(0, len(P), max(1, int(chunk))):
-            out[start:start + chunk] = self._solve(P[start:start + chunk])
-        return out[0] if np.ndim(poses) == 2 else out
+        step = max(1, int(chunk))
+        for start in range(0, len(P), step):
+            yield slice(start, min(start + step, len(P))), self._solve(P[start:start + step])
 
     def _solve(self, P):
         k, n, ns = len(P), self.n_target, self.n_source

@@ -122,6 +122,14 @@ def test_many_poses_in_one_batch_equal_one_at_a_time(cat_to_dog):
     assert batch.shape == (4, setup.n_target, 3)
     assert np.allclose(batch, singles, atol=1e-10)
     assert np.allclose(setup.transfer(poses, chunk=3), batch, atol=1e-10)
+    blocks = list(setup.iter_transfer(poses, chunk=3))
+    assert [b.shape[0] for _, b in blocks] == [3, 1]
+    assert np.array_equal(np.concatenate([b for _, b in blocks]), setup.transfer(poses, chunk=3))
+    # A bad pose anywhere stops the run before the first block.
+    bad = poses.copy()
+    bad[3, 0] = np.inf
+    with pytest.raises(TransferError):
+        next(setup.iter_transfer(bad, chunk=1))
 
 
 def test_translation_is_the_poses_own_movement(cat_to_dog):
@@ -216,6 +224,7 @@ def test_target_triangles_no_source_faces_are_reported_not_fatal():
     assert np.allclose(cluster["centroid"], centre, atol=0.01)
     setup = TransferSetup(Vs, Fs, V, F, c)
     assert any("no source triangle" in w for w in setup.report["warnings"])
+    assert np.array_equal(setup.unpaired, c.unpaired)
     X = setup.transfer(nod_and_turn(Vs))
     assert np.isfinite(X).all()
 
