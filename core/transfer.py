@@ -69,7 +69,8 @@ from scipy.spatial import cKDTree
 from .correspond import correspond, default_schedule
 from .deformation import invert_frames, normal_frames
 from .errors import InputError
-from .mesh import bounding_box_diagonal, face_adjacency, face_normals, vertex_components
+from .mesh import (MeshError, bounding_box_diagonal, face_adjacency, face_normals,
+                   vertex_components)
 from .solve import default_backend, factorize
 
 __all__ = [
@@ -323,9 +324,12 @@ def triangle_correspondence(V_source, F_source, V_target, F_target, markers, *,
     V_source, F_source = _check_mesh(V_source, F_source, source_name)
     V_target, F_target = _check_mesh(V_target, F_target, target_name)
     options = dict(transfer_wrap_options() if wrap_options is None else wrap_options)
-    wrap = correspond(V_source, F_source, V_target, F_target, markers, progress=progress,
-                      cancel=cancel, backend=backend, name=source_name,
-                      target_name=target_name, **options)
+    try:
+        wrap = correspond(V_source, F_source, V_target, F_target, markers, progress=progress,
+                          cancel=cancel, backend=backend, name=source_name,
+                          target_name=target_name, **options)
+    except MeshError as exc:  # bad markers: the caller catches one error type
+        raise TransferError(str(exc)) from exc
     X = wrap.vertices
     pairs, unpaired = pair_triangles(X, F_source, V_target, F_target, max_angle, reach,
                                      source_mask=_regular_triangles(V_source, F_source),

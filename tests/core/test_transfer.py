@@ -165,6 +165,28 @@ def test_bad_poses_raise_an_input_error_naming_the_object(cat_to_dog):
         setup.transfer(np.zeros((2, 778, 2)))
 
 
+def test_bad_markers_and_meshes_raise_an_input_error(cat_to_dog):
+    Vs, Fs, Vt, Ft, _ = cat_to_dog
+    with pytest.raises(TransferError, match="outside"):
+        TransferSetup.build(Vs, Fs, Vt, Ft, [[0, 0], [1, 1], [2, 10 ** 6]])
+    bad = Vt.copy()
+    bad[7] = np.nan
+    with pytest.raises(TransferError, match="dog: 1 vertices have NaN"):
+        TransferSetup.build(Vs, Fs, bad, Ft, CAGE_MARKERS, target_name="dog")
+
+
+def test_a_degenerate_source_triangle_and_a_collapsing_one_give_no_nan(cat_to_dog):
+    Vs, Fs, Vt, Ft, _ = cat_to_dog
+    F = np.vstack([Fs, [[Fs[0, 0], Fs[0, 0], Fs[0, 1]]]])
+    setup = TransferSetup.build(Vs, F, Vt, Ft, CAGE_MARKERS)
+    pose = turn_head(Vs)
+    pose[Fs[5, 1]] = pose[Fs[5, 0]]  # triangle 5 collapses in the pose
+    X = setup.transfer(pose)
+    assert np.isfinite(X).all()
+    assert np.linalg.norm(X - setup.transfer(turn_head(Vs)), axis=1).mean() \
+        < 0.002 * bounding_box_diagonal(Vt)
+
+
 def test_a_correspondence_for_other_meshes_is_refused(cat_to_dog):
     Vs, Fs, Vt, Ft, setup = cat_to_dog
     c = triangle_correspondence(Vs, Fs, Vt, Ft, CAGE_MARKERS, wrap_options={})
