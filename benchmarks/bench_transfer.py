@@ -110,7 +110,8 @@ def made_character(args):
     poses = np.stack([source.posed(p) for p in frames])
     truth = [target.posed(p) for p in frames]
     rows = []
-    for name, options in (("transfer wrap", transfer_wrap_options()), ("fast wrap", transfer_wrap_options("fast"))):
+    for name, options in (("transfer wrap", transfer_wrap_options()),
+                          ("fast wrap", transfer_wrap_options("fast"))):
         row = run_case(f"made character, {name}", V, source.F, target.V_rest, target.F, markers,
                        poses, truth, args.repeats, options)
         print(f"  accuracy over the {args.keys} keys (mean / largest of the poses): ours "

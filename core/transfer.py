@@ -124,7 +124,8 @@ def _check_mesh(V, F, name):
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3 or len(V) == 0:
-        raise TransferError(f"{name}: vertices must be a non-empty (n, 3) array, got shape {V.shape}")
+        raise TransferError(f"{name}: vertices must be a non-empty (n, 3) array, "
+                            f"got shape {V.shape}")
     if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
         raise TransferError(f"{name}: has no triangles")
     if not np.issubdtype(F.dtype, np.integer):
@@ -402,12 +403,89 @@ def _check_poses(poses, n, source_name, names):
     return P
 
 
+def _slots(m):
+    """(m, 3, 3) indices ``3 i + c`` (c along the middle axis): row ``[3 i + c]``
+    of a per-triangle layout, broadcast along the last axis."""
+    return np.broadcast_to(3 * np.arange(m)[:, None, None] + np.arange(3)[None, :, None],
+                           (m, 3, 3))
+
+
+def _reduced_terms(V, F, weight):
+    """Each target triangle's term with its normal vertex eliminated.
+
+    With ``W = T̃0⁻¹`` the triangle's inverse rest frame, ``K`` (3 corners x 3)
+    the corners' coefficients in ``T = T̃ W`` (``-Σ W rows``, ``W[0]``,
+    ``W[1]``), ``k̂`` the normal vertex's row ``W[2]`` normalised and
+    ``P = I - k̂k̂ᵀ``: minimising ``w ||T - Q||²`` over the normal vertex
+    leaves ``w K P Kᵀ`` on the corners and ``w K P Qᵀ`` on the right.
+
+    Returns
+    -------
+    block : (m, 3, 3) float64 array
+        ``w K P Kᵀ``, corner by corner.
+    rhs_block : (m, 3, 3) float64 array
+        ``w K P``, corner by column of Q.
+    """
+    W = invert_frames(normal_frames(V, F))
+    K = np.concatenate([-W.sum(axis=1)[:, None, :], W[:, :2, :]], axis=1)
+    k4 = W[:, 2, :]
+    norm2 = np.einsum("ij,ij->i", k4, k4)
+    k_hat = k4 / np.sqrt(np.where(norm2 > 0, norm2, 1.0))[:, None]
+    P = np.eye(3) - k_hat[:, :, None] * k_hat[:, None, :]
+    rhs_block = weight[:, None, None] * (K @ P)
+    return rhs_block @ K.transpose(0, 2, 1), rhs_block
+
+
+def _pieces(F, n):
+    """Connected pieces of the triangles ``F`` over ``n`` vertices.
+
+    Returns
+    -------
+    component : (n,) int64 array
+        Piece of every vertex, -1 for vertices in none of ``F``.
+    anchors : (c,) int64 array
+        Lowest vertex of each piece.
+    used : (n,) bool array
+    """
+    used = np.zeros(n, dtype=bool)
+    used[F.ravel()] = True
+    _, labels = vertex_components(F, n)
+    uniq, first = np.unique(labels[used], return_index=True)
+    remap = np.full(labels.max() + 1, -1)
+    remap[uniq] = np.arange(len(uniq))
+    return np.where(used, remap[labels], -1), np.flatnonzero(used)[first], used
+
+
+def _gradient_maps(V_rest, F):
+    """The source gradients as sparse maps of a pose's vertices and normals.
+
+    A gradient ``Q_i = S̃_i S̃0_i⁻¹`` is linear in the pose's vertices but
+    for its normal column: ``Q_i[r, c] = Σ_v a_icv p_v[r] + S̃0_i⁻¹[2, c] ñ_i[r]``
+    with ``ñ`` the scaled normal (:func:`_scaled_normals`).
+
+    Returns
+    -------
+    edges : (3 m, n) csr_matrix
+    normals : (3 m, m) csr_matrix
+        Row ``3 i + c`` of ``edges @ p[:, r] + normals @ ñ[:, r]`` is ``Q_i[r, c]``.
+    """
+    m = len(F)
+    Si = invert_frames(normal_frames(V_rest, F))
+    coef = np.stack([-(Si[:, 0] + Si[:, 1]), Si[:, 0], Si[:, 1]], axis=2)  # (m, c, corner)
+    edges = sp.csr_matrix((coef.ravel(), (_slots(m).ravel(),
+                                          np.broadcast_to(F[:, None, :], (m, 3, 3)).ravel())),
+                          shape=(3 * m, len(V_rest)))
+    normals = sp.csr_matrix((Si[:, 2].ravel(), (_slots(m)[:, :, 0].ravel(),
+                                                np.repeat(np.arange(m), 3))), shape=(3 * m, m))
+    return edges, normals
+
+
 class TransferSetup:
     """Everything a transfer needs that does not depend on the pose.
 
-    The source's inverse rest frames, the sparse map from source gradients to
-    the right-hand side, the target's matrix and its factor, and how each
-    target piece is placed. Build it once per (source, target, markers);
+    The sparse maps from a source pose (its vertices and its triangles'
+    scaled normals) to the right-hand side, the target's matrix and its
+    factor, and how each target piece is placed. Build it once per (source, target, markers);
     :meth:`transfer` then costs a few sparse products and one batched
     back-substitution per pose.
 
@@ -465,7 +543,6 @@ class TransferSetup:
         self.rotation = R if frame == "markers" else None
         # R Q Rᵀ is the gradient of the source turned by R: turn rest and poses.
         rest = V_source if self.rotation is None else V_source @ R.T
-        source_inverse = invert_frames(normal_frames(rest, F_source))  # (ms, 3, 3)
 
         n, mt, ms = len(V_target), len(F_target), len(F_source)
         pairs = c.pairs
@@ -476,71 +553,38 @@ class TransferSetup:
         pairs = pairs[regular[pairs[:, 1]]]
         mean = sp.csr_matrix((1.0 / counts[pairs[:, 1]], (pairs[:, 1], pairs[:, 0])),
                              shape=(mt, ms))
-        weight = np.where(regular, counts, 0.0)
-
-        # Per triangle: K (3 corners x 3 columns), the corners' rows of T in
-        # terms of the unknowns, and the projector off the normal vertex's row.
-        W = invert_frames(normal_frames(V_target, F_target))  # (mt, 3, 3)
-        K = np.concatenate([-W.sum(axis=1)[:, None, :], W[:, :2, :]], axis=1)
-        k4 = W[:, 2, :]
-        norm2 = np.einsum("ij,ij->i", k4, k4)
-        k_hat = k4 / np.sqrt(np.where(norm2 > 0, norm2, 1.0))[:, None]
-        P = np.eye(3) - k_hat[:, :, None] * k_hat[:, None, :]
-        KP = weight[:, None, None] * (K @ P)  # (mt, 3, 3): rhs operator of each triangle
-        local = KP @ K.transpose(0, 2, 1)      # (mt, 3, 3): its block of the matrix
-
-        used = np.zeros(n, dtype=bool)
-        used[F_target[regular].ravel()] = True
-        _, labels = vertex_components(F_target[regular], n)
-        uniq, first = np.unique(labels[used], return_index=True)
-        remap = np.full(labels.max() + 1, -1)
-        remap[uniq] = np.arange(len(uniq))
-        self.component = np.where(used, remap[labels], -1)
-        self.n_components = len(uniq)
-        anchors = np.flatnonzero(used)[first]
+        block, rhs_block = _reduced_terms(V_target, F_target, np.where(regular, counts, 0.0))
+        self.component, anchors, used = _pieces(F_target[regular], n)
+        self.n_components = len(anchors)
         pinned = ~used
         pinned[anchors] = True
         free = (~pinned).astype(np.float64)
 
         corner_a = np.repeat(F_target, 3, axis=1).ravel()  # [j, 3a + b] -> F[j, a]
         corner_b = np.tile(F_target, (1, 3)).ravel()       # [j, 3a + b] -> F[j, b]
-        A = sp.csr_matrix((local.ravel(), (corner_a, corner_b)), shape=(n, n))
+        A = sp.csr_matrix((block.ravel(), (corner_a, corner_b)), shape=(n, n))
         # Pinned vertices (an anchor per piece, vertices in no regular
         # triangle) keep a unit row and a zero right-hand side: the system
         # stays n x n and the solve gives the whole mesh.
         keep = sp.diags(free)
         self.matrix = (keep @ A @ keep + sp.diags(1.0 - free)).tocsc()
-        # Right-hand side per coordinate r: Σ_j KP_j Q̄_j[r, :] with Q̄ = mean @ Q,
-        # laid out [3 j + c] = Q̄_j[r, c].
-        slot = lambda m: 3 * np.arange(m)[:, None, None] + np.arange(3)[None, :, None]  # noqa: E731
-        H = sp.csr_matrix((KP.ravel(), (corner_a, np.broadcast_to(slot(mt).transpose(0, 2, 1),
-                                                                  (mt, 3, 3)).ravel())),
+        # Right-hand side per coordinate r: Σ_j rhs_block_j Q̄_j[r, :] with
+        # Q̄ = mean @ Q, laid out [3 j + c] = Q̄_j[r, c].
+        H = sp.csr_matrix((rhs_block.ravel(), (corner_a, _slots(mt).transpose(0, 2, 1).ravel())),
                           shape=(n, 3 * mt))
         to_rhs = keep @ H @ sp.kron(mean, sp.identity(3), format="csr")  # (n, 3 ms)
-        # A source gradient is linear in the pose's vertices but for its normal
-        # column: Q_i[r, c] = Σ_corners a_icv p_v[r] + Sinv_i[2, c] ñ_i[r], with ñ
-        # the scaled normal. So the right-hand side is two sparse products, one
-        # of the pose's vertices, one of its scaled normals.
-        Si = source_inverse
-        edge_coef = np.stack([-(Si[:, 0] + Si[:, 1]), Si[:, 0], Si[:, 1]], axis=2)  # (ms, c, v)
-        edges = sp.csr_matrix((edge_coef.ravel(), (np.broadcast_to(slot(ms), (ms, 3, 3)).ravel(),
-                                                   np.broadcast_to(F_source[:, None, :],
-                                                                   (ms, 3, 3)).ravel())),
-                              shape=(3 * ms, len(V_source)))
-        normals = sp.csr_matrix((Si[:, 2].ravel(), (slot(ms).ravel(), np.repeat(np.arange(ms), 3))),
-                                shape=(3 * ms, ms))
+        edges, normals = _gradient_maps(rest, F_source)
         self.vertex_operator = (to_rhs @ edges).tocsr()    # (n, n_s)
         self.normal_operator = (to_rhs @ normals).tocsr()  # (n, m_s)
+
         counts_c = np.bincount(self.component[used], minlength=self.n_components)
-        used_idx = np.flatnonzero(used)
-        piece_mean = sp.csr_matrix(
-            (1.0 / counts_c[self.component[used]], (self.component[used], used_idx)),
+        self.piece_mean = sp.csr_matrix(
+            (1.0 / counts_c[self.component[used]], (self.component[used], np.flatnonzero(used))),
             shape=(self.n_components, n))
-        self.piece_mean = piece_mean
-        self.piece_rest = piece_mean @ V_target                      # (c, 3)
+        self.piece_rest = self.piece_mean @ V_target                 # (c, 3)
         nearest = sp.csr_matrix((np.ones(n), (np.arange(n), self.nearest_vertex)),
                                 shape=(n, len(V_source)))
-        self.piece_nearest = (piece_mean @ nearest).tocsr()          # (c, n_s)
+        self.piece_nearest = (self.piece_mean @ nearest).tocsr()     # (c, n_s)
         self.loose = np.flatnonzero(~used)
         self._factor = None
         self._factor_seconds = 0.0

@@ -62,19 +62,21 @@ def figures(target, k):
 
 def camel_misses(what, figure):
     return pytest.mark.xfail(strict=True, reason=(
-        f"{what}: measured {figure}; the camel's residual is where our wrap and Sumner's put the joints "
-        "(fetlocks, hips, neck base); with these markers no wrap option tried reaches it "
-        "(benchmarks/README.md)"))
+        f"{what}: measured {figure}; the camel's residual is where our wrap and Sumner's "
+        "put the joints (fetlocks, hips, neck base); with these markers no wrap option tried "
+        "reaches it (benchmarks/README.md)"))
 
 
+UNDER_1 = "under 1% of the diagonal"
+HALF_COPY = "at most half of the displacement copy"
 WITHIN = [
-    pytest.param("camel", 1, marks=camel_misses("under 1% of the diagonal", "0.0137 of the diagonal")),
-    pytest.param("camel", 2, marks=camel_misses("under 1% of the diagonal", "0.0161 of the diagonal")),
+    pytest.param("camel", 1, marks=camel_misses(UNDER_1, "0.0137 of the diagonal")),
+    pytest.param("camel", 2, marks=camel_misses(UNDER_1, "0.0161 of the diagonal")),
     ("lion", 1), ("lion", 2),                                                  # 0.0063, 0.0060
 ]
 HALF = [
-    pytest.param("camel", 1, marks=camel_misses("at most half of the displacement copy", "0.0137 against 0.0249 (0.55 of it)")),
-    pytest.param("camel", 2, marks=camel_misses("at most half of the displacement copy", "0.0161 against 0.0203 (0.79 of it)")),
+    pytest.param("camel", 1, marks=camel_misses(HALF_COPY, "0.0137 against 0.0249 (0.55 of it)")),
+    pytest.param("camel", 2, marks=camel_misses(HALF_COPY, "0.0161 against 0.0203 (0.79 of it)")),
     ("lion", 1), ("lion", 2),                                  # 0.0063 / 0.0202, 0.0060 / 0.0140
 ]
 
