@@ -47,7 +47,7 @@ REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
 from deformation_morph.core import humanoid
 from deformation_morph.core.correspond import read_markers
-from deformation_morph.core.mesh import bounding_box_diagonal
+from deformation_morph.core.mesh import bounding_box_diagonal, edges
 from deformation_morph.core.meshfile import read_mesh
 from deformation_morph.core.transfer import (TransferSetup, transfer_wrap_options,
                                              triangle_correspondence)
@@ -82,6 +82,19 @@ def run_case(label, Vs, Fs, Vt, Ft, markers, poses, truth, repeats, wrap_options
         row["ours"] = mean_distance(X[known], np.stack([truth[i] for i in known])) / diag
         row["copy_error"] = mean_distance(D[known], np.stack([truth[i] for i in known])) / diag
         row["known"] = known
+        unknown = [i for i, t in enumerate(truth) if t is None]
+        if unknown:
+            # No answer to measure against: how much each keeps the target's
+            # own edge lengths (a transfer bends and turns; a copy tears).
+            E = edges(Ft)
+            rest = np.linalg.norm(Vt[E[:, 0]] - Vt[E[:, 1]], axis=1)
+
+            def stretch(Y):
+                return np.median(np.abs(np.linalg.norm(Y[:, E[:, 0]] - Y[:, E[:, 1]], axis=2)
+                                        / rest - 1), axis=1)
+
+            row["unknown"] = unknown
+            row["stretch"], row["copy_stretch"] = stretch(X[unknown]), stretch(D[unknown])
     print(f"{label}: {len(Vs):,} -> {len(Vt):,} vertices, {k} poses, "
           f"{corr.report['pairs']:,} pairs, {row['unpaired']} target triangles unpaired, "
           f"{row['pieces']} target pieces")
@@ -144,6 +157,9 @@ def sumner(args):
             role = "development" if k == 0 else "check"
             print(f"  {k + 1:02d}     {role:12s} {row['ours'][i]:.4f}   {row['copy_error'][i]:.4f}"
                   f"     {row['ours'][i] / row['copy_error'][i]:.2f}")
+        for i, k in enumerate(row.get("unknown", [])):
+            print(f"  {k + 1:02d}     no answer     median edge-length change ours "
+                  f"{row['stretch'][i]:.3f}, copy {row['copy_stretch'][i]:.3f}")
         print()
         rows.append(row)
     return rows
