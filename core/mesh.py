@@ -12,6 +12,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .errors import InputError
+
 __all__ = [
     "MeshError",
     "MeshProblem",
@@ -31,7 +33,7 @@ __all__ = [
 ]
 
 
-class MeshError(ValueError):
+class MeshError(InputError):
     """Input that the method cannot work on, with a message naming the mesh
     and the problem."""
 

@@ -1,0 +1,105 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Validation of the numbers a user gives: weights, smoothness, counts, sizes.
+
+One helper, :func:`require_finite`, that the core entry points, the verbs
+and the operators share, so every option is refused the same way: an
+:class:`OptionError` naming the option, the value and what it must be. A
+NaN never passes (it fails every comparison, so ``value <= 0`` alone lets it
+through), nor does an infinity, a bool or a string.
+"""
+
+import numbers
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["OptionError", "require_finite"]
+
+
+class OptionError(InputError):
+    """A number option that is not a number, not finite, out of range or not whole."""
+
+
+def _show(number):
+    """A number as the user typed it: ``1e+308``, ``nan``, ``3``."""
+    return repr(int(number)) if isinstance(number, (numbers.Integral, np.integer)) \
+        else repr(float(number))
+
+
+def _bound(low, high, low_open, high_open):
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if low_open else '>='} {low:g}")
+    if high is not None:
+        parts.append(f"{'<' if high_open else '<='} {high:g}")
+    return " and ".join(parts)
+
+
+def require_finite(value, name, low=None, high=None, *, low_open=False, high_open=False,
+                   integer=False):
+    """The value, checked: a finite number (or array of them) within bounds.
+
+    Parameters
+    ----------
+    value : number or array_like of numbers
+    name : str
+        The option as the user knows it (``"--smoothness"``, ``"weights"``,
+        ``"samples"``); it starts every message.
+    low, high : float, optional
+        Bounds, inclusive unless ``low_open`` / ``high_open``.
+    integer : bool
+        The value must be a whole number (``3`` or ``3.0``, not ``2.5``).
+
+    Returns
+    -------
+    float, int, or float64 / int64 ndarray
+        ``int`` (or an int64 array) when ``integer``, else ``float`` (or a
+        float64 array), so the caller uses what was checked.
+
+    Raises
+    ------
+    OptionError
+        Naming the option, the value (the first bad entry of an array) and
+        the problem.
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    try:
+        kind = np.asarray(value).dtype.kind
+    except ValueError:  # a ragged list
+        raise OptionError(f"{name} {value!r}: not a list of numbers") from None
+    scalar = np.ndim(value) == 0
+    if scalar and (isinstance(value, (bool, np.bool_))
+                   or not isinstance(value, (numbers.Real, np.number))):
+        raise OptionError(f"{name} {value!r}: not a number")
+    if kind not in "iuf":
+        raise OptionError(f"{name} {value!r}: not a list of numbers")
+    array = np.asarray(value, dtype=np.float64)
+
+    def fail(problem):
+        if scalar:
+            raise OptionError(f"{name} {_show(value)}: {problem}")
+        first = np.unravel_index(int(np.flatnonzero(bad)[0]), array.shape)
+        at = first[0] if len(first) == 1 else tuple(int(i) for i in first)
+        raise OptionError(f"{name}: entry {at} is {_show(array[first])}: {problem}")
+
+    bad = ~np.isfinite(array)
+    if bad.any():
+        fail("must be a finite number")
+    with np.errstate(invalid="ignore"):
+        bad = np.zeros(array.shape, dtype=bool)
+        if low is not None:
+            bad |= array <= low if low_open else array < low
+        if high is not None:
+            bad |= array >= high if high_open else array > high
+    if bad.any():
+        fail(f"must be {_bound(low, high, low_open, high_open)}")
+    if integer:
+        bad = array != np.round(array)
+        if bad.any():
+            fail("must be a whole number")
+        if scalar:
+            return int(array)
+        return array.astype(np.int64)
+    return float(array) if scalar else array
