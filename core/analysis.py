@@ -38,6 +38,7 @@ import numpy as np
 
 from .deformation import deformation_matrices, invert_frames, normal_frames
 from .mesh import face_areas
+from .morph import checked_method_options
 from .rotation import polar
 
 __all__ = [
@@ -217,6 +218,7 @@ def model_matrices(V_template, F, models, method="normal", scale="area", **metho
                             f"template with {len(V_template)} vertices")
     if scale not in ("area", "none"):
         raise AnalysisError(f"unknown scale {scale!r} (use 'area' or 'none')")
+    method_options = checked_method_options(method, method_options)
     Q = np.empty((len(models), len(F), 3, 3))
     # The closed form is normal_frames(model) @ inverse(normal_frames(template)):
     # the template's inverse is the same for every model, so it is made once.

@@ -555,7 +555,7 @@ class Morpher:
         if self.model is None:
             return np.broadcast_to(self.V, (len(values), self.n, 3))
         fv = np.ones(self.n) if field is None else vertex_weights_from_faces(
-            self.F, self.n, np.asarray(field, dtype=np.float64)[None])[0]
+            self.F, self.n, np.asarray(field, dtype=np.float64)[None], self.V)[0]
         return self.V + values[:, None, None] * fv[None, :, None] * (self.model - self.V)
 
     def solve(self, Q_blend, reference=None, hold_weights=None, fixed=None, face_weights=None):

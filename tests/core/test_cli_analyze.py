@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from deformation_morph.core import analysis, meshfile
-from dmtest import REPO, uv_sphere
+from dmtest import REPO, uv_sphere, write_obj_unchecked
 
 PARAMS = [(1.0, 0.0), (1.2, 0.0), (1.5, 0.0), (1.0, 0.2), (1.2, 0.2), (1.5, 0.3)]
 
@@ -113,6 +113,8 @@ def test_plain_output_prints_the_grouping(family):
     ("pairs", "nope.pairs: no such marker-pair file"),
     ("reference", "--reference 'horse'"),
     ("nan", "NaN"),
+    ("smoothness", "smoothness w_s nan: must be a finite number"),   # was a LinAlgError, exit 1
+    ("zero", "smoothness w_s 0.0: must be > 0"),
 ])
 def test_bad_input_exits_2_naming_the_file(family, case, message):
     d, V, F, paths = family
@@ -128,10 +130,12 @@ def test_bad_input_exits_2_naming_the_file(family, case, message):
         models[1] = f"{models[1]}:{d / 'nope.pairs'}"
     elif case == "reference":
         extra = ["--reference", "horse"]
+    elif case in ("smoothness", "zero"):
+        extra = ["--method", "smooth", "--smoothness", "nan" if case == "smoothness" else "0"]
     else:
         bad = shape(V, 1.1, 0.1)
         bad[3] = np.nan
-        meshfile.write_mesh(d / "nan.obj", bad, F)
+        write_obj_unchecked(d / "nan.obj", bad, F)
         models[0] = str(d / "nan.obj")
     r = dmorph("analyze", "--template", d / "base.obj", "--out", d / "out", *models, *extra)
     assert r.returncode == 2, (r.stdout, r.stderr)
