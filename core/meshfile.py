@@ -3,7 +3,14 @@
 
 Vertex order is kept exactly as in the file (that order *is* the
 correspondence between unified models), polygons are kept as polygons, and
-every failure is a :class:`MeshFileError` naming the file and the problem.
+every failure is a :class:`MeshFileError` naming the file, where in it (a
+line, or a PLY element and record) and the problem: a truncated or damaged
+file is refused, never read as a smaller mesh.
+
+Coordinates are written so they read back bit for bit: ``%.17g`` in the
+text formats (nine digits lose a millimetre a kilometre from the origin),
+float64 in binary PLY. A mesh with NaN or infinite coordinates is never
+written.
 """
 
 import os
@@ -12,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .mesh import triangulate_polygons
 
 __all__ = ["MeshFileError", "Polygons", "read_mesh", "write_mesh", "SUFFIXES"]
@@ -19,8 +27,9 @@ __all__ = ["MeshFileError", "Polygons", "read_mesh", "write_mesh", "SUFFIXES"]
 SUFFIXES = (".obj", ".ply", ".off", ".stl")
 
 
-class MeshFileError(ValueError):
-    """A mesh file that is missing, unreadable or not a mesh."""
+class MeshFileError(InputError):
+    """A mesh file that is missing, unreadable, damaged or not a mesh, or a
+    mesh that cannot be written; the message names the file."""
 
 
 @dataclass
@@ -45,12 +54,18 @@ class Polygons:
         totals = np.array([len(p) for p in polygons], dtype=np.int64)
         loops = np.fromiter((i for p in polygons for i in p), dtype=np.int64,
                             count=int(totals.sum()))
-        starts = np.cumsum(totals) - totals
-        return cls(np.asarray(V, dtype=np.float64).reshape(-1, 3), loops, starts, totals)
+        return cls.from_corners(V, loops, totals)
+
+    @classmethod
+    def from_corners(cls, V, loop_vertices, loop_totals):
+        """Polygons stored one after another: ``loop_totals[p]`` corners each."""
+        totals = np.asarray(loop_totals, dtype=np.int64)
+        return cls(np.asarray(V, dtype=np.float64).reshape(-1, 3),
+                   np.asarray(loop_vertices, dtype=np.int64), np.cumsum(totals) - totals, totals)
 
     @classmethod
     def from_triangles(cls, V, F):
-        F = np.asarray(F, dtype=np.int64)
+        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
         return cls(np.asarray(V, dtype=np.float64), F.ravel(), 3 * np.arange(len(F)),
                    np.full(len(F), 3, dtype=np.int64))
 
@@ -60,6 +75,20 @@ class Polygons:
 
     def polygon_list(self):
         return [self.loop_vertices[s:s + t] for s, t in zip(self.loop_starts, self.loop_totals)]
+
+    def corners_in_order(self):
+        """Every polygon's corners, polygon after polygon, (L,) int64.
+
+        ``loop_vertices`` itself when the polygons are stored in order (files,
+        and Blender as it writes them); gathered otherwise.
+        """
+        totals = np.asarray(self.loop_totals, dtype=np.int64)
+        packed = np.cumsum(totals) - totals
+        if np.array_equal(self.loop_starts, packed):
+            return np.asarray(self.loop_vertices, dtype=np.int64)[:int(totals.sum())]
+        within = np.arange(int(totals.sum())) - np.repeat(packed, totals)
+        return np.asarray(self.loop_vertices, dtype=np.int64)[
+            np.repeat(self.loop_starts, totals) + within]
 
 
 def read_mesh(path):
@@ -74,224 +103,109 @@ def read_mesh(path):
     Returns
     -------
     Polygons
+
+    Raises
+    ------
+    MeshFileError
+        For every problem: missing file, unknown format, a truncated or
+        damaged file (naming the line, or the PLY element and record), a
+        face with fewer than 3 corners or an index out of range.
     """
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
-    readers = {".obj": _read_obj, ".ply": _read_ply, ".off": _read_off, ".stl": _read_stl}
-    if suffix not in readers:
+    if suffix not in SUFFIXES:
         raise MeshFileError(f"{path}: unknown mesh format {suffix!r} "
                             f"(readable: {', '.join(SUFFIXES)})")
     if not os.path.isfile(path):
         raise MeshFileError(f"{path}: no such file")
     try:
-        mesh = readers[suffix](path)
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise MeshFileError(f"{path}: cannot be read: {exc.strerror or exc}") from exc
+    try:
+        mesh = _format(suffix).read(path, data)
     except MeshFileError:
         raise
-    except StopIteration:
-        raise MeshFileError(f"{path}: ends before all the vertices and faces its header "
-                            "announces") from None
-    except (ValueError, IndexError, struct.error, UnicodeDecodeError, OSError) as exc:
-        raise MeshFileError(f"{path}: cannot be read as {suffix[1:].upper()}: {exc}") from exc
+    except MemoryError:
+        raise MeshFileError(f"{path}: too large to read into memory") from None
+    except (ValueError, IndexError, KeyError, TypeError, OverflowError, struct.error) as exc:
+        # Every problem the readers know is reported above with its place;
+        # this names the file for one they do not.
+        raise MeshFileError(f"{path}: cannot be read as {suffix[1:].upper()} "
+                            f"(unexpected {type(exc).__name__}: {exc})") from exc
     if len(mesh.V) == 0:
         raise MeshFileError(f"{path}: has no vertices")
-    if len(mesh.loop_totals) and (mesh.loop_vertices.min() < 0
-                                  or mesh.loop_vertices.max() >= len(mesh.V)):
-        raise MeshFileError(f"{path}: a face uses a vertex index outside 0..{len(mesh.V) - 1}")
+    _require_polygons(path, mesh, len(mesh.V))
     return mesh
 
 
-def _read_obj(path):
-    verts, polys = [], []
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        for line in fh:
-            if line.startswith("v "):
-                verts.append(line.split()[1:4])
-            elif line.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                # 1-based, negative counts back from the vertices read so far.
-                polys.append([i - 1 if i > 0 else len(verts) + i for i in idx])
-    if any(len(v) < 3 for v in verts):
-        raise MeshFileError(f"{path}: a vertex line has fewer than 3 coordinates")
-    return Polygons.from_lists(np.array(verts, dtype=np.float64).reshape(-1, 3), polys)
+def _format(suffix):
+    """The module of a format: ``read(path, data)`` and ``write(path, V, mesh, binary)``."""
+    from .meshformats import obj, off, ply, stl
+
+    return {".obj": obj, ".off": off, ".ply": ply, ".stl": stl}[suffix]
 
 
-def _tokens_without_comments(fh):
-    for line in fh:
-        line = line.split("#", 1)[0].strip()
-        if line:
-            yield line
+def _require_polygons(path, mesh, n_vertices):
+    """Every polygon has 3 or more corners, every index names a vertex."""
+    short = np.flatnonzero(mesh.loop_totals < 3)
+    if len(short):
+        p = int(short[0])
+        raise MeshFileError(f"{path}: face {p} has {int(mesh.loop_totals[p])} corners (a face "
+                            f"needs at least 3); {len(short)} such face(s)")
+    loops = mesh.corners_in_order()
+    if len(loops) and (loops.min() < 0 or loops.max() >= n_vertices):
+        bad = int(np.flatnonzero((loops < 0) | (loops >= n_vertices))[0])
+        face = int(np.searchsorted(np.cumsum(mesh.loop_totals), bad, side="right"))
+        raise MeshFileError(f"{path}: face {face} uses vertex index {int(loops[bad])}, outside "
+                            f"0..{n_vertices - 1}")
 
 
-def _read_off(path):
-    with open(path, "r", encoding="utf-8", errors="replace") as fh:
-        lines = _tokens_without_comments(fh)
-        head = next(lines, "")
-        if not head.upper().endswith("OFF"):
-            raise MeshFileError(f"{path}: does not start with an OFF header")
-        rest = head[head.upper().index("OFF") + 3:].split()
-        counts = rest if rest else next(lines).split()
-        nv, nf = int(counts[0]), int(counts[1])
-        verts = np.array([next(lines).split()[:3] for _ in range(nv)], dtype=np.float64)
-        polys = []
-        for _ in range(nf):
-            tok = next(lines).split()
-            k = int(tok[0])
-            polys.append([int(t) for t in tok[1:1 + k]])
-    return Polygons.from_lists(verts.reshape(-1, 3), polys)
-
-
-_PLY_TYPES = {
-    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
-}
-
-
-def _read_ply(path):
-    with open(path, "rb") as fh:
-        if fh.readline().strip() != b"ply":
-            raise MeshFileError(f"{path}: does not start with 'ply'")
-        fmt, elements = None, []
-        while True:
-            line = fh.readline()
-            if not line:
-                raise MeshFileError(f"{path}: header has no end_header")
-            tok = line.decode("ascii", "replace").split()
-            if not tok:
-                continue
-            if tok[0] == "format":
-                fmt = tok[1]
-            elif tok[0] == "element":
-                elements.append((tok[1], int(tok[2]), []))
-            elif tok[0] == "property":
-                elements[-1][2].append(tok[1:])
-            elif tok[0] == "end_header":
-                break
-        if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-            raise MeshFileError(f"{path}: unknown PLY format {fmt!r}")
-        V, polys = None, []
-        if fmt == "ascii":
-            words = fh.read().decode("ascii", "replace").split()
-            pos = 0
-            for name, count, props in elements:
-                rows = []
-                for _ in range(count):
-                    row = []
-                    for prop in props:
-                        if prop[0] == "list":
-                            k = int(words[pos]); pos += 1
-                            row.append([int(float(w)) for w in words[pos:pos + k]]); pos += k
-                        else:
-                            row.append(float(words[pos])); pos += 1
-                    rows.append(row)
-                V, polys = _ply_element(name, props, rows, V, polys)
-        else:
-            end = "<" if fmt == "binary_little_endian" else ">"
-            data = fh.read()
-            pos = 0
-            for name, count, props in elements:
-                if all(p[0] != "list" for p in props):
-                    dt = np.dtype([(p[1], end + _PLY_TYPES[p[0]]) for p in props])
-                    arr = np.frombuffer(data, dtype=dt, count=count, offset=pos)
-                    pos += dt.itemsize * count
-                    rows = [[arr[p[1]][i] for p in props] for i in range(count)] \
-                        if name != "vertex" else None
-                    if name == "vertex":
-                        V = np.stack([arr[a].astype(np.float64) for a in ("x", "y", "z")], 1)
-                    continue
-                rows = []
-                for _ in range(count):
-                    row = []
-                    for prop in props:
-                        if prop[0] == "list":
-                            ct = np.dtype(end + _PLY_TYPES[prop[1]])
-                            it = np.dtype(end + _PLY_TYPES[prop[2]])
-                            k = int(np.frombuffer(data, ct, 1, pos)[0]); pos += ct.itemsize
-                            row.append(np.frombuffer(data, it, k, pos).astype(np.int64).tolist())
-                            pos += it.itemsize * k
-                        else:
-                            t = np.dtype(end + _PLY_TYPES[prop[0]])
-                            row.append(float(np.frombuffer(data, t, 1, pos)[0])); pos += t.itemsize
-                    rows.append(row)
-                V, polys = _ply_element(name, props, rows, V, polys)
-    if V is None:
-        raise MeshFileError(f"{path}: has no vertex element")
-    return Polygons.from_lists(V, polys)
-
-
-def _ply_element(name, props, rows, V, polys):
-    names = [p[-1] for p in props]
-    if name == "vertex":
-        cols = [names.index(a) for a in ("x", "y", "z")]
-        V = np.array([[r[c] for c in cols] for r in rows], dtype=np.float64).reshape(-1, 3)
-    elif name == "face":
-        col = next(i for i, p in enumerate(props) if p[0] == "list")
-        polys = [r[col] for r in rows]
-    return V, polys
-
-
-def _read_stl(path):
-    with open(path, "rb") as fh:
-        data = fh.read()
-    n_binary = struct.unpack("<I", data[80:84])[0] if len(data) >= 84 else -1
-    if len(data) == 84 + 50 * n_binary:
-        rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-        corners = np.frombuffer(data, rec, n_binary, 84)["v"].reshape(-1, 3).astype(np.float64)
-    else:
-        text = data.decode("ascii", "replace").split()
-        idx = [i for i, w in enumerate(text) if w == "vertex"]
-        corners = np.array([text[i + 1:i + 4] for i in idx], dtype=np.float64).reshape(-1, 3)
-    if len(corners) % 3:
-        raise MeshFileError(f"{path}: facet corners do not come in threes")
-    V, inverse = np.unique(corners, axis=0, return_inverse=True)
-    return Polygons.from_triangles(V, inverse.reshape(-1, 3))
-
-
-def write_mesh(path, V, polygons):
+def write_mesh(path, V, polygons, binary=False):
     """Write a mesh; the format follows the suffix.
+
+    Nothing is written when the mesh cannot be: a non-finite coordinate, a
+    face index out of range or a face with fewer than 3 corners is refused
+    before the file is opened.
 
     Parameters
     ----------
     path : str or os.PathLike
     V : (n, 3) float array
-        Written in this order, so the output keeps the template's numbering.
+        Written in this order, so the output keeps the template's numbering;
+        as ``%.17g`` text (OBJ, OFF, ASCII PLY) or float64 (binary PLY), so
+        it reads back bit for bit. STL stores float32.
     polygons : Polygons or (m, 3) int array
         Faces; a :class:`Polygons` gives its own polygons (its ``V`` is ignored).
+    binary : bool
+        Binary little-endian PLY (smaller, faster). OBJ and OFF are text
+        formats and refuse it; STL is always written binary.
+
+    Raises
+    ------
+    MeshFileError
+        Naming the file and why it was not written.
     """
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
-    V = np.asarray(V, dtype=np.float64)
-    polys = polygons.polygon_list() if isinstance(polygons, Polygons) \
-        else [list(f) for f in np.asarray(polygons)]
-    if suffix == ".obj":
-        with open(path, "w", encoding="utf-8") as fh:
-            np.savetxt(fh, V, fmt="v %.9g %.9g %.9g")
-            fh.writelines("f " + " ".join(str(int(i) + 1) for i in p) + "\n" for p in polys)
-    elif suffix == ".off":
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(f"OFF\n{len(V)} {len(polys)} 0\n")
-            np.savetxt(fh, V, fmt="%.9g %.9g %.9g")
-            fh.writelines(f"{len(p)} " + " ".join(str(int(i)) for i in p) + "\n" for p in polys)
-    elif suffix == ".ply":
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(f"ply\nformat ascii 1.0\nelement vertex {len(V)}\nproperty double x\n"
-                     f"property double y\nproperty double z\nelement face {len(polys)}\n"
-                     "property list uchar int vertex_indices\nend_header\n")
-            np.savetxt(fh, V, fmt="%.9g %.9g %.9g")
-            fh.writelines(f"{len(p)} " + " ".join(str(int(i)) for i in p) + "\n" for p in polys)
-    elif suffix == ".stl":
-        if isinstance(polygons, Polygons):
-            F, _ = polygons.triangles()
-        else:
-            F, _ = Polygons.from_lists(V, polys).triangles()
-        tri = V[F].astype("<f4")
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        rec = np.zeros(len(F), np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")]))
-        rec["n"], rec["v"] = normal, tri
-        with open(path, "wb") as fh:
-            fh.write(b"Deformation Morph STL".ljust(80, b" "))
-            fh.write(struct.pack("<I", len(F)))
-            fh.write(rec.tobytes())
-    else:
+    if suffix not in SUFFIXES:
         raise MeshFileError(f"{path}: cannot write format {suffix!r} "
                             f"(writable: {', '.join(SUFFIXES)})")
+    if binary and suffix in (".obj", ".off"):
+        raise MeshFileError(f"{path}: {suffix[1:].upper()} is a text format; write .ply for "
+                            "a binary mesh")
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshFileError(f"{path}: not written: vertices must be an (n, 3) array, "
+                            f"got shape {V.shape}")
+    mesh = polygons if isinstance(polygons, Polygons) else Polygons.from_triangles(V, polygons)
+    finite = np.isfinite(V).all(axis=1)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise MeshFileError(f"{path}: not written: {len(bad)} vertices have NaN or infinite "
+                            f"coordinates (first: {bad[:5].tolist()})")
+    _require_polygons(path, mesh, len(V))
+    _format(suffix).write(path, V, mesh, binary)
+
+

@@ -236,3 +236,14 @@ def modal_stand_in(cls, **state):
     for name in ("_status", "_cleanup", "_finish", "_fail"):
         setattr(fake, name, functools.partial(getattr(cls, name), fake))
     return fake, reports
+
+
+def write_obj_unchecked(path, V, F):
+    """An OBJ of V and F written without ``write_mesh``'s checks (it refuses
+    NaN and infinite coordinates), for tests of what reading such a file does."""
+    import numpy as np
+
+    with open(path, "w") as fh:
+        fh.writelines(f"v {x!r} {y!r} {z!r}\n" for x, y, z in np.asarray(V, float).tolist())
+        fh.writelines("f " + " ".join(str(i + 1) for i in f) + "\n"
+                      for f in np.asarray(F).tolist())

@@ -43,19 +43,19 @@ def check_one(spec):
         ``counts`` (kind -> count, 0 when clean), ``scale`` (``diagonal``,
         ``mean_edge``), ``errors`` and ``warnings`` (messages naming the mesh).
     """
+    from ..core.errors import InputError
     from ..core.mesh import bounding_box_diagonal, check_mesh, edges, used_vertices
-    from ..core.meshfile import MeshFileError
     from .meshio import load_mesh
 
     report = {"mesh": spec, "ok": False, "vertices": None, "triangles": None, "polygons": None,
               "counts": {}, "scale": None, "errors": [], "warnings": []}
     try:
         mesh = load_mesh(spec)
-    except MeshFileError as error:
-        report["errors"].append(str(error))
+        F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
+    except InputError as error:  # this mesh's problem: the batch goes on
+        report["errors"].append(str(error) if spec in str(error) else f"{spec}: {error}")
         return report
     V = mesh.V
-    F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
     report.update(vertices=int(len(V)), triangles=int(len(F)),
                   polygons=int(len(mesh.loop_totals)))
     problems = check_mesh(V, F, name=spec)

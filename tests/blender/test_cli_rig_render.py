@@ -12,7 +12,7 @@ import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.primitives import CAT, DOG, HORSE, creature
-from dmtest import REPO
+from dmtest import REPO, write_obj_unchecked
 
 
 def dmorph(*args, timeout=300):
@@ -35,7 +35,7 @@ def files(tmp_path_factory):
     meshfile.write_mesh(d / "fine_cat.obj", V_other, F_other)
     V_nan = V_horse.copy()
     V_nan[3, 1] = np.nan
-    meshfile.write_mesh(d / "nan.obj", V_nan, F)
+    write_obj_unchecked(d / "nan.obj", V_nan, F)
     (d / "empty.obj").write_text("")
     (d / "broken.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
                                   "end_header\n0\n")

@@ -11,7 +11,7 @@ import pytest
 from deformation_morph.core import meshfile
 from deformation_morph.core.mesh import bounding_box_diagonal, edges
 from deformation_morph.core.primitives import CAT, DOG, creature
-from dmtest import REPO
+from dmtest import REPO, write_obj_unchecked
 
 
 def dmorph(*args):
@@ -37,8 +37,9 @@ def meshes(tmp_path_factory):
     meshfile.write_mesh(d / "fin.obj", Vn, np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
     V_nan = V.copy()
     V_nan[7] = np.nan
-    meshfile.write_mesh(d / "nan.obj", V_nan, F)
+    write_obj_unchecked(d / "nan.obj", V_nan, F)
     (d / "empty.obj").write_text("")
+    (d / "edge.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 2 3\n")
     (d / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
     (d / "garbage.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 9\n"
                                     b"property float x\nend_header\n\x00\x01")
@@ -82,6 +83,7 @@ def test_warnings_are_counted_and_allowed(meshes):
     ("points.obj", "has no triangles"),
     ("nan.obj", "NaN or infinite"),
     ("garbage.ply", "garbage.ply"),
+    ("edge.obj", "line 5: a face needs at least 3 corners"),
     ("cat.xyz", "unknown mesh format"),
 ])
 def test_errors_exit_2_naming_the_file(meshes, name, message):
@@ -93,6 +95,16 @@ def test_errors_exit_2_naming_the_file(meshes, name, message):
     r = dmorph("check", d / name, "--json")
     (report,) = json.loads(r.stdout)
     assert not report["ok"] and report["errors"]
+
+
+def test_one_bad_mesh_does_not_stop_the_batch(meshes):
+    """A face of two corners aborted 'check' for every mesh after it (issue 12, item 10)."""
+    d = meshes[0]
+    r = dmorph("check", d / "edge.obj", d / "cat.obj", d / "fin.obj", "--json")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    edge, cat, fin = json.loads(r.stdout)
+    assert not edge["ok"] and "edge.obj: line 5: a face needs at least 3" in edge["errors"][0]
+    assert cat["ok"] and fin["ok"] and fin["counts"]["non-manifold"] == 1
 
 
 def test_help():

@@ -10,7 +10,7 @@ import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.morph import morph
-from dmtest import REPO, bumpy, uv_sphere
+from dmtest import REPO, bumpy, uv_sphere, write_obj_unchecked
 
 
 def dmorph(*args):
@@ -32,8 +32,23 @@ def test_full_weight_reproduces_the_model(pair):
     r = dmorph("morph", d / "t.obj", d / "m.off", "--weights", "1", "--out", d / "o.ply")
     assert r.returncode == 0, r.stderr
     out = meshfile.read_mesh(d / "o.ply")
-    assert np.abs(out.V - W).max() < 1e-6          # 9 significant digits in the file
+    assert np.abs(out.V - W).max() < 1e-12         # the file holds every digit
     assert np.array_equal(out.triangles()[0], F)
+
+
+def test_full_weight_reproduces_a_model_far_from_the_origin(tmp_path):
+    """At 1e6 the nine digits written before issue 12 put the morph 0.14 % of
+    the diagonal away from its model."""
+    V, F = uv_sphere()
+    V, W = V + 1e6, bumpy(V) + 1e6
+    meshfile.write_mesh(tmp_path / "t.obj", V, F)
+    meshfile.write_mesh(tmp_path / "m.ply", W, F, binary=True)
+    r = dmorph("morph", tmp_path / "t.obj", tmp_path / "m.ply", "--weights", "1",
+               "--out", tmp_path / "o.off")
+    assert r.returncode == 0, r.stderr
+    out = meshfile.read_mesh(tmp_path / "o.off")
+    diagonal = np.linalg.norm(np.ptp(W, axis=0))
+    assert np.abs(out.V - W).max() < 1e-9 * diagonal
 
 
 def test_half_weight_matches_core_and_reports_json(pair):
@@ -60,6 +75,9 @@ def test_help_lists_the_verb():
     ("nan", "NaN"),
     ("weights", "2 values for 1 models"),
     ("stl", "vertex order"),
+    ("huge", "too large for floating point"),              # was an all-NaN mesh, exit 0
+    ("smoothness", "smoothness w_s nan: must be a finite number"),   # the same
+    ("zero", "smoothness w_s 0.0: must be > 0"),
 ])
 def test_bad_input_exits_2_naming_the_problem(pair, case, message):
     d, V, W, F = pair
@@ -71,13 +89,19 @@ def test_bad_input_exits_2_naming_the_problem(pair, case, message):
         model = d / "small.obj"
     elif case == "nan":
         bad = W.copy(); bad[7] = np.nan
-        meshfile.write_mesh(d / "nan.obj", bad, F)
+        write_obj_unchecked(d / "nan.obj", bad, F)
         model = d / "nan.obj"
     elif case == "weights":
         weights = "0.5,0.5"
-    else:
+    elif case == "stl":
         out = d / "o.stl"
-    r = dmorph("morph", d / "t.obj", model, "--weights", weights, "--out", out)
+    extra = []
+    if case == "huge":
+        model, weights = f"{d / 'm.off'} {d / 't.obj'}", "1e308,1e308"
+    elif case in ("smoothness", "zero"):
+        extra = ["--method", "smooth", "--smoothness", "nan" if case == "smoothness" else "0"]
+    r = dmorph("morph", d / "t.obj", *str(model).split(" "), "--weights", weights, "--out", out,
+               *extra)
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert message in r.stderr
     assert not out.exists()
