@@ -301,7 +301,20 @@ def check_markers(markers, n_template, n_target, name="markers"):
     return M
 
 
-_PAIR = re.compile(r"^\s*-?\s*[\"']?\s*(\d+)\s*[,:\s]\s*(\d+)\s*[\"']?\s*(?:#.*)?$")
+_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
+_INDEX = re.compile(r"[-+]?\d+")
+
+
+def _marker_line(text):
+    """The marker text of a line without comment, YAML dash and quotes; None
+    for a line of another kind (a YAML key, a path, a header word)."""
+    item = text
+    if re.match(r"-\s", item):  # a YAML list item ('-41 5' is a negative index instead)
+        item = item[1:].strip()
+    if len(item) >= 2 and item[0] in "\"'" and item[-1] == item[0]:
+        item = item[1:-1].strip()
+    first = re.split(r"[\s,:]+", item.lstrip("\"'"), maxsplit=1)[0]
+    return item if _NUMBER.fullmatch(first) else None
 
 
 def read_markers(path):
@@ -310,12 +323,21 @@ def read_markers(path):
     Understands the formats of the shared data and of Sumner's code: one
     ``a b``, ``a, b`` or ``a:b`` pair per line (YAML list items ``- "a:b"``
     too), ``#`` comments, and a first line holding only the pair count
-    (``.cons``, ``.corr``), which is then checked. Lines that are not pairs
-    (YAML keys, paths) are skipped. Indices are 0-based, template first.
+    (``.cons``, ``.corr``), which is then checked. Lines that hold no
+    numbers (YAML keys, paths) are skipped; a line that starts with a number
+    must be a pair of non-negative whole numbers. Indices are 0-based,
+    template first.
 
     Returns
     -------
     (k, 2) int64 array
+
+    Raises
+    ------
+    MeshError
+        Naming the file and the line of a malformed pair (a negative or
+        fractional index, one number or three, a word), or a count that
+        does not match.
     """
     pairs, lines = [], []
     try:
@@ -324,16 +346,29 @@ def read_markers(path):
     except OSError as exc:
         raise MeshError(f"{path}: cannot read marker file: {exc.strerror or exc}") from exc
     declared = None
-    for number, line in enumerate(lines):
+    for number, line in enumerate(lines, 1):
         text = line.split("#", 1)[0].strip()
-        if not text:
+        item = _marker_line(text) if text else None
+        if item is None:
             continue
-        if declared is None and not pairs and re.fullmatch(r"\d+", text):
-            declared = int(text)
+        if declared is None and not pairs and _INDEX.fullmatch(item):
+            declared = int(item)
             continue
-        match = _PAIR.match(line)
-        if match:
-            pairs.append((int(match.group(1)), int(match.group(2))))
+        words = [w for w in re.split(r"[\s,:]+", item) if w]
+
+        def refuse(problem):
+            return MeshError(f"{path}: line {number}: {text!r}: {problem} (a marker is a pair "
+                             "of 0-based vertex indices, template first, like '12 345')")
+
+        if len(words) != 2:
+            raise refuse(f"{len(words)} {'number' if len(words) == 1 else 'values'}, "
+                         "not a pair")
+        for word in words:
+            if not _INDEX.fullmatch(word):
+                raise refuse(f"{word!r} is not a whole number")
+            if int(word) < 0:
+                raise refuse(f"negative vertex index {word}")
+        pairs.append((int(words[0]), int(words[1])))
     if not pairs:
         raise MeshError(f"{path}: no marker pairs found (expected lines like '12 345')")
     if declared is not None and declared != len(pairs):
