@@ -31,6 +31,7 @@ def _joined_continuations(lines):
 
 
 def read(path, data):
+    """The mesh in ``data``, the bytes of the file ``path`` (named in errors)."""
     return read_fast(data) or read_lines(path, data)
 
 
@@ -86,6 +87,7 @@ def read_fast(data):
 
 
 def read_lines(path, data):
+    """Line by line: the reference reader, which names the line of any problem."""
     lines = text_lines(data)
     numbered = _joined_continuations(lines) if b"\\" in data else enumerate(lines, 1)
     verts, vert_lines = [], []
@@ -98,18 +100,21 @@ def read_lines(path, data):
         if key == "v":
             if len(tok) < 4:
                 raise line_error(path, number, f"a vertex needs 3 coordinates, {line.strip()!r} "
-                                          f"has {len(tok) - 1}")
+                                 f"has {len(tok) - 1}")
             verts.append(tok[1:4])
             vert_lines.append(number)
         elif key == "f":
             try:
                 idx = [int(t.partition("/")[0]) for t in tok[1:]]
+                if max(map(abs, idx), default=0) >= 2 ** 62:
+                    raise ValueError
             except ValueError:
                 raise line_error(path, number, f"{line.strip()!r} is not a face (vertex indices "
-                                          "are whole numbers)") from None
+                                 "are whole numbers)") from None
             if len(idx) < 3:
-                raise line_error(path, number, f"a face needs at least 3 corners, {line.strip()!r} "
-                                          f"has {len(idx)}")
+                text = line.strip()
+                raise line_error(path, number, f"a face needs at least 3 corners, {text!r} has "
+                                 f"{len(idx)}")
             corners.extend(idx)
             totals.append(len(idx))
             face_lines.append(number)

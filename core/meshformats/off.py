@@ -24,6 +24,7 @@ def _numbered_content(lines):
 
 
 def read(path, data):
+    """The mesh in ``data``, the bytes of the file ``path`` (named in errors)."""
     return read_fast(data) or read_lines(path, data)
 
 
@@ -71,12 +72,13 @@ def read_fast(data):
 
 
 def read_lines(path, data):
+    """Line by line: the reference reader, which names the line of any problem."""
     content = _numbered_content(text_lines(data))
     number, head = next(content, (1, ""))
     words = head.split()
     if not words or not _OFF_HEADER.fullmatch(words[0]):
         raise line_error(path, number, f"does not start with an OFF header (found {head[:40]!r}; "
-                                  "3-D OFF, COFF, NOFF or STOFF are read)")
+                         "3-D OFF, COFF, NOFF or STOFF are read)")
     counts = words[1:]
     if not counts:
         number, text = next(content, (number, ""))
@@ -85,7 +87,7 @@ def read_lines(path, data):
         nv, nf = int(counts[0]), int(counts[1])
     except (IndexError, ValueError):
         raise line_error(path, number, f"expected the vertex and face counts, found "
-                                  f"{' '.join(counts)[:40]!r}") from None
+                         f"{' '.join(counts)[:40]!r}") from None
     if nv < 0 or nf < 0:
         raise line_error(path, number, f"negative counts {nv} {nf}")
 
@@ -100,7 +102,8 @@ def read_lines(path, data):
             raise ended(len(rows), 0)
         row = text.split()
         if len(row) < 3:
-            raise line_error(path, number, f"a vertex needs 3 coordinates, {text!r} has {len(row)}")
+            raise line_error(path, number,
+                             f"a vertex needs 3 coordinates, {text!r} has {len(row)}")
         rows.append(row[:3])
         row_lines.append(number)
     V = floats(path, rows, row_lines, "vertex").reshape(-1, 3)
@@ -115,7 +118,7 @@ def read_lines(path, data):
             idx = [int(t) for t in row[1:1 + k]]
         except ValueError:
             raise line_error(path, number, f"{text!r} is not a face (a corner count, then vertex "
-                                      "indices: whole numbers)") from None
+                             "indices: whole numbers)") from None
         if k < 3:
             raise line_error(path, number, f"a face needs at least 3 corners, {text!r} has {k}")
         if len(idx) < k:

@@ -40,7 +40,7 @@ class _PlyElement:
 def _ply_type(path, number, name, endian):
     if name not in _PLY_TYPES:
         raise line_error(path, number, f"unknown property type {name!r} "
-                                  f"(PLY types: {', '.join(sorted(set(_PLY_TYPES)))})")
+                         f"(PLY types: {', '.join(sorted(set(_PLY_TYPES)))})")
     return np.dtype(endian + _PLY_TYPES[name])
 
 
@@ -62,7 +62,7 @@ def _ply_header(path, data):
         if tok[0] == "format":
             if len(tok) < 2 or tok[1] not in _PLY_FORMATS:
                 raise line_error(path, number, f"unknown PLY format {line.strip()!r} "
-                                          f"(known: {', '.join(_PLY_FORMATS)})")
+                                 f"(known: {', '.join(_PLY_FORMATS)})")
             fmt = tok[1]
         elif tok[0] == "element":
             if len(tok) != 3 or not re.fullmatch(r"\d+", tok[2]):
@@ -78,13 +78,13 @@ def _ply_header(path, data):
                 count = _ply_type(path, number, tok[2], endian)
                 if count.kind not in "iu":
                     raise line_error(path, number, f"a list length of type {tok[2]!r} (must be an "
-                                              "integer type)")
+                                     "integer type)")
                 prop = _PlyProperty(tok[4], _ply_type(path, number, tok[3], endian), count)
             elif len(tok) == 3 and tok[1] != "list":
                 prop = _PlyProperty(tok[2], _ply_type(path, number, tok[1], endian))
             else:
                 raise line_error(path, number, f"{line.strip()!r} is not 'property <type> <name>' "
-                                          "or 'property list <type> <type> <name>'")
+                                 "or 'property list <type> <type> <name>'")
             elements[-1].properties.append(prop)
         else:
             raise line_error(path, number, f"unknown header line {line.strip()[:40]!r}")
@@ -94,6 +94,7 @@ def _ply_header(path, data):
 
 
 def read(path, data):
+    """The mesh in ``data``, the bytes of the file ``path`` (named in errors)."""
     fmt, elements, offset = _ply_header(path, data)
     if fmt == "ascii":
         body = _AsciiBody(path, data[offset:])
@@ -106,13 +107,14 @@ def read(path, data):
             missing = [a for a in "xyz" if a not in values or isinstance(values[a], tuple)]
             if missing:
                 raise line_error(path, element.line, f"element 'vertex' has no scalar property "
-                                                f"{missing[0]!r}")
+                                 f"{missing[0]!r}")
             V = np.stack([values[a] for a in "xyz"], axis=1).astype(np.float64)
         elif element.name == "face":
             lists = [p for p in element.properties if p.count_dtype is not None]
             named = [p for p in lists if p.name in ("vertex_indices", "vertex_index")]
             if not lists and element.count:
-                raise line_error(path, element.line, "element 'face' has no list of vertex indices")
+                raise line_error(path, element.line,
+                                 "element 'face' has no list of vertex indices")
             if lists:
                 prop = (named or lists)[0]
                 loops, totals = values[prop.name]

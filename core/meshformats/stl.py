@@ -15,6 +15,7 @@ STL_RECORD = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
 
 
 def read(path, data):
+    """The mesh in ``data``, the bytes of the file ``path`` (named in errors)."""
     n_binary = struct.unpack("<I", data[80:84])[0] if len(data) >= 84 else None
     if n_binary is not None and len(data) == 84 + 50 * n_binary:
         corners = np.frombuffer(data, STL_RECORD, n_binary, 84)["v"].reshape(-1, 3)

@@ -22,12 +22,14 @@ TEXT_CHUNK = 1 << 16
 
 
 def line_error(path, number, message):
+    """A MeshFileError naming the file and the line."""
     return MeshFileError(f"{path}: line {number}: {message}")
 
 
 def text_lines(data):
-    """The decoded lines of a text file (bytes that are not UTF-8 are replaced)."""
-    return data.decode("utf-8", "replace").splitlines()
+    """The decoded lines of a text file (a byte-order mark dropped, bytes that are not
+    UTF-8 replaced)."""
+    return data.decode("utf-8-sig", "replace").splitlines()
 
 
 def floats(path, rows, numbers, what):
@@ -108,6 +110,8 @@ class Tokens:
         paint[ends] -= 1
         keep = np.cumsum(paint[:-1], dtype=np.int8).astype(bool)
         text = np.where(keep, self.bytes, np.uint8(32)).tobytes()
+        if b"(" in text:  # C reads 'nan(1)' as NaN, Python's float() refuses it
+            return None
         with warnings.catch_warnings():
             warnings.simplefilter("error", DeprecationWarning)
             try:
@@ -143,8 +147,9 @@ def write_records(fh, piece, totals, values):
 
 
 def write_vertices(fh, V, prefix=""):
+    """Vertex lines ``prefix x y z`` with every digit (``%.17g`` reads back exactly)."""
     write_records(fh, lambda k: prefix + " ".join(["%.17g"] * k) + "\n",
-                        np.full(len(V), 3), V.ravel())
+                  np.full(len(V), 3), V.ravel())
 
 
 def write_counted_faces(fh, corners, totals):
@@ -153,6 +158,7 @@ def write_counted_faces(fh, corners, totals):
 
 
 def is_number(word):
+    """Whether Python's float() reads the word (str or bytes)."""
     try:
         float(word)
         return True

@@ -279,7 +279,8 @@ def test_binary_ply_faces_errors_and_byte_orders(tmp_path):
                      .replace(b"\x03\x00\x00\x00\x00", b"\xfd\x00\x00\x00\x00"))
     with pytest.raises(meshfile.MeshFileError, match="list length -3 is not a count"):
         meshfile.read_mesh(path)
-    path.write_bytes(_binary_ply(4, [[0, 1, 2]], face="property list uchar float vertex_indices\n"))
+    path.write_bytes(_binary_ply(4, [[0, 1, 2]],
+                                 face="property list uchar float vertex_indices\n"))
     with pytest.raises(meshfile.MeshFileError, match="not a whole number|is not a whole"):
         meshfile.read_mesh(path)
 
@@ -319,3 +320,15 @@ def test_old_mac_line_ends_are_lines(tmp_path):
     assert len(meshfile.read_mesh(tmp_path / "r.obj").V) == 3
     (tmp_path / "r.off").write_bytes(b"OFF\r3 1 0\r0 0 0\r1 0 0\r0 1 0\r3 0 1 2\r")
     assert meshfile.read_mesh(tmp_path / "r.off").loop_vertices.tolist() == [0, 1, 2]
+
+
+def test_byte_order_mark_huge_indices_and_c_only_numbers(tmp_path):
+    (tmp_path / "bom.obj").write_bytes(b"\xef\xbb\xbfv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    assert len(meshfile.read_mesh(tmp_path / "bom.obj").V) == 3     # the first vertex kept
+    (tmp_path / "huge.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999\n")
+    with pytest.raises(meshfile.MeshFileError, match="line 4: .* is not a face"):
+        meshfile.read_mesh(tmp_path / "huge.obj")
+    # C's strtod reads 'nan(1)', Python's float() does not: both readers refuse it.
+    (tmp_path / "c.obj").write_text("v 0 0 nan(1)\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(meshfile.MeshFileError, match="line 1: vertex: 'nan\\(1\\)' is not"):
+        meshfile.read_mesh(tmp_path / "c.obj")
