@@ -9,8 +9,15 @@ reports it. Module-specific errors (``MeshError``, ``MeshFileError``, ...)
 subclass it, so callers may catch either.
 """
 
-__all__ = ["InputError"]
+__all__ = ["InputError", "MeshFileError"]
 
 
 class InputError(ValueError):
     """Input the user can fix; the message names the object or file and the problem."""
+
+
+class MeshFileError(InputError):
+    """A mesh file that is missing, unreadable, damaged or not a mesh, or a
+    mesh that cannot be written; the message names the file. Raised by
+    :mod:`core.meshfile` and the format modules under it, so it lives here,
+    below both."""

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Triangle meshes as ``V`` (n, 3) float and ``F`` (m, 3) int arrays.
+"""Triangle meshes as ``V`` (n, 3) float and ``F`` (m, 3) int arrays, and
+polygon meshes as Blender (and the mesh files) store them (:class:`Polygons`).
 
 Polygons are fan-triangulated so a polygon's triangles keep its vertex
 order; everything else here (edges, adjacency, components, areas, normals,
@@ -17,6 +18,7 @@ from .errors import InputError
 __all__ = [
     "MeshError",
     "MeshProblem",
+    "Polygons",
     "triangulate_polygons",
     "edges",
     "edge_face_counts",
@@ -90,6 +92,65 @@ def triangulate_polygons(loop_vertices, loop_starts, loop_totals):
         [loop_vertices[start], loop_vertices[start + j], loop_vertices[start + j + 1]], axis=1
     )
     return F, face_polygon
+
+
+@dataclass
+class Polygons:
+    """A polygon mesh as Blender stores one.
+
+    Attributes
+    ----------
+    V : (n, 3) float64 array
+    loop_vertices : (L,) int64 array
+        Corner vertex indices, polygons one after another.
+    loop_starts, loop_totals : (P,) int64 arrays
+    """
+
+    V: np.ndarray
+    loop_vertices: np.ndarray
+    loop_starts: np.ndarray
+    loop_totals: np.ndarray
+
+    @classmethod
+    def from_lists(cls, V, polygons):
+        totals = np.array([len(p) for p in polygons], dtype=np.int64)
+        loops = np.fromiter((i for p in polygons for i in p), dtype=np.int64,
+                            count=int(totals.sum()))
+        return cls.from_corners(V, loops, totals)
+
+    @classmethod
+    def from_corners(cls, V, loop_vertices, loop_totals):
+        """Polygons stored one after another: ``loop_totals[p]`` corners each."""
+        totals = np.asarray(loop_totals, dtype=np.int64)
+        return cls(np.asarray(V, dtype=np.float64).reshape(-1, 3),
+                   np.asarray(loop_vertices, dtype=np.int64), np.cumsum(totals) - totals, totals)
+
+    @classmethod
+    def from_triangles(cls, V, F):
+        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+        return cls(np.asarray(V, dtype=np.float64), F.ravel(), 3 * np.arange(len(F)),
+                   np.full(len(F), 3, dtype=np.int64))
+
+    def triangles(self):
+        """(F (m, 3), face_polygon (m,)) by fan triangulation."""
+        return triangulate_polygons(self.loop_vertices, self.loop_starts, self.loop_totals)
+
+    def polygon_list(self):
+        return [self.loop_vertices[s:s + t] for s, t in zip(self.loop_starts, self.loop_totals)]
+
+    def corners_in_order(self):
+        """Every polygon's corners, polygon after polygon, (L,) int64.
+
+        ``loop_vertices`` itself when the polygons are stored in order (files,
+        and Blender as it writes them); gathered otherwise.
+        """
+        totals = np.asarray(self.loop_totals, dtype=np.int64)
+        packed = np.cumsum(totals) - totals
+        if np.array_equal(self.loop_starts, packed):
+            return np.asarray(self.loop_vertices, dtype=np.int64)[:int(totals.sum())]
+        within = np.arange(int(totals.sum())) - np.repeat(packed, totals)
+        return np.asarray(self.loop_vertices, dtype=np.int64)[
+            np.repeat(self.loop_starts, totals) + within]
 
 
 def edges(F):

@@ -11,84 +11,24 @@ Coordinates are written so they read back bit for bit: ``%.17g`` in the
 text formats (nine digits lose a millimetre a kilometre from the origin),
 float64 in binary PLY. A mesh with NaN or infinite coordinates is never
 written.
+
+One module per format does the work (:mod:`core.meshformats`);
+:class:`MeshFileError` (from :mod:`core.errors`) and :class:`Polygons` (from
+:mod:`core.mesh`) are named here too, where callers have always found them.
 """
 
 import os
 import struct
-from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .mesh import triangulate_polygons
+from .errors import MeshFileError
+from .mesh import Polygons
+from .meshformats import obj, off, ply, stl
 
 __all__ = ["MeshFileError", "Polygons", "read_mesh", "write_mesh", "SUFFIXES"]
 
 SUFFIXES = (".obj", ".ply", ".off", ".stl")
-
-
-class MeshFileError(InputError):
-    """A mesh file that is missing, unreadable, damaged or not a mesh, or a
-    mesh that cannot be written; the message names the file."""
-
-
-@dataclass
-class Polygons:
-    """A polygon mesh as Blender stores one.
-
-    Attributes
-    ----------
-    V : (n, 3) float64 array
-    loop_vertices : (L,) int64 array
-        Corner vertex indices, polygons one after another.
-    loop_starts, loop_totals : (P,) int64 arrays
-    """
-
-    V: np.ndarray
-    loop_vertices: np.ndarray
-    loop_starts: np.ndarray
-    loop_totals: np.ndarray
-
-    @classmethod
-    def from_lists(cls, V, polygons):
-        totals = np.array([len(p) for p in polygons], dtype=np.int64)
-        loops = np.fromiter((i for p in polygons for i in p), dtype=np.int64,
-                            count=int(totals.sum()))
-        return cls.from_corners(V, loops, totals)
-
-    @classmethod
-    def from_corners(cls, V, loop_vertices, loop_totals):
-        """Polygons stored one after another: ``loop_totals[p]`` corners each."""
-        totals = np.asarray(loop_totals, dtype=np.int64)
-        return cls(np.asarray(V, dtype=np.float64).reshape(-1, 3),
-                   np.asarray(loop_vertices, dtype=np.int64), np.cumsum(totals) - totals, totals)
-
-    @classmethod
-    def from_triangles(cls, V, F):
-        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
-        return cls(np.asarray(V, dtype=np.float64), F.ravel(), 3 * np.arange(len(F)),
-                   np.full(len(F), 3, dtype=np.int64))
-
-    def triangles(self):
-        """(F (m, 3), face_polygon (m,)) by fan triangulation."""
-        return triangulate_polygons(self.loop_vertices, self.loop_starts, self.loop_totals)
-
-    def polygon_list(self):
-        return [self.loop_vertices[s:s + t] for s, t in zip(self.loop_starts, self.loop_totals)]
-
-    def corners_in_order(self):
-        """Every polygon's corners, polygon after polygon, (L,) int64.
-
-        ``loop_vertices`` itself when the polygons are stored in order (files,
-        and Blender as it writes them); gathered otherwise.
-        """
-        totals = np.asarray(self.loop_totals, dtype=np.int64)
-        packed = np.cumsum(totals) - totals
-        if np.array_equal(self.loop_starts, packed):
-            return np.asarray(self.loop_vertices, dtype=np.int64)[:int(totals.sum())]
-        within = np.arange(int(totals.sum())) - np.repeat(packed, totals)
-        return np.asarray(self.loop_vertices, dtype=np.int64)[
-            np.repeat(self.loop_starts, totals) + within]
 
 
 def read_mesh(path):
@@ -142,8 +82,6 @@ def read_mesh(path):
 
 def _format(suffix):
     """The module of a format: ``read(path, data)`` and ``write(path, V, mesh, binary)``."""
-    from .meshformats import obj, off, ply, stl
-
     return {".obj": obj, ".off": off, ".ply": ply, ".stl": stl}[suffix]
 
 

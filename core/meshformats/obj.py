@@ -4,7 +4,7 @@ negative indices count back), ``\\`` continuations, ``#`` comments."""
 
 import numpy as np
 
-from ..meshfile import Polygons
+from ..mesh import Polygons
 from .text import Tokens, floats, line_error, text_lines, write_records, write_vertices
 
 __all__ = ["read", "write"]

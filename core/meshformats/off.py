@@ -5,7 +5,8 @@ import re
 
 import numpy as np
 
-from ..meshfile import MeshFileError, Polygons
+from ..errors import MeshFileError
+from ..mesh import Polygons
 from .text import (Tokens, floats, line_error, text_lines, write_counted_faces,
                    write_vertices)
 

@@ -8,7 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..meshfile import MeshFileError, Polygons
+from ..errors import MeshFileError
+from ..mesh import Polygons
 from .text import Tokens, is_number, line_error, write_counted_faces, write_vertices
 
 __all__ = ["read", "write"]

@@ -5,7 +5,8 @@ import struct
 
 import numpy as np
 
-from ..meshfile import MeshFileError, Polygons
+from ..errors import MeshFileError
+from ..mesh import Polygons
 from .text import is_number
 
 __all__ = ["read", "write"]

@@ -11,7 +11,7 @@ import warnings
 
 import numpy as np
 
-from ..meshfile import MeshFileError
+from ..errors import MeshFileError
 
 __all__ = ["Tokens", "line_error", "text_lines", "floats", "is_number", "write_records",
            "write_vertices", "write_counted_faces", "TEXT_CHUNK"]
