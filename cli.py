@@ -32,13 +32,12 @@ def build_parser():
 def main(argv=None):
     """Run one verb; returns the process exit code."""
     from .core.errors import InputError
-    from .verbs import BadInput
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args._run(args) or EXIT_OK
-    except (BadInput, InputError) as exc:
+    except InputError as exc:
         print(f"dmorph {args.verb}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -23,6 +23,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
+from ..core.errors import InputError
 from . import vertex_groups
 
 __all__ = ["Skeleton", "ArmatureError", "read_skeleton", "apply_pose", "read_pose",
@@ -30,7 +31,7 @@ __all__ = ["Skeleton", "ArmatureError", "read_skeleton", "apply_pose", "read_pos
            "bind_rigid", "distance_weights"]
 
 
-class ArmatureError(ValueError):
+class ArmatureError(InputError):
     """The object is not an armature or cannot be bound/posed; names the object."""
 
 

@@ -24,6 +24,7 @@ import bpy
 import numpy as np
 
 from ..core import depth as core_depth
+from ..core.errors import InputError
 from ..core import skinning as core_skinning
 from . import armature as armature_io
 from . import vertex_groups
@@ -35,7 +36,7 @@ __all__ = ["DriveError", "read_depth_image", "write_depth_exr", "camera_view", "
 _XYZ_ORDERS = ("AUTO", "XYZ")
 
 
-class DriveError(ValueError):
+class DriveError(InputError):
     """Inputs the depth driving cannot use; the message names the object or file."""
 
 

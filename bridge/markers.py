@@ -20,6 +20,7 @@ import re
 
 import numpy as np
 
+from ..core.errors import InputError
 from . import vertex_groups
 from .mesh import ensure_object_mode_data
 
@@ -31,7 +32,7 @@ __all__ = ["MARKER_PREFIX", "MarkerError", "marker_group_names", "marker_names",
 MARKER_PREFIX = "marker."
 
 
-class MarkerError(ValueError):
+class MarkerError(InputError):
     """Markers that cannot be read, paired or written; the message names the object."""
 
 

@@ -27,6 +27,8 @@ import struct
 
 import numpy as np
 
+from ..core.errors import InputError
+
 __all__ = ["PC2_MAGIC", "PointCacheError", "write_pc2", "read_pc2", "add_mesh_cache",
            "MODIFIER_NAME"]
 
@@ -35,7 +37,7 @@ _HEADER = struct.Struct("<12siiffi")
 MODIFIER_NAME = "dmorph bake"
 
 
-class PointCacheError(ValueError):
+class PointCacheError(InputError):
     """A PC2 file that cannot be written or read; the message names the file."""
 
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .deformation import deformation_matrices, invert_frames, normal_frames
+from .errors import InputError
 from .mesh import face_areas
 from .morph import checked_method_options
 from .rotation import polar
@@ -66,7 +67,7 @@ LOG_FLOOR = 0.05
 DEFAULT_COMPONENTS = 5  # the paper's Fig. 3: "each β have 5 degrees of freedom"
 
 
-class AnalysisError(ValueError):
+class AnalysisError(InputError):
     """An input the analysis cannot work with; the message says which and why."""
 
 

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = [
     "DepthError",
     "Intrinsics",
@@ -47,7 +49,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DEPTH_EXTENSIONS = (".png", ".exr")
 
 
-class DepthError(ValueError):
+class DepthError(InputError):
     """A depth image or its camera is unusable; the message names the file and the problem."""
 
 

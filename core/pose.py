@@ -56,6 +56,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import i0e
 
+from .errors import InputError
+
 __all__ = [
     "PoseError",
     "MissingJointsError",
@@ -78,7 +80,7 @@ __all__ = [
 ]
 
 
-class PoseError(ValueError):
+class PoseError(InputError):
     """The skeleton or the marks cannot give a pose; the message says which bone or joint."""
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .errors import InputError
 from .mesh import vertex_normals
 
 __all__ = [
@@ -55,7 +56,7 @@ __all__ = [
 ]
 
 
-class SkinningError(ValueError):
+class SkinningError(InputError):
     """A skeleton, weights or pose that cannot be used; the message says which and why."""
 
 

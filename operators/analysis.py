@@ -31,6 +31,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..core.errors import InputError
 from ..bridge import compat
 from ..bridge import mesh as mesh_io
 from ..bridge.context import active_template as _template
@@ -47,7 +48,7 @@ DISTANCES = "distances"   # ID-property array on each row: its row of the distan
 BETA = "beta"             # ID-property array on each row: its β
 
 
-class AnalysisInputError(ValueError):
+class AnalysisInputError(InputError):
     """Models the analysis cannot use; the message names the object or key."""
 
 

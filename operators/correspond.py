@@ -37,6 +37,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..core.errors import InputError
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
 from ..bridge.markers import MarkerError
@@ -55,7 +56,7 @@ _REPORT_FIELDS = ("mean_distance_rel", "max_distance_rel", "mean_distance", "max
                   "target_vertices", "target_diagonal", "solves")
 
 
-class CorrespondError(ValueError):
+class CorrespondError(InputError):
     """Inputs the correspondence cannot run on; the message names the object."""
 
 

@@ -22,6 +22,7 @@ import bpy
 import numpy as np
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
+from ..core.errors import InputError
 from ..bridge import depth_io
 from ..core import depth as core_depth
 from ..core import skinning as core_skinning
@@ -31,7 +32,7 @@ __all__ = ["DriveInputError", "armature_and_mesh", "start_drive", "show_keyed_fr
            "run_drive", "DMORPH_OT_drive_depth"]
 
 
-class DriveInputError(ValueError):
+class DriveInputError(InputError):
     """The scene lacks what the depth driving needs; names the object or folder."""
 
 

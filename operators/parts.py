@@ -20,6 +20,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty, StringProperty
 
+from ..core.errors import InputError
 from ..bridge import vertex_groups
 from ..core import regions
 from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
@@ -31,7 +32,7 @@ __all__ = ["PartsError", "PartSetup", "part_group_names", "read_parts", "group_n
 REST = "rest"
 
 
-class PartsError(ValueError):
+class PartsError(InputError):
     """Painted parts the ramps cannot be made from; the message names the object."""
 
 

@@ -12,12 +12,13 @@ import os
 import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 
+from ..core.errors import InputError
 from ..bridge import compat, render
 
 __all__ = ["RenderError", "render_animation", "DMORPH_OT_render_animation"]
 
 
-class RenderError(ValueError):
+class RenderError(InputError):
     """A render that cannot start; the message says why."""
 
 

@@ -58,6 +58,7 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, PointerProperty
 from bpy.types import PropertyGroup
 from mathutils import Matrix
 
+from ..core.errors import InputError
 from ..bridge import armature as arm_io
 from ..bridge import compat
 from ..core import pose as core_pose
@@ -75,7 +76,7 @@ JOINT_PREFIX = "joint."
 CAMERA_NAME = "DM Replace Camera"
 
 
-class ReplaceError(ValueError):
+class ReplaceError(InputError):
     """Inputs the replacement cannot use; the message names the object or joint."""
 
 

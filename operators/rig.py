@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core.errors import InputError
 from ..bridge import compat, shape_keys, vertex_groups
 from ..bridge import mesh as mesh_io
 from ..core import blend, morph
@@ -55,7 +56,7 @@ __all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "slider_pl
 WARN_KINDS = ("degenerate", "non-manifold")
 
 
-class RigError(ValueError):
+class RigError(InputError):
     """An input the rig cannot be built from; the message names the object."""
 
 

@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """One module per headless verb; see cli.py."""
 
+from ..core.errors import InputError
 
-class BadInput(Exception):
+
+class BadInput(InputError):
     """Input the user can fix: the message names the file and the problem (exit code 2)."""
 
 

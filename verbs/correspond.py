@@ -197,16 +197,14 @@ def _job(options, plan):
     import argparse
     import io
 
-    from . import BadInput
-    from ..core.meshfile import MeshFileError
-    from ..core.mesh import MeshError
+    from ..core.errors import InputError
 
     args = argparse.Namespace(**options)
     args.json = False
     line = io.StringIO()
     try:
         report = correspond_one(args, **plan, stdout=line, prefix=f"{plan['target']}: ")
-    except (BadInput, MeshFileError, MeshError) as exc:
+    except InputError as exc:
         return {"target": plan["target"], "status": 2, "error": f"error: {exc}"}
     except Exception as exc:  # noqa: BLE001 - reported with the others
         return {"target": plan["target"], "status": 1,

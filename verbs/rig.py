@@ -83,17 +83,17 @@ def read_spec(path):
     if not os.path.isfile(path):
         raise BadInput(f"{path}: no such description file")
     suffix = os.path.splitext(path)[1].lower()
+    if suffix not in (".toml", ".json"):
+        raise BadInput(f"{path}: a description must be .toml or .json")
     try:
         if suffix == ".toml":
             import tomllib
 
             with open(path, "rb") as fh:
                 spec = tomllib.load(fh)
-        elif suffix == ".json":
+        else:
             with open(path, encoding="utf-8") as fh:
                 spec = json.load(fh)
-        else:
-            raise BadInput(f"{path}: a description must be .toml or .json")
     except (ValueError, UnicodeDecodeError) as error:  # TOMLDecodeError and JSONDecodeError
         raise BadInput(f"{path}: cannot be read as {suffix[1:].upper()}: {error}") from None
     if not isinstance(spec, dict):
