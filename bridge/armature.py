@@ -17,54 +17,21 @@ rest frame, expressed in that frame: exactly the rotation part of
 ``Bone.matrix_local`` (columns x, y, z; y along the bone).
 """
 
-from dataclasses import dataclass
-
 import bpy
 import numpy as np
 from mathutils import Matrix
 
 from ..core.errors import InputError
+from ..core.skeleton import Skeleton
 from . import vertex_groups
 
-__all__ = ["Skeleton", "ArmatureError", "read_skeleton", "apply_pose", "read_pose",
+__all__ = ["ArmatureError", "read_skeleton", "apply_pose", "read_pose",
            "posed_joints", "reset_pose", "new_armature", "new_humanoid_rig", "bind_mesh",
            "bind_rigid", "distance_weights"]
 
 
 class ArmatureError(InputError):
     """The object is not an armature or cannot be bound/posed; names the object."""
-
-
-@dataclass
-class Skeleton:
-    """The rest bone tree of an armature, armature space.
-
-    Attributes
-    ----------
-    names : tuple of str, (b,)
-        Bone names in ``armature.bones`` order.
-    parents : (b,) int64 array
-        Parent index, -1 for a root.
-    heads, tails : (b, 3) float64 arrays
-    rest_matrices : (b, 3, 3) float64 arrays
-        Rotation of ``Bone.matrix_local``.
-    """
-
-    names: tuple
-    parents: np.ndarray
-    heads: np.ndarray
-    tails: np.ndarray
-    rest_matrices: np.ndarray
-
-    @property
-    def lengths(self):
-        return np.linalg.norm(self.tails - self.heads, axis=1)
-
-    def index(self, name):
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise KeyError(f"no bone '{name}'") from None
 
 
 def _armature(ob):
@@ -75,11 +42,12 @@ def _armature(ob):
 
 
 def read_skeleton(arm_ob):
-    """The rest bone tree of ``arm_ob`` (armature space).
+    """The rest bone tree of ``arm_ob`` (armature space), bones in Blender's
+    order (parents before children).
 
     Returns
     -------
-    Skeleton
+    core.skeleton.Skeleton
     """
     bones = _armature(arm_ob).data.bones
     names = tuple(b.name for b in bones)

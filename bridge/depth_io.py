@@ -18,14 +18,16 @@
   operator (progress and Esc between frames, nothing written if cancelled).
 """
 
+import dataclasses
 import os
 
 import bpy
 import numpy as np
 
 from ..core import depth as core_depth
-from ..core.errors import InputError
 from ..core import skinning as core_skinning
+from ..core.errors import InputError
+from ..core.skeleton import Pose
 from . import armature as armature_io
 from . import vertex_groups
 
@@ -180,15 +182,7 @@ def skinned_model(mesh_ob, arm_ob):
     except armature_io.ArmatureError as exc:
         raise DriveError(str(exc)) from None
     names = list(skel.names)
-    rest = np.tile(np.eye(4), (len(names), 1, 1))
-    rest[:, :3, :3] = skel.rest_matrices
-    rest[:, :3, 3] = skel.heads
-    order_ok = all(p < i for i, p in enumerate(skel.parents))
-    if not order_ok:
-        raise DriveError(f"armature '{arm_ob.name}': a bone comes before its parent in the bone "
-                         "list; re-parent the bones in order")
-    skeleton = core_skinning.Skeleton(names, skel.parents, rest, skel.lengths,
-                                      _limits(arm_ob, names))
+    skeleton = dataclasses.replace(skel, limits=_limits(arm_ob, names))
     ensure_object_mode_data(mesh_ob)
     V = read_vertices(mesh_ob)
     M = np.linalg.inv(np.array(arm_ob.matrix_world)) @ np.array(mesh_ob.matrix_world)
@@ -245,7 +239,7 @@ class DriveRun:
 
     Attributes
     ----------
-    poses : list of core.skinning.Pose
+    poses : list of core.skeleton.Pose
     reports : list of core.skinning.FitReport
         The frames fitted so far.
     total : int
@@ -274,7 +268,7 @@ class DriveRun:
                 frame["visibility"] = visibility
                 yield frame
 
-        start = core_skinning.Pose(armature_io.read_pose(arm_ob), np.zeros(3))
+        start = Pose(armature_io.read_pose(arm_ob), np.zeros(3))
         start.translation = _root_offset(arm_ob)
         if align and paths:
             first = view.frame(read_depth_image(paths[0]), near, far, threshold, path=paths[0],
@@ -315,7 +309,7 @@ class DriveRun:
 
         Returns
         -------
-        poses : list of core.skinning.Pose
+        poses : list of core.skeleton.Pose
         reports : list of core.skinning.FitReport
         """
         while not self.finished:
@@ -357,7 +351,7 @@ def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
 
     Returns
     -------
-    poses : list of core.skinning.Pose
+    poses : list of core.skeleton.Pose
     reports : list of core.skinning.FitReport
     """
     return DriveRun(arm_ob, mesh_ob, paths, view, near=near, far=far, threshold=threshold,

@@ -17,9 +17,11 @@ pulls only vertices the camera sees).
 
 import numpy as np
 
-from .skinning import Pose, Skeleton, SkinnedModel, euler_xyz_to_matrix
+from .rotation import euler_xyz_to_matrix
+from .skeleton import Pose, Skeleton, bone_matrix
+from .skinning import SkinnedModel
 
-__all__ = ["BONES", "bone_matrix", "humanoid_skeleton", "bone_distance_weights", "humanoid",
+__all__ = ["BONES", "humanoid_skeleton", "bone_distance_weights", "humanoid",
            "walk_animation"]
 
 # name, parent, head, tail, (radius along bone X, radius along bone Z)
@@ -52,38 +54,11 @@ HINGES = {
 }
 
 
-def bone_matrix(head, tail, roll=0.0):
-    """Rest matrix (4, 4) of a bone as Blender makes it (Y along the bone, roll about it).
-
-    The rotation is the smallest one taking +Y onto the bone's direction
-    (Blender's ``vec_roll_to_mat3`` away from its -Y special case), then the roll.
-    """
-    head, tail = np.asarray(head, float), np.asarray(tail, float)
-    y = tail - head
-    y = y / np.linalg.norm(y)
-    up = np.array([0.0, 1.0, 0.0])
-    axis = np.cross(up, y)
-    s, c = np.linalg.norm(axis), float(up @ y)
-    if s < 1e-9:
-        R = np.eye(3) if c > 0 else np.diag([-1.0, -1.0, 1.0])
-    else:
-        k = axis / s
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        R = np.eye(3) + s * K + (1 - c) * (K @ K)
-    if roll:
-        cr, sr = np.cos(roll), np.sin(roll)
-        R = R @ np.array([[cr, 0, sr], [0, 1, 0], [-sr, 0, cr]])
-    M = np.eye(4)
-    M[:3, :3], M[:3, 3] = R, head
-    return M
-
-
 def humanoid_skeleton(limits=True):
     """The 16-bone skeleton of :data:`BONES` (hinge limits on elbows and knees)."""
     names = [b[0] for b in BONES]
     parents = [names.index(b[1]) if b[1] else -1 for b in BONES]
-    rest = np.stack([bone_matrix(b[2], b[3]) for b in BONES])
-    lengths = [np.linalg.norm(np.subtract(b[3], b[2])) for b in BONES]
+    rotations = np.stack([bone_matrix(b[2], b[3])[:3, :3] for b in BONES])
     lim = None
     if limits:
         lim = np.full((len(BONES), 3, 2), np.nan)
@@ -91,7 +66,7 @@ def humanoid_skeleton(limits=True):
             k = names.index(name)
             lim[k] = 0.0
             lim[k, axis] = (lo, hi)
-    return Skeleton(names, parents, rest, lengths, lim)
+    return Skeleton(names, parents, [b[2] for b in BONES], [b[3] for b in BONES], rotations, lim)
 
 
 def _capsule(length, rx, rz, n_around, n_along, n_cap):

@@ -39,14 +39,9 @@ Frames: 2D points are in image units with x to the right and y up; 3D
 results are in model units with x, y along the image axes and z toward the
 viewer.
 
-Then :func:`pose_rotations` turns recovered joints into per-bone rotations
-in Blender's convention (pose-bone ``matrix_basis``: relative to the rest
-frame, in the bone's own frame), each the smallest swing that carries the
-bone from where its parent's motion put it onto its recovered direction,
-plus the twist about the bone that best places the heads of children that
-are offset from it; :func:`forward_kinematics` is the inverse. A made
-humanoid (:func:`humanoid_skeleton`) and a capsule body for it
-(:func:`capsule_body`) serve the tests and the README figure.
+Recovered joints become per-bone rotations through
+:func:`core.skeleton.pose_rotations` (the skeleton kit the skinning and the
+bridge share).
 
 No Blender here: arrays in, arrays out.
 """
@@ -57,6 +52,8 @@ import numpy as np
 from scipy.special import i0e
 
 from .errors import InputError
+from .rotation import exp_and_left_jacobian, skew
+from .skeleton import Skeleton, pose_rotations
 
 __all__ = [
     "PoseError",
@@ -72,11 +69,6 @@ __all__ = [
     "likeliest_scale",
     "depth_signs",
     "bone_joint_positions",
-    "pose_rotations",
-    "forward_kinematics",
-    "rotation_between",
-    "humanoid_skeleton",
-    "capsule_body",
 ]
 
 
@@ -406,7 +398,6 @@ def reconstruct(tree, points, signs=None, scale=None, tolerance=0.0, refine=True
         # bone's direction unknown, rather than the one the worst mark sets.
         s = likeliest_scale(tree, points, noise=0.5 * float(tolerance), around=start.scale)
         start = _taylor(tree, points, start.signs, s, np.inf)
-    # (the ``refine`` argument hides the function of that name here)
     return _refine(tree, points, start, fit_scale=False, sign_weight=sign_weight,
                    fit_root=fit_root)
 
@@ -514,31 +505,6 @@ def _taylor(tree, points, signs, scale, tolerance):
                           reprojection=np.linalg.norm(fitted - points, axis=1))
 
 
-def _skew(v):
-    """(n, 3) vectors to (n, 3, 3) cross-product matrices ``[v]x``."""
-    K = np.zeros(v.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2] = -v[..., 2], v[..., 1]
-    K[..., 1, 0], K[..., 1, 2] = v[..., 2], -v[..., 0]
-    K[..., 2, 0], K[..., 2, 1] = -v[..., 1], v[..., 0]
-    return K
-
-
-def _exp_and_left_jacobian(omega):
-    """Rotations exp([w]x) (n, 3, 3) and their left Jacobians (n, 3, 3)."""
-    theta = np.linalg.norm(omega, axis=1)
-    K = _skew(omega)
-    K2 = K @ K
-    small = theta < 1e-6
-    t = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0 - theta ** 2 / 6, np.sin(t) / t)
-    b = np.where(small, 0.5 - theta ** 2 / 24, (1.0 - np.cos(t)) / t ** 2)
-    c = np.where(small, 1.0 / 6 - theta ** 2 / 120, (t - np.sin(t)) / t ** 3)
-    eye = np.eye(3)
-    R = eye + a[:, None, None] * K + b[:, None, None] * K2
-    Jl = eye + b[:, None, None] * K + c[:, None, None] * K2
-    return R, Jl
-
-
 def refine(tree, points, start, fit_scale=False, sign_weight=1.0, fit_root=True,
            twist_weight=1e-4):
     """Fit the whole skeleton to all the marks at once, from a start (Taylor's).
@@ -608,8 +574,9 @@ def refine(tree, points, start, fit_scale=False, sign_weight=1.0, fit_root=True,
 
     rest_heads = tree.rest_joints[tree.head_joint]
     rest_tails = tree.rest_joints[tree.tail_joint]
-    _, Q0 = pose_rotations(tree.parents, np.tile(np.eye(3), (b, 1, 1)), rest_heads, rest_tails,
-                           start.joints[tree.head_joint], start.joints[tree.tail_joint])
+    bones = Skeleton(tree.bone_names, tree.parents, rest_heads, rest_tails,
+                     np.tile(np.eye(3), (b, 1, 1)))
+    _, Q0 = pose_rotations(bones, start.joints[tree.head_joint], start.joints[tree.tail_joint])
     s0 = float(start.scale)
     signs = np.asarray(start.signs, dtype=np.float64)
     size = float(np.ptp(tree.rest_joints, axis=0).max())
@@ -626,7 +593,7 @@ def refine(tree, points, start, fit_scale=False, sign_weight=1.0, fit_root=True,
 
     def model(x):
         omega, c, s = unpack(x)
-        E, Jl = _exp_and_left_jacobian(omega)
+        E, Jl = exp_and_left_jacobian(omega)
         Q = E @ Q0
         W = np.einsum("kij,kj->ki", Q[owner], rest)
         return omega, c, s, W, Jl
@@ -641,7 +608,7 @@ def refine(tree, points, start, fit_scale=False, sign_weight=1.0, fit_root=True,
     def jacobian(x):
         omega, c, s, W, Jl = model(x)
         P = A @ W
-        D = -_skew(W) @ Jl[owner]                   # dW_k / d omega_owner, (k, 3, 3)
+        D = -skew(W) @ Jl[owner]                   # dW_k / d omega_owner, (k, 3, 3)
         T = np.einsum("jkb,kxy->jxby", AO, D)       # dP_j / d omega_b, (J, 3, b, 3)
         n_x = len(x)
         Jac = np.zeros((2 * n_j + k + n_w, n_x))
@@ -672,6 +639,7 @@ def refine(tree, points, start, fit_scale=False, sign_weight=1.0, fit_root=True,
                           reprojection=np.linalg.norm(fitted - points, axis=1), refined=True)
 
 
+# reconstruct() takes an argument named ``refine``, which hides the function there.
 _refine = refine
 
 
@@ -690,266 +658,3 @@ def bone_joint_positions(tree, joints):
     """Head and tail positions ((b, 3), (b, 3)) of every bone from joint positions (J, 3)."""
     joints = np.asarray(joints)
     return joints[tree.head_joint], joints[tree.tail_joint]
-
-
-# ---------------------------------------------------------------------------
-# Rotations
-
-
-def _axis_angle(axis, angle):
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
-
-
-def rotation_between(u, v):
-    """Smallest rotation (3, 3) turning direction ``u`` onto direction ``v``.
-
-    Opposite directions: a half turn about an axis perpendicular to ``u``.
-    """
-    u = np.asarray(u, dtype=np.float64)
-    v = np.asarray(v, dtype=np.float64)
-    u = u / np.linalg.norm(u)
-    v = v / np.linalg.norm(v)
-    axis = np.cross(u, v)
-    s, c = float(np.linalg.norm(axis)), float(np.dot(u, v))
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        p = np.cross(u, [1.0, 0.0, 0.0])
-        if np.linalg.norm(p) < 1e-6:
-            p = np.cross(u, [0.0, 1.0, 0.0])
-        p /= np.linalg.norm(p)
-        return 2.0 * np.outer(p, p) - np.eye(3)
-    return _axis_angle(axis / s, np.arctan2(s, c))
-
-
-def _children(parents):
-    out = [[] for _ in parents]
-    for i, p in enumerate(parents):
-        if p >= 0:
-            out[p].append(i)
-    return out
-
-
-def _order(parents):
-    names = [str(i) for i in range(len(parents))]
-    return _topological_order(np.asarray(parents), names)
-
-
-def pose_rotations(parents, rest_matrices, rest_heads, rest_tails, posed_heads, posed_tails,
-                   tolerance=None):
-    """Per-bone local rotations that bring a rest skeleton onto posed joints.
-
-    Each bone first moves with its parent; then it turns by the smallest
-    swing that takes that carried direction onto its posed head-to-tail
-    direction, then twists about its own axis by the angle that best
-    places the heads of its children that are offset from it (a hip bone's
-    thighs, a chest's shoulders), least squares over those heads. A bone
-    with no offset children keeps the twist its parent gave it, so roll
-    stays as in the rest frame.
-
-    Parameters
-    ----------
-    parents : (b,) int array
-        -1 for the root.
-    rest_matrices : (b, 3, 3) float array
-        Each bone's rest frame in armature space (columns x, y, z; y along
-        the bone: Blender's ``bone.matrix_local`` rotation).
-    rest_heads, rest_tails : (b, 3) float arrays
-        Rest joints, armature space.
-    posed_heads, posed_tails : (b, 3) float arrays
-        Target joints, armature space.
-    tolerance : float, optional
-        A child head closer than this to the bone's tail counts as attached.
-
-    Returns
-    -------
-    local : (b, 3, 3) float64 array
-        Rotation of each bone relative to its rest frame, in its rest frame
-        (Blender's pose-bone ``matrix_basis`` rotation).
-    world : (b, 3, 3) float64 array
-        Each bone's motion ``Q`` in armature space (posed frame = Q @ rest frame).
-    """
-    parents = np.asarray(parents, dtype=np.int64)
-    R_rest = np.asarray(rest_matrices, dtype=np.float64).reshape(-1, 3, 3)
-    h0 = np.asarray(rest_heads, dtype=np.float64)
-    t0 = np.asarray(rest_tails, dtype=np.float64)
-    h1 = np.asarray(posed_heads, dtype=np.float64)
-    t1 = np.asarray(posed_tails, dtype=np.float64)
-    size = float(np.ptp(np.vstack([h0, t0]), axis=0).max())
-    tol = 1e-5 * max(size, 1e-12) if tolerance is None else float(tolerance)
-    children = _children(parents)
-    b = len(parents)
-    Q = np.zeros((b, 3, 3))
-    local = np.zeros((b, 3, 3))
-    for i in _order(parents):
-        p = parents[i]
-        Qp = np.eye(3) if p < 0 else Q[p]
-        v = t1[i] - h1[i]
-        v = v / np.linalg.norm(v)
-        Qi = rotation_between(Qp @ (t0[i] - h0[i]), v) @ Qp
-        # Twist about v that best places detached child heads (rigid with this bone).
-        num = den = 0.0
-        for c in children[i]:
-            if np.linalg.norm(h0[c] - t0[i]) <= tol:
-                continue
-            a = Qi @ (h0[c] - h0[i])
-            t = h1[c] - h1[i]
-            a = a - v * (a @ v)
-            t = t - v * (t @ v)
-            num += float(v @ np.cross(a, t))
-            den += float(a @ t)
-        if num != 0.0 or den < 0.0:
-            Qi = _axis_angle(v, np.arctan2(num, den)) @ Qi
-        Q[i] = Qi
-        # Blender: posed frame P = P_parent Rest_parent^T Rest Basis, with
-        # P = Q Rest, so Basis = Rest^T Q_parent^T Q Rest.
-        local[i] = R_rest[i].T @ Qp.T @ Qi @ R_rest[i]
-    return local, Q
-
-
-def forward_kinematics(parents, rest_matrices, rest_heads, rest_tails, local,
-                       root_translation=None):
-    """Posed heads and tails from local rotations (the inverse of :func:`pose_rotations`).
-
-    Parameters
-    ----------
-    parents, rest_matrices, rest_heads, rest_tails
-        As for :func:`pose_rotations`.
-    local : (b, 3, 3) float array
-        Pose-bone rotations relative to rest, in each bone's rest frame.
-    root_translation : (3,) float array, optional
-        Armature-space offset of the root head.
-
-    Returns
-    -------
-    heads, tails : (b, 3) float64 arrays
-    world : (b, 3, 3) float64 array
-        Each bone's motion in armature space.
-    """
-    parents = np.asarray(parents, dtype=np.int64)
-    R_rest = np.asarray(rest_matrices, dtype=np.float64).reshape(-1, 3, 3)
-    h0 = np.asarray(rest_heads, dtype=np.float64)
-    t0 = np.asarray(rest_tails, dtype=np.float64)
-    local = np.asarray(local, dtype=np.float64)
-    b = len(parents)
-    Q = np.zeros((b, 3, 3))
-    heads = np.zeros((b, 3))
-    tails = np.zeros((b, 3))
-    shift = np.zeros(3) if root_translation is None else np.asarray(root_translation, float)
-    for i in _order(parents):
-        p = parents[i]
-        Qp = np.eye(3) if p < 0 else Q[p]
-        Q[i] = Qp @ R_rest[i] @ local[i] @ R_rest[i].T
-        if p < 0:
-            heads[i] = h0[i] + shift
-        else:
-            # The head moves rigidly with the parent (Blender: bone offsets).
-            heads[i] = heads[p] + Qp @ (h0[i] - h0[p])
-        tails[i] = heads[i] + Q[i] @ (t0[i] - h0[i])
-    return heads, tails, Q
-
-
-# ---------------------------------------------------------------------------
-# A made humanoid for tests and figures
-
-
-def humanoid_skeleton(height=1.8):
-    """A simple humanoid bone tree standing along +z, facing -y (Blender's front).
-
-    Bones: hips (root, pointing up), spine, chest, neck, head; shoulder,
-    upper arm, forearm per side (shoulders offset from the chest tail);
-    thigh, shin, foot per side (thighs offset from the hips' head).
-
-    Returns
-    -------
-    names : tuple of str, (b,)
-    parents : (b,) int64 array
-    heads, tails : (b, 3) float64 arrays
-    radii : (b,) float64 array
-        A capsule radius per bone for :func:`capsule_body`.
-    """
-    h = float(height) / 1.8
-    rows = [
-        # name, parent, head, tail, radius (metres at height 1.8)
-        ("hips", None, (0, 0, 0.95), (0, 0, 1.05), 0.13),
-        ("spine", "hips", (0, 0, 1.05), (0, 0, 1.25), 0.12),
-        ("chest", "spine", (0, 0, 1.25), (0, 0, 1.45), 0.13),
-        ("neck", "chest", (0, 0, 1.45), (0, 0, 1.55), 0.05),
-        ("head", "neck", (0, 0, 1.55), (0, 0, 1.80), 0.10),
-    ]
-    for side, x in (("L", 1.0), ("R", -1.0)):
-        rows += [
-            (f"shoulder.{side}", "chest", (0.04 * x, 0, 1.42), (0.18 * x, 0, 1.42), 0.05),
-            (f"upper_arm.{side}", f"shoulder.{side}", (0.18 * x, 0, 1.42), (0.46 * x, 0, 1.42),
-             0.045),
-            (f"forearm.{side}", f"upper_arm.{side}", (0.46 * x, 0, 1.42), (0.72 * x, 0, 1.42),
-             0.04),
-            (f"thigh.{side}", "hips", (0.10 * x, 0, 0.92), (0.10 * x, 0, 0.50), 0.07),
-            (f"shin.{side}", f"thigh.{side}", (0.10 * x, 0, 0.50), (0.10 * x, 0, 0.08), 0.055),
-            (f"foot.{side}", f"shin.{side}", (0.10 * x, 0, 0.08), (0.10 * x, -0.16, 0.03), 0.04),
-        ]
-    names = tuple(r[0] for r in rows)
-    index = {n: i for i, n in enumerate(names)}
-    parents = np.array([-1 if r[1] is None else index[r[1]] for r in rows], dtype=np.int64)
-    heads = np.array([r[2] for r in rows], dtype=np.float64) * h
-    tails = np.array([r[3] for r in rows], dtype=np.float64) * h
-    radii = np.array([r[4] for r in rows], dtype=np.float64) * h
-    return names, parents, heads, tails, radii
-
-
-def capsule_body(heads, tails, radii, segments=12, rings=4):
-    """One closed capsule (cylinder with hemispherical caps) per bone.
-
-    Parameters
-    ----------
-    heads, tails : (b, 3) float arrays
-    radii : (b,) float array
-    segments : int
-        Vertices around each capsule.
-    rings : int
-        Rings per hemispherical cap.
-
-    Returns
-    -------
-    V : (n, 3) float64 array
-    F : (m, 3) int64 array
-        Outward-facing triangles.
-    bone_of_vertex : (n,) int64 array
-        The bone each vertex was made for (rigid weights for tests).
-    """
-    heads = np.asarray(heads, dtype=np.float64)
-    tails = np.asarray(tails, dtype=np.float64)
-    radii = np.asarray(radii, dtype=np.float64)
-    # Profile along the local axis z from 0 (head) to L (tail): south pole,
-    # the head cap's rings, the tail cap's rings, north pole.
-    phi = 2.0 * np.pi * np.arange(segments) / segments
-    theta = np.linspace(0.0, 0.5 * np.pi, rings + 1)[1:]  # from the pole toward the equator
-    Vs, Fs, owner = [], [], []
-    base = 0
-    for i, (h, t, r) in enumerate(zip(heads, tails, radii)):
-        axis = t - h
-        L = np.linalg.norm(axis)
-        Rm = rotation_between([0.0, 0.0, 1.0], axis)
-        ring_z = np.concatenate([-r * np.cos(theta), L + r * np.cos(theta[::-1])])
-        ring_r = np.concatenate([r * np.sin(theta), r * np.sin(theta[::-1])])
-        ring_pts = np.stack([ring_r[:, None] * np.cos(phi), ring_r[:, None] * np.sin(phi),
-                             np.repeat(ring_z[:, None], segments, axis=1)], axis=2).reshape(-1, 3)
-        local = np.vstack([[0.0, 0.0, -r], ring_pts, [0.0, 0.0, L + r]])
-        Vs.append(local @ Rm.T + h)
-        n_ring = len(ring_z)
-        south, north = 0, 1 + n_ring * segments
-        j = np.arange(segments)
-        ring = lambda q, jj: 1 + q * segments + (jj % segments)  # noqa: E731
-        faces = [np.stack([np.full(segments, south), ring(0, j + 1), ring(0, j)], axis=1)]
-        for q in range(n_ring - 1):
-            a, bb = ring(q, j), ring(q, j + 1)
-            c, d = ring(q + 1, j + 1), ring(q + 1, j)
-            faces += [np.stack([a, bb, c], axis=1), np.stack([a, c, d], axis=1)]
-        faces.append(np.stack([ring(n_ring - 1, j), ring(n_ring - 1, j + 1),
-                               np.full(segments, north)], axis=1))
-        Fs.append(np.concatenate(faces) + base)
-        owner.append(np.full(len(local), i))
-        base += len(local)
-    return np.vstack(Vs), np.vstack(Fs).astype(np.int64), np.concatenate(owner).astype(np.int64)

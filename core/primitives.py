@@ -18,6 +18,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .rotation import axis_angle, rotation_between
+
 __all__ = [
     "uv_sphere",
     "subdivided_grid",
@@ -383,31 +385,6 @@ PRESETS = {"cat": CAT, "dog": DOG, "horse": HORSE}
 _NX, _NY, _NZ = 5, 3, 2
 
 
-def _rotation_between(u, v):
-    """Rotation matrix (3, 3) turning unit vector u onto unit vector v."""
-    u = u / np.linalg.norm(u)
-    v = v / np.linalg.norm(v)
-    axis = np.cross(u, v)
-    s, c = np.linalg.norm(axis), float(np.dot(u, v))
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        # Half turn about any axis perpendicular to u.
-        p = np.cross(u, [1.0, 0.0, 0.0])
-        if np.linalg.norm(p) < 1e-6:
-            p = np.cross(u, [0.0, 1.0, 0.0])
-        p /= np.linalg.norm(p)
-        return 2.0 * np.outer(p, p) - np.eye(3)
-    return _axis_angle(axis / s, np.arctan2(s, c))
-
-
-def _axis_angle(axis, angle):
-    """Rotation matrix (3, 3) by ``angle`` radians about unit ``axis``."""
-    x, y, z = axis
-    K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
-
-
 def _unit(v):
     v = np.asarray(v, dtype=np.float64)
     return v / np.linalg.norm(v)
@@ -458,7 +435,7 @@ class _Cage:
         previous, sides = base, []
         for centre, direction, half_a, half_b, twist in rings:
             d = _unit(direction)
-            R = _axis_angle(d, twist) @ _rotation_between(n0, d)
+            R = axis_angle(d, twist) @ rotation_between(n0, d)
             a, b = R @ a0, R @ b0
             new = []
             for i in range(4):

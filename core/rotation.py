@@ -1,6 +1,14 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Rotations for the pose-aware blends (DESIGN §3.5): polar decomposition,
-quaternions, slerp, Kabsch/Procrustes and sign-consistent quaternion fields.
+"""Rotations, the one place the extension makes or takes them apart.
+
+For the pose-aware blends: polar decomposition, quaternions, slerp,
+Kabsch/Procrustes and sign-consistent quaternion fields. For the skeletons
+(posing from marks, skinning, depth fitting, the made creatures): the
+cross-product matrix, the exponential and logarithm maps between rotation
+vectors and matrices (Rodrigues' formula; the logarithm goes through the
+quaternion, so it stays right up to and at 180 degrees), the exponential's
+left Jacobian, the smallest rotation between two directions, and Blender's
+XYZ Euler angles.
 
 Quaternions are ``(w, x, y, z)`` with ``w`` first, so the identity is
 ``[1, 0, 0, 0]`` as in the paper. Every function is batched over leading
@@ -21,6 +29,14 @@ __all__ = [
     "rotation_angle",
     "kabsch",
     "consistent_quaternions",
+    "skew",
+    "rotvec_to_matrix",
+    "exp_and_left_jacobian",
+    "matrix_to_rotvec",
+    "axis_angle",
+    "rotation_between",
+    "euler_xyz_to_matrix",
+    "matrix_to_euler_xyz",
 ]
 
 IDENTITY_QUATERNION = np.array([1.0, 0.0, 0.0, 0.0])
@@ -303,3 +319,132 @@ def consistent_quaternions(q, pairs, weights=None):
     vote = np.bincount(labels, weights=w * np.sign(out[:, 0]), minlength=n_comp)
     out *= np.where(vote < 0, -1.0, 1.0)[labels][:, None]
     return out
+
+
+# ---------------------------------------------------------------------------
+# Rotation vectors, directions and Euler angles
+
+
+def skew(v):
+    """Cross-product matrices ``[v]x`` (..., 3, 3) of vectors (..., 3): ``[v]x u = v × u``."""
+    v = np.asarray(v, dtype=np.float64)
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2] = -v[..., 2], v[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = v[..., 2], -v[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -v[..., 1], v[..., 0]
+    return K
+
+
+# Below this angle the coefficients of Rodrigues' formula come from their
+# series: (1 - cos t) / t² and (t - sin t) / t³ lose every digit to
+# cancellation long before t reaches zero.
+_SERIES_BELOW = 1e-3
+
+
+def _exp_coefficients(theta):
+    """``sin t / t``, ``(1 - cos t) / t²`` and ``(t - sin t) / t³`` of angles (...)."""
+    small = theta < _SERIES_BELOW
+    t = np.where(small, 1.0, theta)
+    t2 = theta ** 2
+    a = np.where(small, 1.0 - t2 / 6 + t2 ** 2 / 120, np.sin(t) / t)
+    b = np.where(small, 0.5 - t2 / 24 + t2 ** 2 / 720, (1.0 - np.cos(t)) / t ** 2)
+    c = np.where(small, 1.0 / 6 - t2 / 120 + t2 ** 2 / 5040, (t - np.sin(t)) / t ** 3)
+    return a, b, c
+
+
+def rotvec_to_matrix(rotvec):
+    """The exponential map (Rodrigues' formula): rotation vectors (..., 3), axis
+    times angle in radians, to rotation matrices (..., 3, 3)."""
+    rotvec = np.asarray(rotvec, dtype=np.float64)
+    K = skew(rotvec)
+    a, b, _ = _exp_coefficients(np.linalg.norm(rotvec, axis=-1))
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def exp_and_left_jacobian(omega):
+    """Rotations ``exp([ω]x)`` (..., 3, 3) of rotation vectors ``ω`` (..., 3)
+    and the left Jacobians of the map (..., 3, 3): a small change ``δ`` of
+    ``ω`` turns the rotation by ``J δ`` on the left, ``exp([ω + δ]x) ≈
+    exp([J δ]x) exp([ω]x)``."""
+    omega = np.asarray(omega, dtype=np.float64)
+    K = skew(omega)
+    K2 = K @ K
+    a, b, c = (x[..., None, None] for x in _exp_coefficients(np.linalg.norm(omega, axis=-1)))
+    eye = np.eye(3)
+    return eye + a * K + b * K2, eye + b * K + c * K2
+
+
+def matrix_to_rotvec(R):
+    """The logarithm map: rotation matrices (..., 3, 3) to rotation vectors
+    (..., 3) with angles in [0, π].
+
+    Through the quaternion (:func:`matrix_to_quaternion`, Shepperd's
+    method), so a half turn keeps its axis, where the formula from the
+    antisymmetric part of ``R`` divides zero by zero.
+    """
+    q = matrix_to_quaternion(R)
+    w, v = q[..., 0], q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    angle = 2.0 * np.arctan2(s, w)
+    # angle / s tends to 2 / w as the rotation vanishes (w >= 0 here).
+    scale = np.where(s < 1e-12, 2.0 / np.maximum(w, 1e-300), angle / np.where(s < 1e-12, 1.0, s))
+    return v * scale[..., None]
+
+
+def axis_angle(axis, angle):
+    """The rotation (3, 3) by ``angle`` radians about ``axis`` (normalised here)."""
+    axis = np.asarray(axis, dtype=np.float64)
+    return rotvec_to_matrix(axis / np.linalg.norm(axis) * float(angle))
+
+
+def rotation_between(u, v):
+    """Smallest rotation (3, 3) turning direction ``u`` onto direction ``v``.
+
+    Opposite directions: a half turn about an axis perpendicular to ``u``.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    v = v / np.linalg.norm(v)
+    axis = np.cross(u, v)
+    s, c = float(np.linalg.norm(axis)), float(np.dot(u, v))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        p = np.cross(u, [1.0, 0.0, 0.0])
+        if np.linalg.norm(p) < 1e-6:
+            p = np.cross(u, [0.0, 1.0, 0.0])
+        p /= np.linalg.norm(p)
+        return 2.0 * np.outer(p, p) - np.eye(3)
+    return axis_angle(axis, np.arctan2(s, c))
+
+
+def euler_xyz_to_matrix(euler):
+    """Blender's 'XYZ' Euler order (X applied first): (..., 3) -> (..., 3, 3) = Rz Ry Rx."""
+    euler = np.asarray(euler, dtype=np.float64)
+    cx, cy, cz = np.cos(euler[..., 0]), np.cos(euler[..., 1]), np.cos(euler[..., 2])
+    sx, sy, sz = np.sin(euler[..., 0]), np.sin(euler[..., 1]), np.sin(euler[..., 2])
+    R = np.empty(euler.shape[:-1] + (3, 3))
+    R[..., 0, 0] = cy * cz
+    R[..., 0, 1] = sx * sy * cz - cx * sz
+    R[..., 0, 2] = cx * sy * cz + sx * sz
+    R[..., 1, 0] = cy * sz
+    R[..., 1, 1] = sx * sy * sz + cx * cz
+    R[..., 1, 2] = cx * sy * sz - sx * cz
+    R[..., 2, 0] = -sy
+    R[..., 2, 1] = sx * cy
+    R[..., 2, 2] = cx * cy
+    return R
+
+
+def matrix_to_euler_xyz(R):
+    """Inverse of :func:`euler_xyz_to_matrix`: (..., 3, 3) -> (..., 3), Y in [-π/2, π/2]."""
+    R = np.asarray(R, dtype=np.float64)
+    sy = np.clip(-R[..., 2, 0], -1.0, 1.0)
+    y = np.arcsin(sy)
+    cy = np.sqrt(R[..., 0, 0] ** 2 + R[..., 1, 0] ** 2)
+    regular = cy > 1e-9
+    x = np.where(regular, np.arctan2(R[..., 2, 1], R[..., 2, 2]),
+                 np.arctan2(-R[..., 1, 2], R[..., 1, 1]))
+    z = np.where(regular, np.arctan2(R[..., 1, 0], R[..., 0, 0]), 0.0)
+    return np.stack([x, y, z], axis=-1)

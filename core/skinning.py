@@ -1,18 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Linear-blend skinning and articulated fitting to depth points (DESIGN §3.10).
+"""Linear-blend skinning and articulated fitting to depth points (a character
+driven by a depth camera).
 
-Skeletons follow Blender's armature conventions so the bridge can move
-poses across unchanged:
-
-- ``rest[b]`` is the bone's rest matrix in armature space (4x4, Blender's
-  ``Bone.matrix_local``): its origin is the bone's head, its Y axis runs
-  along the bone.
-- A pose is one local rotation per bone (3x3, the rotation of Blender's
-  ``PoseBone.matrix_basis``, in the bone's rest frame) and a translation of
-  the root in armature space.
-- Posed matrices chain as Blender's do:
-  ``G[b] = G[parent] @ inv(rest[parent]) @ rest[b] @ basis[b]``, and the
-  skinned vertex is ``v = sum_k w_k G[k] inv(rest[k]) v_rest``.
+Skeletons, poses and forward kinematics are :mod:`core.skeleton`'s (Blender's
+armature conventions); the skinned vertex is
+``v = sum_k w_k G[k] inv(rest[k]) v_rest`` with ``G`` the posed bone matrices.
 
 :func:`fit_pose` is articulated ICP solved by Levenberg-Marquardt: at every
 iteration the correspondences are re-found by nearest neighbours (cKDTree)
@@ -35,18 +27,15 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError
 from .mesh import vertex_normals
+from .rotation import (euler_xyz_to_matrix, matrix_to_euler_xyz, matrix_to_rotvec, polar,
+                       rotvec_to_matrix)
+from .skeleton import Pose, forward_kinematics
 
 __all__ = [
     "SkinningError",
     "FitCancelled",
-    "Skeleton",
-    "Pose",
     "SkinnedModel",
     "FitReport",
-    "euler_xyz_to_matrix",
-    "matrix_to_euler_xyz",
-    "axis_angle_to_matrix",
-    "forward_kinematics",
     "skinning_matrices",
     "skin",
     "joint_angle_errors",
@@ -71,195 +60,7 @@ class FitCancelled(Exception):
 
 
 # ---------------------------------------------------------------------------
-# Rotations
-
-
-def axis_angle_to_matrix(rotvec):
-    """Rodrigues: rotation vectors (..., 3) -> rotation matrices (..., 3, 3)."""
-    rotvec = np.asarray(rotvec, dtype=np.float64)
-    angle = np.linalg.norm(rotvec, axis=-1)[..., None, None]
-    K = np.zeros(rotvec.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2] = -rotvec[..., 2], rotvec[..., 1]
-    K[..., 1, 0], K[..., 1, 2] = rotvec[..., 2], -rotvec[..., 0]
-    K[..., 2, 0], K[..., 2, 1] = -rotvec[..., 1], rotvec[..., 0]
-    small = angle < 1e-12
-    safe = np.where(small, 1.0, angle)
-    a = np.where(small, 1.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
-    return np.eye(3) + a * K + b * (K @ K)
-
-
-def euler_xyz_to_matrix(euler):
-    """Blender's 'XYZ' Euler order (X applied first): (..., 3) -> (..., 3, 3) = Rz Ry Rx."""
-    euler = np.asarray(euler, dtype=np.float64)
-    cx, cy, cz = np.cos(euler[..., 0]), np.cos(euler[..., 1]), np.cos(euler[..., 2])
-    sx, sy, sz = np.sin(euler[..., 0]), np.sin(euler[..., 1]), np.sin(euler[..., 2])
-    R = np.empty(euler.shape[:-1] + (3, 3))
-    R[..., 0, 0] = cy * cz
-    R[..., 0, 1] = sx * sy * cz - cx * sz
-    R[..., 0, 2] = cx * sy * cz + sx * sz
-    R[..., 1, 0] = cy * sz
-    R[..., 1, 1] = sx * sy * sz + cx * cz
-    R[..., 1, 2] = cx * sy * sz - sx * cz
-    R[..., 2, 0] = -sy
-    R[..., 2, 1] = sx * cy
-    R[..., 2, 2] = cx * cy
-    return R
-
-
-def matrix_to_euler_xyz(R):
-    """Inverse of :func:`euler_xyz_to_matrix`: (..., 3, 3) -> (..., 3), Y in [-π/2, π/2]."""
-    R = np.asarray(R, dtype=np.float64)
-    sy = np.clip(-R[..., 2, 0], -1.0, 1.0)
-    y = np.arcsin(sy)
-    cy = np.sqrt(R[..., 0, 0] ** 2 + R[..., 1, 0] ** 2)
-    regular = cy > 1e-9
-    x = np.where(regular, np.arctan2(R[..., 2, 1], R[..., 2, 2]),
-                 np.arctan2(-R[..., 1, 2], R[..., 1, 1]))
-    z = np.where(regular, np.arctan2(R[..., 1, 0], R[..., 0, 0]), 0.0)
-    return np.stack([x, y, z], axis=-1)
-
-
-def _rotation_vectors(R):
-    """Rotation matrices (..., 3, 3) -> rotation vectors (..., 3) (angle below π)."""
-    R = np.asarray(R, dtype=np.float64)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    axis = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
-                     R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    s = np.sin(angle)
-    small = s < 1e-9
-    scale = np.where(small, 0.5, angle / (2.0 * np.where(small, 1.0, s)))
-    return axis * scale[..., None]
-
-
-def _orthonormalize(R):
-    U, _, Vt = np.linalg.svd(R)
-    d = np.sign(np.linalg.det(U @ Vt))
-    U[..., :, 2] *= d[..., None]
-    return U @ Vt
-
-
-# ---------------------------------------------------------------------------
-# Skeletons and skinning
-
-
-@dataclass
-class Skeleton:
-    """A bone tree in armature space.
-
-    Attributes
-    ----------
-    names : list of str
-        Bone names, (b,).
-    parents : (b,) int64 array
-        Parent index of each bone, -1 for a root; parents come before children.
-    rest : (b, 4, 4) float64 array
-        Rest matrices (Blender's ``Bone.matrix_local``).
-    lengths : (b,) float64 array
-        Head-to-tail lengths (for drawing and for joint positions).
-    limits : (b, 3, 2) float64 array or None
-        Euler-XYZ [min, max] of each bone's local rotation in radians; NaN
-        where an axis is free.
-    """
-
-    names: list
-    parents: np.ndarray
-    rest: np.ndarray
-    lengths: np.ndarray
-    limits: np.ndarray = None
-
-    def __post_init__(self):
-        self.parents = np.asarray(self.parents, dtype=np.int64)
-        self.rest = np.asarray(self.rest, dtype=np.float64)
-        self.lengths = np.asarray(self.lengths, dtype=np.float64)
-        b = len(self.names)
-        if self.parents.shape != (b,) or self.rest.shape != (b, 4, 4) or self.lengths.shape != (b,):
-            raise SkinningError(f"skeleton of {b} bones has parents {self.parents.shape}, rest "
-                                f"{self.rest.shape}, lengths {self.lengths.shape}")
-        for i, p in enumerate(self.parents):
-            if p >= i:
-                raise SkinningError(f"bone {self.names[i]!r}: its parent {p} must come before it")
-        if self.limits is not None:
-            self.limits = np.asarray(self.limits, dtype=np.float64)
-            if self.limits.shape != (b, 3, 2):
-                raise SkinningError(f"joint limits need shape ({b}, 3, 2), got {self.limits.shape}")
-            bad = np.nonzero(self.limits[..., 0] > self.limits[..., 1])
-            if len(bad[0]):
-                i = bad[0][0]
-                raise SkinningError(f"bone {self.names[i]!r}: joint limit min > max on axis "
-                                    f"{'XYZ'[bad[1][0]]}")
-
-    @property
-    def count(self):
-        return len(self.names)
-
-    def index(self, name):
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise SkinningError(f"skeleton has no bone {name!r}") from None
-
-    def subtree(self):
-        """(b, b) bool: ``D[a, k]`` is True when bone ``k`` is ``a`` or below it."""
-        b = self.count
-        D = np.eye(b, dtype=bool)
-        for k in range(b):  # parents come first, so one pass fills every ancestor row
-            p = self.parents[k]
-            if p >= 0:
-                D[:, k] |= D[:, p]
-        return D
-
-    def relative_rest(self):
-        """(b, 4, 4): ``inv(rest[parent]) @ rest[b]`` (``rest[b]`` for roots)."""
-        rel = self.rest.copy()
-        has = self.parents >= 0
-        rel[has] = np.linalg.inv(self.rest[self.parents[has]]) @ self.rest[has]
-        return rel
-
-
-@dataclass
-class Pose:
-    """Local bone rotations (b, 3, 3) and the root translation (3,) in armature space."""
-
-    rotations: np.ndarray
-    translation: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    @classmethod
-    def rest(cls, skeleton):
-        return cls(np.tile(np.eye(3), (skeleton.count, 1, 1)), np.zeros(3))
-
-    def copy(self):
-        return Pose(self.rotations.copy(), np.array(self.translation, dtype=np.float64))
-
-
-def forward_kinematics(skeleton, pose):
-    """Posed bone matrices in armature space (Blender's ``PoseBone.matrix``).
-
-    Returns
-    -------
-    G : (b, 4, 4) float64 array
-    W : (b, 3, 3) float64 array
-        Rotation of each bone's rest frame under its posed parent (``G``'s
-        rotation without the bone's own local rotation): the frame in which
-        its local rotation acts.
-    """
-    rel = skeleton.relative_rest()
-    b = skeleton.count
-    G = np.empty((b, 4, 4))
-    W = np.empty((b, 3, 3))
-    for k in range(b):
-        basis = np.eye(4)
-        basis[:3, :3] = pose.rotations[k]
-        p = skeleton.parents[k]
-        frame = rel[k] if p < 0 else G[p] @ rel[k]
-        if p < 0:
-            # The root translation is in armature space: move the frame itself.
-            frame = frame.copy()
-            frame[:3, 3] += pose.translation
-        W[k] = frame[:3, :3]
-        G[k] = frame @ basis
-    return G, W
+# Skinning
 
 
 def skinning_matrices(skeleton, G):
@@ -301,7 +102,7 @@ class SkinnedModel:
     V_rest: np.ndarray
     F: np.ndarray
     weights: np.ndarray
-    skeleton: Skeleton
+    skeleton: object  # core.skeleton.Skeleton
 
     def __post_init__(self):
         self.V_rest = np.asarray(self.V_rest, dtype=np.float64)
@@ -531,7 +332,7 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
         # Prior towards the start rotations: offset o_b = log(R_b R0_b^T), which the
         # left-multiplied update exp(delta) R_b moves by delta to first order.
         mu = prior * (len(vi) / b) * (0.01 * height) ** 2
-        offset = _rotation_vectors(np.einsum("bij,bkj->bik", pose.rotations, start_rotations))
+        offset = matrix_to_rotvec(np.einsum("bij,bkj->bik", pose.rotations, start_rotations))
         prior_cols = np.concatenate([np.ones(3 * b, bool), np.zeros(3, bool)])[cols]
         H[prior_cols, prior_cols] += mu
         g[prior_cols] += mu * offset.ravel()[cols[:3 * b]]
@@ -549,13 +350,13 @@ def fit_pose(model, points, pose, *, point_normals=None, visibility=None, iterat
             full = np.zeros(3 * b + 3)
             full[cols] = step
             trial = pose.copy()
-            trial.rotations = _orthonormalize(axis_angle_to_matrix(full[:3 * b].reshape(b, 3))
-                                              @ pose.rotations)
+            trial.rotations, _ = polar(rotvec_to_matrix(full[:3 * b].reshape(b, 3))
+                                       @ pose.rotations)
             trial.rotations = _project_limits(trial.rotations, skeleton.limits, range(b))
             trial.translation = pose.translation + full[3 * b:]
             Vt = model.posed(trial)
             rt = np.einsum("ij,ij->i", Nn, Vt[vi] - P)
-            trial_offset = _rotation_vectors(np.einsum("bij,bkj->bik", trial.rotations,
+            trial_offset = matrix_to_rotvec(np.einsum("bij,bkj->bik", trial.rotations,
                                                        start_rotations))
             cost = float(np.sum(w * rt ** 2)) + mu * float(np.sum(trial_offset ** 2))
             if cost < cost0:

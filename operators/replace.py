@@ -62,6 +62,7 @@ from ..core.errors import InputError
 from ..bridge import armature as arm_io
 from ..bridge import compat
 from ..core import pose as core_pose
+from ..core.skeleton import pose_rotations
 from ..bridge.context import active_armature as _armature
 
 __all__ = ["JOINT_PREFIX", "ReplaceError", "ImageFrame", "image_frame", "joint_tree_of",
@@ -430,8 +431,7 @@ def pose_from_marks(arm_ob, image_ob, scale=None, objects=None, signs=None, tole
     joints_arm = joints_world @ Minv[:3, :3].T + Minv[:3, 3]
     # tree's bone order is the armature's (read_skeleton), so indices match.
     posed_heads, posed_tails = core_pose.bone_joint_positions(tree, joints_arm)
-    local, _ = core_pose.pose_rotations(skel.parents, skel.rest_matrices, skel.heads, skel.tails,
-                                        posed_heads, posed_tails)
+    local, _ = pose_rotations(skel, posed_heads, posed_tails)
     arm_io.apply_pose(arm_ob, local, root_translation=np.zeros(3), names=skel.names)
     return PoseResult(tree=tree, reconstruction=rec, frame=frame, marks=marks,
                       joints_world=joints_world, root_world=root_world, local_rotations=local,

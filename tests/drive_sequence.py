@@ -101,7 +101,8 @@ def scape_body(path):
     """
     from deformation_morph.core import humanoid
     from deformation_morph.core.meshfile import read_mesh
-    from deformation_morph.core.skinning import Skeleton, SkinnedModel
+    from deformation_morph.core.skeleton import Skeleton, bone_matrix
+    from deformation_morph.core.skinning import SkinnedModel
 
     mesh = read_mesh(str(path))
     V, (F, _) = mesh.V, mesh.triangles()
@@ -146,7 +147,7 @@ def scape_body(path):
     parents = [names.index(b[1]) if b[1] else -1 for b in humanoid.BONES]
     heads = np.array([joints[n][0] for n in names])
     tails = np.array([joints[n][1] for n in names])
-    rest = np.stack([humanoid.bone_matrix(h, t) for h, t in zip(heads, tails)])
-    skeleton = Skeleton(names, parents, rest, np.linalg.norm(tails - heads, axis=1))
+    rotations = np.stack([bone_matrix(h, t)[:3, :3] for h, t in zip(heads, tails)])
+    skeleton = Skeleton(names, parents, heads, tails, rotations)
     weights = humanoid.bone_distance_weights(V, heads, tails, blend=0.03)
     return SkinnedModel(V, F, weights, skeleton)

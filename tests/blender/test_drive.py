@@ -14,6 +14,7 @@ import pytest
 
 import drive_sequence
 from deformation_morph.core import humanoid, skinning
+from deformation_morph.core.skeleton import Pose
 from deformation_morph.core.closest import SurfaceQuery
 
 FRAMES = 6
@@ -80,7 +81,7 @@ def _check_replay(ext, arm, body, model, poses, directory, frame_start=1):
     angles, distances = [], []
     for i, truth in enumerate(poses):
         bpy.context.scene.frame_set(frame_start + i)
-        pose = skinning.Pose(armature_io.read_pose(arm))
+        pose = Pose(armature_io.read_pose(arm))
         angles.append(np.degrees(skinning.joint_angle_errors(pose, truth)).mean())
         d = core_depth.read_depth_png(f"{directory}/frame_{i + 1:04d}.png")
         points = view.frame(d, remove_floor=True)["points"]

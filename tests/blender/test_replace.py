@@ -28,7 +28,9 @@ import numpy as np
 import pytest
 from mathutils import Euler
 
+import pose_subject
 from dmtest import REPO
+from deformation_morph.core.rotation import axis_angle
 
 HEIGHT = 1.8
 PHOTO_SIZE = (160, 200)      # pixels: small, the masks are what is compared
@@ -59,10 +61,7 @@ def _mod(ext, name):
 
 
 def _axis_angle(axis, degrees):
-    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    a = math.radians(degrees)
-    return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+    return axis_angle(axis, math.radians(degrees))
 
 
 def _known_rotations(names):
@@ -139,9 +138,9 @@ def case(ext, tmp_path, photo_size, arm_transform):
     replace = _mod(ext, "operators.replace")
     scene = bpy.context.scene
 
-    names, parents, heads, tails, radii = core_pose.humanoid_skeleton(HEIGHT)
+    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
     arm_ob = arm_io.new_armature("Character", names, parents, heads, tails)
-    V, F, _ = core_pose.capsule_body(heads, tails, radii)
+    V, F, _ = pose_subject.capsule_body(heads, tails, radii)
     body = mesh_io.new_mesh_object("Body", V, F)
     if arm_transform is not None:
         location, degrees, scale = arm_transform
@@ -237,9 +236,9 @@ def test_distance_weights_fallback_binds_and_deforms(ext):
     mesh_io = _mod(ext, "bridge.mesh")
     core_pose = _mod(ext, "core.pose")
     vertex_groups = _mod(ext, "bridge.vertex_groups")
-    names, parents, heads, tails, radii = core_pose.humanoid_skeleton(HEIGHT)
+    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
     arm_ob = arm_io.new_armature("Rig", names, parents, heads, tails)
-    V, F, owner = core_pose.capsule_body(heads, tails, radii)
+    V, F, owner = pose_subject.capsule_body(heads, tails, radii)
     body = mesh_io.new_mesh_object("Body", V, F)
     assert arm_io.bind_mesh(body, arm_ob, 'DISTANCE') == 'DISTANCE'
     order = [b.name for b in arm_ob.data.bones]
@@ -284,7 +283,7 @@ def test_exact_marks_recover_joints_and_silhouette(case, tmp_path, arm_transform
           f"of the height")
     assert err.max() < 0.01
     # Posed by rotations only: the bones' rest (edit) positions are untouched.
-    names, parents, heads, tails, _ = case["core_pose"].humanoid_skeleton(HEIGHT)
+    names, parents, heads, tails, _ = pose_subject.humanoid_skeleton(HEIGHT)
     skel = case["arm_io"].read_skeleton(case["arm"])
     order = [names.index(n) for n in skel.names]
     assert np.allclose(skel.heads, heads[order], atol=1e-6)
@@ -545,10 +544,10 @@ def test_write_docs_image(case):
     _set_true_signs(case)
     arm_io, core_pose = case["arm_io"], case["core_pose"]
     mesh_io = importlib.import_module(case["replace"].__name__.rsplit(".", 2)[0] + ".bridge.mesh")
-    names, parents, heads, tails, radii = core_pose.humanoid_skeleton(HEIGHT)
+    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
     # The character: the capsule body without its head capsule, and the cat's head.
     case["body"].hide_render = True
-    V, F, owner = core_pose.capsule_body(heads, tails, radii)
+    V, F, owner = pose_subject.capsule_body(heads, tails, radii)
     head = names.index("head")
     F = F[owner[F[:, 0]] != head]
     body = mesh_io.new_mesh_object("Character Body", V, F)

@@ -7,7 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+import pose_subject
 from deformation_morph.core import pose
+from deformation_morph.core.rotation import axis_angle
+from deformation_morph.core.skeleton import Pose, Skeleton, pose_rotations, posed_joints
 
 
 def rest_frames(heads, tails):
@@ -20,12 +23,6 @@ def rest_frames(heads, tails):
         x /= np.linalg.norm(x)
         out.append(np.stack([x, y, np.cross(x, y)], axis=1))
     return np.array(out)
-
-
-def axis_angle(axis, angle):
-    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
 
 def random_pose(seed, n, in_plane_spine=True, max_angle=0.7):
@@ -41,15 +38,16 @@ def random_pose(seed, n, in_plane_spine=True, max_angle=0.7):
 
 @pytest.fixture
 def humanoid():
-    names, parents, heads, tails, radii = pose.humanoid_skeleton(1.8)
+    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(1.8)
     R = rest_frames(heads, tails)
     tree = pose.joint_tree(names, parents, heads, tails)
-    return dict(names=names, parents=parents, heads=heads, tails=tails, R=R, tree=tree)
+    return dict(names=names, parents=parents, heads=heads, tails=tails, R=R, tree=tree,
+                skeleton=Skeleton(names, parents, heads, tails, R))
 
 
 def posed_camera_joints(h, local):
     """Joints of a posed humanoid seen from the front: x right, y up, z toward the viewer."""
-    H, T, _ = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], local)
+    H, T, _ = posed_joints(h["skeleton"], Pose(local))
     tree = h["tree"]
     J = np.zeros((tree.n_joints, 3))
     J[tree.head_joint] = H
@@ -294,7 +292,7 @@ def test_any_tree_a_branching_chain():
     R = rest_frames(heads, tails)
     local = random_pose(5, len(names), in_plane_spine=False, max_angle=1.0)
     local[0] = np.eye(3)
-    H, T, _ = pose.forward_kinematics(parents, R, heads, tails, local)
+    H, T, _ = posed_joints(Skeleton(names, parents, heads, tails, R), Pose(local))
     J = np.zeros((tree.n_joints, 3))
     J[tree.head_joint], J[tree.tail_joint] = H, T
     J -= J[tree.root_joint]
@@ -306,9 +304,9 @@ def test_any_tree_a_branching_chain():
 def test_rotations_reproduce_the_joints(humanoid, seed):
     h = humanoid
     local = random_pose(seed, len(h["names"]), in_plane_spine=False, max_angle=1.2)
-    H, T, Q = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], local)
-    got, Qgot = pose.pose_rotations(h["parents"], h["R"], h["heads"], h["tails"], H, T)
-    H2, T2, _ = pose.forward_kinematics(h["parents"], h["R"], h["heads"], h["tails"], got)
+    H, T, Q = posed_joints(h["skeleton"], Pose(local))
+    got, Qgot = pose_rotations(h["skeleton"], H, T)
+    H2, T2, _ = posed_joints(h["skeleton"], Pose(got))
     assert np.abs(H2 - H).max() < 1e-9 and np.abs(T2 - T).max() < 1e-9
     # Rotations are proper.
     assert np.allclose(np.einsum("bij,bkj->bik", got, got), np.eye(3), atol=1e-9)
@@ -325,7 +323,7 @@ def test_a_single_bone_swings_minimally(humanoid):
     i = h["names"].index("forearm.L")
     H, T = h["heads"].copy(), h["tails"].copy()
     T[i] = H[i] + np.array([0.0, -0.26, 0.0])  # point forward instead of sideways
-    local, _ = pose.pose_rotations(h["parents"], h["R"], h["heads"], h["tails"], H, T)
+    local, _ = pose_rotations(h["skeleton"], H, T)
     others = np.delete(np.arange(len(local)), i)
     assert np.allclose(local[others], np.eye(3), atol=1e-12)
     w, v = np.linalg.eig(local[i])
@@ -334,16 +332,9 @@ def test_a_single_bone_swings_minimally(humanoid):
     assert np.isclose(np.degrees(np.arccos((np.trace(local[i]) - 1) / 2)), 90.0)
 
 
-def test_rotation_between_opposite_and_equal():
-    for u, v in [([1, 0, 0], [-1, 0, 0]), ([0, 0, 1], [0, 0, 1]), ([1, 2, 3], [-3, 1, 0.5])]:
-        R = pose.rotation_between(u, v)
-        assert np.allclose(R @ (np.array(u) / np.linalg.norm(u)), np.array(v) / np.linalg.norm(v))
-        assert np.isclose(np.linalg.det(R), 1.0)
-
-
 def test_capsule_body_is_closed_and_outward(humanoid):
-    V, F, owner = pose.capsule_body(humanoid["heads"], humanoid["tails"],
-                                    np.full(len(humanoid["names"]), 0.05))
+    V, F, owner = pose_subject.capsule_body(humanoid["heads"], humanoid["tails"],
+                                            np.full(len(humanoid["names"]), 0.05))
     assert owner.max() == len(humanoid["names"]) - 1 and len(owner) == len(V)
     # Closed: every edge used twice, once each way.
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])

@@ -137,3 +137,42 @@ def test_consistent_signs_survive_noisy_items():
     clean = ~noisy[pairs[:, 0]] & ~noisy[pairs[:, 1]]
     dots = np.sum(qc[pairs[clean, 0]] * qc[pairs[clean, 1]], axis=1)
     assert (dots > 0).all()
+
+
+def test_exp_and_log_are_inverse_up_to_and_at_a_half_turn():
+    rng = np.random.default_rng(7)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    # Small angles, ordinary ones, and the last microradians before 180°.
+    angles = np.concatenate([[0.0, 1e-9, 1e-4], rng.uniform(0, np.pi, 193),
+                             np.pi - np.array([1e-3, 1e-6, 1e-9, 1e-12])])[:200]
+    w = axes * angles[:, None]
+    R = rotation.rotvec_to_matrix(w)
+    for k in range(0, 200, 37):
+        assert np.allclose(R[k], axis_angle(axes[k], angles[k]), atol=1e-12)
+    back = rotation.matrix_to_rotvec(R)
+    assert np.abs(back - w).max() < 1e-9
+    # At exactly 180° the axis is kept (either sign is the same rotation).
+    half = rotation.matrix_to_rotvec(axis_angle([1.0, 2.0, -2.0], np.pi))
+    assert np.allclose(np.abs(half), np.pi * np.abs([1, 2, -2]) / 3, atol=1e-12)
+
+
+def test_left_jacobian_of_the_exponential():
+    rng = np.random.default_rng(8)
+    w = rng.normal(size=(20, 3))
+    R, J = rotation.exp_and_left_jacobian(w)
+    assert np.allclose(R, rotation.rotvec_to_matrix(w), atol=1e-14)
+    d = 1e-6 * rng.normal(size=(20, 3))
+    turn = rotation.rotvec_to_matrix(w + d) @ np.swapaxes(R, 1, 2)
+    assert np.abs(rotation.matrix_to_rotvec(turn) - np.einsum("kij,kj->ki", J, d)).max() < 1e-11
+
+
+def test_rotation_between_and_euler_angles():
+    for u, v in ([1, 0, 0], [-1, 0, 0]), ([0, 0, 1], [0, 0, 1]), ([1, 2, 3], [-3, 1, 0.5]):
+        R = rotation.rotation_between(u, v)
+        assert np.allclose(R @ (np.array(u) / np.linalg.norm(u)), np.array(v) / np.linalg.norm(v))
+        assert np.isclose(np.linalg.det(R), 1.0)
+    e = np.array([0.3, -0.7, 1.1])
+    Rx, Ry, Rz = (axis_angle(np.eye(3)[i], a) for i, a in enumerate(e))
+    assert np.allclose(rotation.euler_xyz_to_matrix(e), Rz @ Ry @ Rx, atol=1e-12)
+    assert np.allclose(rotation.matrix_to_euler_xyz(Rz @ Ry @ Rx), e, atol=1e-12)

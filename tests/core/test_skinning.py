@@ -13,30 +13,32 @@ import pytest
 import drive_sequence
 from deformation_morph.core import depth as core_depth
 from deformation_morph.core import humanoid, skinning
+from deformation_morph.core.rotation import euler_xyz_to_matrix, matrix_to_euler_xyz, rotvec_to_matrix
+from deformation_morph.core.skeleton import Pose, Skeleton, SkeletonError, forward_kinematics
 from deformation_morph.core.closest import SurfaceQuery
 
 
 def test_euler_and_axis_angle():
     rng = np.random.default_rng(0)
     e = rng.uniform(-1.4, 1.4, size=(50, 3))
-    R = skinning.euler_xyz_to_matrix(e)
+    R = euler_xyz_to_matrix(e)
     np.testing.assert_allclose(R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape),
                                atol=1e-12)
-    np.testing.assert_allclose(skinning.matrix_to_euler_xyz(R), e, atol=1e-10)
+    np.testing.assert_allclose(matrix_to_euler_xyz(R), e, atol=1e-10)
     # XYZ order: X applied first, R = Rz Ry Rx.
-    Rx, Ry, Rz = (skinning.axis_angle_to_matrix(np.eye(3)[i] * a) for i, a in enumerate(e[0]))
+    Rx, Ry, Rz = (rotvec_to_matrix(np.eye(3)[i] * a) for i, a in enumerate(e[0]))
     np.testing.assert_allclose(R[0], Rz @ Ry @ Rx, atol=1e-12)
 
 
 def test_rest_pose_is_identity_and_children_turn_about_their_heads():
     model = humanoid.humanoid(0.6)
     sk = model.skeleton
-    np.testing.assert_allclose(model.posed(skinning.Pose.rest(sk)), model.V_rest, atol=1e-12)
-    pose = skinning.Pose.rest(sk)
+    np.testing.assert_allclose(model.posed(Pose.rest(sk)), model.V_rest, atol=1e-12)
+    pose = Pose.rest(sk)
     k = sk.index("forearm.L")
-    pose.rotations[k] = skinning.euler_xyz_to_matrix([0, 0, -1.0])
-    G, _ = skinning.forward_kinematics(sk, pose)
-    G0, _ = skinning.forward_kinematics(sk, skinning.Pose.rest(sk))
+    pose.rotations[k] = euler_xyz_to_matrix([0, 0, -1.0])
+    G, _ = forward_kinematics(sk, pose)
+    G0, _ = forward_kinematics(sk, Pose.rest(sk))
     np.testing.assert_allclose(G[k, :3, 3], G0[k, :3, 3], atol=1e-12)  # the elbow stays put
     hand = sk.index("hand.L")
     assert np.linalg.norm(G[hand, :3, 3] - G0[hand, :3, 3]) > 0.1  # the hand swings with it
@@ -52,8 +54,8 @@ def test_rest_pose_is_identity_and_children_turn_about_their_heads():
 
 def test_bad_skeletons_and_weights_are_refused():
     sk = humanoid.humanoid_skeleton()
-    with pytest.raises(skinning.SkinningError, match="must come before"):
-        skinning.Skeleton(["a", "b"], [1, -1], np.tile(np.eye(4), (2, 1, 1)), [1, 1])
+    with pytest.raises(SkeletonError, match="must come before"):
+        Skeleton.from_rest(["a", "b"], [1, -1], np.tile(np.eye(4), (2, 1, 1)), [1, 1])
     with pytest.raises(skinning.SkinningError, match="weights have shape"):
         skinning.SkinnedModel(np.zeros((4, 3)), np.array([[0, 1, 2]]), np.ones((4, 3)), sk)
     with pytest.raises(skinning.SkinningError, match="no bone weight"):
@@ -70,7 +72,7 @@ def _fit_and_measure(tmp_path, model, poses, **noise):
         frame["visibility"] = view.visibility(model.F)
         frames.append(frame)
     done = []
-    fitted, reports = skinning.fit_sequence(model, frames, skinning.Pose.rest(model.skeleton),
+    fitted, reports = skinning.fit_sequence(model, frames, Pose.rest(model.skeleton),
                                             progress=lambda i, r: done.append(i))
     assert done == list(range(1, len(poses) + 1))
     angle, distance = [], []
@@ -109,15 +111,15 @@ def test_joint_limits_hold_and_locked_axes_stay_locked(tmp_path):
     model = humanoid.humanoid(0.6)
     sk = model.skeleton
     # Ask for a knee bent the wrong way (forwards): the hinge limit keeps it at >= 0.
-    truth = skinning.Pose.rest(sk)
-    truth.rotations[sk.index("shin.L")] = skinning.euler_xyz_to_matrix([-0.3, 0, 0])
+    truth = Pose.rest(sk)
+    truth.rotations[sk.index("shin.L")] = euler_xyz_to_matrix([-0.3, 0, 0])
     free = humanoid.humanoid(0.6, limits=False)
     view = drive_sequence.view()
     frame = view.frame(view.render(free.posed(truth), free.F))
-    pose, _ = skinning.fit_pose(model, frame["points"], skinning.Pose.rest(sk),
+    pose, _ = skinning.fit_pose(model, frame["points"], Pose.rest(sk),
                                 point_normals=frame["point_normals"],
                                 visibility=view.visibility(model.F))
-    euler = skinning.matrix_to_euler_xyz(pose.rotations)
+    euler = matrix_to_euler_xyz(pose.rotations)
     lim = sk.limits
     limited = np.isfinite(lim[..., 0])
     assert np.all(euler[limited] >= lim[..., 0][limited] - 1e-9)
@@ -146,7 +148,7 @@ def test_cancel_between_frames_keeps_the_frames_done(tmp_path):
 def test_an_empty_frame_is_an_error():
     model = humanoid.humanoid(0.6)
     with pytest.raises(skinning.SkinningError, match="only 3 depth points"):
-        skinning.fit_pose(model, np.zeros((3, 3)), skinning.Pose.rest(model.skeleton))
+        skinning.fit_pose(model, np.zeros((3, 3)), Pose.rest(model.skeleton))
 
 
 def test_fit_drives_scape_mesh000_with_automatic_weights(tmp_path):
@@ -167,7 +169,7 @@ def test_a_wall_left_in_the_points_is_out_of_reach(tmp_path):
     d = view.render(model.posed(truth), model.F)
     d[d == 0] = 4.5  # no foreground threshold: the wall stays in the cloud
     frame = view.frame(d)
-    pose, report = skinning.fit_pose(model, frame["points"], skinning.Pose.rest(model.skeleton),
+    pose, report = skinning.fit_pose(model, frame["points"], Pose.rest(model.skeleton),
                                      point_normals=frame["point_normals"],
                                      visibility=view.visibility(model.F))
     assert report.points < 0.2 * len(frame["points"])  # the body, not the wall
