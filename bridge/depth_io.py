@@ -1,10 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Depth driving in Blender: depth images, cameras, skinned models and keyframes.
 
-- :func:`read_depth_image` reads a frame: 16-bit PNG in millimetres through
-  :mod:`core.depth`'s own decoder, float EXR in metres through
-  ``bpy.data.images`` (its first channel; Blender stores rows bottom-up, so
-  they are flipped to the image's top-down order).
+- :func:`read_depth_image` reads a frame, 16-bit PNG in millimetres or
+  float EXR in metres, through Blender's image loader (its first channel,
+  rows top first).
 - :func:`camera_view` turns a Blender camera (or given intrinsics and the
   camera's placement) into a :class:`core.depth.View` in armature space.
 - :func:`skinned_model` reads a mesh bound to an armature (its base mesh,
@@ -29,6 +28,7 @@ from ..core import skinning as core_skinning
 from ..core.errors import InputError
 from ..core.skeleton import Pose
 from . import armature as armature_io
+from . import images
 from . import vertex_groups
 
 __all__ = ["DriveError", "read_depth_image", "write_depth_exr", "camera_view", "skinned_model",
@@ -45,31 +45,28 @@ class DriveError(InputError):
 def read_depth_image(path):
     """One depth frame -> (H, W) float64 metres, 0 where nothing was measured.
 
-    ``.png``: 16-bit greyscale in millimetres. ``.exr``: float metres in the
-    first channel; infinite or negative values count as no reading.
+    ``.png``: 16-bit greyscale in millimetres; ``.exr``: float metres in the
+    first channel, infinite or negative values counting as no reading. Both
+    through Blender's image loader: on frames that libpng wrote with row
+    filters (most sensors' tools) it is several times faster than the
+    pure-Python decoder of :mod:`core.png`, which serves where there is no
+    Blender.
     """
     ext = os.path.splitext(path)[1].lower()
     if not os.path.isfile(path):
         raise core_depth.DepthError(f"{path}: no such file")
-    if ext == ".png":
-        return core_depth.read_depth_png(path)
-    if ext != ".exr":
+    if ext not in (".png", ".exr"):
         raise core_depth.DepthError(f"{path}: depth frames must be .png (16-bit mm) or .exr (m)")
     try:
-        image = bpy.data.images.load(path, check_existing=False)
-    except RuntimeError as exc:
-        raise core_depth.DepthError(f"{path}: Blender cannot read it ({exc})") from None
-    try:
-        image.colorspace_settings.is_data = True  # depths, not colours: no view transform
-        width, height = image.size
-        channels = image.channels
-        if width == 0 or height == 0:
-            raise core_depth.DepthError(f"{path}: empty image")
-        pixels = np.empty(width * height * channels, dtype=np.float32)
-        image.pixels.foreach_get(pixels)
-    finally:
-        bpy.data.images.remove(image)
-    depth = pixels.reshape(height, width, channels)[::-1, :, 0].astype(np.float64)
+        pixels, is_float = images.read_image_file(path)
+    except images.ImageError as exc:
+        raise core_depth.DepthError(str(exc)) from None
+    depth = pixels[..., 0].astype(np.float64)
+    if ext == ".png":
+        if not is_float:
+            raise core_depth.DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; "
+                                        "need 16-bit greyscale")
+        return np.rint(depth * 65535.0) * 0.001
     depth[~np.isfinite(depth) | (depth < 0)] = 0.0
     return np.ascontiguousarray(depth)
 
@@ -79,19 +76,9 @@ def write_depth_exr(path, depth):
 
     Full float, not half: half floats step by 2 mm at 4 m."""
     depth = np.asarray(depth, dtype=np.float32)
-    height, width = depth.shape
-    image = bpy.data.images.new("dmorph_depth_out", width, height, alpha=False, float_buffer=True)
-    try:
-        image.colorspace_settings.is_data = True
-        image.use_half_precision = False
-        rgba = np.ones((height, width, 4), dtype=np.float32)
-        rgba[..., :3] = depth[::-1, :, None]
-        image.pixels.foreach_set(rgba.ravel())
-        image.filepath_raw = path
-        image.file_format = 'OPEN_EXR'
-        image.save()
-    finally:
-        bpy.data.images.remove(image)
+    rgba = np.ones(depth.shape + (4,), dtype=np.float32)
+    rgba[..., :3] = depth[::-1, :, None]
+    images.save_image(rgba, path, 'OPEN_EXR', data=True)
 
 
 def camera_view(arm_ob, scene, camera=None, intrinsics=None, size=None):

@@ -5,7 +5,7 @@ Blender ships no matplotlib and the extension must not bundle it, and
 rendering a chart through Blender would tie the command line to a scene and
 a render engine (seconds per picture in software GL). So this module is a
 tiny rasteriser on a numpy RGB array (rectangles, lines, discs and a 5x7
-bitmap font drawn here) plus a PNG writer built on zlib and struct. It runs
+bitmap font drawn here), saved by :mod:`core.png`. It runs
 the same in Blender's Python, in the venv and in a plain Python with numpy.
 
 Two charts:
@@ -17,15 +17,12 @@ Two charts:
   each point labelled and coloured by group.
 """
 
-import struct
-import zlib
-
 import numpy as np
+
+from .png import write_png
 
 __all__ = [
     "Canvas",
-    "write_png",
-    "read_png",
     "distance_bar_chart",
     "beta_scatter_chart",
     "analysis_charts",
@@ -238,91 +235,6 @@ class Canvas:
 
     def save(self, path):
         write_png(path, self.pixels)
-
-
-def write_png(path, pixels):
-    """Write an (h, w, 3) or (h, w, 4) uint8 array as a PNG file.
-
-    Filter type 0 on every row and zlib level 9: charts are mostly flat
-    colour, which deflate packs well without the per-row filters.
-    """
-    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
-    if pixels.ndim != 3 or pixels.shape[2] not in (3, 4):
-        raise ValueError(f"write_png needs an (h, w, 3|4) array, got shape {pixels.shape}")
-    h, w, c = pixels.shape
-    raw = np.zeros((h, 1 + w * c), dtype=np.uint8)
-    raw[:, 1:] = pixels.reshape(h, w * c)
-
-    def chunk(kind, data):
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-
-    colour_type = 2 if c == 3 else 6
-    header = struct.pack(">IIBBBBB", w, h, 8, colour_type, 0, 0, 0)
-    with open(path, "wb") as fh:
-        fh.write(b"\x89PNG\r\n\x1a\n")
-        fh.write(chunk(b"IHDR", header))
-        fh.write(chunk(b"IDAT", zlib.compress(raw.tobytes(), 9)))
-        fh.write(chunk(b"IEND", b""))
-
-
-def read_png(path):
-    """Read back a PNG made by :func:`write_png` (8-bit RGB/RGBA, any filter
-    type, no interlace); checks the signature and every chunk's CRC.
-
-    Returns
-    -------
-    (h, w, c) uint8 array
-    """
-    with open(path, "rb") as fh:
-        data = fh.read()
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
-        raise ValueError(f"{path}: not a PNG file (bad signature)")
-    pos, idat, header = 8, [], None
-    while pos < len(data):
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + length]
-        (crc,) = struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])
-        if zlib.crc32(kind + body) & 0xFFFFFFFF != crc:
-            raise ValueError(f"{path}: chunk {kind!r} has a bad CRC")
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-        elif kind == b"IEND":
-            break
-        pos += 12 + length
-    if header is None:
-        raise ValueError(f"{path}: no IHDR chunk")
-    w, h, depth, colour_type, _, _, interlace = header
-    if depth != 8 or colour_type not in (2, 6) or interlace:
-        raise ValueError(f"{path}: only 8-bit RGB/RGBA without interlace is read here")
-    c = 3 if colour_type == 2 else 4
-    raw = np.frombuffer(zlib.decompress(b"".join(idat)), dtype=np.uint8).reshape(h, 1 + w * c)
-    out = np.zeros((h, w * c), dtype=np.int32)
-    prev = np.zeros(w * c, dtype=np.int32)
-    for y in range(h):
-        kind, line = raw[y, 0], raw[y, 1:].astype(np.int32)
-        if kind == 0:
-            row = line
-        elif kind == 2:
-            row = (line + prev) & 255
-        else:  # Sub, Average, Paeth need a left-to-right scan.
-            row = np.zeros_like(line)
-            for i in range(len(line)):
-                a = row[i - c] if i >= c else 0
-                b, cc = prev[i], prev[i - c] if i >= c else 0
-                if kind == 1:
-                    pred = a
-                elif kind == 3:
-                    pred = (a + b) // 2
-                else:
-                    p = a + b - cc
-                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - cc)
-                    pred = a if pa <= pb and pa <= pc else (b if pb <= pc else cc)
-                row[i] = (line[i] + pred) & 255
-        out[y], prev = row, row
-    return out.astype(np.uint8).reshape(h, w, c)
 
 
 def _nice_step(span, target=5):

@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Depth images to point clouds (DESIGN §3.10, "driven by depth").
+"""Depth images to point clouds, for a character driven by a depth camera.
 
 A depth frame is an (H, W) float64 array of depths in metres along the
 camera's optical axis (not ray lengths), 0 where the sensor gave nothing.
@@ -9,9 +9,9 @@ pixel ``(u, v)`` = (column, row) with its centre at integer coordinates. A
 point ``X = (x, y, z)`` lands on ``u = fx x / z + cx``, ``v = fy y / z + cy``.
 (Blender cameras look down their -Z with +Y up; the bridge flips Y and Z.)
 
-Frames come as 16-bit greyscale PNGs in millimetres (read here by a small
-zlib/struct decoder, no imaging library needed) or float EXRs in metres
-(read through Blender in ``bridge.depth_io``). :func:`render_depth` is an
+Frames come as 16-bit greyscale PNGs in millimetres (:mod:`core.png`; inside
+Blender the bridge reads them through Blender's image loader) or float EXRs
+in metres (read through Blender in ``bridge.depth_io``). :func:`render_depth` is an
 exact z-buffer ray cast of a triangle mesh through the same intrinsics:
 what a perfect sensor would see, used to make test sequences and to know
 which model vertices the camera sees.
@@ -19,19 +19,16 @@ which model vertices the camera sees.
 
 import os
 import re
-import struct
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import InputError
+from .png import read_png, write_png
 
 __all__ = [
     "DepthError",
     "Intrinsics",
-    "read_png16",
-    "write_png16",
     "read_depth_png",
     "write_depth_png",
     "depth_frame_paths",
@@ -45,7 +42,6 @@ __all__ = [
     "View",
 ]
 
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DEPTH_EXTENSIONS = (".png", ".exr")
 
 
@@ -121,146 +117,17 @@ class Intrinsics:
 
 
 # ---------------------------------------------------------------------------
-# 16-bit PNG
-
-
-def _chunks(data, path):
-    if data[:8] != PNG_SIGNATURE:
-        raise DepthError(f"{path}: not a PNG file")
-    pos = 8
-    while pos + 8 <= len(data):
-        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
-        body = data[pos + 8:pos + 8 + length]
-        if len(body) != length:
-            raise DepthError(f"{path}: truncated PNG chunk {kind!r}")
-        yield kind, body
-        pos += 12 + length
-        if kind == b"IEND":
-            return
-    raise DepthError(f"{path}: PNG ends without IEND")
-
-
-def _unfilter(raw, height, stride, bpp, path):
-    """Undo the PNG row filters (none, sub, up, average, Paeth) -> (height, stride) uint8."""
-    rows = np.frombuffer(raw, dtype=np.uint8)
-    if len(rows) != height * (stride + 1):
-        raise DepthError(f"{path}: image data has {len(rows)} bytes, "
-                         f"expected {height * (stride + 1)}")
-    rows = rows.reshape(height, stride + 1)
-    kinds, rows = rows[:, 0], rows[:, 1:].astype(np.int32)
-    out = np.zeros((height, stride), dtype=np.int32)
-    previous = np.zeros(stride, dtype=np.int32)
-    for r in range(height):
-        kind, line = kinds[r], rows[r]
-        if kind == 0:
-            cur = line
-        elif kind == 2:
-            cur = (line + previous) & 0xFF
-        elif kind in (1, 3, 4):
-            # Left-dependent filters. Sub is a running sum per interleaved byte lane;
-            # Average and Paeth also mix in the row above, so they run byte by byte.
-            cur = line.copy()
-            if kind == 1:
-                cur = cur.reshape(-1, bpp)
-                cur = np.cumsum(cur, axis=0).reshape(-1) & 0xFF
-            else:
-                cur = np.frombuffer(_unfilter_sequential(kind, line.astype(np.uint8).tobytes(),
-                                                         previous.astype(np.uint8).tobytes(), bpp),
-                                    dtype=np.uint8).astype(np.int32)
-        else:
-            raise DepthError(f"{path}: unknown PNG filter type {kind} in row {r}")
-        out[r] = cur
-        previous = cur
-    return out.astype(np.uint8)
-
-
-def _unfilter_sequential(kind, line, previous, bpp):
-    """Average (3) and Paeth (4) rows on plain bytes: each byte needs the decoded one to its
-    left, so this is a loop; on Python ints it runs about 6x faster than on numpy scalars."""
-    out = bytearray(line)
-    n = len(out)
-    if kind == 3:
-        for i in range(bpp):
-            out[i] = (out[i] + (previous[i] >> 1)) & 0xFF
-        for i in range(bpp, n):
-            out[i] = (out[i] + ((out[i - bpp] + previous[i]) >> 1)) & 0xFF
-        return bytes(out)
-    for i in range(bpp):  # Paeth with no left neighbour predicts from above
-        out[i] = (out[i] + previous[i]) & 0xFF
-    for i in range(bpp, n):
-        a, b, c = out[i - bpp], previous[i], previous[i - bpp]
-        p = a + b - c
-        pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
-        out[i] = (out[i] + (a if pa <= pb and pa <= pc else (b if pb <= pc else c))) & 0xFF
-    return bytes(out)
-
-
-def read_png16(path):
-    """A greyscale PNG as an integer array.
-
-    Parameters
-    ----------
-    path : str
-
-    Returns
-    -------
-    image : (H, W) uint16 (16-bit files) or uint8 (8-bit files) array
-        Colour PNGs give their first channel; alpha is dropped.
-    """
-    with open(path, "rb") as fh:
-        data = fh.read()
-    header, idat = None, []
-    for kind, body in _chunks(data, path):
-        if kind == b"IHDR":
-            header = struct.unpack(">IIBBBBB", body)
-        elif kind == b"IDAT":
-            idat.append(body)
-    if header is None:
-        raise DepthError(f"{path}: PNG has no IHDR chunk")
-    width, height, depth, colour, _compression, _filter, interlace = header
-    if interlace:
-        raise DepthError(f"{path}: interlaced PNGs are not supported; save without interlacing")
-    channels = {0: 1, 2: 3, 4: 2, 6: 4}.get(colour)
-    if channels is None or depth not in (8, 16):
-        raise DepthError(f"{path}: PNG colour type {colour} at {depth} bits is not a depth image "
-                         "(need 8- or 16-bit greyscale)")
-    bytes_per_sample = depth // 8
-    bpp = channels * bytes_per_sample
-    try:
-        raw = zlib.decompress(b"".join(idat))
-    except zlib.error as exc:
-        raise DepthError(f"{path}: corrupt PNG image data ({exc})") from None
-    pixels = _unfilter(raw, height, width * bpp, bpp, path)
-    if depth == 16:
-        samples = pixels.reshape(height, width * channels, 2).astype(np.uint16)
-        samples = (samples[..., 0] << 8) | samples[..., 1]
-    else:
-        samples = pixels
-    return samples.reshape(height, width, channels)[..., 0].copy()
-
-
-def write_png16(path, image):
-    """Write an (H, W) uint16 array as a 16-bit greyscale PNG (no filtering)."""
-    image = np.asarray(image)
-    if image.ndim != 2:
-        raise DepthError(f"{path}: a depth PNG needs a 2-D array, got shape {image.shape}")
-    height, width = image.shape
-    rows = image.astype(">u2").view(np.uint8).reshape(height, width * 2)
-    raw = np.concatenate([np.zeros((height, 1), np.uint8), rows], axis=1).tobytes()
-
-    def chunk(kind, body):
-        return (struct.pack(">I", len(body)) + kind + body
-                + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF))
-
-    header = struct.pack(">IIBBBBB", width, height, 16, 0, 0, 0, 0)
-    with open(path, "wb") as fh:
-        fh.write(PNG_SIGNATURE + chunk(b"IHDR", header)
-                 + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
+# Depth frames
 
 
 def read_depth_png(path, scale=0.001):
-    """A 16-bit depth PNG in millimetres -> (H, W) float64 metres (0 = no reading)."""
-    image = read_png16(path)
+    """A 16-bit depth PNG in millimetres -> (H, W) float64 metres (0 = no reading).
+
+    Colour PNGs give their first channel; alpha is dropped.
+    """
+    image = read_png(path)
+    if image.ndim == 3:
+        image = image[..., 0]
     if image.dtype != np.uint16:
         raise DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; "
                          "need 16-bit greyscale")
@@ -273,7 +140,7 @@ def write_depth_png(path, depth, scale=0.001):
     mm = np.where(np.isfinite(depth) & (depth > 0), np.rint(depth / scale), 0)
     if mm.max(initial=0) > 65535:
         raise DepthError(f"{path}: depth {depth.max():.3f} m does not fit 16-bit millimetres")
-    write_png16(path, mm.astype(np.uint16))
+    write_png(path, mm.astype(np.uint16))
 
 
 def depth_frame_paths(directory):

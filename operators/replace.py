@@ -61,6 +61,7 @@ from mathutils import Matrix
 from ..core.errors import InputError
 from ..bridge import armature as arm_io
 from ..bridge import compat
+from ..bridge.images import image_pixels, save_png
 from ..core import pose as core_pose
 from ..core.skeleton import pose_rotations
 from ..bridge.context import active_armature as _armature
@@ -490,39 +491,6 @@ def place_camera(scene, result, name=CAMERA_NAME, distance=None):
 
 # ---------------------------------------------------------------------------
 # Rendering and compositing
-
-
-def image_pixels(image):
-    """RGBA pixels (h, w, 4) float32 of a Blender image, as stored, bottom row first."""
-    w, h = (int(x) for x in image.size)
-    channels = int(image.channels)
-    buf = np.empty(w * h * channels, dtype=np.float32)
-    image.pixels.foreach_get(buf)
-    buf = buf.reshape(h, w, channels)
-    if channels == 4:
-        return buf
-    out = np.ones((h, w, 4), dtype=np.float32)
-    out[..., :min(channels, 3)] = buf[..., :3]
-    if channels == 1:
-        out[..., 1] = out[..., 2] = out[..., 0]
-    return out
-
-
-def save_png(rgba, path):
-    """Write pixels (h, w, 4) in [0, 1], bottom row first, as an 8-bit RGBA PNG."""
-    rgba = np.clip(np.asarray(rgba, dtype=np.float32), 0.0, 1.0)
-    h, w = rgba.shape[:2]
-    path = os.path.abspath(path)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    image = bpy.data.images.new("dm_replace_out", w, h, alpha=True)
-    try:
-        image.pixels.foreach_set(rgba.ravel())
-        image.filepath_raw = path
-        image.file_format = 'PNG'
-        image.save()
-    finally:
-        bpy.data.images.remove(image)
-    return path
 
 
 def alpha_over(foreground, background):

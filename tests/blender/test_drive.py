@@ -121,6 +121,36 @@ def test_exr_frames_read_in_metres(ext, tmp_path):
     np.testing.assert_allclose(back, d, rtol=1e-6, atol=0)  # full float, top row first
 
 
+def test_png_frames_through_blender_match_the_python_decoder(ext, tmp_path):
+    """Blender's loader reads the 16-bit millimetres exactly, from the core's
+    unfiltered files and from libpng's filtered ones; 8-bit PNGs are refused."""
+    from deformation_morph.core import png
+
+    depth_io = _bridge(ext, "depth_io")
+    rng = np.random.default_rng(3)
+    v, u = np.mgrid[0:48, 0:64]
+    mm = (1500 + 7 * u + 5 * v + rng.integers(0, 90, size=u.shape)).astype(np.uint16)
+    mm[10:20, 5:30] = 0
+    ours = tmp_path / "ours.png"
+    png.write_png(ours, mm)
+    image = bpy.data.images.new("libpng", 64, 48, float_buffer=True)
+    image.colorspace_settings.is_data = True
+    rgba = np.ones((48, 64, 4), np.float32)
+    rgba[..., :3] = (mm[::-1] / 65535.0)[..., None]
+    image.pixels.foreach_set(rgba.ravel())
+    settings = bpy.context.scene.render.image_settings
+    settings.file_format, settings.color_depth, settings.color_mode = 'PNG', '16', 'BW'
+    filtered = tmp_path / "libpng.png"
+    image.save_render(str(filtered), scene=bpy.context.scene)
+    bpy.data.images.remove(image)
+    assert np.array_equal(png.read_png(filtered), mm)      # a real 16-bit grey PNG
+    for path in (ours, filtered):
+        np.testing.assert_array_equal(depth_io.read_depth_image(str(path)), mm * 0.001)
+    png.write_png(tmp_path / "eight.png", mm.astype(np.uint8))
+    with pytest.raises(ext.core.depth.DepthError, match="8-bit PNG cannot hold millimetre"):
+        depth_io.read_depth_image(str(tmp_path / "eight.png"))
+
+
 def test_operator_keys_the_armature_and_the_mesh_replays_the_motion(ext, tmp_path):
     arm, body, cam = _make_rig(ext)
     model, poses, _ = _truth(ext, arm, body, tmp_path)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from deformation_morph.core import analysis as A
-from deformation_morph.core import chart
+from deformation_morph.core import chart, png
 from deformation_morph.core.rotation import quaternion_to_matrix
 from dmtest import shared_data, uv_sphere
 
@@ -188,23 +188,19 @@ def test_bad_input_is_named(family, case, message):
         A.analyze(V, F, models, **kwargs)
 
 
-def test_png_round_trip_and_charts(tmp_path):
-    pixels = np.random.default_rng(1).integers(0, 256, (13, 17, 3), dtype=np.uint8)
-    chart.write_png(tmp_path / "r.png", pixels)
-    assert np.array_equal(chart.read_png(tmp_path / "r.png"), pixels)
-
+def test_charts(tmp_path):
     names = ["horse", "camel", "cat"]
     beta = np.array([[0.0, 1.0, 0.5], [0.5, 1.2, -0.5], [4.0, -2.0, 0.0]])
     D = A.distance_matrix(beta)
     bars = chart.distance_bar_chart(tmp_path / "bars.png", names, D[0], "horse", [1, 1, 2])
-    img = chart.read_png(tmp_path / "bars.png")
+    img = png.read_png(tmp_path / "bars.png")
     assert img.shape == bars.pixels.shape and img.shape[1] >= 720
     # The longest bar (cat) is the farthest and is drawn in group 2's colour.
     assert np.any(np.all(img == chart.PALETTE[1], axis=2))
     assert np.any(np.all(img == chart.PALETTE[0], axis=2))
     scatter = chart.beta_scatter_chart(tmp_path / "scatter.png", beta, names, [1, 1, 2],
                                        [0.7, 0.2, 0.1])
-    img = chart.read_png(tmp_path / "scatter.png")
+    img = png.read_png(tmp_path / "scatter.png")
     assert img.shape == scatter.pixels.shape
     assert img.shape[1] > img.shape[0]              # two panels side by side with 3 components
     assert (img != 255).any(axis=2).mean() > 0.02   # something is drawn

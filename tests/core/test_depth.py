@@ -1,87 +1,21 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""core.depth: the 16-bit PNG codec, back-projection, masks, normals and the z-buffer."""
-
-import struct
-import zlib
+"""core.depth: depth PNGs in millimetres, back-projection, masks, normals and the z-buffer."""
 
 import numpy as np
 import pytest
 
-from deformation_morph.core import depth
+from deformation_morph.core import depth, png
 from deformation_morph.core.depth import DepthError, Intrinsics
+from deformation_morph.core.png import PngError
 
 K = Intrinsics(120.0, 110.0, 39.5, 29.5)
 
 
-def _png_with_filters(image, filters):
-    """A 16-bit greyscale PNG whose rows use the given filter types (reference encoder)."""
-    h, w = image.shape
-    raw = image.astype(">u2").view(np.uint8).reshape(h, 2 * w).astype(np.int64)
-    bpp = 2
-    out = bytearray()
-    prev = np.zeros(2 * w, dtype=np.int64)
-    for r in range(h):
-        kind = filters[r % len(filters)]
-        line = raw[r]
-        enc = np.empty_like(line)
-        for i in range(2 * w):
-            left = line[i - bpp] if i >= bpp else 0
-            up = prev[i]
-            ul = prev[i - bpp] if i >= bpp else 0
-            if kind == 0:
-                pred = 0
-            elif kind == 1:
-                pred = left
-            elif kind == 2:
-                pred = up
-            elif kind == 3:
-                pred = (left + up) // 2
-            else:
-                p = left + up - ul
-                pa, pb, pc = abs(p - left), abs(p - up), abs(p - ul)
-                pred = left if pa <= pb and pa <= pc else (up if pb <= pc else ul)
-            enc[i] = (line[i] - pred) & 0xFF
-        out.append(kind)
-        out.extend(enc.astype(np.uint8).tobytes())
-        prev = line
-
-    def chunk(kind, body):
-        return (struct.pack(">I", len(body)) + kind + body
-                + struct.pack(">I", zlib.crc32(kind + body)))
-
-    # Two IDAT chunks: the decoder must join them.
-    data = zlib.compress(bytes(out))
-    return (depth.PNG_SIGNATURE + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0))
-            + chunk(b"IDAT", data[:7]) + chunk(b"IDAT", data[7:]) + chunk(b"IEND", b""))
-
-
-def test_png16_round_trip(tmp_path):
-    rng = np.random.default_rng(0)
-    image = rng.integers(0, 65536, size=(13, 17)).astype(np.uint16)
-    image[0, 0], image[-1, -1] = 0, 65535
-    path = tmp_path / "d.png"
-    depth.write_png16(path, image)
-    back = depth.read_png16(path)
-    assert back.dtype == np.uint16
-    np.testing.assert_array_equal(back, image)
-
-
-@pytest.mark.parametrize("filters", [(0,), (1,), (2,), (3,), (4,), (0, 1, 2, 3, 4)])
-def test_png16_decoder_undoes_every_row_filter(tmp_path, filters):
-    rng = np.random.default_rng(1)
-    # Smooth depths plus noise: realistic bytes for the predictors.
-    v, u = np.mgrid[0:9, 0:11]
-    image = (1500 + 40 * u + 25 * v + rng.integers(0, 300, size=u.shape)).astype(np.uint16)
-    path = tmp_path / "f.png"
-    path.write_bytes(_png_with_filters(image, filters))
-    np.testing.assert_array_equal(depth.read_png16(path), image)
-
-
-def test_png_errors_name_the_file(tmp_path):
+def test_depth_png_errors_name_the_file(tmp_path):
     bad = tmp_path / "bad.png"
     bad.write_bytes(b"not a png at all")
-    with pytest.raises(DepthError, match="bad.png: not a PNG"):
-        depth.read_png16(bad)
+    with pytest.raises(PngError, match="bad.png: not a PNG"):
+        depth.read_depth_png(bad)
     with pytest.raises(DepthError, match="16-bit millimetres"):
         depth.write_depth_png(tmp_path / "far.png", np.full((2, 2), 70.0))
 
@@ -90,7 +24,7 @@ def test_depth_png_in_millimetres(tmp_path):
     d = np.array([[0.0, 1.2344], [2.5, np.nan]])
     path = tmp_path / "mm.png"
     depth.write_depth_png(path, d)
-    np.testing.assert_array_equal(depth.read_png16(path), [[0, 1234], [2500, 0]])
+    np.testing.assert_array_equal(png.read_png(path), [[0, 1234], [2500, 0]])
     np.testing.assert_allclose(depth.read_depth_png(path), [[0, 1.234], [2.5, 0]])
 
 
