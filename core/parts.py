@@ -19,7 +19,7 @@ vertices: ``X = solve(Q @ E_template, reference)``.
 * Both rotation-aware modes also run between two models (a start model
   other than the template): relative rotations slerped, shapes linear.
 * Size: a part's matrices scaled through its ramp, ``Q ↦ s^w Q``, solved
-  with the rest of the body held (:class:`PinnedReconstructor`).
+  with the rest of the body held (:class:`core.reconstruct.PinnedReconstructor`).
 * Merge: each face's matrix from the models by its part weights, one solve.
 
 The rotation-aware modes are not linear in ω, so a rig samples them
@@ -36,20 +36,16 @@ with arrays read from vertex groups (``part.*``, ``blend.*``)::
         ...  # one shape key per sample (offsets delta); its driver F-curve through keys
 """
 
-import hashlib
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .deformation import deformation_matrices, edge_matrices
-from .mesh import face_adjacency, face_areas, used_vertices, vertex_components
+from .mesh import face_adjacency, face_areas
 from .morph import vertex_weights_from_faces
-from .reconstruct import edge_operator, reconstructor_for
+from .reconstruct import pinned_reconstructor_for, reconstructor_for
 from .rotation import (consistent_quaternions, kabsch, matrix_to_quaternion, polar,
                        quaternion_multiply, quaternion_power, quaternion_to_matrix)
-from .solve import factorize
 
 __all__ = [
     "part_rotations",
@@ -65,11 +61,10 @@ __all__ = [
     "merge",
     "resize_part",
     "hold_translation",
-    "PinnedReconstructor",
-    "pinned_reconstructor_for",
     "hat_weights",
     "hat_keyframes",
     "SampledSlider",
+    "sample_values",
     "sample_slider",
 ]
 
@@ -390,126 +385,6 @@ def hold_translation(X, reference, weights):
     return X + shift[..., None, :]
 
 
-class PinnedReconstructor:
-    """Eq. 3 with some vertices held exactly where they are (Dirichlet) and,
-    optionally, some triangles' edges weighted more than others.
-
-    :class:`core.reconstruct.Reconstructor` only fixes a translation, so the
-    least-squares error of incompatible edges (a neck ramping from scale 1 to
-    2, a horse head on a cat's neck) spreads over the whole mesh.
-
-    * ``fixed``: a size slider means "the body stays": with the body's
-      vertices fixed, ``L_ff x_f = (Dᵀ W e)_f - L_fc x_c`` puts all of that
-      error where the edges change.
-    * ``face_weights``: ``L = Dᵀ W D`` with a weight per triangle; stiff parts
-      and a soft conjunction keep each part's shape and let the conjunction
-      take the mismatch.
-
-    A component with no fixed vertex is solved as usual (one vertex pinned as
-    a gauge, then its centroid placed on the reference's).
-
-    Parameters
-    ----------
-    F : (m, 3) int array
-    n_vertices : int
-    fixed : (n,) bool array, optional
-        Vertices whose positions come from the reference.
-    face_weights : (m,) float array, optional
-        Positive weight of each triangle's two edge equations (1 by default).
-    backend : str, optional
-    """
-
-    def __init__(self, F, n_vertices, fixed=None, face_weights=None, backend=None):
-        self.F = np.asarray(F, dtype=np.int64)
-        self.n = int(n_vertices)
-        m = len(self.F)
-        fixed = np.zeros(self.n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
-        if fixed.shape != (self.n,):
-            raise ValueError(f"fixed mask covers {fixed.shape} vertices, the mesh has {self.n}")
-        w = np.ones(m) if face_weights is None else np.asarray(face_weights, dtype=np.float64)
-        if w.shape != (m,) or not np.all(w > 0):
-            raise ValueError(f"face weights must be {m} positive numbers")
-        self.row_weights = np.repeat(w, 2)
-        self.D = edge_operator(self.F, self.n)
-        used = used_vertices(self.F, self.n)
-        _, labels = vertex_components(self.F, self.n)
-        pinned = fixed & used
-        # Components with nothing fixed get their first vertex pinned (a gauge).
-        free_comps = np.setdiff1d(np.unique(labels[used]), np.unique(labels[pinned]))
-        order = np.flatnonzero(used)
-        _, first = np.unique(labels[order], return_index=True)
-        first_of = dict(zip(np.unique(labels[order]).tolist(), order[first].tolist()))
-        self.gauge = np.array([first_of[c] for c in free_comps.tolist()], dtype=np.int64)
-        self.gauge_labels = labels
-        self.gauge_components = free_comps
-        held = pinned.copy()
-        held[self.gauge] = True
-        self.fixed = pinned
-        self.used = used
-        self.free = np.flatnonzero(used & ~held)
-        self.held_idx = np.flatnonzero(held)
-        self.DtW = (self.D.T @ sp.diags(self.row_weights)).tocsr()
-        L = (self.DtW @ self.D).tocsr()
-        self.L_fh = L[self.free][:, self.held_idx]
-        self.factor = factorize(L[self.free][:, self.free].tocsc(), backend)
-
-    def solve(self, target_edges, reference):
-        """Vertices matching ``target_edges`` with the fixed ones at ``reference``.
-
-        Parameters
-        ----------
-        target_edges : (m, 3, 2) or (k, m, 3, 2) float array
-        reference : (n, 3) or (k, n, 3) float array
-            Positions of the fixed vertices; centroids of the pieces with
-            none fixed; positions of loose vertices.
-
-        Returns
-        -------
-        (n, 3) or (k, n, 3) float64 array
-        """
-        E = np.asarray(target_edges, dtype=np.float64)
-        single = E.ndim == 3
-        E = E[None] if single else E
-        k, m = E.shape[:2]
-        ref = np.asarray(reference, dtype=np.float64)
-        ref = np.broadcast_to(ref, (k, self.n, 3)) if ref.ndim == 2 else ref
-        e = E.transpose(1, 3, 2, 0).reshape(2 * m, 3 * k)
-        B = self.DtW @ e  # (n, 3k)
-        Xh = np.where(self.fixed[self.held_idx, None, None],
-                      ref[:, self.held_idx].transpose(1, 2, 0), 0.0).reshape(-1, 3 * k)
-        X = np.zeros((self.n, 3 * k))
-        X[self.held_idx] = Xh
-        X[self.free] = self.factor.solve(B[self.free] - self.L_fh @ Xh)
-        X = X.reshape(self.n, 3, k).transpose(2, 0, 1).copy()
-        for c in self.gauge_components:
-            comp = self.used & (self.gauge_labels == c)
-            X[:, comp] += (ref[:, comp].mean(axis=1) - X[:, comp].mean(axis=1))[:, None, :]
-        X[:, ~self.used] = ref[:, ~self.used]
-        return X[0] if single else X
-
-
-_PINNED_CACHE = OrderedDict()
-
-
-def pinned_reconstructor_for(F, n_vertices, fixed=None, face_weights=None, backend=None):
-    """A cached :class:`PinnedReconstructor` (one factorisation per topology,
-    fixed set and face weights)."""
-    F = np.ascontiguousarray(F, dtype=np.int64)
-    fixed_b = b"" if fixed is None else np.ascontiguousarray(fixed, dtype=bool).tobytes()
-    w_b = b"" if face_weights is None else \
-        np.ascontiguousarray(face_weights, dtype=np.float64).tobytes()
-    key = (hashlib.blake2b(F.tobytes() + b"|" + fixed_b + b"|" + w_b, digest_size=16).hexdigest(),
-           int(n_vertices), backend)
-    if key in _PINNED_CACHE:
-        _PINNED_CACHE.move_to_end(key)
-        return _PINNED_CACHE[key]
-    rec = PinnedReconstructor(F, n_vertices, fixed, face_weights, backend)
-    _PINNED_CACHE[key] = rec
-    while len(_PINNED_CACHE) > 8:
-        _PINNED_CACHE.popitem(last=False)
-    return rec
-
-
 class Morpher:
     """Everything fixed about one template and one model, ready to turn
     blended matrices into vertices many times.
@@ -570,10 +445,10 @@ class Morpher:
             After the solve, translate so these vertices' weighted centroid
             matches the reference (:func:`hold_translation`).
         fixed : (n,) bool array, optional
-            Vertices held exactly at the reference (:class:`PinnedReconstructor`).
+            Vertices held exactly at the reference (:class:`core.reconstruct.PinnedReconstructor`).
         face_weights : (m,) float array, optional
             Weight of each triangle's edges in the least squares
-            (:class:`PinnedReconstructor`); plain eq. 3 when omitted.
+            (:class:`core.reconstruct.PinnedReconstructor`); plain eq. 3 when omitted.
 
         Returns
         -------
@@ -865,8 +740,27 @@ class SampledSlider:
         return basis + np.einsum("...j,jni->...ni", h, self.shapes - basis)
 
 
+def sample_values(low, high, count):
+    """N evenly spaced slider values over [low, high], with 0 among them when
+    it lies inside (the nearest inner sample moves there; one is added when
+    there is none), so the rest pose is a sample and played exactly.
+
+    Returns
+    -------
+    (N,) or (N + 1,) float64 array, strictly increasing
+    """
+    omegas = np.linspace(float(low), float(high), int(count))
+    if low < 0.0 < high and not np.any(omegas == 0.0):
+        j = int(np.argmin(np.abs(omegas)))
+        if 0 < j < len(omegas) - 1:
+            omegas[j] = 0.0
+        else:
+            omegas = np.sort(np.r_[omegas, 0.0])
+    return omegas
+
+
 def sample_slider(blend, n_samples, low=0.0, high=1.0, batched=True):
-    """Sample a slider's blend function at N evenly spaced values.
+    """Sample a slider's blend function at the values :func:`sample_values` gives.
 
     Parameters
     ----------
@@ -874,7 +768,7 @@ def sample_slider(blend, n_samples, low=0.0, high=1.0, batched=True):
         ``f(omega) -> vertices``; with ``batched`` it takes a (N,) array and
         returns (N, n, 3) (e.g. :meth:`Morpher.blend_function`), else one value.
     n_samples : int
-        N >= 2, both ends included.
+        N >= 2, both ends included (one more when 0 had to be added).
     low, high : float
         The slider's range.
 
@@ -886,6 +780,6 @@ def sample_slider(blend, n_samples, low=0.0, high=1.0, batched=True):
         raise ValueError("a sampled slider needs at least 2 samples (both ends)")
     if not high > low:
         raise ValueError(f"slider range must increase, got {low}..{high}")
-    omegas = np.linspace(low, high, int(n_samples))
+    omegas = sample_values(low, high, n_samples)
     shapes = blend(omegas) if batched else np.stack([blend(float(w)) for w in omegas])
     return SampledSlider(omegas, np.asarray(shapes, dtype=np.float64))

@@ -223,3 +223,129 @@ def reconstruct(F, target_edges, reference, hold="centroid", backend=None):
     """
     n = np.shape(reference)[-2]
     return reconstructor_for(F, n, backend).solve(target_edges, reference, hold)
+
+
+# ---------------------------------------------------------------------------
+# Eq. 3 with vertices held, beside the plain reconstruction
+
+__all__ += ["PinnedReconstructor", "pinned_reconstructor_for"]
+
+
+class PinnedReconstructor:
+    """Eq. 3 with some vertices held exactly where they are (Dirichlet) and,
+    optionally, some triangles' edges weighted more than others.
+
+    :class:`core.reconstruct.Reconstructor` only fixes a translation, so the
+    least-squares error of incompatible edges (a neck ramping from scale 1 to
+    2, a horse head on a cat's neck) spreads over the whole mesh.
+
+    * ``fixed``: a size slider means "the body stays": with the body's
+      vertices fixed, ``L_ff x_f = (Dᵀ W e)_f - L_fc x_c`` puts all of that
+      error where the edges change.
+    * ``face_weights``: ``L = Dᵀ W D`` with a weight per triangle; stiff parts
+      and a soft conjunction keep each part's shape and let the conjunction
+      take the mismatch.
+
+    A component with no fixed vertex is solved as usual (one vertex pinned as
+    a gauge, then its centroid placed on the reference's).
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+    n_vertices : int
+    fixed : (n,) bool array, optional
+        Vertices whose positions come from the reference.
+    face_weights : (m,) float array, optional
+        Positive weight of each triangle's two edge equations (1 by default).
+    backend : str, optional
+    """
+
+    def __init__(self, F, n_vertices, fixed=None, face_weights=None, backend=None):
+        self.F = np.asarray(F, dtype=np.int64)
+        self.n = int(n_vertices)
+        m = len(self.F)
+        fixed = np.zeros(self.n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+        if fixed.shape != (self.n,):
+            raise ValueError(f"fixed mask covers {fixed.shape} vertices, the mesh has {self.n}")
+        w = np.ones(m) if face_weights is None else np.asarray(face_weights, dtype=np.float64)
+        if w.shape != (m,) or not np.all(w > 0):
+            raise ValueError(f"face weights must be {m} positive numbers")
+        self.row_weights = np.repeat(w, 2)
+        self.D = edge_operator(self.F, self.n)
+        used = used_vertices(self.F, self.n)
+        _, labels = vertex_components(self.F, self.n)
+        pinned = fixed & used
+        # Components with nothing fixed get their first vertex pinned (a gauge).
+        free_comps = np.setdiff1d(np.unique(labels[used]), np.unique(labels[pinned]))
+        order = np.flatnonzero(used)
+        _, first = np.unique(labels[order], return_index=True)
+        first_of = dict(zip(np.unique(labels[order]).tolist(), order[first].tolist()))
+        self.gauge = np.array([first_of[c] for c in free_comps.tolist()], dtype=np.int64)
+        self.gauge_labels = labels
+        self.gauge_components = free_comps
+        held = pinned.copy()
+        held[self.gauge] = True
+        self.fixed = pinned
+        self.used = used
+        self.free = np.flatnonzero(used & ~held)
+        self.held_idx = np.flatnonzero(held)
+        self.DtW = (self.D.T @ sp.diags(self.row_weights)).tocsr()
+        L = (self.DtW @ self.D).tocsr()
+        self.L_fh = L[self.free][:, self.held_idx]
+        self.factor = factorize(L[self.free][:, self.free].tocsc(), backend)
+
+    def solve(self, target_edges, reference):
+        """Vertices matching ``target_edges`` with the fixed ones at ``reference``.
+
+        Parameters
+        ----------
+        target_edges : (m, 3, 2) or (k, m, 3, 2) float array
+        reference : (n, 3) or (k, n, 3) float array
+            Positions of the fixed vertices; centroids of the pieces with
+            none fixed; positions of loose vertices.
+
+        Returns
+        -------
+        (n, 3) or (k, n, 3) float64 array
+        """
+        E = np.asarray(target_edges, dtype=np.float64)
+        single = E.ndim == 3
+        E = E[None] if single else E
+        k, m = E.shape[:2]
+        ref = np.asarray(reference, dtype=np.float64)
+        ref = np.broadcast_to(ref, (k, self.n, 3)) if ref.ndim == 2 else ref
+        e = E.transpose(1, 3, 2, 0).reshape(2 * m, 3 * k)
+        B = self.DtW @ e  # (n, 3k)
+        Xh = np.where(self.fixed[self.held_idx, None, None],
+                      ref[:, self.held_idx].transpose(1, 2, 0), 0.0).reshape(-1, 3 * k)
+        X = np.zeros((self.n, 3 * k))
+        X[self.held_idx] = Xh
+        X[self.free] = self.factor.solve(B[self.free] - self.L_fh @ Xh)
+        X = X.reshape(self.n, 3, k).transpose(2, 0, 1).copy()
+        for c in self.gauge_components:
+            comp = self.used & (self.gauge_labels == c)
+            X[:, comp] += (ref[:, comp].mean(axis=1) - X[:, comp].mean(axis=1))[:, None, :]
+        X[:, ~self.used] = ref[:, ~self.used]
+        return X[0] if single else X
+
+
+_PINNED_CACHE = OrderedDict()
+
+
+def pinned_reconstructor_for(F, n_vertices, fixed=None, face_weights=None, backend=None):
+    """A cached :class:`PinnedReconstructor` (one factorisation per topology,
+    fixed set and face weights)."""
+    F = np.ascontiguousarray(F, dtype=np.int64)
+    fixed_b = b"" if fixed is None else np.ascontiguousarray(fixed, dtype=bool).tobytes()
+    w_b = b"" if face_weights is None else \
+        np.ascontiguousarray(face_weights, dtype=np.float64).tobytes()
+    key = (hashlib.blake2b(F.tobytes() + b"|" + fixed_b + b"|" + w_b, digest_size=16).hexdigest(),
+           int(n_vertices), backend)
+    if key in _PINNED_CACHE:
+        _PINNED_CACHE.move_to_end(key)
+        return _PINNED_CACHE[key]
+    rec = PinnedReconstructor(F, n_vertices, fixed, face_weights, backend)
+    _PINNED_CACHE[key] = rec
+    while len(_PINNED_CACHE) > _CACHE_SIZE:
+        _PINNED_CACHE.popitem(last=False)
+    return rec

@@ -49,7 +49,7 @@ from ..bridge.context import active_template as _template
 from .template_operator import TemplateOperator
 
 __all__ = ["RigError", "RigResult", "read_template", "slider_inputs", "slider_plan",
-           "sample_values", "is_sampled", "build_rig", "clear_rig", "is_rig_key",
+           "is_sampled", "build_rig", "clear_rig", "is_rig_key",
            "DMORPH_OT_rig_build", "DMORPH_OT_rig_clear"]
 
 # Warnings worth a user's attention; boundaries and several pieces are normal.
@@ -266,25 +266,6 @@ def is_sampled(slider):
     return slider.kind == 'SIZE' or slider.mode != 'LINEAR' or slider.refine
 
 
-def sample_values(low, high, count):
-    """N evenly spaced slider values over [low, high], with 0 among them when
-    it lies inside (the nearest inner sample moves there; one is added when
-    there is none), so the rest pose is a sample and played exactly.
-
-    Returns
-    -------
-    (N,) or (N + 1,) float64 array, strictly increasing
-    """
-    omegas = np.linspace(float(low), float(high), int(count))
-    if low < 0.0 < high and not np.any(omegas == 0.0):
-        j = int(np.argmin(np.abs(omegas)))
-        if 0 < j < len(omegas) - 1:
-            omegas[j] = 0.0
-        else:
-            omegas = np.sort(np.r_[omegas, 0.0])
-    return omegas
-
-
 class _Context:
     """What several sliders of one build share, made when first asked for."""
 
@@ -493,12 +474,14 @@ def build_rig(ob, backend=None):
         for i, (slider, where, model, field_) in enumerate(inputs):
             if not is_sampled(slider):
                 continue
-            omegas = sample_values(slider.minimum, slider.maximum, slider.samples)
-            shapes = _sampled_shapes(ctx, slider, where, omegas, model, Q.get(i), field_)
-            if slider.refine:
-                shapes = _refined(ctx, slider, where, shapes, warnings)
-            samples[slider.name] = omegas
-            for k, (shape, points) in enumerate(zip(shapes, core_parts.hat_keyframes(omegas))):
+            def shapes_at(omegas, slider=slider, where=where, model=model, i=i, field_=field_):
+                shapes = _sampled_shapes(ctx, slider, where, omegas, model, Q.get(i), field_)
+                return _refined(ctx, slider, where, shapes, warnings) if slider.refine else shapes
+
+            sampled = core_parts.sample_slider(shapes_at, slider.samples, slider.minimum,
+                                               slider.maximum)
+            samples[slider.name] = sampled.omegas
+            for k, (shape, points) in enumerate(zip(sampled.shapes, sampled.keyframes())):
                 # A sample equal to the Basis (the one at ω = 0) adds nothing
                 # to the mix: no key for it.
                 if np.abs(shape - V).max() > 1e-9 * diag:

@@ -409,6 +409,15 @@ def test_hat_weights_and_keyframes():
         parts.sample_slider(lambda w: w, 1)
 
 
+def test_samples_hold_the_rest_pose():
+    """0 is a sample whenever the range holds it: the rest pose plays exactly."""
+    assert parts.sample_values(0.0, 1.0, 3).tolist() == [0.0, 0.5, 1.0]
+    assert np.allclose(parts.sample_values(-1.0, 1.0, 4), [-1.0, -1 / 3, 0.0, 1.0])
+    assert parts.sample_values(-1.0, 0.5, 2).tolist() == [-1.0, 0.0, 0.5]   # one added
+    slider = parts.sample_slider(lambda w: np.repeat(w[:, None, None], 3, axis=2), 4, -1.0, 1.0)
+    assert 0.0 in slider.omegas.tolist() and np.allclose(slider.evaluate(0.0), 0.0)
+
+
 def test_merge_on_sumner_horse_poses():
     # Real meshes of one topology: the head of horse-01 on the body of
     # horse-04 (the poses differ in the legs and body). Parts are painted
