@@ -2,14 +2,24 @@
 """Headless verbs: ``./dmorph VERB ...`` (and, in a real Blender,
 ``blender --background --command dmorph VERB ...``).
 
-Each verb is a module of ``verbs/`` with ``HELP``, ``add_arguments(parser)``
-and ``run(args) -> int``. Exit codes: 0 done, 2 bad input (a message on
-stderr names the file and the problem), 1 any other failure.
+Each verb is a module of ``verbs/`` with ``HELP``, ``add_arguments(parser)``,
+``run(args) -> int`` and, when it may need Blender, ``needs_blender(args)``.
+Exit codes: 0 done, 2 bad input (a message on stderr names the file and the
+problem), 1 any other failure.
+
+A verb on mesh files runs here without Blender (``--help`` and parsing
+import no numpy either: a verb imports its service when it runs). A verb
+that needs Blender (a ``.blend`` input, rig, render, drive) is handed, once,
+to the registered copy of this package (:mod:`extension`), which runs the
+same ``main`` there: its modules are the ones Blender registered.
 """
 
 import argparse
 import importlib
 import sys
+
+from . import extension
+from .core.errors import InputError
 
 VERBS = ("morph", "analyze", "correspond", "check", "rig", "render", "drive")
 
@@ -25,18 +35,25 @@ def build_parser():
         p = sub.add_parser(name, help=module.HELP, description=module.__doc__,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         module.add_arguments(p)
-        p.set_defaults(_run=module.run)
+        p.set_defaults(_verb=module)
     return parser
+
+
+def _in_blender(verb, args):
+    """True when the verb needs the registered extension and this copy is not it."""
+    needs = getattr(verb, "needs_blender", None)
+    return needs is not None and needs(args) and not extension.is_registered(__package__)
 
 
 def main(argv=None):
     """Run one verb; returns the process exit code."""
-    from .core.errors import InputError
-
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser().parse_args(argv)
     try:
-        return args._run(args) or EXIT_OK
+        if _in_blender(args._verb, args):
+            registered = extension.extension_module(__package__, prefix=f"dmorph-{args.verb}-")
+            return importlib.import_module(f"{registered.__name__}.cli").main(argv)
+        return args._verb.run(args) or EXIT_OK
     except InputError as exc:
         print(f"dmorph {args.verb}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -69,7 +69,7 @@ def load_modules(use_blender):
     """The extension's modules: through Blender's loader when bpy is wanted
     (so the Blender rig can be timed), otherwise the plain package."""
     if use_blender:
-        from deformation_morph.bridge.session import enable_checkout
+        from deformation_morph.extension import enable_checkout
 
         enable_checkout(prefix="dmorph-bench-", cleanup=True)
         root = MODULE
@@ -80,8 +80,8 @@ def load_modules(use_blender):
     mods = {n.split(".")[-1]: importlib.import_module(f"{root}.{n}") for n in names}
     if use_blender:
         try:
-            mods["rig"] = importlib.import_module(f"{root}.operators.rig")
-            mods["sliders"] = importlib.import_module(f"{root}.operators.sliders")
+            mods["rig"] = importlib.import_module(f"{root}.services.rig")
+            mods["sliders"] = importlib.import_module(f"{root}.services.sliders")
             mods["mesh_io"] = importlib.import_module(f"{root}.bridge.mesh")
             mods["shape_keys"] = importlib.import_module(f"{root}.bridge.shape_keys")
         except ImportError as error:

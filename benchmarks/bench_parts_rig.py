@@ -28,7 +28,6 @@ Rows (best of ``--repeats``, the extension enabled in the bpy module):
 """
 
 import argparse
-import importlib
 import os
 import pathlib
 import sys
@@ -40,13 +39,13 @@ from timing import best_of, fmt
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
 SCAPE = DATA / "scape"
-MODULE = "bl_ext.dev.deformation_morph"
 
 
 def enable_extension():
-    from deformation_morph.bridge.session import enable_checkout
+    """The checkout enabled in bpy, every module imported (``ext.services.rig``)."""
+    from deformation_morph.extension import enable_checkout, import_all
 
-    return enable_checkout(prefix="dmorph-bench-", cleanup=True)
+    return import_all(enable_checkout(prefix="dmorph-bench-", cleanup=True))
 
 
 def scape_case(regions, kabsch, rotation_angle, read_mesh):
@@ -88,12 +87,8 @@ def dog_case(primitives):
 def run_case(ext, case, samples, repeats):
     import bpy
 
-    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
-    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
-    groups = importlib.import_module(f"{MODULE}.bridge.vertex_groups")
-    rig = importlib.import_module(f"{MODULE}.operators.rig")
-    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
-    parts_ops = importlib.import_module(f"{MODULE}.operators.parts")
+    mesh_io, shape_keys, groups = ext.bridge.mesh, ext.bridge.shape_keys, ext.bridge.vertex_groups
+    rig, sliders, parts_ops = ext.services.rig, ext.services.sliders, ext.services.parts
     from deformation_morph.core import parts, reconstruct
     from deformation_morph.core.deformation import edge_matrices, matrices_to_models
 

@@ -10,11 +10,9 @@
   vertex groups named after the bones, the Armature modifier's convention
   of weights normalised per vertex, Limit Rotation constraints as joint
   limits) into a :class:`core.skinning.SkinnedModel`.
-- :func:`drive` fits every frame and keyframes the armature
+- :func:`keyframe_poses` keys fitted poses on the armature
   (rotation_quaternion of every bone, location of the roots), so the mesh
-  replays the motion; ``dmorph drive`` and the operator's execute() call it.
-  :class:`DriveRun` is the same run a frame at a time, for the modal
-  operator (progress and Esc between frames, nothing written if cancelled).
+  replays the motion (the run itself is :class:`services.drive.DriveRun`).
 """
 
 import dataclasses
@@ -26,13 +24,12 @@ import numpy as np
 from ..core import depth as core_depth
 from ..core import skinning as core_skinning
 from ..core.errors import InputError
-from ..core.skeleton import Pose
 from . import armature as armature_io
 from . import images
 from . import vertex_groups
 
 __all__ = ["DriveError", "read_depth_image", "write_depth_exr", "camera_view", "skinned_model",
-           "find_bound_mesh", "keyframe_poses", "DriveRun", "drive"]
+           "find_bound_mesh", "keyframe_poses", "root_offset"]
 
 # Blender's Euler orders the Limit Rotation constraint may be set to that mean XYZ here.
 _XYZ_ORDERS = ("AUTO", "XYZ")
@@ -206,147 +203,7 @@ def keyframe_poses(arm_ob, names, poses, frame_start):
                 pb.keyframe_insert("location", frame=frame, group=name)
 
 
-class DriveRun:
-    """One depth-driving run, fitted a frame at a time.
-
-    Made from the scene on the main thread (the rig read into a skinned
-    model, the start pose, the first frame's alignment); :meth:`step` reads
-    and fits the next frame (an EXR frame is read through ``bpy``, so steps
-    run on the main thread too); :meth:`write` keyframes the frames fitted.
-    Nothing in the scene changes before :meth:`write`, so a run dropped half
-    way (a cancelled modal operator) leaves the rig as it was. Blender data is
-    held by name, not by reference: an object deleted meanwhile is reported,
-    not crashed on.
-
-    Parameters
-    ----------
-    arm_ob, mesh_ob, paths, view, near, far, threshold, remove_floor, frame_start, align,
-    **options
-        As for :func:`drive`.
-
-    Attributes
-    ----------
-    poses : list of core.skeleton.Pose
-    reports : list of core.skinning.FitReport
-        The frames fitted so far.
-    total : int
-        Frames in the sequence.
-    """
-
-    def __init__(self, arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
-                 remove_floor=False, frame_start=1, align=True, **options):
-        model = skinned_model(mesh_ob, arm_ob)
-        self.armature_name, self.mesh_name = arm_ob.name, mesh_ob.name
-        self.paths = list(paths)
-        self.names = model.skeleton.names
-        self.frame_start = int(frame_start)
-        self.total = len(paths)
-        self.poses, self.reports = [], []
-        visibility = view.visibility(model.F)
-
-        def frames():
-            for path in paths:
-                frame = view.frame(read_depth_image(path), near, far, threshold, path=path,
-                                   remove_floor=remove_floor)
-                if len(frame["points"]) < 10:
-                    raise DriveError(f"{path}: only {len(frame['points'])} depth points within "
-                                     f"the near/far cut [{near}, {far}] m and threshold "
-                                     f"{threshold}")
-                frame["visibility"] = visibility
-                yield frame
-
-        start = Pose(armature_io.read_pose(arm_ob), np.zeros(3))
-        start.translation = _root_offset(arm_ob)
-        if align and paths:
-            first = view.frame(read_depth_image(paths[0]), near, far, threshold, path=paths[0],
-                               remove_floor=remove_floor)
-            V = model.posed(start)
-            seen = visibility(V)
-            if np.any(seen) and len(first["points"]):
-                start.translation = start.translation + first["points"].mean(0) - V[seen].mean(0)
-        self._steps = core_skinning.iter_fit_sequence(model, frames(), start, **options)
-
-    @property
-    def finished(self):
-        """Every frame fitted."""
-        return len(self.poses) >= self.total
-
-    def step(self):
-        """Read and fit the next frame; returns its :class:`core.skinning.FitReport`."""
-        pose, report = next(self._steps)
-        self.poses.append(pose)
-        self.reports.append(report)
-        return report
-
-    def write(self):
-        """Keyframe the armature with the frames fitted so far."""
-        arm_ob = bpy.data.objects.get(self.armature_name)
-        if arm_ob is None or arm_ob.type != 'ARMATURE':
-            raise DriveError(f"the armature '{self.armature_name}' is gone: nothing keyed")
-        keyframe_poses(arm_ob, self.names, self.poses, self.frame_start)
-
-    def run(self, progress=None, cancel=None):
-        """Fit every frame left and key them all: :func:`drive`'s loop.
-
-        ``progress(done, total, report)`` after each frame; ``cancel()``
-        asked before each: True keys the frames done, then raises
-        :class:`core.skinning.FitCancelled` (a script keeps what it paid for;
-        the modal operator, which must write nothing when cancelled, calls
-        :meth:`step` itself).
-
-        Returns
-        -------
-        poses : list of core.skeleton.Pose
-        reports : list of core.skinning.FitReport
-        """
-        while not self.finished:
-            if cancel is not None and cancel():
-                self.write()
-                raise core_skinning.FitCancelled(self.poses)
-            report = self.step()
-            if progress is not None:
-                progress(len(self.poses), self.total, report)
-        self.write()
-        return self.poses, self.reports
-
-
-def drive(arm_ob, mesh_ob, paths, view, *, near=0.0, far=np.inf, threshold=None,
-          remove_floor=False, frame_start=1, align=True, progress=None, cancel=None, **options):
-    """Fit the bound mesh to every depth frame and keyframe the armature.
-
-    Parameters
-    ----------
-    arm_ob, mesh_ob : bpy.types.Object
-    paths : sequence of str
-        Depth frames in order.
-    view : core.depth.View
-    near, far, threshold : float
-        The near/far cut and the foreground threshold (metres).
-    remove_floor : bool
-        Drop the points of the floor (the plane facing the armature's +Z with next to
-        nothing below it, :func:`core.depth.floor_plane`), which the feet would snag on.
-    frame_start : int
-        Scene frame of the first depth frame.
-    align : bool
-        Before the first frame, move the root so the visible model's centre
-        meets the points' centre (the rig need not stand exactly there).
-    progress, cancel : callable or None
-        As for :meth:`DriveRun.run`: the frames done are keyed before a
-        cancel's :class:`core.skinning.FitCancelled` propagates.
-    **options
-        Passed to :func:`core.skinning.fit_pose`.
-
-    Returns
-    -------
-    poses : list of core.skeleton.Pose
-    reports : list of core.skinning.FitReport
-    """
-    return DriveRun(arm_ob, mesh_ob, paths, view, near=near, far=far, threshold=threshold,
-                    remove_floor=remove_floor, frame_start=frame_start, align=align,
-                    **options).run(progress, cancel)
-
-
-def _root_offset(arm_ob):
+def root_offset(arm_ob):
     """Armature-space offset of the root bones' heads from rest (their pose location)."""
     for pb in arm_ob.pose.bones:
         if pb.parent is None:

@@ -14,12 +14,14 @@ import bpy
 import numpy as np
 
 from ..core.mesh import triangulate_polygons
+from ..core.meshfile import MeshFileError
 
 __all__ = [
     "MeshArrays",
     "read_vertices",
     "read_polygons",
     "read_mesh",
+    "read_object_from_file",
     "write_vertices",
     "new_mesh_object",
     "decimated",
@@ -143,6 +145,38 @@ def read_mesh(ob):
         F = np.zeros((0, 3), dtype=np.int64)
         face_polygon = np.zeros(0, dtype=np.int64)
     return MeshArrays(V, F, face_polygon, loop_vertices, loop_starts, loop_totals)
+
+
+def read_object_from_file(path, object_name):
+    """The mesh of object ``object_name`` in the .blend file ``path`` (its base
+    mesh, local frame), appended for the read and removed again.
+
+    Returns
+    -------
+    MeshArrays
+
+    Raises
+    ------
+    core.meshfile.MeshFileError
+        The file has no such object, or it is not a mesh; names both.
+    """
+    spec = f"{path}:{object_name}"
+    with bpy.data.libraries.load(path, link=False) as (data_from, data_to):
+        if object_name not in data_from.objects:
+            raise MeshFileError(f"{path}: has no object named {object_name!r} "
+                                f"(objects: {', '.join(sorted(data_from.objects)) or 'none'})")
+        data_to.objects = [object_name]
+    ob = data_to.objects[0]
+    try:
+        if ob.type != 'MESH':
+            raise MeshFileError(f"{spec}: is a {ob.type.lower()} object, not a mesh")
+        return read_mesh(ob)
+    finally:
+        data = ob.data
+        bpy.data.objects.remove(ob)
+        # The appended data (a mesh, or a camera's data) is ours to drop too.
+        if data is not None and data.users == 0:
+            bpy.data.batch_remove([data])
 
 
 def write_vertices(me, V):

@@ -13,10 +13,15 @@ The one output setting that differs between the supported Blender versions
 
 import glob
 import os
+import tempfile
 
 import bpy
 
-__all__ = ["ENGINES", "configure_engine", "render_frames", "render_video", "render_still"]
+from ..core.errors import InputError
+from .images import image_pixels
+
+__all__ = ["ENGINES", "configure_engine", "render_frames", "render_video", "render_still",
+           "render_rgba"]
 
 # Short names accepted for the engines; values are Blender's ids.
 ENGINES = {"WORKBENCH": "BLENDER_WORKBENCH", "CYCLES": "CYCLES"}
@@ -119,7 +124,7 @@ def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_en
         The PNG files written, in frame order.
     """
     if scene.camera is None:
-        raise ValueError(f"scene '{scene.name}' has no camera to render from")
+        raise InputError(f"scene '{scene.name}' has no camera to render from")
     start, end = _frame_range(scene, frame_start, frame_end)
     os.makedirs(out_dir, exist_ok=True)
     configure_engine(scene, engine, **engine_options)
@@ -162,7 +167,7 @@ def render_video(scene, path, engine="WORKBENCH", frame_start=None, frame_end=No
         ``path``.
     """
     if scene.camera is None:
-        raise ValueError(f"scene '{scene.name}' has no camera to render from")
+        raise InputError(f"scene '{scene.name}' has no camera to render from")
     if not bpy.app.build_options.codec_ffmpeg:
         raise RuntimeError("this Blender build has no FFmpeg; cannot write a video")
     start, end = _frame_range(scene, frame_start, frame_end)
@@ -194,7 +199,7 @@ def render_video(scene, path, engine="WORKBENCH", frame_start=None, frame_end=No
 def render_still(scene, path, engine="WORKBENCH", frame=None, **engine_options):
     """Render one frame to a PNG at ``path`` and return the path."""
     if scene.camera is None:
-        raise ValueError(f"scene '{scene.name}' has no camera to render from")
+        raise InputError(f"scene '{scene.name}' has no camera to render from")
     path = os.path.abspath(path)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     configure_engine(scene, engine, **engine_options)
@@ -208,3 +213,66 @@ def render_still(scene, path, engine="WORKBENCH", frame=None, **engine_options):
     finally:
         scene.render.filepath = kept
     return path
+
+
+def render_rgba(scene, engine="WORKBENCH", flat=False, samples=16):
+    """Render the scene camera's view with a transparent film; (h, w, 4) pixels.
+
+    Parameters
+    ----------
+    engine : {"WORKBENCH", "CYCLES"}
+    flat : bool
+        Workbench flat white, no anti-aliasing: the alpha is a clean mask.
+
+    Render settings touched here are put back afterwards.
+    """
+    if scene.camera is None:
+        raise InputError(f"scene '{scene.name}' has no camera to render from")
+    r = scene.render
+    shading = scene.display.shading
+    kept = dict(engine=r.engine, film=r.film_transparent, path=r.filepath,
+                color=r.image_settings.color_mode, fmt=r.image_settings.file_format,
+                view=scene.view_settings.view_transform, light=shading.light,
+                color_type=shading.color_type, single=tuple(shading.single_color),
+                shadows=shading.show_shadows, cavity=shading.show_cavity,
+                aa=scene.display.render_aa)
+    size = (r.resolution_x, r.resolution_y)
+    configure_engine(scene, engine, samples=samples, resolution=size)
+    r.film_transparent = True
+    if hasattr(r.image_settings, "media_type"):
+        r.image_settings.media_type = 'IMAGE'
+    r.image_settings.file_format = 'PNG'
+    r.image_settings.color_mode = 'RGBA'
+    scene.view_settings.view_transform = 'Standard'
+    if flat:
+        shading.light = 'FLAT'
+        shading.color_type = 'SINGLE'
+        shading.single_color = (1.0, 1.0, 1.0)
+        shading.show_shadows = False
+        shading.show_cavity = False
+        scene.display.render_aa = 'OFF'
+    handle, path = tempfile.mkstemp(suffix=".png", prefix="dm_replace_")
+    os.close(handle)
+    try:
+        r.filepath = path
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+        image = bpy.data.images.load(path)
+        try:
+            pixels = image_pixels(image).copy()
+        finally:
+            bpy.data.images.remove(image)
+    finally:
+        os.remove(path)
+        r.engine = kept["engine"]
+        r.film_transparent = kept["film"]
+        r.filepath = kept["path"]
+        r.image_settings.color_mode = kept["color"]
+        r.image_settings.file_format = kept["fmt"]
+        scene.view_settings.view_transform = kept["view"]
+        shading.light = kept["light"]
+        shading.color_type = kept["color_type"]
+        shading.single_color = kept["single"]
+        shading.show_shadows = kept["shadows"]
+        shading.show_cavity = kept["cavity"]
+        scene.display.render_aa = kept["aa"]
+    return pixels

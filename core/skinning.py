@@ -20,7 +20,7 @@ after frame, each starting from the pose of the one before, with progress
 and cancel between frames.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree

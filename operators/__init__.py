@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Operators, one module per concern, each with a ``classes`` tuple
-(the layout of Blender's own ``bl_operators``). They are thin: they read
-their context and call the plain functions of their module."""
+(the layout of Blender's own ``bl_operators``). They are thin: read their
+settings, call their service (imported inside the method that runs, so
+registering the add-on imports no service), report (:mod:`.base`)."""
 
 import importlib
 

@@ -1,231 +1,13 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Bake Point Cache: per-frame positions of a rig's exact morph to a PC2 file.
-
-Shape keys hold a linear slider exactly (eq. 2 and 3 are linear in ω), but a
-sampled slider (pose-separated, per-triangle, size, refined) only at its
-samples: between them the rig's hat functions mix two in-betweens linearly.
-When such sliders move during an animation, this bake computes, for every
-frame f of the range, what the core solves at the sliders' exact values:
-
-    X(f) = V + sum over sliders s of  D_s(omega_s(f))
-
-* ``V`` is the template's Basis.
-* ``omega_s(f)`` is the slider's custom property ``ob["dm_<name>"]`` at frame
-  f: its keyframe F-curve evaluated there (the constant property value when it
-  is not animated), clamped to the slider's [Min, Max] as the rig's keys are.
-* ``D_s(omega)`` is the slider's offset from the Basis at that exact value:
-  ``omega * Delta_s`` for a linear slider (its rig key, computed again through
-  :func:`core.morph.slider_deltas`), and ``f_s(omega) - V`` for a sampled one,
-  where ``f_s`` is the slider's blend function solved at ``omega`` itself
-  (:meth:`core.parts.Morpher.blend_function`, the size solve, the merge model,
-  and the interpenetration refinement, just as Build Rig computes its
-  samples, operators/rig.py), *not* the hat-function mix of the neighbouring
-  in-betweens. ``D_s(0) = 0``: the rest pose, as the rig treats it.
-
-Sliders are summed, as the rig's shape keys are; there is no joint solve of
-several sliders. Other shape keys of the object (the models, the user's own)
-do not enter. The positions are written to a PC2 file, a Mesh Cache modifier
-(first in the stack, overwriting the positions, one sample a frame) plays
-it, and the rig's own keys are muted, so the file renders the baked
-animation in any Blender, with or without this extension. :func:`clear_bake`
-undoes it.
-"""
-
-import os
-import time
-from dataclasses import dataclass
+"""Bake Point Cache and Clear Bake (:mod:`services.bake`)."""
 
 import bpy
-import numpy as np
 from bpy.props import BoolProperty, IntProperty, StringProperty
 
-from ..bridge import compat, pointcache
-from ..properties import ensure_slider_prop
-from .rig import (RigError, _check_sliders, _Context, _refined, _sampled_shapes, is_rig_key,
-                  is_sampled, read_template, slider_plan)
-from ..bridge.context import active_template as _template
-from .template_operator import TemplateOperator
+from ..bridge.context import active_template
+from .base import TemplateOperator
 
-__all__ = ["BakeResult", "slider_values", "exact_positions", "bake_point_cache", "clear_bake",
-           "DMORPH_OT_bake_point_cache", "DMORPH_OT_bake_clear"]
-
-
-@dataclass
-class BakeResult:
-    """What :func:`bake_point_cache` wrote.
-
-    Attributes
-    ----------
-    path : str
-        The PC2 file (absolute).
-    frames : (k,) int array
-    positions : (k, n, 3) float64 array
-        The baked positions (the file holds them as float32).
-    omegas : dict str -> (k,) float array
-        Each slider's value per frame.
-    muted : list of str
-        The rig keys muted.
-    seconds : float
-    """
-
-    path: str
-    frames: np.ndarray
-    positions: np.ndarray
-    omegas: dict
-    muted: list
-    seconds: float
-
-
-def slider_values(ob, frames):
-    """Each slider's ω at each frame, clamped to its range.
-
-    Parameters
-    ----------
-    ob : bpy.types.Object
-    frames : (k,) int or float array
-
-    Returns
-    -------
-    dict str -> (k,) float64 array
-        Slider name to its values.
-    """
-    curves = {fc.data_path: fc for fc in compat.action_fcurves(ob)}
-    values = {}
-    for slider in ob.dmorph.sliders:
-        prop = ensure_slider_prop(ob, slider)
-        fcurve = curves.get(f'["{prop}"]')
-        if fcurve is None:
-            omega = np.full(len(frames), float(ob[prop]))
-        else:
-            omega = np.array([fcurve.evaluate(float(f)) for f in frames], dtype=np.float64)
-        values[slider.name] = np.clip(omega, slider.minimum, slider.maximum)
-    return values
-
-
-def exact_positions(ob, frames, backend=None):
-    """The exact morph of the rig at each frame (see the module docstring).
-
-    Parameters
-    ----------
-    ob : bpy.types.Object
-        A template with sliders (the rig need not be built).
-    frames : (k,) int array
-    backend : str, optional
-        Sparse solver back-end.
-
-    Returns
-    -------
-    X : (k, n, 3) float64 array
-        Local positions per frame.
-    omegas : dict str -> (k,) float64 array
-    """
-    if ob is not None and ob.mode == 'EDIT':
-        raise RigError(f"'{ob.name}' is in Edit Mode: leave it before baking")
-    frames = np.asarray(frames)
-    V, F, _ = read_template(ob)
-    sliders = _check_sliders(ob)
-    settings = ob.dmorph
-    method = settings.method.lower()
-    options = {"w_s": settings.w_s} if settings.method == 'SMOOTH' else {}
-    ctx = _Context(ob, V, F, method, options, backend)
-    omegas = slider_values(ob, frames)
-    X = np.repeat(V[None], len(frames), axis=0)
-    try:
-        # A slider at rest over the whole range adds nothing.
-        moving = [slider for slider in sliders if np.any(omegas[slider.name] != 0.0)]
-        inputs, Q, linear_deltas = slider_plan(ctx, ob, moving, V, F)
-        for i, delta in linear_deltas.items():
-            X += omegas[inputs[i][0].name][:, None, None] * delta[None]
-        for i, (slider, where, model, field_) in enumerate(inputs):
-            if not is_sampled(slider):
-                continue
-            omega = omegas[slider.name]
-            # One batched solve over the distinct non-zero values the animation visits.
-            values, inverse = np.unique(omega, return_inverse=True)
-            moving = values != 0.0
-            shapes = _sampled_shapes(ctx, slider, where, values[moving], model, Q.get(i), field_)
-            if slider.refine:
-                warnings = []
-                shapes = _refined(ctx, slider, where, shapes, warnings)
-            offsets = np.zeros((len(values), len(V), 3))
-            offsets[moving] = shapes - V
-            X += offsets[inverse]
-    except (ValueError, np.linalg.LinAlgError) as error:
-        if isinstance(error, RigError):
-            raise
-        raise RigError(f"'{ob.name}': the morph could not be solved: {error}") from None
-    if not np.isfinite(X).all():
-        raise RigError(f"'{ob.name}': the bake gave non-finite positions")
-    return X, omegas
-
-
-def _absolute(path):
-    if path.startswith("//") and not bpy.data.filepath:
-        raise RigError(f"'{path}' is relative to the .blend, which is not saved yet: save it "
-                       "or give an absolute path")
-    return os.path.abspath(bpy.path.abspath(path))
-
-
-def bake_point_cache(ob, path, frame_start, frame_end, backend=None):
-    """Bake the exact morph of ``ob`` over a frame range to a PC2 file and play it.
-
-    Parameters
-    ----------
-    ob : bpy.types.Object
-    path : str
-        The .pc2 to write; a ``//`` path is kept relative in the modifier.
-    frame_start, frame_end : int
-        Inclusive range, one sample a frame.
-
-    Returns
-    -------
-    BakeResult
-
-    Raises
-    ------
-    RigError
-        Naming the object and the problem; nothing has been written then.
-    """
-    start = time.perf_counter()
-    frame_start, frame_end = int(frame_start), int(frame_end)
-    if frame_end < frame_start:
-        raise RigError(f"'{ob.name}': frame range {frame_start}..{frame_end} is empty")
-    target = _absolute(path)
-    if not os.path.isdir(os.path.dirname(target)):
-        raise RigError(f"'{path}': folder {os.path.dirname(target)} does not exist")
-    frames = np.arange(frame_start, frame_end + 1)
-    X, omegas = exact_positions(ob, frames, backend)
-    pointcache.write_pc2(target, X, start_frame=frame_start, sample_rate=1.0)
-    pointcache.add_mesh_cache(ob, path, frame_start)
-    muted = []
-    keys = ob.data.shape_keys
-    if keys is not None:
-        for block in keys.key_blocks:
-            if is_rig_key(block.name):
-                block.mute = True
-                muted.append(block.name)
-    ob.data.update()
-    return BakeResult(target, frames, X, omegas, muted, time.perf_counter() - start)
-
-
-def clear_bake(ob):
-    """Remove the bake's Mesh Cache modifier and unmute the rig keys.
-
-    Returns
-    -------
-    bool
-        True when there was a bake to remove.
-    """
-    mod = ob.modifiers.get(pointcache.MODIFIER_NAME)
-    if mod is not None:
-        ob.modifiers.remove(mod)
-    keys = ob.data.shape_keys if ob.type == 'MESH' else None
-    if keys is not None:
-        for block in keys.key_blocks:
-            if is_rig_key(block.name):
-                block.mute = False
-    ob.data.update()
-    return mod is not None
+__all__ = ["DMORPH_OT_bake_point_cache", "DMORPH_OT_bake_clear"]
 
 
 class DMORPH_OT_bake_point_cache(TemplateOperator, bpy.types.Operator):
@@ -243,21 +25,21 @@ class DMORPH_OT_bake_point_cache(TemplateOperator, bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        ob = _template(context)
+        ob = active_template(context)
         return ob is not None and len(ob.dmorph.sliders) > 0
 
-    def execute(self, context):
-        ob = _template(context)
+    def run(self, context):
+        from ..services import bake
+
+        ob = active_template(context)
         scene = context.scene
         path = self.filepath or f"//{bpy.path.clean_name(ob.name)}.pc2"
         first, last = ((scene.frame_start, scene.frame_end) if self.use_scene_range
                        else (self.frame_start, self.frame_end))
-        try:
-            result = bake_point_cache(ob, path, first, last)
-        except (RigError, pointcache.PointCacheError) as error:
-            return self._refused(ob, error)
-        return self._finished(ob, f"Baked {len(result.frames)} frame(s) to {result.path} in "
-                                  f"{result.seconds:.2f} s; {len(result.muted)} rig key(s) muted")
+        result = bake.bake_point_cache(ob, path, first, last)
+        return self.done(context, f"Baked {len(result.frames)} frame(s) to {result.path} in "
+                                  f"{result.seconds:.2f} s; {len(result.muted)} rig key(s) muted",
+                         result.warnings)
 
 
 class DMORPH_OT_bake_clear(TemplateOperator, bpy.types.Operator):
@@ -266,9 +48,11 @@ class DMORPH_OT_bake_clear(TemplateOperator, bpy.types.Operator):
     bl_idname = "dmorph.bake_clear"
     bl_label = "Clear Bake"
 
-    def execute(self, context):
-        ob = _template(context)
-        return self._finished(ob, "Bake cleared" if clear_bake(ob) else "No bake to clear")
+    def run(self, context):
+        from ..services import bake
+
+        cleared = bake.clear_bake(active_template(context))
+        return self.done(context, "Bake cleared" if cleared else "No bake to clear")
 
 
 classes = (DMORPH_OT_bake_point_cache, DMORPH_OT_bake_clear)

@@ -1,125 +1,27 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Drive by Depth: fit an armature's bound mesh to a depth-image sequence and keyframe it.
+"""Drive by Depth, ``dmorph.drive_depth`` (:mod:`services.drive`).
 
-The active object is the armature (or a mesh bound to one). The depth
-frames are the ``.png`` (16-bit, millimetres) and ``.exr`` (float, metres)
-files of a folder in natural order; the camera is a scene camera (its lens
-gives the intrinsics unless they are typed in, its placement the view).
-Every frame is fitted starting from the previous one and keyed from
-``frame_start`` on, so the mesh replays the motion and renders.
-
-In the UI the run is modal: a timer fits one frame per tick on the main
-thread (EXR frames are read through ``bpy``, which a worker thread must
-not touch), the status bar and progress bar follow, and Esc stops it
-between frames writing nothing. Headless (no events) and from scripts,
-:meth:`DMORPH_OT_drive_depth.execute` runs to the end, and
-:func:`run_drive` takes ``progress`` and ``cancel`` callbacks.
+The active object is the armature (or a mesh bound to one). In the UI the
+run is modal: a timer fits one frame per tick on the main thread, the
+status bar and progress bar follow, and Esc stops it between frames writing
+nothing. Headless (no events) and from scripts, ``execute()`` runs to the end.
 """
 
-import os
-
 import bpy
-import numpy as np
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 from ..core.errors import InputError
-from ..bridge import depth_io
-from ..core import depth as core_depth
-from ..core import skinning as core_skinning
-from .modal import ModalProgress
+from .base import DmorphOperator, ModalProgress
 
-__all__ = ["DriveInputError", "armature_and_mesh", "start_drive", "show_keyed_frames",
-           "run_drive", "DMORPH_OT_drive_depth"]
+__all__ = ["DMORPH_OT_drive_depth"]
 
 
-class DriveInputError(InputError):
-    """The scene lacks what the depth driving needs; names the object or folder."""
-
-
-def armature_and_mesh(ob, mesh_name=""):
-    """(armature, bound mesh) for the active object ``ob`` (an armature or a bound mesh)."""
-    if ob is None:
-        raise DriveInputError("select the armature to drive (or a mesh bound to it)")
-    if ob.type == 'MESH':
-        mod = next((m for m in ob.modifiers if m.type == 'ARMATURE' and m.object), None)
-        if mod is None:
-            raise DriveInputError(f"'{ob.name}' has no Armature modifier with an armature")
-        return mod.object, ob
-    if ob.type != 'ARMATURE':
-        raise DriveInputError(f"'{ob.name}' is a {ob.type.lower()}; select an armature or a mesh "
-                              "bound to one")
-    meshes = depth_io.find_bound_mesh(ob)
-    if mesh_name:
-        meshes = [m for m in meshes if m.name == mesh_name]
-        if not meshes:
-            raise DriveInputError(f"no mesh named '{mesh_name}' is bound to '{ob.name}'")
-    if not meshes:
-        raise DriveInputError(f"no mesh is bound to '{ob.name}' (an Armature modifier using it)")
-    if len(meshes) > 1:
-        # The fit needs one surface; the others follow the armature anyway.
-        meshes.sort(key=lambda m: -len(m.data.vertices))
-    return ob, meshes[0]
-
-
-def _drive_inputs(arm_ob, scene, directory, camera=None, intrinsics=None, frame_start=None):
-    """(frame paths, core.depth.View, first scene frame) for a folder of depth frames."""
-    try:
-        paths = core_depth.depth_frame_paths(directory)
-    except core_depth.DepthError as exc:
-        raise DriveInputError(str(exc)) from None
-    if isinstance(intrinsics, str):
-        intrinsics = core_depth.Intrinsics.parse(intrinsics)
-    first = depth_io.read_depth_image(paths[0])
-    size = (first.shape[1], first.shape[0])
-    view = depth_io.camera_view(arm_ob, scene, camera, intrinsics, size)
-    start = scene.frame_start if frame_start is None else int(frame_start)
-    return paths, view, start
-
-
-def start_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None,
-                frame_start=None, **options):
-    """A :class:`bridge.depth_io.DriveRun` over ``directory``, nothing fitted or written yet.
-
-    Arguments as for :func:`run_drive` (without the callbacks).
-    """
-    paths, view, start = _drive_inputs(arm_ob, scene, directory, camera, intrinsics, frame_start)
-    return depth_io.DriveRun(arm_ob, mesh_ob, paths, view, frame_start=start, **options)
-
-
-def show_keyed_frames(run, scene):
-    """Extend the scene's frame range over the frames ``run`` keyed and go to the first."""
-    scene.frame_start = min(scene.frame_start, run.frame_start)
-    scene.frame_end = max(scene.frame_end, run.frame_start + len(run.poses) - 1)
-    scene.frame_set(run.frame_start)
-
-
-def run_drive(arm_ob, mesh_ob, scene, directory, *, camera=None, intrinsics=None, near=0.0,
-              far=np.inf, threshold=None, remove_floor=False, frame_start=None, align=True,
-              progress=None, cancel=None, **options):
-    """Fit and key every frame of ``directory``; returns (poses, reports, paths).
-
-    ``intrinsics`` is a :class:`core.depth.Intrinsics` or ``"fx,fy,cx,cy"``;
-    ``camera`` a camera object (default the scene's). The scene's frame
-    range is extended to cover the keyed frames.
-    """
-    run = start_drive(arm_ob, mesh_ob, scene, directory, camera=camera, intrinsics=intrinsics,
-                      near=near, far=far, threshold=threshold, remove_floor=remove_floor,
-                      frame_start=frame_start, align=align, **options)
-    poses, reports = run.run(progress, cancel)
-    show_keyed_frames(run, scene)
-    return poses, reports, run.paths
-
-
-_ERRORS = (DriveInputError, depth_io.DriveError, core_depth.DepthError, core_skinning.SkinningError)
-
-
-class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
+class DMORPH_OT_drive_depth(ModalProgress, DmorphOperator, bpy.types.Operator):
     """Fit the armature's bound mesh to every frame of a depth-image folder and keyframe the
     pose. Esc cancels between frames"""
 
     bl_idname = "dmorph.drive_depth"
     bl_label = "Drive by Depth"
-    bl_options = {'REGISTER', 'UNDO'}
 
     directory: StringProperty(
         name="Depth Frames", subtype='DIR_PATH',
@@ -159,34 +61,25 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
         return ob is not None and ob.type in {'ARMATURE', 'MESH'}
 
     def _start(self, context):
-        """A DriveRun from the settings; raises one of ``_ERRORS``."""
-        arm_ob, mesh_ob = armature_and_mesh(context.object, self.mesh)
-        camera = None
-        if self.camera:
-            camera = bpy.data.objects.get(self.camera)
-            if camera is None:
-                raise DriveInputError(f"no camera object named '{self.camera}'")
-        directory = bpy.path.abspath(self.directory)
-        if not self.directory or not os.path.isdir(directory):
-            raise DriveInputError(f"'{self.directory}' is not a folder of depth frames")
-        return start_drive(arm_ob, mesh_ob, context.scene, directory, camera=camera,
-                           intrinsics=self.intrinsics or None, near=self.near, far=self.far,
-                           threshold=self.threshold or None, remove_floor=self.remove_floor,
-                           frame_start=None if self.frame_start < 0 else self.frame_start,
-                           align=self.align, iterations=self.iterations)
+        from ..services import drive
+
+        options = drive.DriveOptions(
+            near=self.near, far=self.far, threshold=self.threshold or None,
+            remove_floor=self.remove_floor,
+            frame_start=None if self.frame_start < 0 else self.frame_start,
+            align=self.align, iterations=self.iterations)
+        return drive.start_for(context.object, context.scene, self.directory, options,
+                               self.camera, self.intrinsics, self.mesh)
 
     def _finish(self, context, run):
         """Report a run whose frames are keyed; ``{'FINISHED'}``."""
-        show_keyed_frames(run, context.scene)
-        worst = max(r.mean_distance for r in run.reports)
-        self.report({'INFO'}, f"keyed {len(run.poses)} frames of '{run.armature_name}' from "
-                              f"'{run.mesh_name}'; mean point-to-vertex distance at most "
-                              f"{100 * worst:.1f} cm")
-        return {'FINISHED'}
+        from ..services import drive
 
-    def _fail(self, exc):
-        self.report({'ERROR'}, str(exc))
-        return {'CANCELLED'}
+        drive.show_keyed_frames(run, context.scene)
+        worst = max(r.mean_distance for r in run.reports)
+        return self.done(context, f"keyed {len(run.poses)} frames of '{run.armature_name}' from "
+                                  f"'{run.mesh_name}'; mean point-to-vertex distance at most "
+                                  f"{100 * worst:.1f} cm")
 
     def invoke(self, context, event):
         if not self.directory:
@@ -198,8 +91,8 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
             return self.execute(context)
         try:
             self._run = self._start(context)
-        except _ERRORS as exc:
-            return self._fail(exc)
+        except InputError as error:
+            return self.refuse(context, error)
         # One frame per tick: the handler returns between frames, so the
         # window redraws and an Esc is seen before the next one.
         result = self._begin_modal(context, max(self._run.total, 1), 0.05)
@@ -230,31 +123,28 @@ class DMORPH_OT_drive_depth(ModalProgress, bpy.types.Operator):
             self._cleanup(context)
             run.write()
             return self._finish(context, run)
-        except _ERRORS as exc:
+        except InputError as error:
             self._cleanup(context)
-            return self._fail(exc)
+            return self.refuse(context, error)
 
     def cancel(self, context):
         # Blender ends the operator (file load, window closed): drop the run, write nothing.
         self._cleanup(context)
 
-    def execute(self, context):
+    def run(self, context):
         if self._after_browser and context.window is not None and not bpy.app.background:
             # Back from the file browser: start the modal run (progress, Esc) by invoking.
             self._after_browser = False
             settings = {name: getattr(self, name) for name in self._SETTINGS}
             return bpy.ops.dmorph.drive_depth('INVOKE_DEFAULT', **settings)
         wm = context.window_manager
+        run = self._start(context)
+        wm.progress_begin(0, max(run.total, 1))
         try:
-            run = self._start(context)
-            wm.progress_begin(0, max(run.total, 1))
-            try:
-                run.run(progress=lambda done, total, report: wm.progress_update(done))
-            finally:
-                wm.progress_end()
-            return self._finish(context, run)
-        except _ERRORS as exc:
-            return self._fail(exc)
+            run.run(progress=lambda done, total, report: wm.progress_update(done))
+        finally:
+            wm.progress_end()
+        return self._finish(context, run)
 
 
 classes = (DMORPH_OT_drive_depth,)

@@ -13,21 +13,14 @@ from ..bridge.context import active_template as _template
 from .common import TemplateSubPanel, draw_status
 
 
-def _target(context, template):
-    """The target as the operators will find it, or None (no error when drawing)."""
-    settings = getattr(template, "dmorph_correspond", None)
-    if settings is not None and settings.target is not None:
-        return settings.target
-    others = [o for o in (getattr(context, "selected_objects", None) or ()) if o != template]
-    return others[0] if len(others) == 1 and others[0].type == 'MESH' else None
-
-
 class DMORPH_UL_markers(bpy.types.UIList):
     """The template's marker groups; a marker with no partner on the target is flagged."""
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname,
                   index=0, flt_flag=0):
-        target = _target(context, data)
+        from ..services.markers import target_or_none
+
+        target = target_or_none(context, data)
         paired = target is not None and target.vertex_groups.get(item.name) is not None
         row = layout.row(align=True)
         row.label(text=item.name[len(MARKER_PREFIX):], icon='EMPTY_SINGLE_ARROW')
@@ -54,13 +47,14 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
     bl_idname = "VIEW3D_PT_dmorph_correspond"
     bl_label = "Correspondence"
     def draw(self, context):
-        from ..operators.correspond import fit_report, summary
+        from ..services.correspond_scene import stored_report, summary
+        from ..services.markers import target_or_none
 
         layout = self.layout
         ob = _template(context)
         settings = ob.dmorph_correspond
         layout.prop(settings, "target")
-        target = _target(context, ob)
+        target = target_or_none(context, ob)
         if settings.target is None:
             layout.label(text=f"Target: {target.name} (selected)" if target is not None
                          else "Target: select one other mesh, or set it", icon='INFO')
@@ -116,10 +110,10 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
             active = ob.active_shape_key
             for name in ([active.name] if active is not None else []) + \
                     ([target.name] if target is not None else []):
-                if name not in shown and fit_report(ob, name) is not None:
+                if name not in shown and stored_report(ob, name) is not None:
                     shown.append(name)
         for name in shown:
-            report = fit_report(ob, name)
+            report = stored_report(ob, name)
             box = layout.box()
             box.label(text=f"Fit '{name}'", icon='SHAPEKEY_DATA')
             for line in textwrap.wrap(summary(report), 48):

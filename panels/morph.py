@@ -8,7 +8,7 @@ rig's drivers read.
 
 import bpy
 
-from ..properties import slider_prop_name
+from ..properties.template import slider_prop_name
 from ..bridge.context import active_template as _template
 from .common import MorphTabPanel, draw_status
 

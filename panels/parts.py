@@ -4,7 +4,7 @@ selection, their ramps, and the geodesics the ramps use."""
 
 import bpy
 
-from ..properties import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
+from ..properties.template import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
 from ..bridge.context import active_template as _template
 from .common import TemplateSubPanel
 

@@ -1,9 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The "Replace in Image" panel of the Morph tab: the photograph, the joint
 marks (which are still missing), the per-bone depth signs and the buttons.
-It only draws; the work is in :mod:`operators.replace`."""
+It only draws; what it shows comes from :mod:`services.replace`."""
 
 import bpy
+
 from ..bridge.context import active_armature as _armature
 from .common import MorphTabPanel, draw_status
 
@@ -19,7 +20,7 @@ class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
-        from ..operators import replace
+        from ..services import replace
 
         layout = self.layout
         ob = _armature(context)
@@ -40,12 +41,11 @@ class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
 
         box = layout.box()
         try:
-            tree = replace.joint_tree_of(ob)
+            joints = replace.joints_panel(ob, context.scene.objects)
         except replace.ReplaceError as exc:
             box.label(text=str(exc), icon='ERROR')
             return
-        marked = replace.joint_marks(context.scene.objects)
-        missing = set(replace.core_pose.missing_joints(tree, marked.keys()))
+        tree, missing = joints.tree, joints.missing
         box.label(text=f"Joints: {tree.n_joints - len(missing)} of {tree.n_joints} marked "
                        f"(objects '{replace.JOINT_PREFIX}<joint>')",
                   icon='CHECKMARK' if not missing else 'ERROR')
@@ -60,8 +60,6 @@ class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
 
         box = layout.box()
         box.label(text="Depth signs (the image cannot tell)")
-        offset_bones = {tree.bone_names[b] for b, off in
-                        zip(tree.segment_bone, tree.segment_is_offset) if off}
         flips = box.column(align=True)
         for name in tree.bone_names:
             pb = ob.pose.bones.get(name)
@@ -70,7 +68,7 @@ class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
             row = flips.row(align=True)
             row.label(text=name, icon='BONE_DATA')
             row.prop(pb, "dmorph_flip_depth", text="Tail Back", toggle=True)
-            if name in offset_bones:
+            if name in joints.offset_bones:
                 row.prop(pb, "dmorph_flip_head_depth", text="Head Back", toggle=True)
 
         col = layout.column(align=True)

@@ -29,15 +29,13 @@ Run it in the project's venv (``make demo`` does)::
 """
 
 import argparse
-import importlib
+import functools
 import os
 import pathlib
 import sys
 import time
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-EXTENSION_ID = "deformation_morph"
-MODULE = f"bl_ext.dev.{EXTENSION_ID}"
 
 
 def parse_args(argv):
@@ -58,13 +56,16 @@ def parse_args(argv):
     return p.parse_args(argv)
 
 
+@functools.cache
 def enable_extension():
-    """Enable the checkout as ``bl_ext.dev.deformation_morph`` in a throwaway
-    user folder, as Blender would from a local extensions repository."""
-    from deformation_morph.bridge.session import enable_checkout
+    """The checkout enabled as ``bl_ext.dev.deformation_morph`` in a throwaway
+    user folder, as Blender would from a local extensions repository, with
+    every module imported (``ext.services.sliders``, ...); the one already
+    enabled when there is one (the tests)."""
+    from deformation_morph.extension import enable_checkout, import_all
 
     try:
-        return enable_checkout(prefix="dmorph-demo-")
+        return import_all(enable_checkout(prefix="dmorph-demo-"))
     except RuntimeError as error:
         raise SystemExit(str(error)) from None
 
@@ -170,7 +171,7 @@ def _keyframe(ob, prop, frames):
 def _creature_object(bpy, name, V, Q, material, location):
     import numpy as np
 
-    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
+    mesh_io = enable_extension().bridge.mesh
     ob = mesh_io.new_mesh_object(name, V, Q)
     ob.data.polygons.foreach_set("use_smooth", np.ones(len(Q), dtype=bool))
     ob.data.materials.append(material)
@@ -183,9 +184,9 @@ def add_dog(bpy, args, location, mode='POSE', name="Dog"):
     otherwise). Returns (object, prop, end shapes)."""
     import numpy as np
 
-    prims = importlib.import_module(f"{MODULE}.core.primitives")
-    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
-    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
+    prims = enable_extension().core.primitives
+    shape_keys = enable_extension().bridge.shape_keys
+    sliders = enable_extension().services.sliders
     V, Q = prims.creature_quads(prims.DOG, resolution=args.resolution)
     V_up, _ = prims.creature_quads(prims.DOG, ear_angle=5.0, resolution=args.resolution)
     dog = _creature_object(bpy, name, V, Q, _material(bpy, name, (0.45, 0.32, 0.24)),
@@ -209,10 +210,10 @@ def add_chimera(bpy, args, location):
     """A cat whose merge slider takes the horse's head. Returns (object, prop, end shapes)."""
     import numpy as np
 
-    prims = importlib.import_module(f"{MODULE}.core.primitives")
-    regions = importlib.import_module(f"{MODULE}.core.regions")
-    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
-    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
+    prims = enable_extension().core.primitives
+    regions = enable_extension().core.regions
+    shape_keys = enable_extension().bridge.shape_keys
+    sliders = enable_extension().services.sliders
     V, Q = prims.creature_quads(prims.CAT, resolution=args.resolution)
     V_horse, _ = prims.creature_quads(prims.HORSE, resolution=args.resolution)
     ob = _creature_object(bpy, "Chimera", V, Q, _material(bpy, "Chimera", (0.86, 0.62, 0.34)),
@@ -269,9 +270,9 @@ def build_scene(args):
     import numpy as np
     from mathutils import Vector
 
-    prims = importlib.import_module(f"{MODULE}.core.primitives")
-    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
-    shape_keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
+    prims = enable_extension().core.primitives
+    mesh_io = enable_extension().bridge.mesh
+    shape_keys = enable_extension().bridge.shape_keys
 
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
@@ -350,8 +351,8 @@ def collapse_picture(args, path):
     import numpy as np
     from mathutils import Vector
 
-    render = importlib.import_module(f"{MODULE}.bridge.render")
-    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
+    render = enable_extension().bridge.render
+    mesh_io = enable_extension().bridge.mesh
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     # From in front of the dogs, where the ears turn in the picture's plane.
@@ -447,10 +448,9 @@ def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     t0 = time.perf_counter()
     width, height = (int(v) for v in args.size.lower().split("x"))
-    enable_extension()
+    render = enable_extension().bridge.render
     import bpy
 
-    render = importlib.import_module(f"{MODULE}.bridge.render")
     scene, _, _ = build_scene(args)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)

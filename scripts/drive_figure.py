@@ -4,7 +4,7 @@
 Builds the made humanoid rig (core.humanoid) in Blender, poses it through
 the known motion with Blender's Armature modifier, ray casts the depth
 frames (numpy z-buffer, 16-bit PNG in mm), resets the pose, drives the rig
-by those frames (operators.drive.run_drive, what the operator and
+by those frames (services.drive.run_drive, what the operator and
 ``dmorph drive`` call) and renders the keyed armature's mesh with Workbench.
 Top row: the depth frames the fit saw (nearer is brighter); bottom row: the
 driven model at those frames, seen from the side-front.
@@ -25,7 +25,7 @@ from deformation_morph.bridge import armature as armature_io
 from deformation_morph.bridge import render as render_io
 from deformation_morph.core import depth as core_depth
 from deformation_morph.core import humanoid, skinning
-from deformation_morph.operators.drive import run_drive
+from deformation_morph.services.drive import DriveOptions, run_drive
 
 FRAMES = 8
 SHOW = (1, 3, 5, 8)
@@ -96,8 +96,8 @@ def main():
         core_depth.write_depth_png(os.path.join(tmp, f"frame_{i + 1:04d}.png"), d)
         depths.append(d)
     armature_io.reset_pose(arm)
-    fitted, reports, _ = run_drive(arm, body, scene, tmp, camera=depth_cam, near=0.5, far=6.0,
-                                   frame_start=1)
+    fitted = run_drive(arm, body, scene, tmp, DriveOptions(near=0.5, far=6.0, frame_start=1),
+                       camera=depth_cam).poses
     errors = [np.degrees(skinning.joint_angle_errors(p, t)).mean() for p, t in zip(fitted, poses)]
     print("mean joint-angle error per frame (deg):", np.round(errors, 2))
 

@@ -1,11 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""One module per headless verb; see cli.py."""
+"""One module per headless verb (see cli.py): its arguments, and a ``run``
+that imports its service when it runs, so ``dmorph --help`` stays light;
+a problem the user can fix is a :class:`core.errors.InputError` (exit 2)."""
 
-from ..core.errors import InputError
-
-
-class BadInput(InputError):
-    """Input the user can fix: the message names the file and the problem (exit code 2)."""
+import os
+import sys
 
 
 class Progress:
@@ -24,8 +23,6 @@ class Progress:
     """
 
     def __init__(self, verb, total, quiet=False, stream=None):
-        import sys
-
         self.verb, self.total, self.quiet = verb, max(int(total), 1), quiet
         self.stream = sys.stderr if stream is None else stream
         self.done = 0
@@ -51,19 +48,19 @@ class stdout_to_stderr:
     a verb's stdout holds only its report (``--json`` stays parseable)."""
 
     def __enter__(self):
-        import os
-        import sys
-
         sys.stdout.flush()
         self._saved = os.dup(1)
         os.dup2(2, 1)
         return self
 
     def __exit__(self, *exc):
-        import os
-        import sys
-
         sys.stdout.flush()
         os.dup2(self._saved, 1)
         os.close(self._saved)
         return False
+
+
+def warn(verb, messages):
+    """Each message as ``dmorph VERB: warning: ...`` on stderr."""
+    for message in messages:
+        print(f"dmorph {verb}: warning: {message}", file=sys.stderr)

@@ -32,7 +32,7 @@ import os
 import sys
 import time
 
-import numpy as np
+from ..core.errors import InputError
 
 HELP = "compare models by PCA over their deformation matrices (distances, β, groups, charts)"
 
@@ -72,142 +72,59 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print the JSON report on stdout")
 
 
-def split_model_spec(spec):
-    """'cat.off:cat.pairs' -> ('cat.off', 'cat.pairs'); 'cat.off' -> ('cat.off', None).
+def needs_blender(args):
+    from ..services.analysis import split_model_spec
+    from ..services.meshfiles import is_blend_spec
 
-    A ``file.blend:Object`` spec (optionally followed by ``:PAIRS``) and a
-    Windows drive letter are not taken for a pairs file.
-    """
-    head, sep, tail = spec.rpartition(":")
-    if not sep or not head or not tail:
-        return spec, None
-    if head.lower().endswith(".blend"):
-        return spec, None          # file.blend:Object
-    if len(head) == 1 and head.isalpha() and tail[:1] in ("\\", "/"):
-        return spec, None          # C:\models\cat.obj
-    return head, tail
+    return any(is_blend_spec(spec) for spec in
+               [args.template, *(split_model_spec(m)[0] for m in args.models)])
 
 
-def model_name(mesh_spec):
-    """The name a model goes by in tables: its file stem, or the Blender object's name."""
-    from .meshio import split_blend_spec
+def options_of(args):
+    """The :class:`services.analysis.AnalysisOptions` the arguments ask for, checked."""
+    from ..services.analysis import AnalysisOptions
 
-    path, object_name = split_blend_spec(mesh_spec)
-    if object_name is not None:
-        return object_name
-    return os.path.splitext(os.path.basename(path))[0] or path
-
-
-def unique_names(names):
-    """Names made unique by a -2, -3… suffix on repeats, order kept."""
-    seen, out = {}, []
-    for name in names:
-        if name in seen:
-            seen[name] += 1
-            candidate = f"{name}-{seen[name]}"
-            while candidate in seen:
-                seen[name] += 1
-                candidate = f"{name}-{seen[name]}"
-            name = candidate
-        seen.setdefault(name, 1)
-        out.append(name)
-    return out
-
-
-def _correspondence_module():
-    from . import BadInput
-
-    try:
-        from ..core import correspond
-    except ImportError as exc:
-        raise BadInput("a MODEL:PAIRS needs correspondence (core/correspond.py), which this "
-                       f"build does not have ({exc}); give unified models instead") from None
-    return correspond
-
-
-def wrap_model(template, F, mesh_spec, pairs_path, log=None):
-    """The template wrapped onto ``mesh_spec`` through the marker pairs.
-
-    Returns
-    -------
-    V : (n, 3) float64 array
-        The unified model at the target's size, placed like the template:
-        the rotation and translation of the markers' similarity are undone
-        (so where the target stands does not enter the matrix descriptor),
-        its scale is kept (so ``--scale none`` compares real sizes).
-    report : dict
-    """
-    from . import BadInput
-    from ..core.mesh import require_valid
-    from .meshio import load_mesh
-
-    correspond = _correspondence_module()
-    if not os.path.isfile(pairs_path):
-        raise BadInput(f"{pairs_path}: no such marker-pair file (for model {mesh_spec})")
-    target = load_mesh(mesh_spec)
-    F_target, _ = target.triangles()
-    require_valid(target.V, F_target, mesh_spec)
-    markers = correspond.check_markers(correspond.read_markers(pairs_path), len(template.V),
-                                       len(target.V), pairs_path)
-    if log:
-        log(f"wrapping the template onto {mesh_spec} with {len(markers)} marker pairs…")
-    result = correspond.correspond(template.V, F, target.V, F_target, markers,
-                                   name="template", target_name=mesh_spec)
-    _, R, t = result.similarity
-    return (result.vertices - t) @ R, dict(result.report)
+    options = AnalysisOptions(
+        components=args.components, descriptor=args.descriptor, scale=args.scale,
+        groups=args.groups, group_distance=args.group_distance, linkage=args.linkage,
+        method=args.method, smoothness=args.smoothness, area_weighted=args.area_weighted)
+    return options.check(lambda field: "--" + field.replace("_", "-"))
 
 
 def run(args):
-    from . import BadInput
-    from ..core import analysis as core_analysis
-    from ..core import chart
-    from ..core.mesh import require_valid
-    from .meshio import load_mesh, save_mesh
+    import numpy as np
+
+    from ..services import analysis, meshfiles
 
     start = time.perf_counter()
     if len(args.models) < 2:
-        raise BadInput(f"the analysis compares models: give at least 2, got {len(args.models)}")
-    if args.components < 1:
-        raise BadInput(f"--components must be at least 1, got {args.components}")
-    if args.groups is not None and args.group_distance is not None:
-        raise BadInput("give --groups or --group-distance, not both")
-    if args.groups is not None and args.groups < 1:
-        raise BadInput(f"--groups must be at least 1, got {args.groups}")
+        raise InputError(f"the analysis compares models: give at least 2, got {len(args.models)}")
+    options = options_of(args)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise BadInput(f"--out {args.out}: exists and is not a folder")
+        raise InputError(f"--out {args.out}: exists and is not a folder")
 
     def log(message):
         if not args.json:
             print(message, file=sys.stderr)
 
-    template = load_mesh(args.template)
-    F, _ = template.triangles()
-    require_valid(template.V, F, args.template)
-
-    specs = [split_model_spec(s) for s in args.models]
-    names = unique_names([model_name(mesh) for mesh, _ in specs])
+    template, F = meshfiles.load_checked(args.template)
+    specs = [analysis.split_model_spec(s) for s in args.models]
+    names = analysis.unique_names([analysis.model_name(mesh) for mesh, _ in specs])
     reference = args.reference if args.reference is not None else names[0]
     if reference not in names:
-        raise BadInput(f"--reference {reference!r}: not one of the models ({', '.join(names)})")
+        raise InputError(f"--reference {reference!r}: not one of the models ({', '.join(names)})")
     # Check every file before the slow part (correspondence) starts.
     for mesh, pairs in specs:
         if pairs is not None and not os.path.isfile(pairs):
-            raise BadInput(f"{pairs}: no such marker-pair file (for model {mesh})")
-    if any(pairs is not None for _, pairs in specs):
-        _correspondence_module()
+            raise InputError(f"{pairs}: no such marker-pair file (for model {mesh})")
 
     models, wrapped = [], {}
     for (mesh, pairs), name in zip(specs, names):
         if pairs is None:
-            model = load_mesh(mesh)
-            if len(model.V) != len(template.V):
-                raise BadInput(f"{mesh}: has {len(model.V)} vertices, the template {args.template} "
-                               f"has {len(template.V)}; a model without a marker-pair file must "
-                               "be a unified model of the template (give MESH:PAIRS to wrap it)")
-            require_valid(model.V, F, mesh)
-            models.append(model.V)
+            models.append(meshfiles.load_unified(mesh, template, F, args.template,
+                                                 advice="give MESH:PAIRS to wrap it"))
         else:
-            V, report = wrap_model(template, F, mesh, pairs, log)
+            V, report = analysis.wrap_model(template, F, mesh, pairs, log)
             models.append(V)
             wrapped[name] = report
     os.makedirs(args.out, exist_ok=True)
@@ -215,23 +132,14 @@ def run(args):
         os.makedirs(os.path.join(args.out, "unified"), exist_ok=True)
         for name, V in zip(names, models):
             if name in wrapped:
-                save_mesh(os.path.join(args.out, "unified", f"{name}.ply"), V, template)
+                meshfiles.save_mesh(os.path.join(args.out, "unified", f"{name}.ply"), V, template)
 
-    options = {"w_s": args.smoothness} if args.method == "smooth" else {}
-    try:
-        result = core_analysis.analyze(
-            template.V, F, np.stack(models), names, n_components=args.components,
-            descriptor=args.descriptor, method=args.method, scale=args.scale,
-            area_weighted=args.area_weighted, groups=args.groups,
-            group_distance=args.group_distance, linkage_method=args.linkage, **options)
-    except core_analysis.AnalysisError as exc:
-        raise BadInput(str(exc)) from None
+    result = analysis.analyze(template.V, F, np.stack(models), names, options)
     for note in result.pca.notes:
         print(f"dmorph analyze: note: {note}", file=sys.stderr)
 
-    paths = core_analysis.write_tables(args.out, result, reference)
+    paths = analysis.write_files(result, args.out, reference)
     ref = result.index(reference)
-    paths.update(chart.analysis_charts(args.out, result, reference))
     seconds = time.perf_counter() - start
     report = {
         "template": args.template,

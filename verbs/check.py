@@ -19,11 +19,7 @@ examples:
 import json
 import sys
 
-import numpy as np
-
 HELP = "report degenerate, non-manifold, boundary, pieces and scale of meshes"
-
-KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")
 
 
 def add_arguments(parser):
@@ -33,47 +29,16 @@ def add_arguments(parser):
                         help="print one JSON report (a list, one entry per mesh) on stdout")
 
 
-def check_one(spec):
-    """The report of one mesh argument.
+def needs_blender(args):
+    from ..services.meshfiles import is_blend_spec
 
-    Returns
-    -------
-    dict
-        ``mesh``, ``ok`` (no error), ``vertices``, ``triangles``, ``polygons``,
-        ``counts`` (kind -> count, 0 when clean), ``scale`` (``diagonal``,
-        ``mean_edge``), ``errors`` and ``warnings`` (messages naming the mesh).
-    """
-    from ..core.errors import InputError
-    from ..core.mesh import bounding_box_diagonal, check_mesh, edges, used_vertices
-    from .meshio import load_mesh
-
-    report = {"mesh": spec, "ok": False, "vertices": None, "triangles": None, "polygons": None,
-              "counts": {}, "scale": None, "errors": [], "warnings": []}
-    try:
-        mesh = load_mesh(spec)
-        F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
-    except InputError as error:  # this mesh's problem: the batch goes on
-        report["errors"].append(str(error) if spec in str(error) else f"{spec}: {error}")
-        return report
-    V = mesh.V
-    report.update(vertices=int(len(V)), triangles=int(len(F)),
-                  polygons=int(len(mesh.loop_totals)))
-    problems = check_mesh(V, F, name=spec)
-    report["counts"] = {kind: 0 for kind in KINDS}
-    for p in problems:
-        report["counts"][p.kind] = p.count
-        (report["errors"] if p.severity == "error" else report["warnings"]).append(p.message)
-    report["ok"] = not report["errors"]
-    if report["ok"]:
-        E = edges(F)
-        lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-        report["scale"] = {"diagonal": float(bounding_box_diagonal(V[used_vertices(F, len(V))])),
-                           "mean_edge": float(lengths.mean())}
-    return report
+    return any(is_blend_spec(spec) for spec in args.meshes)
 
 
 def run(args):
-    reports = [check_one(spec) for spec in args.meshes]
+    from ..services.meshfiles import check_file
+
+    reports = [check_file(spec) for spec in args.meshes]
     if args.json:
         json.dump(reports, sys.stdout, indent=1)
         print()

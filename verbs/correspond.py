@@ -27,7 +27,9 @@ The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 import json
 import os
 import sys
-import time
+
+from ..core.errors import InputError
+from . import Progress, warn
 
 HELP = "wrap a template onto a target mesh (marker-guided non-rigid ICP)"
 
@@ -83,9 +85,15 @@ def add_arguments(parser):
     parser.add_argument("--verbose", action="store_true", help="progress lines on stderr")
 
 
+def needs_blender(args):
+    from ..services.meshfiles import is_blend_spec
+
+    return any(is_blend_spec(spec) for spec in [args.template, *args.targets])
+
+
 def _stem(path):
     """File stem of a mesh argument ('a/dog.off' -> 'dog'; 'x.blend:Dog' -> 'Dog')."""
-    from .meshio import split_blend_spec
+    from ..services.meshfiles import split_blend_spec
 
     path, name = split_blend_spec(path)
     return name if name is not None else os.path.splitext(os.path.basename(path))[0]
@@ -98,18 +106,16 @@ def plan_targets(args):
     -------
     list of dict
     """
-    from . import BadInput
-
     if args.jobs < 1:
-        raise BadInput(f"--jobs must be at least 1, got {args.jobs}")
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     many = len(args.targets) > 1
     if args.out is not None and many and "{stem}" not in args.out:
-        raise BadInput(f"--out {args.out}: several targets need '{{stem}}' in --out, "
-                       "or --out-dir")
+        raise InputError(f"--out {args.out}: several targets need '{{stem}}' in --out, "
+                         "or --out-dir")
     stems = [_stem(t) for t in args.targets]
     clash = sorted({s for s in stems if stems.count(s) > 1})
     if clash:
-        raise BadInput(f"several targets have the stem {clash}: their outputs would collide")
+        raise InputError(f"several targets have the stem {clash}: their outputs would collide")
     plans = []
     for target, stem in zip(args.targets, stems):
         out = (os.path.join(args.out_dir, stem + args.suffix) if args.out is None
@@ -121,27 +127,37 @@ def plan_targets(args):
     return plans
 
 
-def run(args):
-    from . import BadInput, Progress
+def options_of(args):
+    """The :class:`services.correspond.CorrespondOptions` the arguments ask for, checked."""
+    from ..services.correspond import CorrespondOptions
 
+    options = CorrespondOptions(
+        schedule=args.schedule, iterations=args.iterations, max_angle=args.max_angle,
+        max_distance=args.max_distance, reverse=args.reverse, rigidity=args.rigidity,
+        frame=args.frame, align=not args.no_align)
+    return options.check(lambda field: "--" + field.replace("_", "-"))
+
+
+def run(args):
     if args.out_dir is not None and not os.path.isdir(args.out_dir):
-        raise BadInput(f"--out-dir {args.out_dir}: no such folder")
+        raise InputError(f"--out-dir {args.out_dir}: no such folder")
     plans = plan_targets(args)
+    options_of(args)
     if len(plans) == 1:
         correspond_one(args, **plans[0])
         return 0
-    options = {k: v for k, v in vars(args).items() if not k.startswith("_")}
+    settings = {k: v for k, v in vars(args).items() if not k.startswith("_")}
     progress = Progress("correspond", len(plans))
     results = [None] * len(plans)
     if args.jobs == 1:
         for k, plan in enumerate(plans):
-            results[k] = _job(options, plan)
+            results[k] = _job(settings, plan)
             progress.step(_summary(results[k]))
     else:
         import concurrent.futures
 
         with executor(min(args.jobs, len(plans))) as pool:
-            futures = {pool.submit(_job, options, plan): k for k, plan in enumerate(plans)}
+            futures = {pool.submit(_job, settings, plan): k for k, plan in enumerate(plans)}
             for future in concurrent.futures.as_completed(futures):
                 k = futures[future]
                 try:
@@ -192,14 +208,12 @@ def _summary(result):
             else f"{result['target']}: {result['error']}")
 
 
-def _job(options, plan):
+def _job(settings, plan):
     """One target in a worker: the report and summary line, or the error and exit code."""
     import argparse
     import io
 
-    from ..core.errors import InputError
-
-    args = argparse.Namespace(**options)
+    args = argparse.Namespace(**settings)
     args.json = False
     line = io.StringIO()
     try:
@@ -234,86 +248,38 @@ def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=
     dict
         The fit report.
     """
-    from . import BadInput
-    from ..core import correspond as core
-    from ..core.mesh import require_valid
-    from .meshio import ORDER_KEEPING_SUFFIXES, load_mesh, save_mesh
+    from ..services.correspond import wrap_files
+    from ..services.meshfiles import ORDER_KEEPING_SUFFIXES
 
-    target_path, markers_path, report_path = target, markers, report
     stdout = sys.stdout if stdout is None else stdout
-    start = time.perf_counter()
     suffix = os.path.splitext(out)[1].lower()
     if suffix not in ORDER_KEEPING_SUFFIXES:
-        raise BadInput(f"--out {out}: must be {', '.join(ORDER_KEEPING_SUFFIXES)} (a format "
-                       "that keeps the template's vertex order)")
+        raise InputError(f"--out {out}: must be {', '.join(ORDER_KEEPING_SUFFIXES)} (a format "
+                         "that keeps the template's vertex order)")
     if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
-        raise BadInput(f"--out {out}: its folder does not exist")
-    if args.max_distance is not None and not args.max_distance > 0:
-        raise BadInput(f"--max-distance must be positive, got {args.max_distance}")
-    if not 0 < args.max_angle <= 180:
-        raise BadInput(f"--max-angle must be in (0, 180], got {args.max_angle}")
-    if args.iterations < 1:
-        raise BadInput(f"--iterations must be at least 1, got {args.iterations}")
-    if not args.rigidity >= 0:
-        raise BadInput(f"--rigidity must be 0 or more, got {args.rigidity}")
-    if not args.reverse >= 0:
-        raise BadInput(f"--reverse must be 0 or more, got {args.reverse}")
-    if not os.path.isfile(markers_path):
-        raise BadInput(f"{markers_path}: no such marker file")
-
-    template = load_mesh(args.template)
-    F, _ = template.triangles()
-    require_valid(template.V, F, args.template)
-    target = load_mesh(target_path)
-    F_target, _ = target.triangles()
-    require_valid(target.V, F_target, target_path)
-    markers = core.check_markers(core.read_markers(markers_path), len(template.V),
-                                 len(target.V), markers_path)
-    if len(markers) < 3 and not args.no_align:
-        raise BadInput(f"{markers_path}: {len(markers)} marker pairs; aligning the template "
-                       "needs at least 3 (or give --no-align)")
+        raise InputError(f"--out {out}: its folder does not exist")
+    options = options_of(args)
+    if not os.path.isfile(markers):
+        raise InputError(f"{markers}: no such marker file")
 
     def progress(fraction, message):
         if args.verbose:
             print(f"{prefix}[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
 
-    schedule = core.paper_schedule() if args.schedule == "paper" \
-        else core.default_schedule(args.iterations)
-    result = core.correspond(template.V, F, target.V, F_target, markers, schedule=schedule,
-                             align="none" if args.no_align else "similarity",
-                             max_angle=args.max_angle, max_distance=args.max_distance,
-                             reverse=args.reverse, w_rotation=args.rigidity,
-                             progress=progress,
-                             name=args.template, target_name=target_path)
-    V = result.in_template_frame() if args.frame == "template" else result.vertices
-
-    # Write beside the destination, then rename: a reader never sees half a file.
-    root, ext = os.path.splitext(out)
-    partial = f"{root}.partial{ext}"
-    try:
-        save_mesh(partial, V, template)
-        os.replace(partial, out)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
-
-    report = dict(result.report)
-    scale, rotation, translation = result.similarity
-    report.update({"out": out, "frame": args.frame, "schedule": args.schedule,
-                   "similarity": {"scale": scale, "rotation": rotation.tolist(),
-                                  "translation": translation.tolist()},
-                   "seconds_total": round(time.perf_counter() - start, 4)})
-    if report_path:
-        with open(report_path, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=1)
+    fit = wrap_files(args.template, target, markers, out, options, progress=progress,
+                     advice="or give --no-align")
+    warn("correspond", [f"{prefix}{w}" for w in fit["warnings"]])
+    if report:
+        with open(report, "w", encoding="utf-8") as fh:
+            json.dump(fit, fh, indent=1)
     if args.json:
-        json.dump(report, stdout)
+        json.dump(fit, stdout)
         print(file=stdout)
     else:
-        print(f"wrote {out}: {report['vertices']} vertices wrapped onto {target_path} in "
-              f"{report['seconds']:.2f} s; distance to the target mean "
-              f"{report['mean_distance_rel']:.2e}, max {report['max_distance_rel']:.2e} of its "
-              f"diagonal; {100 * report['matched']:.1f}% of vertices matched; markers off by "
-              f"{report['marker_mean']:.3g} on average ({report['markers']} pairs)",
+        print(f"wrote {out}: {fit['vertices']} vertices wrapped onto {target} in "
+              f"{fit['seconds']:.2f} s; distance to the target mean "
+              f"{fit['mean_distance_rel']:.2e}, max {fit['max_distance_rel']:.2e} of its "
+              f"diagonal; {100 * fit['matched']:.1f}% of vertices matched; markers off by "
+              f"{fit['marker_mean']:.3g} on average ({fit['markers']} pairs)",
               file=stdout)
-    return report
+    return fit

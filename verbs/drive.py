@@ -21,6 +21,9 @@ import os
 import sys
 import time
 
+from ..core.errors import InputError
+from . import Progress
+
 HELP = "fit a rigged model to a depth-image sequence and keyframe its armature"
 
 
@@ -52,77 +55,48 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
 
 
+def needs_blender(args):
+    return True
+
+
 def run(args):
-    from . import BadInput, Progress
-    from ..core import depth as core_depth
-    from ..core import skinning as core_skinning
+    from ..services import blendfile, drive
 
     if not os.path.isfile(args.rig):
-        raise BadInput(f"{args.rig}: no such file")
+        raise InputError(f"{args.rig}: no such file")
     if not args.rig.lower().endswith(".blend"):
-        raise BadInput(f"{args.rig}: the rig must be a .blend file")
+        raise InputError(f"{args.rig}: the rig must be a .blend file")
     if not os.path.isdir(args.depth_dir):
-        raise BadInput(f"{args.depth_dir}: not a folder of depth frames")
-    try:
-        paths = core_depth.depth_frame_paths(args.depth_dir)
-        intrinsics = core_depth.Intrinsics.parse(args.intrinsics) if args.intrinsics else None
-    except core_depth.DepthError as exc:
-        raise BadInput(str(exc)) from None
-
-    import bpy
-
-    from ..bridge import depth_io
-    from ..operators.drive import DriveInputError, armature_and_mesh, run_drive
-
+        raise InputError(f"{args.depth_dir}: not a folder of depth frames")
     start = time.perf_counter()
-    bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.rig), load_ui=False)
-    scene = bpy.context.scene
-    armatures = [ob for ob in scene.objects if ob.type == 'ARMATURE']
-    if args.armature:
-        arm_ob = bpy.data.objects.get(args.armature)
-        if arm_ob is None or arm_ob.type != 'ARMATURE':
-            raise BadInput(f"{args.rig}: has no armature named {args.armature!r} (armatures: "
-                           f"{', '.join(sorted(a.name for a in armatures)) or 'none'})")
-    elif len(armatures) != 1:
-        raise BadInput(f"{args.rig}: has {len(armatures)} armatures; name one with --armature")
-    else:
-        arm_ob = armatures[0]
-    camera = None
-    if args.camera:
-        camera = bpy.data.objects.get(args.camera)
-        if camera is None or camera.type != 'CAMERA':
-            cams = sorted(o.name for o in bpy.data.objects if o.type == 'CAMERA')
-            raise BadInput(f"{args.rig}: has no camera named {args.camera!r} (cameras: "
-                           f"{', '.join(cams) or 'none'})")
-    progress = Progress("drive", len(paths), quiet=args.json)
+    blendfile.open_blend(args.rig)
+    scene = blendfile.pick_scene(args.rig)
+    options = drive.DriveOptions(near=args.near, far=args.far, threshold=args.threshold,
+                                 remove_floor=args.remove_floor, frame_start=args.frame_start,
+                                 align=not args.no_align, iterations=args.iterations)
     try:
-        arm_ob, mesh_ob = armature_and_mesh(arm_ob, args.mesh or "")
-        poses, reports, _ = run_drive(
-            arm_ob, mesh_ob, scene, args.depth_dir, camera=camera, intrinsics=intrinsics,
-            near=args.near, far=args.far, threshold=args.threshold,
-            remove_floor=args.remove_floor, frame_start=args.frame_start,
-            align=not args.no_align, iterations=args.iterations,
-            progress=lambda done, total, rep: progress.step(
-                f"frame {done}: {rep.points} points, {rep.iterations} iterations, "
-                f"rms {1000 * rep.rms:.1f} mm", done))
-    except (DriveInputError, depth_io.DriveError, core_depth.DepthError,
-            core_skinning.SkinningError) as exc:
-        raise BadInput(f"{args.rig}: {exc}") from None
-    out = os.path.abspath(args.out)
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=out, check_existing=False)
+        arm_ob = drive.pick_armature(scene, args.armature or "")
+        run = drive.start_for(arm_ob, scene, args.depth_dir, options, args.camera or "",
+                              args.intrinsics or "", args.mesh or "")
+        progress = Progress("drive", run.total, quiet=args.json)
+        run.run(progress=lambda done, total, rep: progress.step(
+            f"frame {done}: {rep.points} points, {rep.iterations} iterations, "
+            f"rms {1000 * rep.rms:.1f} mm", done))
+    except InputError as exc:
+        raise InputError(f"{args.rig}: {exc}") from None
+    drive.show_keyed_frames(run, scene)
+    out = blendfile.save_blend(args.out)
     seconds = time.perf_counter() - start
     report = {
-        "armature": arm_ob.name, "mesh": mesh_ob.name, "frames": len(poses),
-        "frame_start": scene.frame_start if args.frame_start is None else args.frame_start,
-        "seconds": round(seconds, 3), "out": out,
+        "armature": run.armature_name, "mesh": run.mesh_name, "frames": len(run.poses),
+        "frame_start": run.frame_start, "seconds": round(seconds, 3), "out": out,
         "per_frame": [{"file": os.path.basename(p), "points": r.points, "iterations": r.iterations,
                        "rms_m": r.rms, "mean_distance_m": r.mean_distance}
-                      for p, r in zip(paths, reports)],
+                      for p, r in zip(run.paths, run.reports)],
     }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"keyed {len(poses)} frames of {arm_ob.name!r} ({mesh_ob.name!r}) in {seconds:.1f} s "
-              f"-> {out}", file=sys.stderr)
+        print(f"keyed {len(run.poses)} frames of {run.armature_name!r} ({run.mesh_name!r}) in "
+              f"{seconds:.1f} s -> {out}", file=sys.stderr)
     return 0

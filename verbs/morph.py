@@ -12,10 +12,8 @@ examples:
   dmorph morph base.off a.off b.off --weights 0.3,0.7 --normalize --out mix.ply
 """
 
+import json
 import sys
-import time
-
-import numpy as np
 
 HELP = "blend unified models with weights and write the reconstructed mesh"
 
@@ -40,52 +38,23 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
 
 
-def parse_weights(text, count):
-    """'0.2,0.8' -> array; the count must match the models."""
-    from . import BadInput
+def needs_blender(args):
+    from ..services.meshfiles import is_blend_spec
 
-    try:
-        weights = np.array([float(w) for w in text.split(",")])
-    except ValueError:
-        raise BadInput(f"--weights {text!r}: not a comma-separated list of numbers") from None
-    if len(weights) != count:
-        raise BadInput(f"--weights has {len(weights)} values for {count} models")
-    if not np.all(np.isfinite(weights)):
-        raise BadInput(f"--weights {text!r}: weights must be finite")
-    return weights
+    return any(is_blend_spec(spec) for spec in [args.template, *args.models])
 
 
 def run(args):
-    from . import BadInput
-    from ..core.mesh import require_valid
-    from ..core.morph import morph
-    from .meshio import load_mesh, save_mesh
+    from ..services.morph import MorphOptions, morph_files, parse_weights
 
-    start = time.perf_counter()
     weights = parse_weights(args.weights, len(args.models))
-    template = load_mesh(args.template)
-    F, _ = template.triangles()
-    require_valid(template.V, F, args.template)
-    models = []
-    for path in args.models:
-        model = load_mesh(path)
-        if len(model.V) != len(template.V):
-            raise BadInput(f"{path}: has {len(model.V)} vertices, the template {args.template} has "
-                           f"{len(template.V)}; models must be unified models of the template "
-                           "(run 'dmorph correspond' first)")
-        require_valid(model.V, F, path)
-        models.append(model.V)
-    options = {"w_s": args.smoothness} if args.method == "smooth" else {}
-    X = morph(template.V, F, np.stack(models), weights, method=args.method,
-              normalize=args.normalize, up=args.up, **options)
-    save_mesh(args.out, X, template)
-    seconds = time.perf_counter() - start
+    options = MorphOptions(method=args.method, smoothness=args.smoothness,
+                           normalize=args.normalize, up=args.up)
+    report = morph_files(args.template, args.models, weights, args.out, options)
     if args.json:
-        import json
-        json.dump({"out": args.out, "vertices": len(X), "triangles": len(F),
-                   "weights": weights.tolist(), "method": args.method,
-                   "normalize": args.normalize, "seconds": round(seconds, 4)}, sys.stdout)
+        json.dump(report, sys.stdout)
         print()
     else:
-        print(f"wrote {args.out} ({len(X)} vertices, {len(F)} triangles) in {seconds:.2f} s")
+        print(f"wrote {args.out} ({report['vertices']} vertices, {report['triangles']} "
+              f"triangles) in {report['seconds']:.2f} s")
     return 0

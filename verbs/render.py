@@ -18,6 +18,9 @@ import os
 import sys
 import time
 
+from ..core.errors import InputError
+from . import Progress, stdout_to_stderr
+
 HELP = "render frames (PNG) and a video (MP4) of a .blend"
 
 
@@ -39,10 +42,12 @@ def add_arguments(parser):
     parser.add_argument("--quiet", action="store_true", help="no progress line on stderr")
 
 
+def needs_blender(args):
+    return True
+
+
 def parse_frames(text):
     """'1-48' -> (1, 48); '12' -> (12, 12); None -> (None, None)."""
-    from . import BadInput
-
     if text is None:
         return None, None
     head, sep, tail = text.partition("-")
@@ -50,48 +55,24 @@ def parse_frames(text):
         start = int(head)
         end = int(tail) if sep else start
     except ValueError:
-        raise BadInput(f"--frames {text!r}: give A-B or a single frame, e.g. 1-48") from None
+        raise InputError(f"--frames {text!r}: give A-B or a single frame, e.g. 1-48") from None
     if end < start:
-        raise BadInput(f"--frames {text!r}: the range is empty")
+        raise InputError(f"--frames {text!r}: the range is empty")
     return start, end
 
 
 def parse_size(text):
     """'640x360' -> (640, 360)."""
-    from . import BadInput
-
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise BadInput(f"--size {text!r}: give WxH, e.g. 640x360") from None
+        raise InputError(f"--size {text!r}: give WxH, e.g. 640x360") from None
     if width < 4 or height < 4:
-        raise BadInput(f"--size {text!r}: at least 4x4 pixels")
+        raise InputError(f"--size {text!r}: at least 4x4 pixels")
     return width, height
 
 
-def open_blend(path):
-    """Open ``path`` in this Blender; BadInput when it is not a readable .blend."""
-    from . import BadInput
-
-    if not os.path.isfile(path):
-        raise BadInput(f"{path}: no such file")
-    with open(path, "rb") as fh:
-        head = fh.read(7)
-    # Plain, gzip'd (before 3.0) or zstd-compressed (3.0 and later) .blend files.
-    if head != b"BLENDER" and head[:2] != b"\x1f\x8b" and head[:4] != b"\x28\xb5\x2f\xfd":
-        raise BadInput(f"{path}: is not a .blend file")
-    import bpy
-
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-    except RuntimeError as error:
-        raise BadInput(f"{path}: Blender cannot open it: {str(error).strip()}") from None
-    return bpy
-
-
 def run(args):
-    from . import stdout_to_stderr
-
     with stdout_to_stderr():
         report = render_blend(args)
     if args.json:
@@ -108,54 +89,31 @@ def run(args):
 
 def render_blend(args):
     """Open, render, and return the report dict."""
-    from . import BadInput, Progress
+    from ..services import blendfile, render
 
     start_time = time.perf_counter()
     frame_start, frame_end = parse_frames(args.frames)
     size = parse_size(args.size) if args.size else None
-    if args.samples < 1:
-        raise BadInput(f"--samples must be at least 1, got {args.samples}")
+    options = render.RenderOptions(engine=args.engine, samples=args.samples, video=args.video,
+                                   frame_start=frame_start, frame_end=frame_end, size=size,
+                                   fps=args.fps).check(lambda field: "--" + field)
     out = os.path.abspath(args.out)
     if os.path.exists(out) and not os.path.isdir(out):
-        raise BadInput(f"--out {args.out}: is a file, not a folder")
-    bpy = open_blend(args.blend)
-    from ..bridge import render
-
-    if args.scene is not None:
-        scene = bpy.data.scenes.get(args.scene)
-        if scene is None:
-            raise BadInput(f"{args.blend}: has no scene {args.scene!r} "
-                           f"(scenes: {', '.join(s.name for s in bpy.data.scenes)})")
-    else:
-        scene = bpy.context.scene
+        raise InputError(f"--out {args.out}: is a file, not a folder")
+    blendfile.open_blend(args.blend)
+    scene = blendfile.pick_scene(args.blend, args.scene)
     if scene.camera is None:
-        raise BadInput(f"{args.blend}: scene '{scene.name}' has no camera to render from "
-                       "(build it with 'dmorph rig ... --camera')")
+        raise InputError(f"{args.blend}: scene '{scene.name}' has no camera to render from "
+                         "(build it with 'dmorph rig ... --camera')")
     first = scene.frame_start if frame_start is None else frame_start
     last = scene.frame_end if frame_end is None else frame_end
     if last < first:
-        raise BadInput(f"{args.blend}: frame range {first}..{last} is empty")
-    if size is None:
-        size = (scene.render.resolution_x * scene.render.resolution_percentage // 100,
-                scene.render.resolution_y * scene.render.resolution_percentage // 100)
-    options = dict(samples=args.samples, resolution=size)
-
+        raise InputError(f"{args.blend}: frame range {first}..{last} is empty")
+    r = scene.render
+    size = size or (r.resolution_x * r.resolution_percentage // 100,
+                    r.resolution_y * r.resolution_percentage // 100)
     progress = Progress("render", last - first + 1 + bool(args.video), quiet=args.quiet)
-    frames = []
-    for frame in range(first, last + 1):
-        # One frame a call, so the progress line moves as frames are done.
-        frames += render.render_frames(scene, out, args.engine, frame_start=frame,
-                                       frame_end=frame, **options)
-        progress.step(f"frame {frame} -> {os.path.basename(frames[-1])}")
-    video = None
-    if args.video:
-        fps = args.fps or max(1, round(scene.render.fps / scene.render.fps_base))
-        stem = os.path.splitext(os.path.basename(args.blend))[0]
-        video = render.render_video(scene, os.path.join(out, f"{stem}.mp4"), args.engine,
-                                    frame_start=first, frame_end=last, fps=fps, **options)
-        progress.step(f"video -> {os.path.basename(video)}")
-    seconds = time.perf_counter() - start_time
-    report = {"blend": args.blend, "scene": scene.name, "engine": args.engine,
-              "frames": frames, "video": video, "size": list(size),
-              "range": [first, last], "seconds": round(seconds, 3)}
-    return report
+    frames, video = render.render_animation(scene, out, options, progress=progress.step)
+    return {"blend": args.blend, "scene": scene.name, "engine": args.engine,
+            "frames": frames, "video": video, "size": list(size), "range": [first, last],
+            "seconds": round(time.perf_counter() - start_time, 3)}

@@ -1,6 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Blender tests load the extension the way Blender does: a local extensions
-repository pointing at this checkout, then enable."""
+repository pointing at this checkout, then enable. One fixture, ``ext``,
+is the registered package with every module imported: a test reaches them
+as ``ext.services.rig``, ``ext.bridge.mesh`` (the copies Blender registered,
+whose classes and errors are the ones the operators use)."""
 
 import atexit
 import os
@@ -16,13 +19,14 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", _user_dir)
 
 import bpy  # noqa: E402
 
-from deformation_morph.bridge.session import enable_checkout  # noqa: E402
+from deformation_morph.extension import enable_checkout, import_all  # noqa: E402
 
 
 @pytest.fixture(scope="session")
 def ext():
-    """The enabled extension's top-level module (``bl_ext.dev.deformation_morph``)."""
-    return enable_checkout(cleanup=True)
+    """The enabled extension's top-level module (``bl_ext.dev.deformation_morph``),
+    every module of it imported."""
+    return import_all(enable_checkout(cleanup=True))
 
 
 @pytest.fixture(autouse=True)

@@ -3,13 +3,11 @@
 objects that render, CSV and PNG files."""
 
 import csv
-import importlib
 
 import bpy
 import numpy as np
 import pytest
 
-EXT = "bl_ext.dev.deformation_morph"
 PARAMS = {"wide": (1.3, 0.0), "wider": (1.6, 0.0), "bulge": (1.0, 0.25),
           "wide bulge": (1.3, 0.25), "round": (1.05, 0.02)}
 
@@ -21,10 +19,10 @@ def shape(V, stretch, bulge):
     return out
 
 
-def family(name="Template"):
+def family(ext, name="Template"):
     """A UV sphere with one shape key per PARAMS entry."""
-    shape_keys = importlib.import_module(f"{EXT}.bridge.shape_keys")
-    mesh_io = importlib.import_module(f"{EXT}.bridge.mesh")
+    shape_keys = ext.bridge.shape_keys
+    mesh_io = ext.bridge.mesh
     bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=1.0)
     ob = bpy.context.object
     ob.name = name
@@ -43,7 +41,7 @@ def run(ob, **settings):
 
 
 def test_operator_writes_table_scatter_and_files(ext, tmp_path):
-    ob, V = family()
+    ob, V = family(ext)
     result = run(ob, directory=str(tmp_path), groups=2)
     assert result == {'FINISHED'}
     settings = ob.dmorph_analysis
@@ -52,8 +50,8 @@ def test_operator_writes_table_scatter_and_files(ext, tmp_path):
     assert settings.used_components == 5 and settings.explained > 0.99
 
     # The same numbers as the core on the same arrays.
-    core = importlib.import_module(f"{EXT}.core.analysis")
-    mesh_io = importlib.import_module(f"{EXT}.bridge.mesh")
+    core = ext.core.analysis
+    mesh_io = ext.bridge.mesh
     F = mesh_io.read_mesh(ob).F
     models = np.stack([V] + [shape(V, a, b) for a, b in PARAMS.values()])
     expected = core.analyze(V, F, models, names, groups=2)
@@ -93,7 +91,7 @@ def test_operator_writes_table_scatter_and_files(ext, tmp_path):
 
 
 def test_rerun_replaces_the_scatter_and_export_writes_csv(ext, tmp_path):
-    ob, V = family()
+    ob, V = family(ext)
     assert run(ob, write_files=False) == {'FINISHED'}
     first = len(bpy.data.collections["DM Analysis"].objects)
     meshes = len(bpy.data.meshes)
@@ -113,8 +111,8 @@ def test_rerun_replaces_the_scatter_and_export_writes_csv(ext, tmp_path):
 
 
 def test_selected_objects_of_the_template_topology(ext, tmp_path):
-    ob, V = family()
-    mesh_io = importlib.import_module(f"{EXT}.bridge.mesh")
+    ob, V = family(ext)
+    mesh_io = ext.bridge.mesh
     F = mesh_io.read_mesh(ob).F
     others = [mesh_io.new_mesh_object(f"obj{i}", shape(V, 1 + 0.2 * i, 0.1 * i), F)
               for i in range(3)]
@@ -143,11 +141,11 @@ def test_too_few_models_is_an_error(ext):
 
 
 def test_scatter_renders(ext, tmp_path):
-    ob, V = family()
+    ob, V = family(ext)
     assert run(ob, write_files=False) == {'FINISHED'}
     ob.hide_render = True     # only the scatter in the picture
-    render = importlib.import_module(f"{EXT}.bridge.render")
-    chart = importlib.import_module(f"{EXT}.core.chart")
+    render = ext.bridge.render
+    chart = ext.core.chart
     scene = bpy.context.scene
     assert scene.camera is not None and scene.camera.name == "DM Analysis camera"
     path = tmp_path / "scatter.png"
@@ -206,9 +204,9 @@ class CheckingLayout:
 def test_panel_draws_the_table_and_the_list_sorts(ext, tmp_path):
     import types
 
-    ob, V = family()
+    ob, V = family(ext)
     assert run(ob, write_files=False) == {'FINISHED'}
-    panels = importlib.import_module(f"{EXT}.panels.analysis")
+    panels = ext.panels.analysis
     log = []
     fake_panel = types.SimpleNamespace(layout=CheckingLayout(log))
     with bpy.context.temp_override(object=ob, active_object=ob):

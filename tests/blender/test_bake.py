@@ -2,7 +2,6 @@
 """PC2 bake of a rig whose non-linear sliders move at once: the exact morph
 per frame, played by a Mesh Cache modifier, with or without the extension."""
 
-import importlib
 import struct
 
 import bpy
@@ -11,10 +10,6 @@ import pytest
 from dmtest import play_without_extension
 
 FRAMES = range(1, 10)
-
-def _mod(ext, name):
-    return importlib.import_module(f"{ext.__name__}.{name}")
-
 
 def evaluated(ob, frame):
     bpy.context.scene.frame_set(frame)
@@ -30,11 +25,11 @@ def evaluated(ob, frame):
 def dog(ext):
     """A dog with a pose-separated ear slider and a per-triangle "Cat" slider
     (4 samples each: ω = 0, 1/3, 2/3, 1), keyframed to move together."""
-    prims = _mod(ext, "core.primitives")
-    mesh_io = _mod(ext, "bridge.mesh")
-    keys = _mod(ext, "bridge.shape_keys")
-    groups = _mod(ext, "bridge.vertex_groups")
-    sliders = _mod(ext, "operators.sliders")
+    prims = ext.core.primitives
+    mesh_io = ext.bridge.mesh
+    keys = ext.bridge.shape_keys
+    groups = ext.bridge.vertex_groups
+    sliders = ext.services.sliders
     V, Q = prims.creature_quads(prims.DOG, resolution=1)
     V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
     V_cat, _ = prims.creature_quads(prims.CAT, resolution=1)
@@ -65,10 +60,10 @@ def dog(ext):
 
 
 def test_bake_is_the_exact_morph_and_the_modifier_plays_it(ext, dog, tmp_path):
-    bake = _mod(ext, "operators.bake")
-    parts = _mod(ext, "core.parts")
-    rig = _mod(ext, "operators.rig")
-    keys = _mod(ext, "bridge.shape_keys")
+    bake = ext.services.bake
+    parts = ext.core.parts
+    rig = ext.services.rig
+    keys = ext.bridge.shape_keys
     ob, V, V_cat = dog
     rig_frames = {f: evaluated(ob, f) for f in FRAMES}   # the shape keys' hat mix
 
@@ -122,7 +117,7 @@ def test_baked_file_plays_in_a_fresh_process_without_the_extension(ext, dog, tmp
 
 
 def test_pc2_round_trip_and_header(ext, tmp_path):
-    pc = _mod(ext, "bridge.pointcache")
+    pc = ext.bridge.pointcache
     rng = np.random.default_rng(3)
     P = rng.normal(size=(5, 7, 3))
     path = str(tmp_path / "x.pc2")
@@ -146,8 +141,8 @@ def test_pc2_round_trip_and_header(ext, tmp_path):
 
 
 def test_bake_errors_name_the_problem(ext, dog, tmp_path):
-    bake = _mod(ext, "operators.bake")
-    rig = _mod(ext, "operators.rig")
+    bake = ext.services.bake
+    rig = ext.services.rig
     ob = dog[0]
     with pytest.raises(rig.RigError, match="frame range 5..2 is empty"):
         bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 5, 2)

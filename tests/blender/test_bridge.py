@@ -1,16 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """bridge: Blender data to and from numpy, exactly."""
 
-import importlib
-
 import bmesh
 import bpy
 import numpy as np
 import pytest
 
 from deformation_morph.core.mesh import triangulate_polygons
-
-RIG = "bl_ext.dev.deformation_morph"
 
 # Two quads, a triangle and a pentagon, sharing edges.
 V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0], [2, 1, 0], [3, 0.5, 0.2],
@@ -20,12 +16,10 @@ POLYGONS = [[0, 1, 2, 3], [1, 4, 5, 2], [4, 6, 5], [3, 2, 5, 7, 8]]
 
 @pytest.fixture
 def bridge(ext):
-    class Bridge:
-        mesh = importlib.import_module(f"{RIG}.bridge.mesh")
-        keys = importlib.import_module(f"{RIG}.bridge.shape_keys")
-        groups = importlib.import_module(f"{RIG}.bridge.vertex_groups")
-        compat = importlib.import_module(f"{RIG}.bridge.compat")
-    return Bridge
+    """The bridge modules by the short names these tests use."""
+    b = ext.bridge
+    return type("Bridge", (), dict(mesh=b.mesh, keys=b.shape_keys, groups=b.vertex_groups,
+                                   compat=b.compat))
 
 
 def test_mesh_round_trip_quads_triangle_ngon(bridge):

@@ -225,9 +225,7 @@ def test_rig_bake_writes_a_point_cache_the_file_plays(files, tmp_path):
 def test_verbs_inside_blender_through_the_registered_command(ext, files, tmp_path):
     """What ``blender --command dmorph`` calls: commands.execute with the
     arguments; the rig verb then uses the extension it runs in."""
-    import importlib
-
-    commands = importlib.import_module(f"{ext.__name__}.commands")
+    commands = ext.commands
     d = files[0]
     out = tmp_path / "cat.blend"
     assert commands.execute(["check", str(d / "cat.obj")]) == 0

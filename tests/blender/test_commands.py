@@ -7,8 +7,6 @@ to Blender and taken back, and that the callback Blender would call runs the
 verbs with their exit codes.
 """
 
-import importlib
-
 import bpy
 import numpy as np
 import pytest
@@ -18,7 +16,7 @@ from deformation_morph.core import meshfile, primitives
 
 @pytest.fixture
 def commands(ext):
-    module = importlib.import_module(f"{ext.__name__}.commands")
+    module = ext.commands
     registered_by_extension = module._handle is not None
     yield module
     # Leave it as the extension had it.
@@ -40,7 +38,7 @@ def duplicate_warning(capfd):
 def test_enabling_the_extension_registers_the_command(ext, capfd):
     if "commands" not in getattr(ext, "_MODULE_NAMES", ()):
         pytest.skip("the extension's __init__ does not register the commands module yet")
-    module = importlib.import_module(f"{ext.__name__}.commands")
+    module = ext.commands
     assert module._handle is not None
     assert duplicate_warning(capfd)
 

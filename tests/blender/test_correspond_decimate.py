@@ -34,19 +34,22 @@ are marked ``xfail(strict=False)`` with the figure measured in the reason
 (``benchmarks/bench_correspond.py --only scape-0-3-dec,...`` prints them).
 """
 
-import importlib
 
 import bpy
 import numpy as np
 import pytest
 
 from dmtest import shared_data
+from deformation_morph.extension import enable_checkout, import_all
 
-EXT = "bl_ext.dev.deformation_morph"
+def registered():
+    """The registered extension, every module imported (the ``ext`` fixture,
+    which every Blender test uses, has enabled it)."""
+    return import_all(enable_checkout())
 
 
 def core(name):
-    return importlib.import_module(f"{EXT}.core.{name}")
+    return getattr(registered().core, name)
 
 
 def load(*parts):
@@ -56,7 +59,7 @@ def load(*parts):
 
 def decimated(V, F, ratio=0.5):
     """``(V, F)`` through Blender's Decimate modifier, from the evaluated mesh."""
-    return importlib.import_module(f"{EXT}.bridge.mesh").decimated(V, F, ratio)
+    return registered().bridge.mesh.decimated(V, F, ratio)
 
 
 def flipped(X, F, V_surface, F_surface):

@@ -19,17 +19,10 @@ from dmtest import shared_data
 from deformation_morph.core.primitives import CAT, DOG, creature
 
 
-@pytest.fixture
-def api(ext):
-    import importlib
-
-    return types.SimpleNamespace(
-        op=importlib.import_module(f"{ext.__name__}.operators.correspond"),
-        markers=importlib.import_module(f"{ext.__name__}.bridge.markers"),
-        mesh=importlib.import_module(f"{ext.__name__}.bridge.mesh"),
-        keys=importlib.import_module(f"{ext.__name__}.bridge.shape_keys"),
-        core=importlib.import_module(f"{ext.__name__}.core.correspond"),
-    )
+def prepare(ext, template, target):
+    """What the operator's invoke makes before its worker starts: a checked job."""
+    scene = ext.services.correspond_scene
+    return scene.prepare(template, target, scene.options_from_settings(template.dmorph_correspond))
 
 
 def spread(V, k):
@@ -50,7 +43,7 @@ def decimate(ob, ratio=0.5):
 
 
 @pytest.fixture
-def scene(api):
+def scene(ext):
     """Cat template (3,106 vertices) with a Basis and a user key; the dog
     decimated to half (1,554 vertices), moved, turned and scaled; 30 marker
     pairs from the known correspondence, each dog marker on the decimated
@@ -61,36 +54,36 @@ def scene(api):
     """
     Vc, Fc = creature(CAT, resolution=2)
     Vd, Fd = creature(DOG, resolution=2)
-    cat = api.mesh.new_mesh_object("Cat", Vc, Fc)
-    api.keys.ensure_basis(cat)
-    api.keys.write_key(cat, "Smile", Vc + [0, 0, 0.1])
-    dog = api.mesh.new_mesh_object("Dog", Vd, Fd)
+    cat = ext.bridge.mesh.new_mesh_object("Cat", Vc, Fc)
+    ext.bridge.shape_keys.ensure_basis(cat)
+    ext.bridge.shape_keys.write_key(cat, "Smile", Vc + [0, 0, 0.1])
+    dog = ext.bridge.mesh.new_mesh_object("Dog", Vd, Fd)
     decimate(dog)
     dog.location = (4.0, 1.0, -0.5)
     dog.rotation_euler = (0.0, 0.0, 0.7)
     dog.scale = (1.5, 1.5, 1.5)
     bpy.context.view_layer.update()
-    Vdec = api.mesh.read_vertices(dog)
+    Vdec = ext.bridge.mesh.read_vertices(dog)
     assert len(Vdec) < 0.8 * len(Vd)   # another topology
     picked = spread(Vc, 30)
     nearest = np.argmin(np.linalg.norm(Vdec[None] - Vd[picked][:, None], axis=2), axis=1)
     for k, (a, b) in enumerate(zip(picked, nearest)):
-        api.markers.add_marker(cat, f"marker.{k:03d}", int(a))
-        api.markers.add_marker(dog, f"marker.{k:03d}", int(b))
+        ext.bridge.markers.add_marker(cat, f"marker.{k:03d}", int(a))
+        ext.bridge.markers.add_marker(dog, f"marker.{k:03d}", int(b))
     return cat, dog, Vd
 
 
-def snapshot(api):
+def snapshot(ext):
     """What an operator that fails must leave as it was."""
     state = {}
     for ob in bpy.data.objects:
         entry = {"groups": [g.name for g in ob.vertex_groups]}
         if ob.type == 'MESH':
-            entry["co"] = api.mesh.read_vertices(ob).tobytes()
-            entry["keys"] = [(kb.name, api.keys.read_key(ob, kb.name).tobytes())
-                             for kb in api.keys.key_blocks(ob)]
+            entry["co"] = ext.bridge.mesh.read_vertices(ob).tobytes()
+            entry["keys"] = [(kb.name, ext.bridge.shape_keys.read_key(ob, kb.name).tobytes())
+                             for kb in ext.bridge.shape_keys.key_blocks(ob)]
             keys = ob.data.shape_keys
-            entry["fit"] = keys.get(api.op.FIT_PROPERTY) is not None if keys else False
+            entry["fit"] = keys.get(ext.services.correspond_scene.FIT_PROPERTY) is not None if keys else False
         state[ob.name] = entry
     return state
 
@@ -107,20 +100,20 @@ def world(ob, V):
     return V @ M[:3, :3].T + M[:3, 3]
 
 
-def test_wraps_cat_onto_decimated_dog(api, scene):
+def test_wraps_cat_onto_decimated_dog(ext, scene):
     cat, dog, truth = scene
-    basis = api.keys.read_key(cat, "Basis")
-    smile = api.keys.read_key(cat, "Smile")
-    mesh_co = api.mesh.read_vertices(cat)
+    basis = ext.bridge.shape_keys.read_key(cat, "Basis")
+    smile = ext.bridge.shape_keys.read_key(cat, "Smile")
+    mesh_co = ext.bridge.mesh.read_vertices(cat)
     assert run(cat, dog) == {'FINISHED'}
-    assert api.keys.key_names(cat) == ["Basis", "Smile", "Dog"]
+    assert ext.bridge.shape_keys.key_names(cat) == ["Basis", "Smile", "Dog"]
     # Basis, the other key and the template's vertices: bit-identical.
-    assert api.keys.read_key(cat, "Basis").tobytes() == basis.tobytes()
-    assert api.keys.read_key(cat, "Smile").tobytes() == smile.tobytes()
-    assert api.mesh.read_vertices(cat).tobytes() == mesh_co.tobytes()
+    assert ext.bridge.shape_keys.read_key(cat, "Basis").tobytes() == basis.tobytes()
+    assert ext.bridge.shape_keys.read_key(cat, "Smile").tobytes() == smile.tobytes()
+    assert ext.bridge.mesh.read_vertices(cat).tobytes() == mesh_co.tobytes()
     assert cat.data.shape_keys.key_blocks["Dog"].value == 0.0
 
-    report = api.op.fit_report(cat, "Dog")
+    report = ext.services.correspond_scene.stored_report(cat, "Dog")
     assert report["mean_distance_rel"] < 0.005, report        # measured 0.0002
     assert report["max_distance_rel"] < 0.05, report
     assert report["matched"] > 0.95 and report["flipped"] < 0.03, report
@@ -130,7 +123,7 @@ def test_wraps_cat_onto_decimated_dog(api, scene):
 
     # At the template's placement: the similarity of the markers takes the key
     # onto the dog where it stands, and there each vertex is where it belongs.
-    key = api.keys.read_key(cat, "Dog")
+    key = ext.bridge.shape_keys.read_key(cat, "Dog")
     s = report["similarity_scale"]
     R = np.array(report["similarity_rotation"]).reshape(3, 3)
     t = np.array(report["similarity_translation"])
@@ -146,110 +139,110 @@ def test_wraps_cat_onto_decimated_dog(api, scene):
     assert 0.8 < extent / np.linalg.norm(basis.max(0) - basis.min(0)) < 1.25
 
 
-def test_at_target_places_the_key_on_the_dog(api, scene):
+def test_at_target_places_the_key_on_the_dog(ext, scene):
     cat, dog, truth = scene
     cat.dmorph_correspond.frame = 'TARGET'
     assert run(cat, dog) == {'FINISHED'}
-    key_world = world(cat, api.keys.read_key(cat, "Dog"))
+    key_world = world(cat, ext.bridge.shape_keys.read_key(cat, "Dog"))
     truth_world = world(dog, truth)
     diag = np.linalg.norm(truth_world.max(0) - truth_world.min(0))
     assert np.linalg.norm(key_world - truth_world, axis=1).mean() / diag < 0.011
 
 
-def test_rerun_overwrites_its_own_key_only(api, scene):
+def test_rerun_overwrites_its_own_key_only(ext, scene):
     cat, dog, _ = scene
     cat.dmorph_correspond.target = dog      # no selection needed then
     assert run(cat) == {'FINISHED'}
-    first = api.keys.read_key(cat, "Dog")
+    first = ext.bridge.shape_keys.read_key(cat, "Dog")
     cat.data.shape_keys.key_blocks["Dog"].value = 0.4
     cat.dmorph_correspond.schedule = 'PAPER'
     assert cat.dmorph_correspond.max_angle == 90.0 and cat.dmorph_correspond.reverse == 0.0
     assert run(cat) == {'FINISHED'}
-    assert api.keys.key_names(cat) == ["Basis", "Smile", "Dog"]
+    assert ext.bridge.shape_keys.key_names(cat) == ["Basis", "Smile", "Dog"]
     assert cat.data.shape_keys.key_blocks["Dog"].value == pytest.approx(0.4)
-    assert not np.array_equal(first, api.keys.read_key(cat, "Dog"))
-    report = api.op.fit_report(cat, "Dog")
+    assert not np.array_equal(first, ext.bridge.shape_keys.read_key(cat, "Dog"))
+    report = ext.services.correspond_scene.stored_report(cat, "Dog")
     assert report["setting_schedule"] == 'PAPER' and report["setting_closest_last"] == 50.0
     assert report["mean_distance_rel"] < 0.005, report
 
 
-def test_rigidity_is_the_cores_rotation_term(api, scene):
+def test_rigidity_is_the_cores_rotation_term(ext, scene):
     cat, dog, _ = scene
     cat.dmorph_correspond.iterations = 1
     assert run(cat, dog) == {'FINISHED'}
-    plain = api.keys.read_key(cat, "Dog")
+    plain = ext.bridge.shape_keys.read_key(cat, "Dog")
     cat.dmorph_correspond.rigidity = 0.5
     assert run(cat, dog) == {'FINISHED'}
-    rigid = api.keys.read_key(cat, "Dog")
-    assert api.op.fit_report(cat, "Dog")["setting_rigidity"] == 0.5
+    rigid = ext.bridge.shape_keys.read_key(cat, "Dog")
+    assert ext.services.correspond_scene.stored_report(cat, "Dog")["setting_rigidity"] == 0.5
     diag = np.linalg.norm(plain.max(0) - plain.min(0))
     assert np.abs(rigid - plain).max() > 1e-3 * diag
 
 
-def test_unpaired_markers_warn_and_the_pairs_are_used(api, scene, capfd):
+def test_unpaired_markers_warn_and_the_pairs_are_used(ext, scene, capfd):
     cat, dog, _ = scene
-    api.markers.add_marker(cat, "marker.lonely", 5)
+    ext.bridge.markers.add_marker(cat, "marker.lonely", 5)
     assert run(cat, dog) == {'FINISHED'}
     out = capfd.readouterr().out
     assert "no partner on 'Dog'" in out and "marker.lonely" in out
-    assert api.op.fit_report(cat, "Dog")["markers"] == 30
+    assert ext.services.correspond_scene.stored_report(cat, "Dog")["markers"] == 30
 
 
-def test_a_holed_non_manifold_target_still_works(api):
+def test_a_holed_non_manifold_target_still_works(ext):
     Vc, Fc = creature(CAT, resolution=1)
     Vd, Fd = creature(DOG, resolution=1)
-    cat = api.mesh.new_mesh_object("Cat", Vc, Fc)
+    cat = ext.bridge.mesh.new_mesh_object("Cat", Vc, Fc)
     # A hole (triangles around vertex 100 gone) and a fin: a triangle on an
     # existing edge makes it non-manifold.
     keep = ~np.any(Fd == 100, axis=1)
     a, b = Fd[0, 0], Fd[0, 1]
     Vfin = np.vstack([Vd, (Vd[a] + Vd[b]) / 2 + [0, 0, 0.05]])
     Ffin = np.vstack([Fd[keep], [[a, b, len(Vd)]]])
-    dog = api.mesh.new_mesh_object("Dog", Vfin, Ffin)
+    dog = ext.bridge.mesh.new_mesh_object("Dog", Vfin, Ffin)
     picked = spread(Vc, 30)
     for k, v in enumerate(picked):
-        api.markers.add_marker(cat, f"marker.{k:03d}", int(v))
-        api.markers.add_marker(dog, f"marker.{k:03d}", int(v))
+        ext.bridge.markers.add_marker(cat, f"marker.{k:03d}", int(v))
+        ext.bridge.markers.add_marker(dog, f"marker.{k:03d}", int(v))
     assert run(cat, dog) == {'FINISHED'}
-    assert api.op.fit_report(cat, "Dog")["mean_distance_rel"] < 0.005
+    assert ext.services.correspond_scene.stored_report(cat, "Dog")["mean_distance_rel"] < 0.005
 
 
-def test_cancel_after_the_first_step_writes_nothing(api, scene):
+def test_cancel_after_the_first_step_writes_nothing(ext, scene):
     cat, dog, _ = scene
-    before = snapshot(api)
+    before = snapshot(ext)
     assert run(cat, dog, cancel_after=1) == {'CANCELLED'}
-    assert snapshot(api) == before
+    assert snapshot(ext) == before
 
 
-def test_the_worker_thread_cancels_and_finishes(api, scene):
+def test_the_worker_thread_cancels_and_finishes(ext, scene):
     """The modal path's worker (invoke cannot run headless): Esc sets the
     flag the core asks between steps; a finished worker's result is the
     synchronous one."""
     cat, dog, _ = scene
-    CorrespondenceCancelled = api.core.CorrespondenceCancelled
-    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
-    worker = api.op._Worker(job)
+    CorrespondenceCancelled = ext.core.correspond.CorrespondenceCancelled
+    job = prepare(ext, cat, dog)
+    worker = ext.services.correspond.BackgroundRun(job)
     worker.cancel_requested = True
     worker.thread.start()
     worker.thread.join(60)
     assert isinstance(worker.error, CorrespondenceCancelled) and worker.result is None
 
-    worker = api.op._Worker(job)
+    worker = ext.services.correspond.BackgroundRun(job)
     worker.thread.start()
     worker.thread.join(120)
     assert worker.error is None and worker.fraction == 1.0
-    direct = api.op.run_job(job)
+    direct = ext.services.correspond.run(job)
     assert np.allclose(worker.result.vertices, direct.vertices)
 
 
-def _error_case(api, scene, case):
+def _error_case(ext, scene, case):
     cat, dog, _ = scene
     if case == "two pairs":
-        for name in api.markers.marker_group_names(cat)[2:]:
-            api.markers.remove_marker(cat, name)
+        for name in ext.bridge.markers.marker_group_names(cat)[2:]:
+            ext.bridge.markers.remove_marker(cat, name)
         return cat, dog, "share 2 marker pairs; aligning .* needs at least 3"
     if case == "empty group":
-        api.markers.remove_marker(dog, "marker.004")
+        ext.bridge.markers.remove_marker(dog, "marker.004")
         dog.vertex_groups.new(name="marker.004")
         return cat, dog, "'Dog': marker group 'marker.004' holds no vertex"
     if case == "not a mesh":
@@ -257,23 +250,23 @@ def _error_case(api, scene, case):
         bpy.context.scene.collection.objects.link(curve)
         return cat, curve, "'Curve' is a curve object, not a mesh"
     if case == "nan target":
-        V = api.mesh.read_vertices(dog)
+        V = ext.bridge.mesh.read_vertices(dog)
         V[3] = np.nan
-        api.mesh.write_vertices(dog.data, V)
+        ext.bridge.mesh.write_vertices(dog.data, V)
         return cat, dog, "'Dog': 1 vertices have NaN"
     if case == "empty target":
-        empty = api.mesh.new_mesh_object("Nothing", np.zeros((0, 3)), np.zeros((0, 3), int))
+        empty = ext.bridge.mesh.new_mesh_object("Nothing", np.zeros((0, 3)), np.zeros((0, 3), int))
         return cat, empty, "'Nothing': has no vertices"
     if case == "loose piece":
-        V = api.mesh.read_vertices(cat)
-        F = api.mesh.read_mesh(cat).F
+        V = ext.bridge.mesh.read_vertices(cat)
+        F = ext.bridge.mesh.read_mesh(cat).F
         far = V[F[:4].ravel()] + [40.0, 0, 0]            # four loose triangles far away
         V2 = np.vstack([V, far])
         F2 = np.vstack([F, len(V) + np.arange(12).reshape(4, 3)])
-        other = api.mesh.new_mesh_object("CatPlus", V2, F2)
-        for name in api.markers.marker_group_names(cat):
-            idx = api.markers.marker_vertices(cat, [name])[name][0]
-            api.markers.add_marker(other, name, int(idx[0]))
+        other = ext.bridge.mesh.new_mesh_object("CatPlus", V2, F2)
+        for name in ext.bridge.markers.marker_group_names(cat):
+            idx = ext.bridge.markers.marker_vertices(cat, [name])[name][0]
+            ext.bridge.markers.add_marker(other, name, int(idx[0]))
         return other, dog, "'CatPlus': a piece of 3 vertices .* has no marker .* does not " \
                            "overlap 'Dog'"
     if case == "edit mode":
@@ -289,17 +282,17 @@ def _error_case(api, scene, case):
 
 @pytest.mark.parametrize("case", ["two pairs", "empty group", "not a mesh", "nan target",
                                   "empty target", "loose piece", "edit mode", "same mesh"])
-def test_errors_name_the_object_and_change_nothing(api, scene, case):
-    template, target, message = _error_case(api, scene, case)
-    before = snapshot(api)
+def test_errors_name_the_object_and_change_nothing(ext, scene, case):
+    template, target, message = _error_case(ext, scene, case)
+    before = snapshot(ext)
     with pytest.raises(RuntimeError, match=message):
         run(template, target, target=target.name)
     if template.mode == 'EDIT':
         bpy.ops.object.mode_set(mode='OBJECT')
-    assert snapshot(api) == before
+    assert snapshot(ext) == before
 
 
-def test_panel_draws_settings_markers_and_the_report(api, scene):
+def test_panel_draws_settings_markers_and_the_report(ext, scene):
     cat, dog, _ = scene
     run(cat, dog)
     log = []
@@ -317,26 +310,26 @@ def test_panel_draws_settings_markers_and_the_report(api, scene):
     assert any(t.startswith("mean distance") for t in drawn if isinstance(t, str))
 
 
-def load_obj(api, name, *parts):
+def load_obj(ext, name, *parts):
     from deformation_morph.core.meshfile import read_mesh
 
     mesh = read_mesh(shared_data(*parts))
     polygons = np.split(mesh.loop_vertices, mesh.loop_starts[1:])
-    return api.mesh.new_mesh_object(name, mesh.V, polygons)
+    return ext.bridge.mesh.new_mesh_object(name, mesh.V, polygons)
 
 
-def test_horse_onto_camel_with_the_107_markers(api):
+def test_horse_onto_camel_with_the_107_markers(ext):
     """Sumner's horse (8,431 vertices, holed) onto the camel (21,887,
     non-manifold), markers imported from the shared .cons file."""
-    horse = load_obj(api, "Horse", "sumner_deftransfer", "horse", "horse-reference.obj")
-    camel = load_obj(api, "Camel", "sumner_deftransfer", "camel", "camel-reference.obj")
+    horse = load_obj(ext, "Horse", "sumner_deftransfer", "horse", "horse-reference.obj")
+    camel = load_obj(ext, "Camel", "sumner_deftransfer", "camel", "camel-reference.obj")
     cons = shared_data("sumner_deftransfer", "markers", "horse_camel.cons")
     with bpy.context.temp_override(object=horse, active_object=horse,
                                    selected_objects=[horse, camel]):
         assert bpy.ops.dmorph.markers_import(filepath=str(cons)) == {'FINISHED'}
-        assert len(api.markers.marker_group_names(camel)) == 107
+        assert len(ext.bridge.markers.marker_group_names(camel)) == 107
         assert bpy.ops.dmorph.correspond() == {'FINISHED'}
-    report = api.op.fit_report(horse, "Camel")
+    report = ext.services.correspond_scene.stored_report(horse, "Camel")
     print("horse -> camel through the operator:", {k: report[k] for k in (
         "mean_distance_rel", "max_distance_rel", "matched", "flipped", "seconds")})
     assert report["mean_distance_rel"] < 0.0027, report   # the issue's bound; measured 0.0005
@@ -344,7 +337,7 @@ def test_horse_onto_camel_with_the_107_markers(api):
     assert report["markers"] == 107
 
 
-def drive_modal(api, job, events):
+def drive_modal(ext, job, events):
     """Run the operator's modal() on a stand-in for the operator instance
     (Blender makes instances only for a real invoke, which headless Blender
     does not run), feeding it events until it ends."""
@@ -353,7 +346,7 @@ def drive_modal(api, job, events):
     from dmtest import modal_stand_in
 
     cls = bpy.types.DMORPH_OT_correspond
-    fake, reports = modal_stand_in(cls, _worker=api.op._Worker(job))
+    fake, reports = modal_stand_in(cls, _worker=ext.services.correspond.BackgroundRun(job))
     bpy.context.window_manager.progress_begin(0, 100)
     fake._worker.thread.start()
     results = []
@@ -369,22 +362,22 @@ def drive_modal(api, job, events):
             return results, reports
 
 
-def test_modal_runs_to_the_end_and_writes(api, scene):
+def test_modal_runs_to_the_end_and_writes(ext, scene):
     cat, dog, _ = scene
-    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
+    job = prepare(ext, cat, dog)
     mouse = types.SimpleNamespace(type='MOUSEMOVE', value='NOTHING')
-    results, reports = drive_modal(api, job, [mouse])
+    results, reports = drive_modal(ext, job, [mouse])
     assert results[0] == {'PASS_THROUGH'}           # the viewport stays usable meanwhile
     assert results[-1] == {'FINISHED'}, reports
-    assert "Dog" in api.keys.key_names(cat) and api.op.fit_report(cat, "Dog") is not None
+    assert "Dog" in ext.bridge.shape_keys.key_names(cat) and ext.services.correspond_scene.stored_report(cat, "Dog") is not None
 
 
-def test_modal_escape_cancels_and_writes_nothing(api, scene):
+def test_modal_escape_cancels_and_writes_nothing(ext, scene):
     cat, dog, _ = scene
-    job = api.op.prepare(cat, dog, cat.dmorph_correspond)
-    before = snapshot(api)
+    job = prepare(ext, cat, dog)
+    before = snapshot(ext)
     esc = types.SimpleNamespace(type='ESC', value='PRESS')
-    results, reports = drive_modal(api, job, [esc])
+    results, reports = drive_modal(ext, job, [esc])
     assert results[0] == {'RUNNING_MODAL'} and results[-1] == {'CANCELLED'}
     assert any("cancelled: nothing written on 'Cat'" in text for _, text in reports)
-    assert snapshot(api) == before
+    assert snapshot(ext) == before

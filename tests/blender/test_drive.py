@@ -21,8 +21,7 @@ FRAMES = 6
 
 
 def _bridge(ext, name):
-    import importlib
-    return importlib.import_module(f"{ext.__name__}.bridge.{name}")
+    return getattr(ext.bridge, name)
 
 
 def _evaluated_vertices(ob):
@@ -201,10 +200,10 @@ def _drive_modal(run, events):
 
 def _start(ext, arm, body, tmp_path):
     """What invoke() makes before its first tick: a DriveRun, nothing fitted."""
-    import importlib
-    op = importlib.import_module(f"{ext.__name__}.operators.drive")
-    return op.start_drive(arm, body, bpy.context.scene, str(tmp_path),
-                          camera=bpy.data.objects["DepthCam"], near=0.5, far=6.0, frame_start=1)
+    drive = ext.services.drive
+    return drive.start_drive(arm, body, bpy.context.scene, str(tmp_path),
+                             drive.DriveOptions(near=0.5, far=6.0, frame_start=1),
+                             camera=bpy.data.objects["DepthCam"])
 
 
 def test_modal_fits_a_frame_per_tick_and_keys_at_the_end(ext, tmp_path):

@@ -2,32 +2,18 @@
 """Every bad input to Build Rig: a clear error naming the object, and an
 object left exactly as it was."""
 
-import importlib
-
 import bpy
 import numpy as np
 import pytest
 
-RIG = "bl_ext.dev.deformation_morph"
 
-
-@pytest.fixture
-def api(ext):
-    class API:
-        mesh = importlib.import_module(f"{RIG}.bridge.mesh")
-        keys = importlib.import_module(f"{RIG}.bridge.shape_keys")
-        rig = importlib.import_module(f"{RIG}.operators.rig")
-        sliders = importlib.import_module(f"{RIG}.operators.sliders")
-    return API
-
-
-def grid(api, name, nx=5, ny=4, z=None):
+def grid(ext, name, nx=5, ny=4, z=None):
     """A quad grid mesh object with (nx*ny) vertices."""
     x, y = np.meshgrid(np.linspace(0, 1, nx), np.linspace(0, 1, ny))
     V = np.stack([x.ravel(), y.ravel(), np.zeros(x.size) if z is None else z], axis=1)
     quads = [[j * nx + i, j * nx + i + 1, (j + 1) * nx + i + 1, (j + 1) * nx + i]
              for j in range(ny - 1) for i in range(nx - 1)]
-    return api.mesh.new_mesh_object(name, V, quads)
+    return ext.bridge.mesh.new_mesh_object(name, V, quads)
 
 
 def bumped(V):
@@ -52,18 +38,18 @@ def state(ob):
     return co.tobytes(), keys, drivers, values
 
 
-def template_with_rig(api, name="Horse"):
+def template_with_rig(ext, name="Horse"):
     """A template with a user key and an already built rig (so a failed
     rebuild has something to destroy)."""
-    ob = grid(api, name)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Gallop", bumped(api.mesh.read_vertices(ob)))
-    api.sliders.add_slider(ob, model_key="Gallop")
-    api.rig.build_rig(ob)
+    ob = grid(ext, name)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Gallop", bumped(ext.bridge.mesh.read_vertices(ob)))
+    ext.services.sliders.add_slider(ob, model_key="Gallop")
+    ext.services.rig.build_rig(ob)
     return ob
 
 
-def fails_cleanly(api, ob, match):
+def fails_cleanly(ext, ob, match):
     """Build Rig through the operator and the plain function: both fail with
     the message and change nothing."""
     before = state(ob)
@@ -71,134 +57,134 @@ def fails_cleanly(api, ob, match):
     with pytest.raises(RuntimeError, match=match):
         bpy.ops.dmorph.rig_build()
     assert ob.dmorph.status.startswith("Error")
-    with pytest.raises(api.rig.RigError, match=match):
-        api.rig.build_rig(ob)
+    with pytest.raises(ext.services.rig.RigError, match=match):
+        ext.services.rig.build_rig(ob)
     assert state(ob) == before
 
 
-def test_model_object_with_another_vertex_count(api):
-    ob = template_with_rig(api)
-    cat = grid(api, "Cat", nx=4)
-    slider = api.sliders.add_slider(ob, model_object=cat)
+def test_model_object_with_another_vertex_count(ext):
+    ob = template_with_rig(ext)
+    cat = grid(ext, "Cat", nx=4)
+    slider = ext.services.sliders.add_slider(ob, model_object=cat)
     before = state(ob)
     # The new slider's value property exists already; the keys must not change.
-    fails_cleanly(api, ob, "'Cat' has 16 vertices, the template 'Horse' has 20")
+    fails_cleanly(ext, ob, "'Cat' has 16 vertices, the template 'Horse' has 20")
     assert state(ob) == before and slider.name == "Cat"
 
 
-def test_missing_shape_key(api):
-    ob = template_with_rig(api)
-    slider = api.sliders.add_slider(ob, model_key="Trot")
+def test_missing_shape_key(ext):
+    ob = template_with_rig(ext)
+    slider = ext.services.sliders.add_slider(ob, model_key="Trot")
     assert slider.model_key == "Trot"
-    fails_cleanly(api, ob, "'Horse' has no shape key 'Trot'")
+    fails_cleanly(ext, ob, "'Horse' has no shape key 'Trot'")
 
 
-def test_no_model_chosen(api):
-    ob = template_with_rig(api)
-    api.sliders.add_slider(ob, name="Empty")
-    fails_cleanly(api, ob, "slider 'Empty' of 'Horse': no model shape key chosen")
+def test_no_model_chosen(ext):
+    ob = template_with_rig(ext)
+    ext.services.sliders.add_slider(ob, name="Empty")
+    fails_cleanly(ext, ob, "slider 'Empty' of 'Horse': no model shape key chosen")
 
 
-def test_rig_key_as_model(api):
-    ob = template_with_rig(api)
-    api.sliders.add_slider(ob, name="Loop", model_key="dmorph:Gallop")
-    fails_cleanly(api, ob, "is one of the rig's own keys")
+def test_rig_key_as_model(ext):
+    ob = template_with_rig(ext)
+    ext.services.sliders.add_slider(ob, name="Loop", model_key="dmorph:Gallop")
+    fails_cleanly(ext, ob, "is one of the rig's own keys")
 
 
-def test_missing_vertex_group(api):
-    ob = template_with_rig(api)
+def test_missing_vertex_group(ext):
+    ob = template_with_rig(ext)
     slider = ob.dmorph.sliders[0]
     slider.field, slider.part = 'PART', "part.head"
-    fails_cleanly(api, ob, "'Horse' has no vertex group 'part.head'")
+    fails_cleanly(ext, ob, "'Horse' has no vertex group 'part.head'")
 
 
-def test_non_finite_model_key(api):
-    ob = template_with_rig(api)
-    V = api.mesh.read_vertices(ob)
+def test_non_finite_model_key(ext):
+    ob = template_with_rig(ext)
+    V = ext.bridge.mesh.read_vertices(ob)
     V[3] = np.nan
-    api.keys.write_key(ob, "Broken", V)
-    api.sliders.add_slider(ob, model_key="Broken")
-    fails_cleanly(api, ob, r"shape key 'Broken' has 1 vertices with NaN or infinite")
+    ext.bridge.shape_keys.write_key(ob, "Broken", V)
+    ext.services.sliders.add_slider(ob, model_key="Broken")
+    fails_cleanly(ext, ob, r"shape key 'Broken' has 1 vertices with NaN or infinite")
 
 
-def test_non_finite_model_object(api):
-    ob = template_with_rig(api)
-    model = grid(api, "Bad")
-    V = api.mesh.read_vertices(model)
+def test_non_finite_model_object(ext):
+    ob = template_with_rig(ext)
+    model = grid(ext, "Bad")
+    V = ext.bridge.mesh.read_vertices(model)
     V[0, 2] = np.inf
-    api.mesh.write_vertices(model.data, V)
-    api.sliders.add_slider(ob, model_object=model)
-    fails_cleanly(api, ob, "model 'Bad' has 1 vertices with NaN or infinite")
+    ext.bridge.mesh.write_vertices(model.data, V)
+    ext.services.sliders.add_slider(ob, model_object=model)
+    fails_cleanly(ext, ob, "model 'Bad' has 1 vertices with NaN or infinite")
 
 
-def test_non_finite_template(api):
-    ob = grid(api, "Horse")
-    V = api.mesh.read_vertices(ob)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Gallop", bumped(V))
+def test_non_finite_template(ext):
+    ob = grid(ext, "Horse")
+    V = ext.bridge.mesh.read_vertices(ob)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Gallop", bumped(V))
     V[5] = np.nan
-    api.mesh.write_vertices(ob.data, V)
-    api.keys.write_key(ob, "Basis", V)
-    api.sliders.add_slider(ob, model_key="Gallop")
-    fails_cleanly(api, ob, r"template 'Horse': 1 vertices have NaN or infinite coordinates")
+    ext.bridge.mesh.write_vertices(ob.data, V)
+    ext.bridge.shape_keys.write_key(ob, "Basis", V)
+    ext.services.sliders.add_slider(ob, model_key="Gallop")
+    fails_cleanly(ext, ob, r"template 'Horse': 1 vertices have NaN or infinite coordinates")
 
 
-def test_empty_template(api):
-    ob = api.mesh.new_mesh_object("Horse", np.zeros((0, 3)), [])
-    api.sliders.add_slider(ob, name="S")
-    fails_cleanly(api, ob, "template 'Horse' has no vertices")
+def test_empty_template(ext):
+    ob = ext.bridge.mesh.new_mesh_object("Horse", np.zeros((0, 3)), [])
+    ext.services.sliders.add_slider(ob, name="S")
+    fails_cleanly(ext, ob, "template 'Horse' has no vertices")
 
 
-def test_template_without_faces(api):
-    ob = api.mesh.new_mesh_object("Horse", np.random.default_rng(0).random((5, 3)), [])
-    api.sliders.add_slider(ob, name="S")
-    fails_cleanly(api, ob, "template 'Horse' has no faces")
+def test_template_without_faces(ext):
+    ob = ext.bridge.mesh.new_mesh_object("Horse", np.random.default_rng(0).random((5, 3)), [])
+    ext.services.sliders.add_slider(ob, name="S")
+    fails_cleanly(ext, ob, "template 'Horse' has no faces")
 
 
-def test_no_sliders(api):
-    ob = grid(api, "Horse")
-    fails_cleanly(api, ob, "'Horse' has no sliders")
+def test_no_sliders(ext):
+    ob = grid(ext, "Horse")
+    fails_cleanly(ext, ob, "'Horse' has no sliders")
 
 
-def test_limits_in_the_wrong_order(api):
-    ob = template_with_rig(api)
+def test_limits_in_the_wrong_order(ext):
+    ob = template_with_rig(ext)
     slider = ob.dmorph.sliders[0]
     slider.minimum, slider.maximum = 1.0, 1.0
-    with pytest.raises(api.rig.RigError, match="minimum 1 is not below maximum 1"):
-        api.rig.build_rig(ob)
+    with pytest.raises(ext.services.rig.RigError, match="minimum 1 is not below maximum 1"):
+        ext.services.rig.build_rig(ob)
 
 
-def test_template_not_a_mesh(api):
+def test_template_not_a_mesh(ext):
     empty = bpy.data.objects.new("Horse", None)
     bpy.context.scene.collection.objects.link(empty)
-    with pytest.raises(api.rig.RigError, match="'Horse' is a empty object, the template must be"):
-        api.rig.build_rig(empty)
+    with pytest.raises(ext.services.rig.RigError, match="'Horse' is a empty object, the template must be"):
+        ext.services.rig.build_rig(empty)
     bpy.context.view_layer.objects.active = empty
     assert not bpy.ops.dmorph.rig_build.poll()
 
 
-def test_degenerate_triangles_warn_but_build(api, capfd):
-    ob = grid(api, "Horse")
-    V = api.mesh.read_vertices(ob)
+def test_degenerate_triangles_warn_but_build(ext, capfd):
+    ob = grid(ext, "Horse")
+    V = ext.bridge.mesh.read_vertices(ob)
     V[6] = V[7]  # collapses an edge: two triangles of zero area
-    api.mesh.write_vertices(ob.data, V)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Gallop", bumped(V))
-    api.sliders.add_slider(ob, model_key="Gallop")
-    result = api.rig.build_rig(ob)
+    ext.bridge.mesh.write_vertices(ob.data, V)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Gallop", bumped(V))
+    ext.services.sliders.add_slider(ob, model_key="Gallop")
+    result = ext.services.rig.build_rig(ob)
     assert any("degenerate" in w and "'Horse'" in w for w in result.warnings)
     assert result.keys == ["dmorph:Gallop"]
-    assert np.isfinite(api.keys.read_key(ob, "dmorph:Gallop")).all()
+    assert np.isfinite(ext.bridge.shape_keys.read_key(ob, "dmorph:Gallop")).all()
     bpy.context.view_layer.objects.active = ob
     assert bpy.ops.dmorph.rig_build() == {'FINISHED'}
     assert "Warning: template 'Horse'" in capfd.readouterr().out
     assert "warning" in ob.dmorph.status
 
 
-def test_template_vertices_are_never_written(api):
-    ob = template_with_rig(api)
-    before = api.mesh.read_vertices(ob).tobytes()
+def test_template_vertices_are_never_written(ext):
+    ob = template_with_rig(ext)
+    before = ext.bridge.mesh.read_vertices(ob).tobytes()
     ob.dmorph.sliders[0].field = 'AXIS'
-    api.rig.build_rig(ob)
-    api.rig.clear_rig(ob)
-    assert api.mesh.read_vertices(ob).tobytes() == before
+    ext.services.rig.build_rig(ob)
+    ext.services.rig.clear_rig(ob)
+    assert ext.bridge.mesh.read_vertices(ob).tobytes() == before

@@ -11,18 +11,6 @@ import numpy as np
 import pytest
 
 
-@pytest.fixture
-def api(ext):
-    import importlib
-
-    return types.SimpleNamespace(
-        ops=importlib.import_module(f"{ext.__name__}.operators.markers"),
-        markers=importlib.import_module(f"{ext.__name__}.bridge.markers"),
-        mesh=importlib.import_module(f"{ext.__name__}.bridge.mesh"),
-        correspond=importlib.import_module(f"{ext.__name__}.operators.correspond"),
-    )
-
-
 def grid(n=6, size=1.0):
     x, y = np.meshgrid(np.linspace(0, size, n), np.linspace(0, size, n))
     V = np.c_[x.ravel(), y.ravel(), np.zeros(n * n)]
@@ -32,11 +20,11 @@ def grid(n=6, size=1.0):
 
 
 @pytest.fixture
-def pair(api):
+def pair(ext):
     """A template (active) and a target (selected), both 6 x 6 grids."""
     V, Q = grid()
-    template = api.mesh.new_mesh_object("Template", V, Q)
-    target = api.mesh.new_mesh_object("Target", V * 2 + [3, 0, 0], Q)
+    template = ext.bridge.mesh.new_mesh_object("Template", V, Q)
+    target = ext.bridge.mesh.new_mesh_object("Target", V * 2 + [3, 0, 0], Q)
     for ob in (template, target):
         ob.select_set(True)
     bpy.context.view_layer.objects.active = template
@@ -48,11 +36,11 @@ def in_context(template, target):
                                      selected_objects=[template, target])
 
 
-def members(api, ob, name):
-    return api.markers.marker_vertices(ob, [name])[name][0].tolist()
+def members(ext, ob, name):
+    return ext.bridge.markers.marker_vertices(ob, [name])[name][0].tolist()
 
 
-def test_add_from_indices_names_and_refuses_clashes(api, pair):
+def test_add_from_indices_names_and_refuses_clashes(ext, pair):
     template, target = pair
     with in_context(template, target):
         assert bpy.ops.dmorph.marker_add(template_vertex=3, target_vertex=7) == {'FINISHED'}
@@ -63,16 +51,16 @@ def test_add_from_indices_names_and_refuses_clashes(api, pair):
         with pytest.raises(RuntimeError, match="outside 0..35"):
             bpy.ops.dmorph.marker_add(template_vertex=2, target_vertex=36)
     for ob in pair:
-        assert api.markers.marker_group_names(ob) == ["marker.001", "marker.002", "marker.nose"]
-    assert members(api, template, "marker.001") == [3] and members(api, target, "marker.001") == [7]
-    assert members(api, template, "marker.nose") == [5]
-    assert members(api, target, "marker.nose") == [9]
-    found = api.markers.pair_markers(template, target)
+        assert ext.bridge.markers.marker_group_names(ob) == ["marker.001", "marker.002", "marker.nose"]
+    assert members(ext, template, "marker.001") == [3] and members(ext, target, "marker.001") == [7]
+    assert members(ext, template, "marker.nose") == [5]
+    assert members(ext, target, "marker.nose") == [9]
+    found = ext.bridge.markers.pair_markers(template, target)
     assert found.pairs.tolist() == [[3, 7], [4, 8], [5, 9]] and not found.unpaired
     assert template.vertex_groups.active.name == "marker.nose"
 
 
-def test_target_must_be_a_mesh_and_not_the_template(api, pair):
+def test_target_must_be_a_mesh_and_not_the_template(ext, pair):
     template, target = pair
     empty = bpy.data.objects.new("Empty", None)
     bpy.context.scene.collection.objects.link(empty)
@@ -90,7 +78,7 @@ def test_target_must_be_a_mesh_and_not_the_template(api, pair):
         template.dmorph_correspond.target = target
         assert bpy.ops.dmorph.marker_add(template_vertex=1, target_vertex=2) == {'FINISHED'}
     assert not template.vertex_groups.get("marker.002")
-    assert members(api, target, "marker.001") == [2]
+    assert members(ext, target, "marker.001") == [2]
 
 
 def pick_in_edit_mode(ob, vertex):
@@ -106,7 +94,7 @@ def pick_in_edit_mode(ob, vertex):
     bmesh.update_edit_mesh(ob.data)
 
 
-def test_add_from_the_edit_mode_selection(api, pair):
+def test_add_from_the_edit_mode_selection(ext, pair):
     template, target = pair
     bpy.ops.object.mode_set(mode='EDIT')
     assert template.mode == 'EDIT' and target.mode == 'EDIT'
@@ -124,12 +112,12 @@ def test_add_from_the_edit_mode_selection(api, pair):
             bpy.ops.dmorph.marker_add()
     assert template.mode == 'EDIT'   # the user stays in Edit Mode
     bpy.ops.object.mode_set(mode='OBJECT')
-    assert members(api, template, "marker.001") == [14]
-    assert members(api, target, "marker.001") == [20]
-    assert api.markers.marker_group_names(target) == ["marker.001"]
+    assert members(ext, template, "marker.001") == [14]
+    assert members(ext, target, "marker.001") == [20]
+    assert ext.bridge.markers.marker_group_names(target) == ["marker.001"]
 
 
-def test_rename_and_remove_both_sides(api, pair):
+def test_rename_and_remove_both_sides(ext, pair):
     template, target = pair
     with in_context(template, target):
         bpy.ops.dmorph.marker_add(template_vertex=1, target_vertex=2)
@@ -138,20 +126,20 @@ def test_rename_and_remove_both_sides(api, pair):
         with pytest.raises(RuntimeError, match="already has a vertex group 'marker.002'"):
             bpy.ops.dmorph.marker_rename(name="ear", new_name="002")
         for ob in pair:
-            assert api.markers.marker_group_names(ob) == ["marker.ear", "marker.002"]
-        assert members(api, target, "marker.ear") == [2]
+            assert ext.bridge.markers.marker_group_names(ob) == ["marker.ear", "marker.002"]
+        assert members(ext, target, "marker.ear") == [2]
         template.vertex_groups.active_index = template.vertex_groups["marker.002"].index
         assert bpy.ops.dmorph.marker_remove() == {'FINISHED'}   # the active marker
         for ob in pair:
-            assert api.markers.marker_group_names(ob) == ["marker.ear"]
+            assert ext.bridge.markers.marker_group_names(ob) == ["marker.ear"]
         bpy.ops.dmorph.marker_remove(name="ear")
         for ob in pair:
-            assert api.markers.marker_group_names(ob) == []
+            assert ext.bridge.markers.marker_group_names(ob) == []
         with pytest.raises(RuntimeError, match="no object has the marker 'marker.ear'"):
             bpy.ops.dmorph.marker_remove(name="ear")
 
 
-def test_select_jumps_to_the_pair_in_edit_mode(api, pair):
+def test_select_jumps_to_the_pair_in_edit_mode(ext, pair):
     template, target = pair
     with in_context(template, target):
         bpy.ops.dmorph.marker_add(template_vertex=7, target_vertex=30, name="tail")
@@ -165,7 +153,7 @@ def test_select_jumps_to_the_pair_in_edit_mode(api, pair):
     bpy.ops.object.mode_set(mode='OBJECT')
 
 
-def test_export_import_round_trip(api, pair, tmp_path):
+def test_export_import_round_trip(ext, pair, tmp_path):
     template, target = pair
     path = tmp_path / "pairs.txt"
     with in_context(template, target):
@@ -181,9 +169,9 @@ def test_export_import_round_trip(api, pair, tmp_path):
 
         assert bpy.ops.dmorph.markers_import(filepath=str(path), replace=True) == {'FINISHED'}
         for ob in pair:
-            assert api.markers.marker_group_names(ob) == ["marker.001", "marker.nose",
+            assert ext.bridge.markers.marker_group_names(ob) == ["marker.001", "marker.nose",
                                                          "marker.002"]
-        assert api.markers.pair_markers(template, target).pairs.tolist() == \
+        assert ext.bridge.markers.pair_markers(template, target).pairs.tolist() == \
             [[1, 2], [5, 35], [20, 0]]
         # Importing again adds nothing: the pairs are there.
         bpy.ops.dmorph.markers_import(filepath=str(path))
@@ -193,8 +181,8 @@ def test_export_import_round_trip(api, pair, tmp_path):
         cons = tmp_path / "other.cons"
         cons.write_text("2\n7, 8\n9, 10\n")
         bpy.ops.dmorph.markers_import(filepath=str(cons))
-        assert api.markers.marker_group_names(target)[-2:] == ["marker.003", "marker.004"]
-        assert members(api, target, "marker.004") == [10]
+        assert ext.bridge.markers.marker_group_names(target)[-2:] == ["marker.003", "marker.004"]
+        assert members(ext, target, "marker.004") == [10]
         # Bad indices: nothing written.
         bad = tmp_path / "bad.txt"
         bad.write_text("1 2\n3 99\n")
@@ -204,13 +192,13 @@ def test_export_import_round_trip(api, pair, tmp_path):
         assert [g.name for g in template.vertex_groups] == before
 
 
-def test_unpaired_and_empty_markers_are_flagged(api, pair):
+def test_unpaired_and_empty_markers_are_flagged(ext, pair):
     template, target = pair
     with in_context(template, target):
         bpy.ops.dmorph.marker_add(template_vertex=1, target_vertex=2)
     template.vertex_groups.new(name="marker.left")
-    api.markers.add_marker(target, "marker.right", 3)
-    found = api.markers.pair_markers(template, target)
+    ext.bridge.markers.add_marker(target, "marker.right", 3)
+    found = ext.bridge.markers.pair_markers(template, target)
     assert found.names == ["marker.001"]
     assert found.template_only == ["marker.left"] and found.target_only == ["marker.right"]
 
@@ -236,33 +224,33 @@ def test_unpaired_and_empty_markers_are_flagged(api, pair):
 
     # A paired marker group with no vertex is an error naming the object and group.
     target.vertex_groups.new(name="marker.left")
-    with pytest.raises(api.markers.MarkerError,
+    with pytest.raises(ext.bridge.markers.MarkerError,
                        match="'Template': marker group 'marker.left' holds no vertex"):
-        api.markers.pair_markers(template, target)
+        ext.bridge.markers.pair_markers(template, target)
 
 
-def test_a_group_of_several_vertices_stands_for_its_centroid(api, pair):
+def test_a_group_of_several_vertices_stands_for_its_centroid(ext, pair):
     template, target = pair
-    V = api.mesh.read_vertices(template)
-    api.markers.add_marker(target, "marker.a", 0)
+    V = ext.bridge.mesh.read_vertices(template)
+    ext.bridge.markers.add_marker(target, "marker.a", 0)
     # Vertices 0, 2 and 12, 14 of the 6 x 6 grid: their centroid is nearest vertex 7.
-    api.markers.add_marker(template, "marker.a", 0)
+    ext.bridge.markers.add_marker(template, "marker.a", 0)
     template.vertex_groups["marker.a"].add([2, 12, 14], 1.0, 'REPLACE')
-    found = api.markers.pair_markers(template, target, V)
+    found = ext.bridge.markers.pair_markers(template, target, V)
     assert found.pairs.tolist() == [[7, 0]] and found.several == ["marker.a"]
 
 
-def test_marker_read_is_one_pass_and_quick(api):
+def test_marker_read_is_one_pass_and_quick(ext):
     """A 40,000-vertex grid with 50 markers reads in one pass over the vertices."""
     import time
 
     V, Q = grid(200)
-    ob = api.mesh.new_mesh_object("Big", V, Q)
+    ob = ext.bridge.mesh.new_mesh_object("Big", V, Q)
     ob.vertex_groups.new(name="other").add(list(range(0, len(V), 2)), 0.5, 'REPLACE')
     for k in range(50):
-        api.markers.add_marker(ob, f"marker.{k:03d}", 800 * k)
+        ext.bridge.markers.add_marker(ob, f"marker.{k:03d}", 800 * k)
     start = time.perf_counter()
-    found = api.markers.marker_vertices(ob)
+    found = ext.bridge.markers.marker_vertices(ob)
     seconds = time.perf_counter() - start
     assert [found[f"marker.{k:03d}"][0].tolist() for k in range(50)] == [[800 * k]
                                                                          for k in range(50)]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from deformation_morph.core.meshfile import MeshFileError
-from deformation_morph.verbs.meshio import load_mesh
+from deformation_morph.services.meshfiles import load_mesh
 from dmtest import uv_sphere
 
 

@@ -15,31 +15,17 @@ import pytest
 from deformation_morph.core import collide, mesh, parts, primitives, regions
 from deformation_morph.core.deformation import matrices_to_models
 
-RIG = "bl_ext.dev.deformation_morph"
-
-
-@pytest.fixture
-def api(ext):
-    class API:
-        mesh = importlib.import_module(f"{RIG}.bridge.mesh")
-        keys = importlib.import_module(f"{RIG}.bridge.shape_keys")
-        groups = importlib.import_module(f"{RIG}.bridge.vertex_groups")
-        rig = importlib.import_module(f"{RIG}.operators.rig")
-        sliders = importlib.import_module(f"{RIG}.operators.sliders")
-        parts = importlib.import_module(f"{RIG}.operators.parts")
-    return API
-
 
 # ---------------------------------------------------------------- made meshes
 
-def bent_tube(api, degrees=120.0, z0=1.4, rho=0.4):
+def bent_tube(ext, degrees=120.0, z0=1.4, rho=0.4):
     """A tube object 'Arm' with its end turned by ``degrees`` as shape key
     'Bent'; masks of the base, the end and the joint between."""
     V, F = tube(n_around=16, n_along=41)
     M = bend(V, z0, rho, np.radians(degrees))
-    ob = api.mesh.new_mesh_object("Arm", V, F)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Bent", M)
+    ob = ext.bridge.mesh.new_mesh_object("Arm", V, F)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Bent", M)
     z = V[:, 2]
     base = z < z0 - 1e-9
     end = z > z0 + rho * np.radians(degrees) + 1e-9
@@ -109,8 +95,8 @@ def direct_pose(V, F, M, Wv, painted, field=None):
 
 # ---------------------------------------------------------------- groups and ramps
 
-def test_part_and_conjunction_groups_from_the_selection(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_part_and_conjunction_groups_from_the_selection(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     keep = ob.vertex_groups.new(name="part.base")
     # A weight painted before must survive an assignment that does not select it.
     outside = int(np.flatnonzero(~base)[0])
@@ -119,7 +105,7 @@ def test_part_and_conjunction_groups_from_the_selection(api):
     assert bpy.ops.dmorph.group_from_selection(kind='PART', name="base") == {'FINISHED'}
     assert ob.mode == 'EDIT'  # the operator steps out to write and back in
     bpy.ops.object.mode_set(mode='OBJECT')
-    w = api.groups.read_weights(ob, "part.base")
+    w = ext.bridge.vertex_groups.read_weights(ob, "part.base")
     assert np.all(w[base] == 1.0)
     assert w[outside] == pytest.approx(0.3)
     assert np.count_nonzero(w) == base.sum() + 1
@@ -130,28 +116,28 @@ def test_part_and_conjunction_groups_from_the_selection(api):
     bpy.ops.dmorph.group_from_selection(kind='PART', name="part.end")  # wrong, then fixed:
     bpy.ops.dmorph.group_from_selection(kind='PART', name="end", action='REMOVE')
     bpy.ops.object.mode_set(mode='OBJECT')
-    assert np.array_equal(api.groups.read_weights(ob, "blend.joint") > 0, joint)
-    assert not np.any(api.groups.read_weights(ob, "part.end") > 0)
+    assert np.array_equal(ext.bridge.vertex_groups.read_weights(ob, "blend.joint") > 0, joint)
+    assert not np.any(ext.bridge.vertex_groups.read_weights(ob, "part.end") > 0)
     # Object Mode uses the stored selection.
     ob.data.vertices.foreach_set("select", end)
-    api.parts.group_from_selection(ob, 'PART', "end")
-    assert np.array_equal(api.groups.read_weights(ob, "part.end") > 0, end)
+    ext.services.parts.group_from_selection(ob, 'PART', "end")
+    assert np.array_equal(ext.bridge.vertex_groups.read_weights(ob, "part.end") > 0, end)
     # Nothing selected: a clear error, nothing made.
     ob.data.vertices.foreach_set("select", np.zeros(len(V), dtype=bool))
-    with pytest.raises(api.parts.PartsError, match="'Arm': no vertex is selected"):
-        api.parts.group_from_selection(ob, 'PART', "other")
+    with pytest.raises(ext.services.parts.PartsError, match="'Arm': no vertex is selected"):
+        ext.services.parts.group_from_selection(ob, 'PART', "other")
     assert ob.vertex_groups.get("part.other") is None
 
 
 @pytest.mark.parametrize("method", ["DIJKSTRA", "HEAT"])
-def test_ramp_groups_are_a_partition_of_unity(api, method):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_ramp_groups_are_a_partition_of_unity(ext, method):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
     ob.dmorph.geodesic = method
     bpy.context.view_layer.objects.active = ob
     assert bpy.ops.dmorph.ramps_compute() == {'FINISHED'}
-    r_base = api.groups.read_weights(ob, "ramp.base")
-    r_end = api.groups.read_weights(ob, "ramp.end")
+    r_base = ext.bridge.vertex_groups.read_weights(ob, "ramp.base")
+    r_end = ext.bridge.vertex_groups.read_weights(ob, "ramp.end")
     assert np.abs(r_base + r_end - 1.0).max() < 1e-6  # float32 weights
     assert np.all(r_base[base] == 1) and np.all(r_end[end] == 1)
     inner = joint & (r_base > 1e-6) & (r_end > 1e-6)
@@ -167,12 +153,12 @@ def test_ramp_groups_are_a_partition_of_unity(api, method):
 # ---------------------------------------------------------------- in-betweens
 
 @pytest.mark.parametrize("mode", ["POSE", "TRIANGLE"])
-def test_in_betweens_equal_the_direct_solve_at_every_sample(api, mode):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_in_betweens_equal_the_direct_solve_at_every_sample(ext, mode):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, model_key="Bent", mode=mode)
+    slider = ext.services.sliders.add_slider(ob, model_key="Bent", mode=mode)
     slider.minimum = -0.5  # extrapolation below the template, and 0 among the samples
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     omegas = result.samples["Bent"]
     assert len(omegas) == 8 and omegas[0] == -0.5 and omegas[-1] == 1 and 0.0 in omegas
     # The sample at ω = 0 is the Basis: no key for it.
@@ -201,11 +187,11 @@ def evaluated_beyond(ob, prop, value):
     return play(ob, prop, value)
 
 
-def test_in_betweens_need_no_python(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_in_betweens_need_no_python(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    api.sliders.add_slider(ob, model_key="Bent", mode='TRIANGLE')
-    result = api.rig.build_rig(ob)
+    ext.services.sliders.add_slider(ob, model_key="Bent", mode='TRIANGLE')
+    result = ext.services.rig.build_rig(ob)
     drivers = ob.data.shape_keys.animation_data.drivers
     assert sorted(fc.data_path for fc in drivers) == sorted(
         f'key_blocks["{k}"].value' for k in result.keys)
@@ -222,10 +208,10 @@ def test_in_betweens_need_no_python(api):
         assert {p.interpolation for p in fc.keyframe_points} == {'LINEAR'}
 
 
-def test_error_between_samples_falls_with_the_sample_count(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_error_between_samples_falls_with_the_sample_count(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    slider = ext.services.sliders.add_slider(ob, model_key="Bent", mode='POSE')
     f = direct_pose(V, F, M, *tube_ramps(V, F, base, end, joint))
     fine = np.linspace(0, 1, 61)
     exact = f(fine)
@@ -234,7 +220,7 @@ def test_error_between_samples_falls_with_the_sample_count(api):
     print("\npose slider, tube bent 120°: evaluated Blender mesh against the direct solve")
     for N in (2, 3, 5, 8, 17):
         slider.samples = N
-        api.rig.build_rig(ob)
+        ext.services.rig.build_rig(ob)
         err = max(np.abs(play(ob, slider.prop_name, w) - X).max() for w, X in zip(fine, exact))
         errors.append(err / diag)
         print(f"  N = {N:2d}: largest error between samples {errors[-1]:.2e} of the diagonal")
@@ -248,12 +234,12 @@ def part_area(X, F, faces):
     return mesh.face_areas(X, F)[faces].sum()
 
 
-def test_rotation_aware_sliders_keep_a_turning_part_whole(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_rotation_aware_sliders_keep_a_turning_part_whole(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
     for mode in ('LINEAR', 'POSE', 'TRIANGLE'):
-        api.sliders.add_slider(ob, mode.title(), model_key="Bent", mode=mode)
-    api.rig.build_rig(ob)
+        ext.services.sliders.add_slider(ob, mode.title(), model_key="Bent", mode=mode)
+    ext.services.rig.build_rig(ob)
     endf = end[F].all(axis=1)
     A0 = mesh.face_areas(V, F)[endf]
     mean = 0.5 * (A0.sum() + part_area(M, F, endf))
@@ -272,21 +258,21 @@ def test_rotation_aware_sliders_keep_a_turning_part_whole(api):
     assert out['LINEAR'][0] < 0.95 and out['LINEAR'][1] < 0.9
 
 
-def test_pose_slider_turns_dog_ears_without_collapse(api):
+def test_pose_slider_turns_dog_ears_without_collapse(ext):
     V, F = primitives.creature(primitives.DOG, resolution=1)
     Vp, _ = primitives.creature(primitives.DOG, ear_angle=5.0, resolution=1)  # pricked
     moved = np.linalg.norm(Vp - V, axis=1)
     ears = moved > 0.25 * moved.max()
     root = (moved > 1e-9) & ~ears
-    ob = api.mesh.new_mesh_object("Dog", V, F)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Pricked", Vp)
+    ob = ext.bridge.mesh.new_mesh_object("Dog", V, F)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Pricked", Vp)
     paint(ob, 'PART', "ear_l", ears & (V[:, 1] > 0))
     paint(ob, 'PART', "ear_r", ears & (V[:, 1] < 0))
     paint(ob, 'BLEND', "ear_root", root)  # the rest of the dog: the implicit part "rest"
-    slider = api.sliders.add_slider(ob, "Ears", model_key="Pricked", mode='POSE')
+    slider = ext.services.sliders.add_slider(ob, "Ears", model_key="Pricked", mode='POSE')
     slider.samples = 9  # ω = 0.5 is a sample
-    api.rig.build_rig(ob)
+    ext.services.rig.build_rig(ob)
     X = play(ob, slider.prop_name, 0.5)
     print("\ndog ears from hanging (115°) to pricked (5°), area at ω = 0.5 / mean of the ends:")
     for side, mask in (("left", ears & (V[:, 1] > 0)), ("right", ears & (V[:, 1] < 0))):
@@ -299,13 +285,13 @@ def test_pose_slider_turns_dog_ears_without_collapse(api):
 
 # ---------------------------------------------------------------- size and merge
 
-def test_size_slider_evaluates_to_resize_part(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_size_slider_evaluates_to_resize_part(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, "Size", kind='SIZE')
+    slider = ext.services.sliders.add_slider(ob, "Size", kind='SIZE')
     slider.part, slider.size_factor = "part.end", 2.0
     slider.minimum, slider.maximum, slider.samples = -1.0, 1.0, 5
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     assert result.samples["Size"].tolist() == [-1.0, -0.5, 0.0, 0.5, 1.0]
     Wv, _ = tube_ramps(V, F, base, end, joint)
     diag = diagonal(V)
@@ -318,18 +304,18 @@ def test_size_slider_evaluates_to_resize_part(api):
     assert np.abs(X[base] - V[base]).max() < 1e-6 * diag  # the base stays
 
 
-def test_merge_slider_evaluates_to_core_merge(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_merge_slider_evaluates_to_core_merge(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     A = V * [1.5, 1.5, 1.0]                       # a thick tube
     B = bend(V * [0.7, 0.7, 1.0], 1.4, 0.4, np.radians(60))  # a thin one, bent
-    api.keys.write_key(ob, "Thick", A)
-    api.keys.write_key(ob, "Thin", B)
+    ext.bridge.shape_keys.write_key(ob, "Thick", A)
+    ext.bridge.shape_keys.write_key(ob, "Thin", B)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, "Chimera", kind='MERGE')
-    api.sliders.add_merge_part(slider, "part.base", 'SHAPE_KEY', "Thick")
-    api.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Thin")
+    slider = ext.services.sliders.add_slider(ob, "Chimera", kind='MERGE')
+    ext.services.sliders.add_merge_part(slider, "part.base", 'SHAPE_KEY', "Thick")
+    ext.services.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Thin")
     slider.merge_stiffness = 5.0
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     assert result.keys == ["dmorph:Chimera"]  # linear in ω: one exact key
     Wv, _ = tube_ramps(V, F, base, end, joint)
     models = np.stack([A, B])
@@ -349,7 +335,7 @@ def test_merge_slider_evaluates_to_core_merge(api):
     # pose-separated mode is sampled.
     slider.merge_parts.remove(0)
     slider.mode = 'POSE'
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     assert result.keys == [f"dmorph:Chimera@{k}" for k in range(1, 8)]
     expected = parts.merge(V, F, np.stack([V, B]), Wv,
                            Q_models=matrices_to_models(V, np.stack([V, B]), F),
@@ -378,18 +364,18 @@ def ear_into_head(depth=0.15):
     return V0, V1, F, ear, len(Fh)
 
 
-def test_refinement_pushes_the_ear_out_in_every_sample(api):
+def test_refinement_pushes_the_ear_out_in_every_sample(ext):
     V0, V1, F, ear, n_head_faces = ear_into_head()
-    ob = api.mesh.new_mesh_object("Head", V0, F)
-    api.keys.ensure_basis(ob)
-    api.keys.write_key(ob, "Sunk", V1)
+    ob = ext.bridge.mesh.new_mesh_object("Head", V0, F)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Sunk", V1)
     paint(ob, 'PART', "ear", ear)
     paint(ob, 'PART', "head", ~ear)
-    plain = api.sliders.add_slider(ob, "Plain", model_key="Sunk")
-    refined = api.sliders.add_slider(ob, "Refined", model_key="Sunk")
+    plain = ext.services.sliders.add_slider(ob, "Plain", model_key="Sunk")
+    refined = ext.services.sliders.add_slider(ob, "Refined", model_key="Sunk")
     refined.refine, refined.samples = True, 3
     refined.refine_moving, refined.refine_obstacle = "part.ear", "part.head"
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     assert "dmorph:Plain" in result.keys and "dmorph:Refined@2" in result.keys
     Vh, Fh = V0[~ear], F[:n_head_faces]
 
@@ -410,42 +396,42 @@ def test_refinement_pushes_the_ear_out_in_every_sample(api):
 
 # ---------------------------------------------------------------- rebuild, rename, errors
 
-def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    slider = api.sliders.add_slider(ob, model_key="Bent", mode='POSE')
+    slider = ext.services.sliders.add_slider(ob, model_key="Bent", mode='POSE')
     slider.samples = 4
-    api.rig.build_rig(ob)
-    assert api.keys.key_names(ob) == ["Basis", "Bent", "dmorph:Bent@1", "dmorph:Bent@2",
+    ext.services.rig.build_rig(ob)
+    assert ext.bridge.shape_keys.key_names(ob) == ["Basis", "Bent", "dmorph:Bent@1", "dmorph:Bent@2",
                                       "dmorph:Bent@3"]
     play(ob, "dm_Bent", 2 / 3)
     slider.name = "Arm@2"  # '@' is the in-between separator: not allowed in names
     assert slider.name == "Arm_2"
-    names = api.keys.key_names(ob)
+    names = ext.bridge.shape_keys.key_names(ob)
     assert names == ["Basis", "Bent", "dmorph:Arm_2@1", "dmorph:Arm_2@2", "dmorph:Arm_2@3"]
     bpy.context.view_layer.update()
     assert ob.data.shape_keys.key_blocks["dmorph:Arm_2@2"].value == pytest.approx(1.0)
     slider.maximum = 2.0  # the in-betweens hold the old range: the status says so
     assert "build the rig again to re-sample it" in ob.dmorph.status
     slider.mode = 'LINEAR'
-    result = api.rig.build_rig(ob)
+    result = ext.services.rig.build_rig(ob)
     assert result.keys == ["dmorph:Arm_2"] and len(result.removed) == 3
-    assert api.keys.key_names(ob) == ["Basis", "Bent", "dmorph:Arm_2"]
-    assert np.array_equal(api.mesh.read_vertices(ob), V.astype(np.float32))
+    assert ext.bridge.shape_keys.key_names(ob) == ["Basis", "Bent", "dmorph:Arm_2"]
+    assert np.array_equal(ext.bridge.mesh.read_vertices(ob), V.astype(np.float32))
     slider.mode = 'TRIANGLE'
-    api.rig.build_rig(ob)
-    api.sliders.remove_slider(ob, 0)
-    assert api.keys.key_names(ob) == ["Basis", "Bent"]
+    ext.services.rig.build_rig(ob)
+    ext.services.sliders.remove_slider(ob, 0)
+    assert ext.bridge.shape_keys.key_names(ob) == ["Basis", "Bent"]
     assert len(ob.data.shape_keys.animation_data.drivers) == 0
     # The user's model key and the Basis went through all of it untouched.
-    assert np.array_equal(api.keys.read_key(ob, "Bent"), M.astype(np.float32))
-    assert np.array_equal(api.keys.read_key(ob, "Basis"), V.astype(np.float32))
+    assert np.array_equal(ext.bridge.shape_keys.read_key(ob, "Bent"), M.astype(np.float32))
+    assert np.array_equal(ext.bridge.shape_keys.read_key(ob, "Basis"), V.astype(np.float32))
 
 
-def test_parts_errors_name_the_object_and_write_nothing(api):
-    ob, V, F, M, base, end, joint = bent_tube(api)
-    slider = api.sliders.add_slider(ob, model_key="Bent")
-    api.rig.build_rig(ob)
+def test_parts_errors_name_the_object_and_write_nothing(ext):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
+    slider = ext.services.sliders.add_slider(ob, model_key="Bent")
+    ext.services.rig.build_rig(ob)
 
     def state():
         return ([(kb.name, kb.data[0].co[:]) for kb in ob.data.shape_keys.key_blocks],
@@ -454,8 +440,8 @@ def test_parts_errors_name_the_object_and_write_nothing(api):
     before = state()
 
     def fails(match):
-        with pytest.raises(api.rig.RigError, match=match):
-            api.rig.build_rig(ob)
+        with pytest.raises(ext.services.rig.RigError, match=match):
+            ext.services.rig.build_rig(ob)
         assert state() == before
 
     slider.mode = 'POSE'
@@ -465,7 +451,7 @@ def test_parts_errors_name_the_object_and_write_nothing(api):
     slider.kind = 'MERGE'
     fails("no parts chosen to merge")
     paint_tube(ob, base, end, joint)
-    api.sliders.add_merge_part(slider, "part.nose", 'SHAPE_KEY', "Bent")
+    ext.services.sliders.add_merge_part(slider, "part.nose", 'SHAPE_KEY', "Bent")
     fails("'part.nose' is not a part of 'Arm'")
     slider.merge_parts[0].part = "part.end"
     slider.merge_parts[0].model_key = "Missing"
@@ -478,12 +464,12 @@ def test_parts_errors_name_the_object_and_write_nothing(api):
     ob.vertex_groups.remove(ob.vertex_groups["part.end"])
     ob.vertex_groups.new(name="part.end").add(np.flatnonzero(end).tolist(), 1.0, 'REPLACE')
     slider.refine, slider.mode = False, 'POSE'
-    api.rig.build_rig(ob)  # base is the implicit 'rest' part now
+    ext.services.rig.build_rig(ob)  # base is the implicit 'rest' part now
     assert state() != before
-    with pytest.raises(api.parts.PartsError, match="'Arm': the part ramps could not be made"):
+    with pytest.raises(ext.services.parts.PartsError, match="'Arm': the part ramps could not be made"):
         g = ob.vertex_groups["blend.joint"]
         g.add(np.flatnonzero(~joint).tolist(), 1.0, 'REPLACE')  # the conjunction is everything
-        api.parts.read_parts(ob, V, F)
+        ext.services.parts.read_parts(ob, V, F)
 
 
 def test_parts_panel_names_existing_properties_and_operators(ext):
@@ -492,7 +478,7 @@ def test_parts_panel_names_existing_properties_and_operators(ext):
 
     assert bpy.types.VIEW3D_PT_dmorph_parts.is_registered
     assert bpy.types.DMORPH_UL_merge_parts.is_registered
-    properties = importlib.import_module(f"{RIG}.properties")
+    properties = ext.properties
     known = {p.identifier for cls in properties.classes for p in cls.bl_rna.properties}
     root = pathlib.Path(ext.__file__).parent
     source = (root / "panels" / "parts.py").read_text() + (root / "panels" / "morph.py").read_text()
@@ -510,13 +496,13 @@ def test_parts_panel_names_existing_properties_and_operators(ext):
 FRAMES = (1, 7, 13, 20, 31, 40)
 
 
-def test_saved_sampled_rig_plays_without_the_extension(api, tmp_path):
-    ob, V, F, M, base, end, joint = bent_tube(api)
+def test_saved_sampled_rig_plays_without_the_extension(ext, tmp_path):
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
-    api.sliders.add_slider(ob, "Pose", model_key="Bent", mode='POSE')
-    size = api.sliders.add_slider(ob, "Size", kind='SIZE')
+    ext.services.sliders.add_slider(ob, "Pose", model_key="Bent", mode='POSE')
+    size = ext.services.sliders.add_slider(ob, "Size", kind='SIZE')
     size.part = "part.end"
-    api.rig.build_rig(ob)
+    ext.services.rig.build_rig(ob)
     for frame, pose, grow in ((1, 0.0, 0.0), (40, 1.0, 1.0)):
         ob["dm_Pose"], ob["dm_Size"] = pose, grow
         ob.keyframe_insert('["dm_Pose"]', frame=frame)
@@ -539,7 +525,7 @@ def test_saved_sampled_rig_plays_without_the_extension(api, tmp_path):
 
 # ---------------------------------------------------------------- the demo's creatures
 
-def test_demo_dog_ears_and_chimera(api):
+def test_demo_dog_ears_and_chimera(ext):
     """What `make demo` shows, checked: the dog's ears swing up whole; the
     chimera's head is the horse's and its body the cat's."""
     import types
@@ -552,10 +538,10 @@ def test_demo_dog_ears_and_chimera(api):
     spec.loader.exec_module(demo)
     args = types.SimpleNamespace(resolution=1)
     dog, dog_prop, (V, V_up) = demo.add_dog(bpy, args, (0.0, 0.0, 0.0))
-    F = api.mesh.read_mesh(dog).F
+    F = ext.bridge.mesh.read_mesh(dog).F
     ears = np.zeros(len(V), dtype=bool)
     for side in ("part.ear_l", "part.ear_r"):
-        ears |= api.groups.read_weights(dog, side) > 0
+        ears |= ext.bridge.vertex_groups.read_weights(dog, side) > 0
     faces = ears[F].all(axis=1)
     X = play(dog, dog_prop, 0.5)
     ratio = part_area(X, F, faces) / (0.5 * (part_area(V, F, faces) + part_area(V_up, F, faces)))
@@ -563,11 +549,11 @@ def test_demo_dog_ears_and_chimera(api):
     assert np.abs(play(dog, dog_prop, 1.0) - V_up).max() < 1e-6 * diagonal(V)
 
     chimera, prop, (V_cat, merged) = demo.add_chimera(bpy, args, (0.0, 0.0, 0.0))
-    V_horse = api.keys.read_key(chimera, "Horse")
+    V_horse = ext.bridge.shape_keys.read_key(chimera, "Horse")
     X = play(chimera, prop, 1.0)
     assert np.abs(X - merged).max() < 1e-6 * diagonal(V_cat)
-    head = api.groups.read_weights(chimera, "part.head") > 0
-    body = api.groups.read_weights(chimera, "part.body") > 0
+    head = ext.bridge.vertex_groups.read_weights(chimera, "part.head") > 0
+    body = ext.bridge.vertex_groups.read_weights(chimera, "part.body") > 0
     errors = []
     for part, source in ((head, V_horse), (body, V_cat)):
         R, t = kabsch(source[part], X[part])
@@ -580,10 +566,10 @@ def test_demo_dog_ears_and_chimera(api):
     assert errors[0] < 0.01 and errors[1] < 0.015
 
 
-def test_panels_draw_every_slider_kind(api):
+def test_panels_draw_every_slider_kind(ext):
     import types
 
-    ob, V, F, M, base, end, joint = bent_tube(api)
+    ob, V, F, M, base, end, joint = bent_tube(ext)
     paint_tube(ob, base, end, joint)
     panel = bpy.types.VIEW3D_PT_dmorph
     parts_panel = bpy.types.VIEW3D_PT_dmorph_parts
@@ -592,10 +578,10 @@ def test_panels_draw_every_slider_kind(api):
     for kind in ('MORPH', 'SIZE', 'MERGE'):
         for mode in ('LINEAR', 'POSE', 'TRIANGLE'):
             for refine in (False, True):
-                slider = api.sliders.add_slider(ob, model_key="Bent", kind=kind, mode=mode)
+                slider = ext.services.sliders.add_slider(ob, model_key="Bent", kind=kind, mode=mode)
                 slider.refine = refine
-                api.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Bent")
-                api.sliders.add_merge_part(slider, "part.base", 'OBJECT')
+                ext.services.sliders.add_merge_part(slider, "part.end", 'SHAPE_KEY', "Bent")
+                ext.services.sliders.add_merge_part(slider, "part.base", 'OBJECT')
                 log = []
                 me = types.SimpleNamespace(layout=RecordingLayout(log),
                                            _draw_slider=panel._draw_slider)
@@ -605,7 +591,7 @@ def test_panels_draw_every_slider_kind(api):
                     list_type.draw_item(None, context, RecordingLayout(log), slider, row, 0,
                                         slider, "active_merge_part")
                 drawn |= {entry[1] for entry in log}
-                api.sliders.remove_slider(ob, ob.dmorph.active_slider)
+                ext.services.sliders.remove_slider(ob, ob.dmorph.active_slider)
     log = []
     parts_panel.draw(types.SimpleNamespace(layout=RecordingLayout(log)), context)
     drawn |= {entry[1] for entry in log}

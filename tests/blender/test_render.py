@@ -1,7 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Headless rendering: PNG frames and an MP4 from a tiny animated scene."""
 
-import importlib
 import os
 
 import bpy
@@ -11,10 +10,7 @@ from mathutils import Vector
 
 
 def _modules(ext):
-    root = ext.__name__
-    return (importlib.import_module(f"{root}.bridge.render"),
-            importlib.import_module(f"{root}.bridge.mesh"),
-            importlib.import_module(f"{root}.core.primitives"))
+    return ext.bridge.render, ext.bridge.mesh, ext.core.primitives
 
 
 def _scene(ext, frames=3, camera=True):

@@ -8,7 +8,6 @@ opens the saved file and renders the same frames with plain bpy. The PNGs,
 decoded, must be pixel-equal.
 """
 
-import importlib
 import json
 import os
 import subprocess
@@ -56,13 +55,12 @@ def _pixels(path):
 
 
 def _rigged_dog(ext):
-    root = ext.__name__
-    prims = importlib.import_module(f"{root}.core.primitives")
-    mesh_io = importlib.import_module(f"{root}.bridge.mesh")
-    shape_keys = importlib.import_module(f"{root}.bridge.shape_keys")
-    groups = importlib.import_module(f"{root}.bridge.vertex_groups")
-    sliders = importlib.import_module(f"{root}.operators.sliders")
-    rig = importlib.import_module(f"{root}.operators.rig")
+    prims = ext.core.primitives
+    mesh_io = ext.bridge.mesh
+    shape_keys = ext.bridge.shape_keys
+    groups = ext.bridge.vertex_groups
+    sliders = ext.services.sliders
+    rig = ext.services.rig
 
     V, Q = prims.creature_quads(prims.DOG, resolution=1)
     V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
@@ -90,13 +88,13 @@ def _rigged_dog(ext):
 
 
 def test_rigged_file_renders_pixel_equal_without_the_extension(ext, tmp_path):
-    render = importlib.import_module(f"{ext.__name__}.bridge.render")
-    verbs_rig = importlib.import_module(f"{ext.__name__}.verbs.rig")
+    render = ext.bridge.render
+    rig_file = ext.services.rig_file
     scene = bpy.context.scene
     ob = _rigged_dog(ext)
     scene.frame_start, scene.frame_end = 1, 5
-    verbs_rig.add_camera(bpy, scene, np.array(ob.bound_box))
-    verbs_rig.add_light(bpy, scene)
+    rig_file.add_camera(scene, np.array(ob.bound_box))
+    rig_file.add_light(scene)
     render.configure_engine(scene, "WORKBENCH", resolution=(64, 48))
     scene.render.image_settings.file_format = 'PNG'
     scene.render.image_settings.color_mode = 'RGB'
@@ -136,7 +134,7 @@ def test_rigged_file_renders_pixel_equal_without_the_extension(ext, tmp_path):
 
 
 def test_render_operator_cycles_cpu_and_errors(ext, tmp_path):
-    verbs_rig = importlib.import_module(f"{ext.__name__}.verbs.rig")
+    rig_file = ext.services.rig_file
     scene = bpy.context.scene
     ob = _rigged_dog(ext)
     scene.frame_start = scene.frame_end = 5
@@ -144,7 +142,7 @@ def test_render_operator_cycles_cpu_and_errors(ext, tmp_path):
     with pytest.raises(RuntimeError, match="has no camera"):
         bpy.ops.dmorph.render_animation(directory=str(tmp_path), video=False)
     with pytest.raises(RuntimeError, match="not saved yet"):
-        verbs_rig.add_camera(bpy, scene, np.array(ob.bound_box))
+        rig_file.add_camera(scene, np.array(ob.bound_box))
         bpy.ops.dmorph.render_animation(directory="//render/", video=False)
     assert bpy.ops.dmorph.render_animation(directory=str(tmp_path / "c"), engine='CYCLES',
                                            samples=1, video=False) == {'FINISHED'}

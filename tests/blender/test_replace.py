@@ -18,7 +18,6 @@ rendered by Workbench, flat, at the photograph's size.
 character rendered over it).
 """
 
-import importlib
 import math
 import os
 
@@ -54,10 +53,6 @@ KNOWN_POSE = {
     "shin.R": [((1, 0, 0), -20)],
     "foot.L": [((1, 0, 0), 15)],
 }
-
-
-def _mod(ext, name):
-    return importlib.import_module(f"{ext.__name__}.{name}")
 
 
 def _axis_angle(axis, degrees):
@@ -107,7 +102,7 @@ def _project(cam, P, size):
     return X, px
 
 
-def _make_photo(replace, gt_mask, path):
+def _make_photo(images, gt_mask, path):
     """A "photograph": a grey figure (the silhouette) on a blue-to-sand gradient."""
     h, w = gt_mask.shape
     t = np.linspace(0.0, 1.0, h)[:, None, None]
@@ -115,7 +110,7 @@ def _make_photo(replace, gt_mask, path):
     rgba = np.ones((h, w, 4), dtype=np.float32)
     rgba[..., :3] = np.broadcast_to(sky, (h, w, 3))
     rgba[gt_mask, :3] = np.array([0.25, 0.22, 0.2])
-    return replace.save_png(rgba, path)
+    return images.save_png(rgba, path)
 
 
 @pytest.fixture
@@ -132,10 +127,10 @@ def arm_transform():
 @pytest.fixture
 def case(ext, tmp_path, photo_size, arm_transform):
     """The scene with the posed truth rendered as a photo; the armature back at rest."""
-    arm_io = _mod(ext, "bridge.armature")
-    mesh_io = _mod(ext, "bridge.mesh")
-    core_pose = _mod(ext, "core.pose")
-    replace = _mod(ext, "operators.replace")
+    arm_io = ext.bridge.armature
+    mesh_io = ext.bridge.mesh
+    core_pose = ext.core.pose
+    replace = ext.services.replace
     scene = bpy.context.scene
 
     names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
@@ -158,8 +153,8 @@ def case(ext, tmp_path, photo_size, arm_transform):
 
     cam = _photo_camera(scene, photo_size)
     scene.camera = cam
-    gt_mask = replace.render_rgba(scene, flat=True)[..., 3] > 0.5
-    photo_path = _make_photo(replace, gt_mask, str(tmp_path / "photo.png"))
+    gt_mask = ext.bridge.render.render_rgba(scene, flat=True)[..., 3] > 0.5
+    photo_path = _make_photo(ext.bridge.images, gt_mask, str(tmp_path / "photo.png"))
     truth_cam, truth_px = _project(cam, truth_world, photo_size)
 
     # The photograph on an image empty somewhere else, tilted and scaled.
@@ -174,7 +169,8 @@ def case(ext, tmp_path, photo_size, arm_transform):
     bpy.context.view_layer.update()
 
     arm_io.reset_pose(arm_ob)
-    return dict(arm_io=arm_io, core_pose=core_pose, replace=replace, scene=scene, arm=arm_ob,
+    return dict(arm_io=arm_io, core_pose=core_pose, replace=replace, images=ext.bridge.images,
+                render=ext.bridge.render, mesh_io=mesh_io, scene=scene, arm=arm_ob,
                 body=body, image=image_ob, tree=tree, truth_cam=truth_cam, truth_px=truth_px,
                 gt_mask=gt_mask, photo_cam=cam, bind_used=used, tmp=tmp_path)
 
@@ -216,7 +212,7 @@ def _joint_error(c):
 
 
 def _iou(c):
-    mask = c["replace"].render_rgba(c["scene"], flat=True)[..., 3] > 0.5
+    mask = c["render"].render_rgba(c["scene"], flat=True)[..., 3] > 0.5
     gt = c["gt_mask"]
     assert mask.shape == gt.shape
     return float((mask & gt).sum() / (mask | gt).sum())
@@ -232,10 +228,9 @@ def test_bind_uses_blender_automatic_weights_headless(case):
 
 
 def test_distance_weights_fallback_binds_and_deforms(ext):
-    arm_io = _mod(ext, "bridge.armature")
-    mesh_io = _mod(ext, "bridge.mesh")
-    core_pose = _mod(ext, "core.pose")
-    vertex_groups = _mod(ext, "bridge.vertex_groups")
+    arm_io = ext.bridge.armature
+    mesh_io = ext.bridge.mesh
+    vertex_groups = ext.bridge.vertex_groups
     names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
     arm_ob = arm_io.new_armature("Rig", names, parents, heads, tails)
     V, F, owner = pose_subject.capsule_body(heads, tails, radii)
@@ -348,11 +343,10 @@ def test_composite_keeps_the_photo_where_the_render_is_empty(case, tmp_path):
     _set_true_signs(case)
     out = tmp_path / "replaced.png"
     _run_operator(case, out)
-    replace = case["replace"]
     image = bpy.data.images.load(str(out))
-    composite = replace.image_pixels(image)
-    photo = replace.image_pixels(case["image"].data)
-    mask = replace.render_rgba(case["scene"], flat=True)[..., 3] > 0.5
+    composite = case["images"].image_pixels(image)
+    photo = case["images"].image_pixels(case["image"].data)
+    mask = case["render"].render_rgba(case["scene"], flat=True)[..., 3] > 0.5
     near = _dilate(mask, 2)  # the shaded render is anti-aliased, the mask is not
     far = ~near
     # Away from the character, the photograph comes through (8-bit round trip).
@@ -543,7 +537,7 @@ def test_write_docs_image(case):
     _place_marks(case, case["truth_px"])
     _set_true_signs(case)
     arm_io, core_pose = case["arm_io"], case["core_pose"]
-    mesh_io = importlib.import_module(case["replace"].__name__.rsplit(".", 2)[0] + ".bridge.mesh")
+    mesh_io = case["mesh_io"]
     names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
     # The character: the capsule body without its head capsule, and the cat's head.
     case["body"].hide_render = True
@@ -567,7 +561,7 @@ def test_write_docs_image(case):
     replace.place_camera(case["scene"], result)
     composite, _ = replace.render_over_image(case["scene"], case["image"],
                                              str(case["tmp"] / "c.png"))
-    photo = replace.image_pixels(case["image"].data)
+    photo = case["images"].image_pixels(case["image"].data)
     gap = np.ones((photo.shape[0], 6, 4), dtype=np.float32)
-    replace.save_png(np.concatenate([photo, gap, composite], axis=1),
-                     str(REPO / "docs" / "replace.png"))
+    case["images"].save_png(np.concatenate([photo, gap, composite], axis=1),
+                            str(REPO / "docs" / "replace.png"))

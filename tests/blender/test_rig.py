@@ -8,9 +8,6 @@ import pytest
 from deformation_morph.core import blend
 from deformation_morph.core import morph as core_morph
 
-RIG = "bl_ext.dev.deformation_morph"
-
-
 def made_sphere(name="Template"):
     """A UV sphere (quads and pole triangles), (n, 3) vertices, and triangles."""
     bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=1.0)
@@ -28,12 +25,7 @@ def bent(V, a=0.3, b=0.4):
 
 
 def modules(ext):
-    import importlib
-
-    return (importlib.import_module(f"{RIG}.bridge.mesh"),
-            importlib.import_module(f"{RIG}.bridge.shape_keys"),
-            importlib.import_module(f"{RIG}.operators.rig"),
-            importlib.import_module(f"{RIG}.operators.sliders"))
+    return ext.bridge.mesh, ext.bridge.shape_keys, ext.services.rig, ext.services.sliders
 
 
 def evaluated_vertices(ob):
@@ -308,9 +300,7 @@ def test_slider_operators_and_renaming(ext, rigged):
     block = ob.data.shape_keys.key_blocks["dmorph:Twist '2'"]
     bpy.context.view_layer.update()
     assert block.value == pytest.approx(0.4)
-    from importlib import import_module
-
-    compat = import_module(f"{RIG}.bridge.compat")
+    compat = ext.bridge.compat
     assert [fc.data_path for fc in compat.action_fcurves(ob)] == ['["dm_Twist \'2\'"]']
     for name in ("slider_add", "slider_remove", "rig_build", "rig_clear"):
         cls = getattr(bpy.types, f"DMORPH_OT_{name}")
@@ -330,9 +320,7 @@ def test_panel_names_only_existing_properties_and_operators(ext):
     import re
 
     source = (pathlib.Path(ext.__file__).parent / "panels" / "morph.py").read_text()
-    from importlib import import_module
-
-    properties = import_module(f"{RIG}.properties")
+    properties = ext.properties
     known = {p.identifier for cls in properties.classes for p in cls.bl_rna.properties}
     used = set(re.findall(r'\.prop(?:_search)?\((?:slider|settings|item), "(\w+)"', source))
     used |= set(re.findall(r'template_list\([^)]*settings, "(\w+)"', source))
@@ -379,9 +367,7 @@ def test_names_stay_unique_and_limits_follow(ext, rigged):
     ob.keyframe_insert('["dm_Bent.001"]', frame=3)
     ob.keyframe_insert('["dm_Bent"]', frame=3)
     sliders.remove_slider(ob, 1)
-    from importlib import import_module
-
-    compat = import_module(f"{RIG}.bridge.compat")
+    compat = ext.bridge.compat
     assert [fc.data_path for fc in compat.action_fcurves(ob)] == ['["dm_Bent"]']
     assert "dm_Bent.001" not in ob.keys()
     assert keys.key_names(ob) == ["Basis", "Bent", "Twist", "dmorph:Bent"]

@@ -6,20 +6,15 @@ drivers, so a fresh Blender with the extension *not* installed and script
 auto-run off must evaluate exactly the mesh the building process evaluated.
 """
 
-import importlib
-
 import bpy
 import numpy as np
 from dmtest import evaluated_vertices, play_without_extension
 
-RIG = "bl_ext.dev.deformation_morph"
 FRAMES = (1, 12, 24, 37, 48)
 
 
 def test_saved_rig_plays_in_a_fresh_process_without_the_extension(ext, tmp_path):
-    mesh_io = importlib.import_module(f"{RIG}.bridge.mesh")
-    keys = importlib.import_module(f"{RIG}.bridge.shape_keys")
-    sliders = importlib.import_module(f"{RIG}.operators.sliders")
+    mesh_io, keys, sliders = ext.bridge.mesh, ext.bridge.shape_keys, ext.services.sliders
 
     bpy.ops.mesh.primitive_uv_sphere_add(segments=20, ring_count=10)
     ob = bpy.context.object

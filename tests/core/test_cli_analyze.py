@@ -144,7 +144,7 @@ def test_bad_input_exits_2_naming_the_file(family, case, message):
 
 
 def test_model_spec_parsing():
-    from deformation_morph.verbs.analyze import split_model_spec, unique_names
+    from deformation_morph.services.analysis import split_model_spec, unique_names
 
     assert split_model_spec("cat.off") == ("cat.off", None)
     assert split_model_spec("cat.off:cat.pairs") == ("cat.off", "cat.pairs")

@@ -23,6 +23,12 @@ import traceback
 MODULE = "bl_ext.user_default.deformation_morph"
 
 
+def installed():
+    """The installed extension with every module imported: ``installed().core.solve``."""
+    extension = importlib.import_module(f"{MODULE}.extension")
+    return extension.import_all(importlib.import_module(MODULE))
+
+
 def step(report, name, fn):
     """Run one stage; record its result or its traceback, keep going."""
     t = time.perf_counter()
@@ -50,7 +56,7 @@ def install(zip_path):
 
     site = os.path.join(bpy.utils.user_resource('EXTENSIONS'), ".local", "lib",
                         f"python{sys.version_info[0]}.{sys.version_info[1]}", "site-packages")
-    solve = importlib.import_module(f"{MODULE}.core.solve")
+    solve = installed().core.solve
     return {
         "result": sorted(result),
         "enabled": MODULE in {a.module for a in bpy.context.preferences.addons},
@@ -85,10 +91,10 @@ def rig():
     import bpy
     import numpy as np
 
-    mesh_io = importlib.import_module(f"{MODULE}.bridge.mesh")
-    keys = importlib.import_module(f"{MODULE}.bridge.shape_keys")
-    sliders = importlib.import_module(f"{MODULE}.operators.sliders")
-    morph = importlib.import_module(f"{MODULE}.core.morph")
+    mesh_io = installed().bridge.mesh
+    keys = installed().bridge.shape_keys
+    sliders = installed().services.sliders
+    morph = installed().core.morph
 
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12, radius=1.0)
@@ -118,8 +124,8 @@ def correspondence():
     """The template wrapped onto a bent, re-tessellated copy of itself."""
     import numpy as np
 
-    correspond = importlib.import_module(f"{MODULE}.core.correspond")
-    primitives = importlib.import_module(f"{MODULE}.core.primitives")
+    correspond = installed().core.correspond
+    primitives = installed().core.primitives
     V, F = primitives.icosphere(level=2)
     W, G = primitives.uv_sphere(n_u=32, n_v=16)
 
@@ -142,9 +148,9 @@ def command(tmp):
     """The callback Blender runs for ``blender --command dmorph morph ...``."""
     import numpy as np
 
-    commands = importlib.import_module(f"{MODULE}.commands")
-    meshfile = importlib.import_module(f"{MODULE}.core.meshfile")
-    primitives = importlib.import_module(f"{MODULE}.core.primitives")
+    commands = installed().commands
+    meshfile = installed().core.meshfile
+    primitives = installed().core.primitives
     V, F = primitives.icosphere(level=1)
     template, model, out = (os.path.join(tmp, n) for n in ("t.obj", "m.obj", "out.obj"))
     meshfile.write_mesh(template, V, F)

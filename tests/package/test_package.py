@@ -200,7 +200,8 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zips):
     path, summary = pathlib.Path(linux_zips["zips"][name]["path"]), linux_zips
     manifest, names = zip_manifest_and_names(path)
     tops = {n.split("/")[0] for n in names}
-    assert {"__init__.py", "blender_manifest.toml", "cli.py", "commands.py", "core", "verbs", "wheels"} <= tops
+    assert {"__init__.py", "blender_manifest.toml", "cli.py", "commands.py", "extension.py", "core",
+            "verbs", "services", "properties", "wheels"} <= tops
     assert not tops & {"tests", "benchmarks", "scripts", "docs", "requirements", "dist", "out", "Makefile",
                        "dmorph", "pytest.ini", ".venv", ".git", ".gitignore", "WORKING-TOGETHER.md"}
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
@@ -214,7 +215,7 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zips):
     assert manifest["build"]["generated"]["platforms"] == [PLATFORM]
     assert (manifest["blender_version_min"], manifest["blender_version_max"]) == ("4.2.0", "5.1.0")
     # Every .py of the add-on is in: nothing silently excluded.
-    for sub in ("core", "verbs", "bridge", "operators", "panels"):
+    for sub in ("core", "verbs", "bridge", "services", "properties", "operators", "panels"):
         for py in (REPO / sub).glob("*.py"):
             assert f"{sub}/{py.name}" in names
 

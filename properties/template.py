@@ -21,11 +21,13 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
+from ..bridge import compat
+
 PROP_PREFIX = "dm_"
 RIG_KEY_PREFIX = "dmorph:"
 # In-between keys of a sampled slider: ``dmorph:<name>@<k>``.
 SAMPLE_SEPARATOR = "@"
-# Vertex-group prefixes of the parts workflow (DESIGN §3.7).
+# Vertex-group prefixes of the parts workflow: rigid parts, conjunctions, their ramps.
 PART_PREFIX = "part."
 BLEND_PREFIX = "blend."
 RAMP_PREFIX = "ramp."
@@ -112,8 +114,6 @@ def _rename_slider(slider, context):
     old, new = slider.prop_name, slider_prop_name(slider.name)
     if not old or old == new:
         return
-    from .bridge import compat
-
     if old in ob.keys():
         value = ob[old]
         del ob[old]
@@ -298,18 +298,3 @@ class DMORPH_PG_template(PropertyGroup):
         description="Name of the part or conjunction the selection buttons make "
                     "(part.<name> / blend.<name>)")
     status: StringProperty(name="Status", default="")
-
-
-classes = (DMORPH_PG_merge_part, DMORPH_PG_slider, DMORPH_PG_template)
-
-
-def register():
-    for cls in classes:
-        bpy.utils.register_class(cls)
-    bpy.types.Object.dmorph = PointerProperty(type=DMORPH_PG_template)
-
-
-def unregister():
-    del bpy.types.Object.dmorph
-    for cls in reversed(classes):
-        bpy.utils.unregister_class(cls)

@@ -1,15 +1,22 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Enable this checkout as an extension inside a plain ``bpy`` module.
+"""The package's one identity in Blender: the registered extension.
+
+Blender registers the extension as ``bl_ext.<repository>.deformation_morph``;
+``./dmorph`` and the tests import this checkout as ``deformation_morph``.
+The two are separate copies of every module (their classes differ: an
+error raised by one copy is not the other's), so Blender work goes to the
+registered copy, once: the command line hands a verb that needs Blender to
+the registered package's ``cli.main`` (``cli.py``), the Blender tests reach
+every module through one fixture, the registered package with all its
+modules imported (:func:`import_all`), and the scripts do as the tests do.
 
 The bpy wheel from PyPI has no ``blender`` binary and no installed
-extensions. Scripts and headless verbs that need the extension's operators
-and properties (``Object.dmorph``, ``bpy.ops.dmorph.*``) enable the checkout
-the way Blender does it from a local extensions repository: a repository
-folder holding a link named after the extension id, then
-``addon_utils.enable``. The module is then ``bl_ext.dev.deformation_morph``.
-
-Nothing here is imported by the extension itself; bpy is imported only
-inside :func:`enable_checkout`, after ``BLENDER_USER_RESOURCES`` is set.
+extensions, so :func:`enable_checkout` enables the checkout the way Blender
+does it from a local extensions repository: a repository folder holding a
+link named after the extension id, then ``addon_utils.enable``; the module
+is then ``bl_ext.dev.deformation_morph``. bpy is imported only inside it,
+after ``BLENDER_USER_RESOURCES`` is set, so a run stays off the user's own
+Blender configuration.
 """
 
 import atexit
@@ -21,13 +28,13 @@ import sys
 import tempfile
 
 __all__ = ["EXTENSION_ID", "REPO_MODULE", "MODULE", "CHECKOUT", "enable_checkout",
-           "extension_module"]
+           "extension_module", "is_registered", "import_all"]
 
 EXTENSION_ID = "deformation_morph"
 REPO_MODULE = "dev"
 MODULE = f"bl_ext.{REPO_MODULE}.{EXTENSION_ID}"
-# The folder holding blender_manifest.toml (this file is bridge/session.py).
-CHECKOUT = pathlib.Path(__file__).resolve().parent.parent
+# The folder holding blender_manifest.toml (this file is extension.py in it).
+CHECKOUT = pathlib.Path(__file__).resolve().parent
 
 
 def enable_checkout(prefix="dmorph-", cleanup=False):
@@ -81,8 +88,8 @@ def extension_module(package, prefix="dmorph-"):
     Parameters
     ----------
     package : str
-        The caller's ``__package__`` (e.g. ``deformation_morph.verbs`` in the
-        venv, ``bl_ext.user_default.deformation_morph.verbs`` in Blender).
+        The caller's ``__package__`` (e.g. ``deformation_morph`` in the venv,
+        ``bl_ext.user_default.deformation_morph`` in Blender).
 
     Returns
     -------
@@ -91,11 +98,30 @@ def extension_module(package, prefix="dmorph-"):
         (inside Blender, where ``--command dmorph`` runs it), else the
         checkout enabled by :func:`enable_checkout`.
     """
-    parts = package.split(".")
-    if parts[0] == "bl_ext" and len(parts) >= 3:
-        root = ".".join(parts[:3])
+    if is_registered(package):
         import bpy
 
         if hasattr(bpy.types.Object, "dmorph"):
-            return importlib.import_module(root)
+            return importlib.import_module(".".join(package.split(".")[:3]))
     return enable_checkout(prefix=prefix, cleanup=True)
+
+
+def is_registered(package):
+    """True when ``package`` (a ``__package__``) is inside a registered extension."""
+    parts = package.split(".")
+    return parts[0] == "bl_ext" and len(parts) >= 3
+
+
+def import_all(module):
+    """``module`` with every module of its package imported, so that
+    ``module.services.rig`` or ``module.bridge.mesh`` reach them as attributes.
+
+    Returns
+    -------
+    module
+    """
+    import pkgutil
+
+    for info in pkgutil.walk_packages(module.__path__, module.__name__ + "."):
+        importlib.import_module(info.name)
+    return module

@@ -1,0 +1,102 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What the operators share: the one place an :class:`core.errors.InputError`
+becomes a report, the way they end (reported and kept as the panel's status
+line, so it is still there after the report has faded), the poll on the
+active template, and the timer, progress bar and status-bar text of the
+modal ones.
+
+An operator subclasses :class:`DmorphOperator` and writes ``run(context)``
+(read its settings, call its service, return :meth:`~DmorphOperator.done`);
+``execute`` is the base's.
+"""
+
+from ..bridge.context import active_template
+from ..core.errors import InputError
+
+__all__ = ["DmorphOperator", "TemplateOperator", "ModalProgress"]
+
+
+class DmorphOperator:
+    """Mixin for a ``bpy.types.Operator`` of the extension.
+
+    ``status_owner`` names the settings group on the active object whose
+    ``status`` string a panel shows (``"dmorph"``, ``"dmorph_correspond"``,
+    ...), or None when the outcome is only reported.
+    """
+
+    bl_options = {'REGISTER', 'UNDO'}
+    status_owner = None
+
+    def execute(self, context):
+        try:
+            return self.run(context)
+        except InputError as error:
+            return self.refuse(context, error)
+
+    def run(self, context):
+        raise NotImplementedError
+
+    def _set_status(self, ob, text):
+        settings = getattr(ob, self.status_owner or "", None)
+        if settings is not None:
+            settings.status = text
+
+    def done(self, context, text, warnings=(), ob=None):
+        """Report ``warnings`` and ``text``, keep ``text`` as the status of
+        ``ob`` (default the active object); ``{'FINISHED'}``."""
+        for warning in warnings:
+            self.report({'WARNING'}, warning)
+        self._set_status(context.object if ob is None else ob, text)
+        self.report({'INFO'}, text)
+        return {'FINISHED'}
+
+    def refuse(self, context, error):
+        """Report ``error`` (nothing was written) and keep it as the status; ``{'CANCELLED'}``."""
+        self._set_status(context.object, f"Error: {error}")
+        self.report({'ERROR'}, str(error))
+        return {'CANCELLED'}
+
+    @staticmethod
+    def refuse_in_edit_mode(ob, doing):
+        """Raise :class:`InputError` when ``ob`` is in Edit Mode."""
+        if ob.mode == 'EDIT':
+            raise InputError(f"'{ob.name}' is in Edit Mode: leave it to {doing}")
+
+
+class TemplateOperator(DmorphOperator):
+    """An operator on the active template (a mesh object); its status is the rig's."""
+
+    status_owner = "dmorph"
+
+    @classmethod
+    def poll(cls, context):
+        return active_template(context) is not None
+
+
+class ModalProgress:
+    """Mixin for an operator that runs modally with progress: a window timer
+    that wakes its ``modal()``, the window manager's progress bar and a
+    status-bar line, started together and always taken down together.
+
+    ``_begin_modal`` in ``invoke``; ``_cleanup`` on every way out of
+    ``modal`` and in ``cancel`` (safe to call twice).
+    """
+
+    _timer = None
+
+    def _begin_modal(self, context, total, interval):
+        """Progress bar over ``0..total``, a timer every ``interval`` seconds,
+        this operator's modal handler; returns ``{'RUNNING_MODAL'}``."""
+        wm = context.window_manager
+        wm.progress_begin(0, total)
+        self._timer = wm.event_timer_add(interval, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def _cleanup(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.workspace.status_text_set(None)

@@ -1,0 +1,168 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Quantify how different models are (the paper's eq. 10-11, Fig. 3): the
+options, the run and the files that the ``analyze`` verb and the Analyze
+operator share, on plain arrays and mesh files.
+
+Every model is compared with every other through PCA over its deformation
+matrices from the template (:mod:`core.analysis`); the result is written as
+CSV tables (distances, β, groups) and two PNG charts. The verb reads its
+models from mesh files (wrapping the template onto a MESH:PAIRS model first,
+through :mod:`services.correspond`); the operator reads them from the
+template's shape keys and objects (:mod:`services.analysis_scene`).
+"""
+
+import os
+from dataclasses import dataclass
+
+from ..core import analysis as core_analysis
+from ..core import chart
+from ..core import correspond as core_correspond
+from ..core.errors import InputError
+from . import correspond, meshfiles
+
+__all__ = ["AnalysisOptions", "analyze", "write_files", "unique_names", "split_model_spec",
+           "model_name", "wrap_model"]
+
+
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """How models are compared.
+
+    Attributes
+    ----------
+    components : int
+        β dimension (the paper's 5); at most models - 1 are used.
+    descriptor : {"stretch", "logstretch", "matrix"}
+        S of Q = R S, log S, or the matrices Q themselves.
+    scale : {"area", "none"}
+        Scale each model to the template's surface area first, or not.
+    groups : int or None
+        Cut the hierarchy into this many groups (default: at its widest gap).
+    group_distance : float or None
+        Cut the hierarchy at this β distance instead.
+    linkage : str
+        Hierarchical clustering linkage.
+    method : {"normal", "smooth"}
+        The deformation matrices: Sumner's closed form or eq. 1.
+    smoothness : float
+        ``w_s`` of eq. 1.
+    area_weighted : bool
+        Weight triangles by template area instead of the paper's uniform stacking.
+    """
+
+    components: int = core_analysis.DEFAULT_COMPONENTS
+    descriptor: str = "stretch"
+    scale: str = "area"
+    groups: int = None
+    group_distance: float = None
+    linkage: str = "average"
+    method: str = "normal"
+    smoothness: float = 1.0
+    area_weighted: bool = False
+
+    def check(self, name=str):
+        """The options, or :class:`InputError` naming the bad one as ``name(field)`` gives it."""
+        if self.components < 1:
+            raise InputError(f"{name('components')} must be at least 1, got {self.components}")
+        if self.groups is not None and self.group_distance is not None:
+            raise InputError(f"give {name('groups')} or {name('group_distance')}, not both")
+        if self.groups is not None and self.groups < 1:
+            raise InputError(f"{name('groups')} must be at least 1, got {self.groups}")
+        return self
+
+
+def analyze(V, F, models, names, options):
+    """:func:`core.analysis.analyze` of ``models`` (s, n, 3) against the template (V, F).
+
+    Returns
+    -------
+    core.analysis.Analysis
+    """
+    options.check()
+    method_options = {"w_s": options.smoothness} if options.method == "smooth" else {}
+    return core_analysis.analyze(
+        V, F, models, names, n_components=options.components, descriptor=options.descriptor,
+        method=options.method, scale=options.scale, area_weighted=options.area_weighted,
+        groups=options.groups, group_distance=options.group_distance,
+        linkage_method=options.linkage, **method_options)
+
+
+def write_files(analysis, directory, reference=0):
+    """The CSV tables and PNG charts of an analysis in ``directory`` (made if missing).
+
+    Returns
+    -------
+    dict
+        File name to path.
+    """
+    os.makedirs(directory, exist_ok=True)
+    paths = core_analysis.write_tables(directory, analysis, reference)
+    paths.update(chart.analysis_charts(directory, analysis, reference))
+    return paths
+
+
+def unique_names(names):
+    """Names made unique by a -2, -3… suffix on repeats, order kept."""
+    seen, out = {}, []
+    for name in names:
+        if name in seen:
+            seen[name] += 1
+            candidate = f"{name}-{seen[name]}"
+            while candidate in seen:
+                seen[name] += 1
+                candidate = f"{name}-{seen[name]}"
+            name = candidate
+        seen.setdefault(name, 1)
+        out.append(name)
+    return out
+
+
+def split_model_spec(spec):
+    """'cat.off:cat.pairs' -> ('cat.off', 'cat.pairs'); 'cat.off' -> ('cat.off', None).
+
+    A ``file.blend:Object`` spec (optionally followed by ``:PAIRS``) and a
+    Windows drive letter are not taken for a pairs file.
+    """
+    head, sep, tail = spec.rpartition(":")
+    if not sep or not head or not tail:
+        return spec, None
+    if head.lower().endswith(".blend"):
+        return spec, None          # file.blend:Object
+    if len(head) == 1 and head.isalpha() and tail[:1] in ("\\", "/"):
+        return spec, None          # C:\models\cat.obj
+    return head, tail
+
+
+def model_name(mesh_spec):
+    """The name a model goes by in tables: its file stem, or the Blender object's name."""
+    path, object_name = meshfiles.split_blend_spec(mesh_spec)
+    if object_name is not None:
+        return object_name
+    return os.path.splitext(os.path.basename(path))[0] or path
+
+
+def wrap_model(template, F, mesh_spec, pairs_path, log=None):
+    """The template wrapped onto ``mesh_spec`` through the marker pairs (the
+    default :class:`services.correspond.CorrespondOptions`).
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+        The unified model at the target's size, placed like the template:
+        the rotation and translation of the markers' similarity are undone
+        (so where the target stands does not enter the matrix descriptor),
+        its scale is kept (so ``--scale none`` compares real sizes).
+    report : dict
+    """
+    if not os.path.isfile(pairs_path):
+        raise InputError(f"{pairs_path}: no such marker-pair file (for model {mesh_spec})")
+    target, F_target = meshfiles.load_triangles(mesh_spec)
+    job = correspond.prepare(correspond.Side("template", "template", template.V, F),
+                             correspond.Side(mesh_spec, mesh_spec, target.V, F_target),
+                             core_correspond.read_markers(pairs_path),
+                             correspond.CorrespondOptions(), markers_label=pairs_path)
+    if log:
+        log(f"wrapping the template onto {mesh_spec} with {len(job.markers)} marker pairs…")
+    result = correspond.run(job)
+    _, R, t = result.similarity
+    return (result.vertices - t) @ R, dict(result.report)

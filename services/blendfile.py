@@ -1,0 +1,49 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+""".blend files for the verbs that work on one: open it (checked first, so a
+wrong file is a clear error, not Blender's), pick its scene, save a result
+without backup files."""
+
+import os
+
+import bpy
+
+from ..core.errors import InputError
+
+__all__ = ["open_blend", "pick_scene", "save_blend"]
+
+# Plain, gzip'd (before 3.0) or zstd-compressed (3.0 and later) .blend files.
+_MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
+
+
+def open_blend(path):
+    """Open ``path`` in this Blender, replacing the current file."""
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: no such file")
+    with open(path, "rb") as fh:
+        head = fh.read(7)
+    if not any(head.startswith(magic) for magic in _MAGIC):
+        raise InputError(f"{path}: is not a .blend file")
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+    except RuntimeError as error:
+        raise InputError(f"{path}: Blender cannot open it: {str(error).strip()}") from None
+
+
+def pick_scene(path, name=None):
+    """The scene called ``name`` of the open file ``path``, else its active scene."""
+    if name is None:
+        return bpy.context.scene
+    scene = bpy.data.scenes.get(name)
+    if scene is None:
+        raise InputError(f"{path}: has no scene {name!r} "
+                         f"(scenes: {', '.join(s.name for s in bpy.data.scenes)})")
+    return scene
+
+
+def save_blend(path):
+    """Save the open file as ``path`` (its folder made if missing), without a .blend1 backup."""
+    path = os.path.abspath(path)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    bpy.context.preferences.filepaths.save_version = 0
+    bpy.ops.wm.save_as_mainfile(filepath=path, check_existing=False)
+    return path

@@ -1,0 +1,357 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Wrap a template onto a target (marker-guided non-rigid ICP, eq. 9): the
+options, the checks and the run that the ``correspond`` verb and the Wrap
+operator share, on plain arrays.
+
+:class:`CorrespondOptions` is the one options object of the capability: the
+verb builds it from its arguments, the operator from the template's
+settings (:func:`services.correspond_scene.options_from_settings`), and both
+hand it to :func:`prepare`, which checks the two meshes, the marker pairs
+and that every piece of the template is held by a marker or overlaps the
+target, and to :func:`run`. :func:`wrap_files` is the whole run on mesh
+files, as a worker of a batch runs it; no Blender is needed for any of it
+(a ``file.blend:Object`` argument starts it, through :mod:`services.meshfiles`).
+"""
+
+import dataclasses
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core import correspond as core
+from ..core.correspond import CorrespondenceCancelled
+from ..core.errors import InputError
+from ..core.mesh import (MeshError, bounding_box_diagonal, require_valid, used_vertices,
+                         vertex_components)
+from . import meshfiles
+
+__all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "check_sides", "prepare",
+           "run", "unified_vertices", "BackgroundRun", "wrap_files", "CorrespondenceCancelled"]
+
+# Mesh warnings a wrap reports; boundaries and non-manifold edges are normal in scans.
+WARN_KINDS = ("loose", "components", "degenerate")
+
+
+@dataclass(frozen=True)
+class PaperWeights:
+    """The weights of the paper's schedule (:func:`core.correspond.paper_schedule`):
+    ``w_S``, ``w_I``, ``w_C`` from ``closest_first`` to ``closest_last`` in
+    ``steps`` levels of ``iterations``, ``w_M`` first and after."""
+
+    w_smooth: float = 1.0
+    w_identity: float = 0.001
+    closest_first: float = 1.0
+    closest_last: float = 50.0
+    steps: int = 4
+    iterations: int = 3
+    marker_first: float = 10.0
+    marker_after: float = 1.0
+
+
+@dataclass(frozen=True)
+class CorrespondOptions:
+    """How a template is wrapped onto a target.
+
+    Attributes
+    ----------
+    schedule : {"default", "paper"}
+        The measured weights (:func:`core.correspond.default_schedule`) or
+        the paper's (``paper``).
+    iterations : int
+        ICP iterations per level of the default schedule.
+    paper : PaperWeights
+    max_angle : float
+        Closest pairs whose normals differ more are ignored, degrees.
+    max_distance : float or None
+        Closest pairs farther than this share of the target's diagonal are
+        ignored (None: no limit).
+    reverse : float
+        Weight of the target-to-template pull.
+    rigidity : float
+        The core's ``w_rotation``: each triangle's map held near a rotation.
+    frame : {"target", "template"}
+        Where the result is put: at the target, or mapped back by the
+        inverse of the markers' similarity to where the template is.
+    align : bool
+        Move the template onto the target by the markers first.
+    """
+
+    schedule: str = "default"
+    iterations: int = 4
+    paper: PaperWeights = PaperWeights()
+    max_angle: float = 60.0
+    max_distance: float = None
+    reverse: float = 1.0
+    rigidity: float = 0.0
+    frame: str = "target"
+    align: bool = True
+
+    def check(self, name=str):
+        """The options themselves, or :class:`InputError` naming the bad one
+        as ``name(field)`` gives it (a command-line flag, a panel label)."""
+        if self.schedule not in ("default", "paper"):
+            raise InputError(f"{name('schedule')} must be 'default' or 'paper', got "
+                             f"{self.schedule!r}")
+        if self.frame not in ("target", "template"):
+            raise InputError(f"{name('frame')} must be 'target' or 'template', got {self.frame!r}")
+        if self.max_distance is not None and not self.max_distance > 0:
+            raise InputError(f"{name('max_distance')} must be positive, got {self.max_distance}")
+        if not 0 < self.max_angle <= 180:
+            raise InputError(f"{name('max_angle')} must be in (0, 180], got {self.max_angle}")
+        if self.iterations < 1:
+            raise InputError(f"{name('iterations')} must be at least 1, got {self.iterations}")
+        if not self.rigidity >= 0:
+            raise InputError(f"{name('rigidity')} must be 0 or more, got {self.rigidity}")
+        if not self.reverse >= 0:
+            raise InputError(f"{name('reverse')} must be 0 or more, got {self.reverse}")
+        return self
+
+    def phases(self):
+        """The weight schedule, a tuple of :class:`core.correspond.Phase`."""
+        if self.schedule != "paper":
+            return core.default_schedule(self.iterations)
+        p = self.paper
+        phases = core.paper_schedule(
+            w_identity=p.w_identity, closest=(p.closest_first, p.closest_last), steps=p.steps,
+            iterations=p.iterations, marker_first=p.marker_first, marker_after=p.marker_after)
+        return tuple(dataclasses.replace(phase, w_smooth=p.w_smooth) for phase in phases)
+
+    def core_options(self):
+        """Keyword arguments for :func:`core.correspond.correspond`."""
+        return dict(schedule=self.phases(), align="similarity" if self.align else "none",
+                    max_angle=float(self.max_angle), max_distance=self.max_distance,
+                    reverse=float(self.reverse), w_rotation=float(self.rigidity))
+
+    def record(self):
+        """The settings a run used, plain values, for its report."""
+        used = {"schedule": self.schedule, "max_angle": float(self.max_angle),
+                "max_distance": float(self.max_distance or 0.0), "reverse": float(self.reverse),
+                "rigidity": float(self.rigidity), "frame": self.frame}
+        if self.schedule == "paper":
+            used.update(dataclasses.asdict(self.paper))
+        else:
+            used["iterations"] = self.iterations
+        return used
+
+
+@dataclass
+class Side:
+    """One of the two meshes of a wrap.
+
+    Attributes
+    ----------
+    name : str
+        What reports call it (an object's name, a file).
+    label : str
+        What messages call it (``"'Cat'"``, ``"cat.obj"``).
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
+    """
+
+    name: str
+    label: str
+    V: np.ndarray
+    F: np.ndarray
+
+
+@dataclass
+class WrapJob:
+    """Everything a wrap needs, checked: arrays only, so it may run in a thread
+    or another process.
+
+    Attributes
+    ----------
+    template, target : Side
+    markers : (k, 2) int64 array
+    options : CorrespondOptions
+    warnings : list of str
+        About the meshes and the markers; the run goes ahead.
+    marker_names : list of str
+        The markers' names, where they have them (marker groups).
+    key_name : str or None
+        The shape key the result becomes, in a scene.
+    """
+
+    template: Side
+    target: Side
+    markers: np.ndarray
+    options: CorrespondOptions
+    warnings: list = field(default_factory=list)
+    marker_names: list = field(default_factory=list)
+    key_name: str = None
+
+
+def _check_pieces(template, target, pairs):
+    """Every connected piece of the template needs a marker or, placed by the
+    markers' similarity, to overlap the target (else nothing holds it)."""
+    V, F, V_target = template.V, template.F, target.V
+    _, labels = vertex_components(F, len(V))
+    used = used_vertices(F, len(V))
+    pieces = np.unique(labels[used])
+    if len(pieces) <= 1:
+        return
+    try:
+        similarity = core.similarity_from_markers(V[pairs[:, 0]], V_target[pairs[:, 1]])
+    except MeshError as exc:
+        raise InputError(f"{template.label} -> {target.label}: {exc}") from exc
+    aligned = core.apply_similarity(V, similarity)
+    margin = 0.02 * bounding_box_diagonal(V_target)
+    lo, hi = V_target.min(axis=0) - margin, V_target.max(axis=0) + margin
+    marked = set(labels[pairs[:, 0]].tolist())
+    for piece in pieces.tolist():
+        if piece in marked:
+            continue
+        members = np.flatnonzero((labels == piece) & used)
+        P = aligned[members]
+        if np.any(P.max(axis=0) < lo) or np.any(P.min(axis=0) > hi):
+            raise InputError(
+                f"{template.label}: a piece of {len(members)} vertices (vertex "
+                f"{int(members[0])} is on it) has no marker and, placed by the markers, does "
+                f"not overlap {target.label}: add a marker pair on it")
+
+
+def check_sides(template, target):
+    """Refuse an empty or non-finite mesh (naming it); the warnings a wrap reports.
+
+    Returns
+    -------
+    list of str
+    """
+    warnings = []
+    for side in (template, target):
+        warnings += [w.message for w in require_valid(side.V, side.F, side.label)
+                     if w.kind in WARN_KINDS]
+    return warnings
+
+
+def prepare(template, target, markers, options, markers_label="markers", advice="",
+            warnings=None, marker_names=(), key_name=None):
+    """Check a wrap's inputs and make its job.
+
+    Parameters
+    ----------
+    template, target : Side
+    markers : (k, 2) int array-like
+        ``(template vertex, target vertex)`` pairs.
+    options : CorrespondOptions
+    markers_label : str
+        What messages call the markers (their file, the two objects).
+    advice : str
+        Added to the message when there are too few markers to align.
+    warnings : list of str, optional
+        When the caller has checked the meshes with :func:`check_sides`: its
+        warnings and any of its own, carried into the job. Otherwise the
+        meshes are checked here.
+    marker_names, key_name
+        Carried into the job.
+
+    Returns
+    -------
+    WrapJob
+
+    Raises
+    ------
+    InputError
+        A bad option, an empty or non-finite mesh, marker pairs out of
+        range, fewer than 3 pairs to align by, a piece of the template
+        that nothing holds; the message names the mesh or file.
+    """
+    options.check()
+    warnings = check_sides(template, target) if warnings is None else list(warnings)
+    pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
+    if options.align:
+        if len(pairs) < 3:
+            raise InputError(f"{markers_label}: {len(pairs)} marker pairs; aligning the template "
+                             "needs at least 3" + (f" ({advice})" if advice else ""))
+        _check_pieces(template, target, pairs)
+    return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name)
+
+
+def run(job, progress=None, cancel=None):
+    """Wrap the job's template onto its target (arrays only: safe in a thread).
+
+    Returns
+    -------
+    core.correspond.Correspondence
+    """
+    return core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
+                           job.markers, progress=progress, cancel=cancel,
+                           name=job.template.name, target_name=job.target.name,
+                           **job.options.core_options())
+
+
+def unified_vertices(result, frame):
+    """The unified model where ``frame`` puts it: at the target, or at the template."""
+    return result.in_template_frame() if frame == "template" else result.vertices
+
+
+class BackgroundRun:
+    """A wrap in a thread: progress and cancel are plain attributes a modal
+    timer reads and sets (numpy and scipy release the GIL in the heavy parts)."""
+
+    def __init__(self, job):
+        self.job = job
+        self.fraction, self.message = 0.0, "aligning by the markers"
+        self.cancel_requested = False
+        self.result = self.error = None
+        self.thread = threading.Thread(target=self._run, name="dmorph-correspond", daemon=True)
+
+    def _progress(self, fraction, message):
+        self.fraction, self.message = fraction, message
+
+    def _cancel(self):
+        return self.cancel_requested
+
+    def _run(self):
+        try:
+            self.result = run(self.job, self._progress, self._cancel)
+        except BaseException as exc:  # handed to the main thread, which reports it
+            self.error = exc
+
+
+def wrap_files(template_spec, target_spec, markers_path, out, options, progress=None, advice=""):
+    """Wrap a template mesh file onto a target mesh file and write the unified model.
+
+    The output is written beside its destination and renamed into place,
+    so a reader never sees half a file and a failed run leaves nothing.
+
+    Parameters
+    ----------
+    template_spec, target_spec : str
+        Mesh files (or ``file.blend:Object``).
+    markers_path : str
+        Marker pairs, template vertex first (:func:`core.correspond.read_markers`).
+    out : str
+        OBJ, PLY or OFF: formats that keep the template's vertex order.
+    options : CorrespondOptions
+    progress : callable, optional
+        ``progress(fraction, message)``.
+    advice : str
+        What the message of too few markers to align by suggests.
+
+    Returns
+    -------
+    dict
+        The fit report (:func:`core.correspond.correspond`'s, with ``out``,
+        ``frame``, ``schedule``, ``similarity``, ``warnings`` and
+        ``seconds_total``).
+    """
+    start = time.perf_counter()
+    template, F = meshfiles.load_triangles(template_spec)
+    target, F_target = meshfiles.load_triangles(target_spec)
+    job = prepare(Side(template_spec, template_spec, template.V, F),
+                  Side(target_spec, target_spec, target.V, F_target),
+                  core.read_markers(markers_path), options, markers_label=markers_path,
+                  advice=advice)
+    result = run(job, progress=progress)
+    meshfiles.save_atomic(out, unified_vertices(result, options.frame), template)
+    report = dict(result.report)
+    scale, rotation, translation = result.similarity
+    report.update({"out": out, "frame": options.frame, "schedule": options.schedule,
+                   "similarity": {"scale": scale, "rotation": rotation.tolist(),
+                                  "translation": translation.tolist()},
+                   "warnings": job.warnings,
+                   "seconds_total": round(time.perf_counter() - start, 4)})
+    return report

@@ -1,0 +1,199 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Wrap the template object onto a target object: the scene's side of
+:mod:`services.correspond`.
+
+Both meshes and their marker pairs (vertex groups ``marker.*``,
+:mod:`services.markers`) are read once and checked, then the same
+:func:`services.correspond.prepare` as the verb's checks them again as
+arrays. The result, the unified model, becomes a shape key on the template
+named after the target, and the fit report is stored on the template's Key
+ID as ``key["dmorph_fit"][<key name>]`` (a dict custom property).
+
+Frames: the target is read in the template's local frame (so object
+transforms, including a non-uniform scale, count as the user sees them).
+The key is, by default, mapped back by the inverse of the markers'
+similarity, so the unified model sits where the template is and has its
+size (``frame = 'TEMPLATE'``); ``'TARGET'`` keeps it where the target is.
+"""
+
+import time
+
+import bpy
+import numpy as np
+
+from ..bridge import markers as bm_markers
+from ..bridge import shape_keys
+from ..bridge.mesh import read_mesh, vertices_in_space_of
+from ..core.errors import InputError
+from .correspond import CorrespondOptions, PaperWeights, Side, check_sides, unified_vertices
+from .correspond import prepare as prepare_arrays
+
+__all__ = ["FIT_PROPERTY", "CorrespondError", "options_from_settings", "prepare", "write",
+           "stored_report", "summary"]
+
+FIT_PROPERTY = "dmorph_fit"
+
+# Figures of the core's report kept on the Key ID (all plain numbers / names).
+REPORT_FIELDS = ("mean_distance_rel", "max_distance_rel", "mean_distance", "max_distance",
+                 "matched", "flipped", "seconds", "markers", "marker_mean", "marker_max",
+                 "coverage_mean_rel", "coverage_max_rel", "vertices", "triangles",
+                 "target_vertices", "target_diagonal", "solves")
+
+
+class CorrespondError(InputError):
+    """Inputs the correspondence cannot run on; the message names the object."""
+
+
+def options_from_settings(settings):
+    """The :class:`services.correspond.CorrespondOptions` of a template's
+    correspondence settings (``Object.dmorph_correspond``)."""
+    paper = PaperWeights(
+        w_smooth=settings.w_smooth, w_identity=settings.w_identity,
+        closest_first=settings.closest_first, closest_last=settings.closest_last,
+        steps=settings.steps, iterations=settings.paper_iterations,
+        marker_first=settings.marker_first, marker_after=settings.marker_after)
+    return CorrespondOptions(
+        schedule=settings.schedule.lower(), iterations=settings.iterations, paper=paper,
+        max_angle=float(settings.max_angle), max_distance=float(settings.max_distance) or None,
+        reverse=float(settings.reverse), rigidity=float(settings.rigidity),
+        frame=settings.frame.lower())
+
+
+def _listed(names):
+    return ", ".join(names[:6]) + (" ..." if len(names) > 6 else "")
+
+
+def prepare(template, target, options):
+    """Read and check the template, the target and their markers.
+
+    Parameters
+    ----------
+    template, target : bpy.types.Object
+        Mesh objects (checked).
+    options : services.correspond.CorrespondOptions
+
+    Returns
+    -------
+    services.correspond.WrapJob
+        With ``key_name`` (the target's name) and ``marker_names``.
+
+    Raises
+    ------
+    InputError
+        With the object named: not a mesh, the template in Edit Mode, an empty
+        or NaN mesh, an empty marker group, fewer than 3 pairs, a piece
+        of the template with no marker and no overlap, a key name that is the
+        template's Basis.
+    """
+    for ob, role in ((template, "template"), (target, "target")):
+        if ob is None:
+            raise CorrespondError(f"no {role} object")
+        if ob.type != 'MESH':
+            raise CorrespondError(f"the {role} '{ob.name}' is a {ob.type.lower()} object, "
+                                  "not a mesh")
+    if target == template or target.data == template.data:
+        raise CorrespondError(f"the target '{target.name}' is the template itself")
+    if template.mode == 'EDIT':
+        raise CorrespondError(f"'{template.name}' is in Edit Mode: leave it, the result is "
+                              "written as a shape key")
+    tmesh = read_mesh(template)
+    sides = (Side(template.name, f"'{template.name}'", tmesh.V, tmesh.F),
+             Side(target.name, f"'{target.name}'", vertices_in_space_of(target, template),
+                  read_mesh(target).F))
+    warnings = check_sides(*sides)
+    found = bm_markers.pair_markers(template, target, sides[0].V, sides[1].V)
+    if found.template_only:
+        warnings.append(f"'{template.name}': markers with no partner on '{target.name}' are "
+                        f"left out: {_listed(found.template_only)}")
+    if found.target_only:
+        warnings.append(f"'{target.name}': markers with no partner on '{template.name}' are "
+                        f"left out: {_listed(found.target_only)}")
+    if found.several:
+        warnings.append(f"markers of several vertices use the vertex nearest their centroid: "
+                        f"{', '.join(found.several[:6])}")
+    if len(found.names) < 3:
+        raise CorrespondError(
+            f"'{template.name}' and '{target.name}' share {len(found.names)} marker pairs; "
+            "aligning the template with the target needs at least 3 (vertex groups "
+            "'marker.<name>' of one vertex, with the same name on both)")
+    basis = shape_keys.reference_key(template)
+    if basis is not None and basis.name == target.name:
+        raise CorrespondError(f"the target '{target.name}' has the name of the Basis key of "
+                              f"'{template.name}': rename one of them")
+    return prepare_arrays(*sides, found.pairs, options,
+                          markers_label=f"markers '{template.name}' -> '{target.name}'",
+                          warnings=warnings, marker_names=found.names, key_name=target.name)
+
+
+def _setting_record(options):
+    """The settings a run used, as the panel's properties name them."""
+    used = options.record()
+    used.update(schedule=options.schedule.upper(), frame=options.frame.upper())
+    return used
+
+
+def write(job, result):
+    """Write the unified model as the key ``job.key_name`` on the template
+    and its fit report on the Key ID.
+
+    Raises
+    ------
+    CorrespondError
+        The template went away or changed its vertex count during the run,
+        or the result is not finite. Nothing is written then.
+
+    Returns
+    -------
+    dict
+        The stored report.
+    """
+    name = job.template.name
+    template = bpy.data.objects.get(name)
+    if template is None or template.type != 'MESH':
+        raise CorrespondError(f"the template '{name}' is gone")
+    if len(template.data.vertices) != len(job.template.V):
+        raise CorrespondError(f"'{template.name}' changed its vertex count during the run "
+                              f"({len(job.template.V)} -> {len(template.data.vertices)})")
+    if template.mode == 'EDIT':
+        raise CorrespondError(f"'{template.name}' is in Edit Mode: the key was not written")
+    V = unified_vertices(result, job.options.frame)
+    if not np.isfinite(V).all():
+        raise CorrespondError(f"the fit of '{template.name}' onto '{job.target.name}' is not "
+                              "finite")
+    shape_keys.write_key(template, job.key_name, V)
+    report = {}
+    for field in REPORT_FIELDS:
+        value = result.report.get(field)
+        if value is not None:  # plain numbers: ID properties take no numpy scalars
+            report[field] = int(value) if isinstance(value, (int, np.integer)) else float(value)
+    scale, rotation, translation = result.similarity
+    report.update({"target": job.target.name, "frame": job.options.frame.upper(),
+                   "similarity_scale": float(scale),
+                   "similarity_rotation": np.asarray(rotation, dtype=float).ravel().tolist(),
+                   "similarity_translation": np.asarray(translation, dtype=float).tolist(),
+                   "marker_names": len(job.marker_names), "warnings": len(job.warnings),
+                   "written": time.strftime("%Y-%m-%d %H:%M:%S")})
+    report.update({f"setting_{k}": v for k, v in _setting_record(job.options).items()})
+    key_id = template.data.shape_keys
+    if FIT_PROPERTY not in key_id.keys():
+        key_id[FIT_PROPERTY] = {}
+    key_id[FIT_PROPERTY][job.key_name] = report
+    return report
+
+
+def stored_report(ob, key_name):
+    """The stored fit report of the key ``key_name`` of ``ob``, or None."""
+    keys = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
+    if keys is None or FIT_PROPERTY not in keys.keys():
+        return None
+    fits = keys[FIT_PROPERTY]
+    if key_name not in fits.keys():
+        return None
+    return fits[key_name].to_dict()
+
+
+def summary(report):
+    """One line for a user."""
+    return (f"mean distance {100 * report['mean_distance_rel']:.3f}% of the target's diagonal, "
+            f"max {100 * report['max_distance_rel']:.2f}%; {100 * report['matched']:.1f}% "
+            f"matched; {100 * report['flipped']:.2f}% flipped; {report['seconds']:.1f} s")

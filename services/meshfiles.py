@@ -1,0 +1,166 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Mesh files as the verbs take them: OBJ, PLY, OFF or STL files, or
+``file.blend:Object`` read through Blender; unified models checked against
+their template; results written in formats that keep the template's vertex
+order; the check report of one mesh.
+
+No Blender is imported for mesh files: a mesh-file verb starts without it.
+Only a ``file.blend:Object`` argument reaches Blender, through
+:func:`bridge.mesh.read_object_from_file`, which is imported then (the one
+import inside a function in the services, for that reason). The command
+line has enabled the extension by then (``cli.py``), so Blender came up
+with a throwaway user folder.
+"""
+
+import os
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid, used_vertices
+from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
+
+__all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
+           "load_mesh", "load_triangles", "load_checked", "load_unified", "save_mesh",
+           "save_atomic", "check_file"]
+
+ORDER_KEEPING_SUFFIXES = (".obj", ".ply", ".off")
+CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")
+
+
+def split_blend_spec(spec):
+    """'scene.blend:Horse' -> ('scene.blend', 'Horse'); other paths -> (spec, None)."""
+    head, sep, name = str(spec).rpartition(":")
+    if sep and head.lower().endswith(".blend") and name:
+        return head, name
+    return str(spec), None
+
+
+def is_blend_spec(spec):
+    """True for a ``file.blend:Object`` argument (it needs Blender)."""
+    return split_blend_spec(spec)[1] is not None
+
+
+def load_mesh(spec):
+    """Read a mesh argument.
+
+    Parameters
+    ----------
+    spec : str
+        A mesh file path, or ``path.blend:ObjectName`` for a mesh object in a
+        .blend file (its base mesh, in the object's local frame).
+
+    Returns
+    -------
+    core.meshfile.Polygons
+    """
+    path, object_name = split_blend_spec(spec)
+    if object_name is None:
+        return read_mesh(path)
+    if not os.path.isfile(path):
+        raise MeshFileError(f"{path}: no such file")
+    from ..bridge.mesh import read_object_from_file
+
+    arrays = read_object_from_file(path, object_name)
+    return Polygons(arrays.V, arrays.loop_vertices, arrays.loop_starts, arrays.loop_totals)
+
+
+def load_triangles(spec):
+    """A mesh argument and its triangles: (Polygons, (m, 3) int64 array)."""
+    mesh = load_mesh(spec)
+    F, _ = mesh.triangles()
+    return mesh, F
+
+
+def load_checked(spec):
+    """:func:`load_triangles`, refusing a mesh that cannot be used (no
+    vertices or faces, NaN coordinates) with a message naming the file."""
+    mesh, F = load_triangles(spec)
+    require_valid(mesh.V, F, spec)
+    return mesh, F
+
+
+def load_unified(spec, template, F, template_spec, advice="run 'dmorph correspond' first"):
+    """A unified model of the template: same vertex count (and order), checked.
+
+    Returns
+    -------
+    (n, 3) float64 array
+    """
+    model = load_mesh(spec)
+    if len(model.V) != len(template.V):
+        raise InputError(f"{spec}: has {len(model.V)} vertices, the template {template_spec} "
+                         f"has {len(template.V)}; models must be unified models of the template "
+                         f"({advice})")
+    require_valid(model.V, F, spec)
+    return model.V
+
+
+def save_mesh(path, V, template):
+    """Write ``V`` with the template's faces; formats that keep vertex order only.
+
+    Parameters
+    ----------
+    path : str
+    V : (n, 3) float array
+    template : core.meshfile.Polygons
+    """
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix == ".stl":
+        raise MeshFileError(f"{path}: STL stores no shared vertices, so it cannot keep the "
+                            "template's vertex order; write OBJ, PLY or OFF")
+    if suffix not in ORDER_KEEPING_SUFFIXES:
+        raise MeshFileError(f"{path}: cannot write {suffix or 'a file without suffix'!r} "
+                            f"(use one of {', '.join(ORDER_KEEPING_SUFFIXES)})")
+    directory = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(directory):
+        raise MeshFileError(f"{path}: folder {directory} does not exist")
+    write_mesh(path, V, template)
+
+
+def save_atomic(path, V, template):
+    """:func:`save_mesh` beside the destination, then renamed into place: a
+    reader never sees half a file, and a failure leaves nothing."""
+    root, ext = os.path.splitext(path)
+    partial = f"{root}.partial{ext}"
+    try:
+        save_mesh(partial, V, template)
+        os.replace(partial, path)
+    finally:
+        if os.path.exists(partial):
+            os.remove(partial)
+
+
+def check_file(spec):
+    """The check report of one mesh argument.
+
+    Returns
+    -------
+    dict
+        ``mesh``, ``ok`` (no error), ``vertices``, ``triangles``, ``polygons``,
+        ``counts`` (kind -> count, 0 when clean), ``scale`` (``diagonal``,
+        ``mean_edge``), ``errors`` and ``warnings`` (messages naming the mesh).
+    """
+    report = {"mesh": spec, "ok": False, "vertices": None, "triangles": None, "polygons": None,
+              "counts": {}, "scale": None, "errors": [], "warnings": []}
+    try:
+        mesh = load_mesh(spec)
+        F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
+    except InputError as error:  # this mesh's problem: the batch goes on
+        report["errors"].append(str(error) if spec in str(error) else f"{spec}: {error}")
+        return report
+    V = mesh.V
+    report.update(vertices=int(len(V)), triangles=int(len(F)),
+                  polygons=int(len(mesh.loop_totals)))
+    problems = check_mesh(V, F, name=spec)
+    report["counts"] = {kind: 0 for kind in CHECK_KINDS}
+    for p in problems:
+        report["counts"][p.kind] = p.count
+        (report["errors"] if p.severity == "error" else report["warnings"]).append(p.message)
+    report["ok"] = not report["errors"]
+    if report["ok"]:
+        E = edges(F)
+        lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+        report["scale"] = {"diagonal": float(bounding_box_diagonal(V[used_vertices(F, len(V))])),
+                           "mean_edge": float(lengths.mean())}
+    return report

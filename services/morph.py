@@ -1,0 +1,76 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Blend unified models through their deformation matrices (eq. 1-3) and
+write the reconstructed mesh: the ``morph`` verb's workflow on mesh files.
+
+(In Blender the same morph is played by the rig's shape keys,
+:mod:`services.rig`.)
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.errors import InputError
+from ..core.morph import morph
+from . import meshfiles
+
+__all__ = ["MorphOptions", "parse_weights", "morph_files"]
+
+
+@dataclass(frozen=True)
+class MorphOptions:
+    """How models are blended.
+
+    Attributes
+    ----------
+    method : {"normal", "smooth"}
+        The deformation matrices: Sumner's exact closed form or the
+        smoothness-regularised eq. 1.
+    smoothness : float
+        ``w_s`` of eq. 1.
+    normalize : bool
+        Compare shapes in the unit-cube frame (the paper's §3.1).
+    up : {"X", "Y", "Z"}
+        Up axis of that frame.
+    """
+
+    method: str = "normal"
+    smoothness: float = 1.0
+    normalize: bool = False
+    up: str = "Z"
+
+
+def parse_weights(text, count):
+    """'0.2,0.8' -> (count,) float64 array; the count must match the models."""
+    try:
+        weights = np.array([float(w) for w in text.split(",")])
+    except ValueError:
+        raise InputError(f"--weights {text!r}: not a comma-separated list of numbers") from None
+    if len(weights) != count:
+        raise InputError(f"--weights has {len(weights)} values for {count} models")
+    if not np.all(np.isfinite(weights)):
+        raise InputError(f"--weights {text!r}: weights must be finite")
+    return weights
+
+
+def morph_files(template_spec, model_specs, weights, out, options=MorphOptions()):
+    """Morph the unified models of a template file with ``weights`` into ``out``.
+
+    Returns
+    -------
+    dict
+        ``out``, ``vertices``, ``triangles``, ``weights``, ``method``,
+        ``normalize``, ``seconds``.
+    """
+    start = time.perf_counter()
+    template, F = meshfiles.load_checked(template_spec)
+    models = np.stack([meshfiles.load_unified(spec, template, F, template_spec)
+                       for spec in model_specs])
+    method_options = {"w_s": options.smoothness} if options.method == "smooth" else {}
+    X = morph(template.V, F, models, np.asarray(weights, dtype=np.float64), method=options.method,
+              normalize=options.normalize, up=options.up, **method_options)
+    meshfiles.save_mesh(out, X, template)
+    return {"out": out, "vertices": len(X), "triangles": len(F),
+            "weights": np.asarray(weights, dtype=float).tolist(), "method": options.method,
+            "normalize": options.normalize, "seconds": round(time.perf_counter() - start, 4)}
