@@ -394,6 +394,34 @@ def test_refinement_pushes_the_ear_out_in_every_sample(ext):
     assert moved.max() < 0.4                  # small against the unit head
 
 
+def test_a_refinement_that_stops_short_is_reported_by_the_rig_and_the_bake(ext, tmp_path):
+    """One iteration cannot push a deeply sunk ear out: Build Rig says so, and
+    so does the bake of the same slider (which once dropped the warning)."""
+    V0, V1, F, ear, _ = ear_into_head(depth=0.4)
+    ob = ext.bridge.mesh.new_mesh_object("Head", V0, F)
+    ext.bridge.shape_keys.ensure_basis(ob)
+    ext.bridge.shape_keys.write_key(ob, "Sunk", V1)
+    paint(ob, 'PART', "ear", ear)
+    paint(ob, 'PART', "head", ~ear)
+    slider = ext.services.sliders.add_slider(ob, "Refined", model_key="Sunk")
+    slider.refine, slider.samples, slider.refine_iterations = True, 3, 1
+    slider.refine_moving, slider.refine_obstacle = "part.ear", "part.head"
+    stuck = "still have vertices inside 'part.head' after 1 iterations"
+    assert any(stuck in w for w in ext.services.rig.build_rig(ob).warnings)
+    for frame, value in ((1, 0.0), (3, 1.0)):
+        ob[slider.prop_name] = value
+        ob.keyframe_insert(f'["{slider.prop_name}"]', frame=frame)
+    baked = ext.services.bake.bake_point_cache(ob, str(tmp_path / "head.pc2"), 1, 3)
+    assert any(stuck in w for w in baked.warnings), baked.warnings
+    bpy.context.view_layer.objects.active = ob
+    ext.services.bake.clear_bake(ob)
+    with bpy.context.temp_override(object=ob, active_object=ob):
+        assert bpy.ops.dmorph.bake_point_cache(filepath=str(tmp_path / "op.pc2"),
+                                               use_scene_range=False, frame_start=1,
+                                               frame_end=3) == {'FINISHED'}
+    assert "Baked 3 frame(s)" in ob.dmorph.status
+
+
 # ---------------------------------------------------------------- rebuild, rename, errors
 
 def test_rebuild_rename_and_remove_keep_to_the_rigs_keys(ext):
