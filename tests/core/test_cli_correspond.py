@@ -134,3 +134,19 @@ def test_bad_input_exits_2_naming_the_problem(files, tmp_path, case, message):
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert message in r.stderr, r.stderr
     assert not out.exists()
+
+
+def test_a_piece_nothing_holds_is_refused_as_the_operator_refuses_it(files, tmp_path):
+    """The verb and the Wrap operator share one check (services.correspond):
+    a piece of the template with no marker that, placed by the markers, does
+    not overlap the target would float free."""
+    d, Vc, Fc, _ = files
+    far = Vc[Fc[:4].ravel()] + [40.0, 0, 0]           # four loose triangles far away
+    meshfile.write_mesh(tmp_path / "cat_plus.obj", np.vstack([Vc, far]),
+                        np.vstack([Fc, len(Vc) + np.arange(12).reshape(4, 3)]))
+    out = tmp_path / "o.obj"
+    r = dmorph("correspond", tmp_path / "cat_plus.obj", d / "dog.off", "--markers",
+               d / "pairs.cons", "--out", out)
+    assert r.returncode == 2, r.stderr
+    assert "a piece of 3 vertices" in r.stderr and "add a marker pair on it" in r.stderr
+    assert not out.exists()
