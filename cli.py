@@ -18,7 +18,6 @@ import argparse
 import importlib
 import sys
 
-from . import extension
 from .core.errors import InputError
 
 VERBS = ("morph", "analyze", "correspond", "check", "rig", "render", "drive")
@@ -39,10 +38,10 @@ def build_parser():
     return parser
 
 
-def _in_blender(verb, args):
+def _hand_to_blender(verb, args):
     """True when the verb needs the registered extension and this copy is not it."""
     needs = getattr(verb, "needs_blender", None)
-    return needs is not None and needs(args) and not extension.is_registered(__package__)
+    return needs is not None and needs(args) and not __package__.startswith("bl_ext.")
 
 
 def main(argv=None):
@@ -50,8 +49,11 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     try:
-        if _in_blender(args._verb, args):
-            registered = extension.extension_module(__package__, prefix=f"dmorph-{args.verb}-")
+        if _hand_to_blender(args._verb, args):
+            # Only a verb that needs Blender pays for finding the registered copy.
+            from .extension import extension_module
+
+            registered = extension_module(__package__, prefix=f"dmorph-{args.verb}-")
             return importlib.import_module(f"{registered.__name__}.cli").main(argv)
         return args._verb.run(args) or EXIT_OK
     except InputError as exc:
