@@ -21,9 +21,11 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
+from ..core import humanoid
 from ..core.errors import InputError
 from ..core.skeleton import Skeleton
 from . import vertex_groups
+from .mesh import new_mesh_object, read_vertices
 
 __all__ = ["ArmatureError", "read_skeleton", "apply_pose", "read_pose",
            "posed_joints", "reset_pose", "new_armature", "new_humanoid_rig", "bind_mesh",
@@ -246,9 +248,6 @@ def new_humanoid_rig(made, armature_name="Body", mesh_name="BodyMesh", weight_le
     -------
     arm_ob, mesh_ob : bpy.types.Object
     """
-    from ..core import humanoid
-    from .mesh import new_mesh_object
-
     names = made.skeleton.names
     heads = np.array([b[2] for b in humanoid.BONES])
     tails = np.array([b[3] for b in humanoid.BONES])
@@ -267,7 +266,6 @@ def new_humanoid_rig(made, armature_name="Body", mesh_name="BodyMesh", weight_le
 
 
 def _mesh_in_armature_space(mesh_ob, arm_ob):
-    from .mesh import read_vertices
     V = read_vertices(mesh_ob)
     M = np.linalg.inv(np.array(arm_ob.matrix_world)) @ np.array(mesh_ob.matrix_world)
     return V @ M[:3, :3].T + M[:3, 3]

@@ -22,7 +22,7 @@ Differences handled without a branch, noted here so nobody adds one:
 import bpy
 
 __all__ = ["action_fcurves", "remove_fcurves", "rename_fcurves", "clear_driver_curve",
-           "node_tree", "BLEND_RELATIVE_PATH", "blender_version"]
+           "node_tree", "BLEND_RELATIVE_PATH"]
 
 
 def _fcurve_owner(id_data):
@@ -103,8 +103,3 @@ def node_tree(id_data):
     if id_data.node_tree is None:
         id_data.use_nodes = True
     return id_data.node_tree
-
-
-def blender_version():
-    """(major, minor, patch) of the running Blender."""
-    return tuple(bpy.app.version)

@@ -24,9 +24,11 @@ import numpy as np
 from ..core import depth as core_depth
 from ..core import skinning as core_skinning
 from ..core.errors import InputError
+from ..core.mesh import triangulate_polygons
 from . import armature as armature_io
 from . import images
 from . import vertex_groups
+from .mesh import ensure_object_mode_data, read_polygons, read_vertices
 
 __all__ = ["DriveError", "read_depth_image", "write_depth_exr", "camera_view", "skinned_model",
            "find_bound_mesh", "keyframe_poses", "root_offset"]
@@ -158,9 +160,6 @@ def skinned_model(mesh_ob, arm_ob):
     weights come from the vertex groups named after bones (missing groups
     weigh 0). The skeleton's bones keep the armature's bone order.
     """
-    from ..core.mesh import triangulate_polygons
-    from .mesh import ensure_object_mode_data, read_polygons, read_vertices
-
     try:
         skel = armature_io.read_skeleton(arm_ob)
     except armature_io.ArmatureError as exc:

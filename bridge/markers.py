@@ -22,7 +22,7 @@ import numpy as np
 
 from ..core.errors import InputError
 from . import vertex_groups
-from .mesh import ensure_object_mode_data
+from .mesh import ensure_object_mode_data, read_vertices
 
 __all__ = ["MARKER_PREFIX", "MarkerError", "marker_group_names", "marker_names",
            "marker_vertices", "marker_positions_index", "pair_markers", "MarkerPairs",
@@ -157,8 +157,6 @@ def pair_markers(template, target, V_template=None, V_target=None):
     MarkerError
         A paired marker group holds no vertex (the object and group are named).
     """
-    from .mesh import read_vertices
-
     t_names, s_names = marker_group_names(template), marker_group_names(target)
     s_set, t_set = set(s_names), set(t_names)
     names = [n for n in t_names if n in s_set]

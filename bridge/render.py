@@ -1,9 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Headless rendering of a scene to PNG frames and an MP4.
 
-Used by ``make demo`` and its test. Workbench is the default engine (well
-under a second a frame here); Cycles on the CPU with few samples is the
-nicer-looking option. EEVEE needs a GPU context and crawls on software GL,
+Used by ``make demo`` and its test. Workbench is the default (fast) engine;
+Cycles on the CPU with few samples is the nicer-looking option. EEVEE needs a GPU context and crawls on software GL,
 so it is not offered.
 
 The one output setting that differs between the supported Blender versions

@@ -19,6 +19,8 @@ Writes call ``VertexGroup.add`` once per distinct weight.
 
 import numpy as np
 
+from .mesh import ensure_object_mode_data
+
 __all__ = ["read_weights", "read_group_weights", "write_weights", "selected_vertices",
            "assign_weight", "remove_from_group"]
 
@@ -37,8 +39,6 @@ def read_weights(ob, name):
     -------
     (n,) float64 array
     """
-    from .mesh import ensure_object_mode_data
-
     ensure_object_mode_data(ob)
     index = _group(ob, name).index
     vertices = ob.data.vertices
@@ -65,8 +65,6 @@ def read_group_weights(ob, names):
     (k, n) float64 array
         Row i holds group ``names[i]``, 0 where a vertex is not in it.
     """
-    from .mesh import ensure_object_mode_data
-
     ensure_object_mode_data(ob)
     row = {_group(ob, name).index: i for i, name in enumerate(names)}
     vertices = ob.data.vertices
@@ -84,8 +82,6 @@ def read_group_weights(ob, names):
 def selected_vertices(ob):
     """Indices of the selected vertices of a mesh object (the Edit-Mode
     selection is flushed first), (k,) int64."""
-    from .mesh import ensure_object_mode_data
-
     ensure_object_mode_data(ob)
     vertices = ob.data.vertices
     select = np.zeros(len(vertices), dtype=bool)

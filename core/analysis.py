@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Quantifying differences between models (DESIGN §3.9, the paper's eq. 10-11).
+"""Quantifying differences between models (the paper's eq. 10-11).
 
 Every model is a unified model of one template (same vertices, same order).
 Its deformation matrices ``Q_k`` (template → model, one 3x3 per triangle)
@@ -23,7 +23,7 @@ Two descriptors:
   squared stretch deviation in 1% of its triangles).
 
 Size: with ``scale="area"`` (the default) each model is first scaled so its
-surface area equals the template's. That is the §3.1 normalisation made
+surface area equals the template's. That is the unit-cube normalisation made
 pose-independent: a bounding box changes when a leg lifts, the area of a
 near-isometric pose does not.
 
@@ -468,7 +468,7 @@ def grouping(Z, groups=None, distance=None):
 def analyze(V_template, F, models, names=None, n_components=DEFAULT_COMPONENTS,
             descriptor="stretch", method="normal", scale="area", area_weighted=False,
             groups=None, group_distance=None, linkage_method="average", **method_options):
-    """The whole §3.9 analysis of a set of unified models.
+    """The whole analysis of a set of unified models (the paper's Differences Quantifying).
 
     Parameters
     ----------

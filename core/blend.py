@@ -63,7 +63,7 @@ _UP_ROTATIONS = {
 
 
 def normalization(V, up="Z"):
-    """The §3.1 normalisation of a mesh: centred, scaled to the unit cube,
+    """The paper's normalisation of a mesh: centred, scaled to the unit cube,
     up axis along z.
 
     Parameters

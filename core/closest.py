@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Closest points on a triangle surface, vectorised.
 
-The correspondence step (DESIGN §3.8) pulls every template vertex towards
+The correspondence step (:mod:`core.correspond`) pulls every template vertex towards
 the closest *valid* point of the target surface, where valid means the
 surface normal there is within a given angle of the query's own normal.
 Points on triangles fit better than the target's vertices alone: with

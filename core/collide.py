@@ -9,7 +9,7 @@ H (the head). With ``v̂`` the vertices before refinement and ``v = v̂ + d``:
   paper writes ``||ε + n_j·(v_i - v_j)||²``; with outward normals that would
   pull vertices *in*, so the sign is taken as ``n_j·(v_i - v_j) - ε``;
 * smooth warping (eq. 5): the offsets ``d`` vary smoothly, ``||d_i - mean_{j∈N_i} d_j||²``
-  (the Laplacian of the offsets, as DESIGN §3.6 reads it; neighbours outside
+  (the Laplacian of the offsets, our reading of the paper's term; neighbours outside
   E have offset 0, which keeps the ear attached where it joins the head);
 * damping (eq. 6): ``||d_i||²``.
 

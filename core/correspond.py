@@ -66,6 +66,11 @@ the target's bounding-box diagonal.
 Nothing here knows Blender. Long runs report progress through a callback
 and can be cancelled through another; a cancelled run raises
 :class:`CorrespondenceCancelled` and returns nothing half-made.
+
+Length: one solver, and its parts are one loop's (the operator, the
+preconditioned solves, the closest points and the reverse pull, the fold
+repair after the last level); split, each piece would need the others'
+state passed back and forth.
 """
 
 import re

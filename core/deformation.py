@@ -27,7 +27,6 @@ __all__ = [
     "smooth_matrices",
     "deformation_matrices",
     "matrices_to_models",
-    "apply_matrices",
 ]
 
 
@@ -246,18 +245,3 @@ def matrices_to_models(V_source, models, F, method="normal", **kwargs):
     else:
         Q = np.stack([deformation_matrices(V_source, M, F, method, **kwargs) for M in unique])
     return Q[which]
-
-
-def apply_matrices(Q, E):
-    """Target edges ``Q_k E_k``.
-
-    Parameters
-    ----------
-    Q : (..., m, 3, 3) float array
-    E : (m, 3, 2) float array
-
-    Returns
-    -------
-    (..., m, 3, 2) float array
-    """
-    return Q @ E

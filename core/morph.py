@@ -7,7 +7,7 @@ Two forms of one computation:
 * :func:`slider_deltas` gives, for each slider (a model with its fixed ω
   field), the vertex offset ``Δx_s`` with ``x(ω) = x_template + sum_s ω_s Δx_s``.
   That identity is exact because blend and solve are both linear, and it is
-  what lets one shape key per slider play the least-squares morph.
+  what lets one shape key per slider play the least-squares morph (``services.rig``).
 
 Vertices in no triangle (loose vertices) have no matrices: they are carried
 by their model positions, blended with the weights of the nearest vertex
@@ -151,7 +151,7 @@ def morph(V_template, F, models, weights, method="normal", normalize=False, up="
     method : {"normal", "smooth"}
         How deformation matrices are computed, see :mod:`core.deformation`.
     normalize : bool
-        Compare shapes in the §3.1 unit-cube frame, so a model's size and
+        Compare shapes in the unit-cube frame, so a model's size and
         placement do not enter; the result is put back in the template's frame.
     up : {"X", "Y", "Z"}
         Up axis for ``normalize``.

@@ -34,6 +34,11 @@ with arrays read from vertex groups (``part.*``, ``blend.*``)::
     slider = sample_slider(f, n_samples)                         # one batched solve
     for delta, keys in zip(slider.deltas(V), slider.keyframes()):
         ...  # one shape key per sample (offsets delta); its driver F-curve through keys
+
+Length: the rotation-aware blends, size, merge and the sampler all stand on
+one :class:`Morpher` (the template's matrices, its cached factorisation),
+which a rig asks for once per slider; kept together so that one object
+carries them.
 """
 
 from dataclasses import dataclass
@@ -599,7 +604,7 @@ def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="
 
 
 def resize_part(V, F, vertex_weights, s, mode="power", Q=None, hold="fixed", backend=None):
-    """A part made ``s`` times bigger through its ramp (DESIGN §3.7).
+    """A part made ``s`` times bigger through its ramp.
 
     Parameters
     ----------

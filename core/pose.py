@@ -44,6 +44,9 @@ Recovered joints become per-bone rotations through
 bridge share).
 
 No Blender here: arrays in, arrays out.
+
+Length: one estimator in three steps (Taylor's closed form, the likeliest
+scale, the least-squares refinement), all on the joint tree defined here.
 """
 
 from dataclasses import dataclass

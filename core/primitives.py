@@ -12,6 +12,9 @@ is made by a fixed sequence of face extrusions; parameters only move its
 vertices. So the triangles and the vertex order depend on ``resolution``
 alone, and any two creatures of one resolution are in correspondence by
 construction, which is what the morph needs.
+
+Length: most of it is the creature's cage (trunk, legs, neck and head, ears,
+tail), one procedural model whose steps only make sense in sequence.
 """
 
 from dataclasses import dataclass, replace

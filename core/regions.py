@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Parts, conjunction regions, geodesic distance and ramps (DESIGN §3.7).
+"""Parts, conjunction regions, geodesic distance and ramps (the paper's shape merging).
 
 A user paints parts as vertex weights (``part.head``, ``part.body``) and a
 conjunction region (``blend.neck``) where one part fades into another.

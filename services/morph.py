@@ -30,7 +30,7 @@ class MorphOptions:
     smoothness : float
         ``w_s`` of eq. 1.
     normalize : bool
-        Compare shapes in the unit-cube frame (the paper's §3.1).
+        Compare shapes in the unit-cube frame (:func:`core.blend.normalization`).
     up : {"X", "Y", "Z"}
         Up axis of that frame.
     """

@@ -31,7 +31,7 @@ def add_arguments(parser):
     parser.add_argument("--smoothness", type=float, default=1.0,
                         help="w_s of eq. 1 with --method smooth (default 1)")
     parser.add_argument("--normalize", action="store_true",
-                        help="compare shapes in the unit-cube frame (§3.1): size and placement "
+                        help="compare shapes in the unit-cube frame: size and placement "
                              "of the models do not enter")
     parser.add_argument("--up", choices=("X", "Y", "Z"), default="Z",
                         help="up axis for --normalize (default Z)")
