@@ -46,10 +46,10 @@ def read_depth_image(path):
 
     ``.png``: 16-bit greyscale in millimetres; ``.exr``: float metres in the
     first channel, infinite or negative values counting as no reading. Both
-    through Blender's image loader: on frames that libpng wrote with row
-    filters (most sensors' tools) it is several times faster than the
-    pure-Python decoder of :mod:`core.png`, which serves where there is no
-    Blender.
+    through Blender's image loader, which on frames that libpng wrote with
+    row filters (most sensors' tools) is faster than the pure-Python decoder
+    of :mod:`core.png` (``benchmarks/bench_bridge.py``); that decoder serves
+    where there is no Blender.
     """
     ext = os.path.splitext(path)[1].lower()
     if not os.path.isfile(path):

@@ -2,18 +2,11 @@
 """Vertex group weights to and from numpy.
 
 Blender has no bulk read for vertex groups: the weights live in per-vertex
-lists (``MeshVertex.groups``). Measured on a 100,489-vertex grid with a
-second, overlapping group (bpy 5.0.1, this machine, one run each):
-
-=====================  ==========  ==========  ==========
-group holds            1 % verts   50 % verts  all verts
-=====================  ==========  ==========  ==========
-one pass over groups   57 ms       66 ms       76 ms
-``weight(i)`` per vert 87 ms       56 ms       26 ms
-=====================  ==========  ==========  ==========
-
-``weight(i)`` raises for vertices outside the group, so its cost depends on
-the painting; the one pass is steady and is what :func:`read_weights` does.
+lists (``MeshVertex.groups``). ``VertexGroup.weight(i)`` raises for vertices
+outside the group, so its cost depends on the painting (it is fastest on a
+group that holds every vertex, slowest on a small part); one pass over the
+vertices' groups costs about the same whatever the painting, and is what
+:func:`read_weights` does (``benchmarks/bench_bridge.py`` times both).
 Writes call ``VertexGroup.add`` once per distinct weight.
 """
 

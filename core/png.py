@@ -6,8 +6,9 @@ and the depth frames (16-bit greyscale, millimetres) are read and written
 with it, in Blender's Python, the venv and any Python with numpy (Blender
 ships no imaging library the command line could use). Inside Blender the
 bridge reads depth frames through Blender's own image loader instead, which
-is much faster on frames that libpng wrote with row filters; this decoder
-is the one that works everywhere.
+is faster on frames that libpng wrote with row filters
+(``benchmarks/bench_bridge.py``); this decoder is the one that works
+everywhere.
 
 Read: 8- or 16-bit greyscale, grey with alpha, RGB and RGBA, every row
 filter, chunks checked against their CRC; no palettes, no interlacing.
