@@ -64,9 +64,8 @@ def vertex_group_rows(ext, repeats):
 
 
 def depth_png_rows(ext, repeats):
-    import bpy
-
     from deformation_morph.core import png
+    from dmtest import libpng_depth_png
 
     rng = np.random.default_rng(0)
     v, u = np.mgrid[0:480, 0:640]
@@ -76,16 +75,8 @@ def depth_png_rows(ext, repeats):
     with tempfile.TemporaryDirectory() as tmp:
         ours = os.path.join(tmp, "core.png")
         png.write_png(ours, mm)
-        image = bpy.data.images.new("libpng", 640, 480, float_buffer=True)
-        image.colorspace_settings.is_data = True
-        rgba = np.ones((480, 640, 4), np.float32)
-        rgba[..., :3] = (mm[::-1] / 65535.0)[..., None]
-        image.pixels.foreach_set(rgba.ravel())
-        settings = bpy.context.scene.render.image_settings
-        settings.file_format, settings.color_depth, settings.color_mode = 'PNG', '16', 'BW'
         filtered = os.path.join(tmp, "libpng.png")
-        image.save_render(filtered, scene=bpy.context.scene)
-        bpy.data.images.remove(image)
+        libpng_depth_png(filtered, mm)
         for label, path in (("libpng, row filters", filtered), ("core.png, no filters", ours)):
             t_blender, d = best_of(lambda: ext.bridge.depth_io.read_depth_image(path), repeats)
             t_python, m = best_of(lambda: png.read_png(path), repeats)
@@ -114,4 +105,6 @@ def main():
 
 
 if __name__ == "__main__":
+    # The made test frames come from the tests' helpers.
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
     sys.exit(main())

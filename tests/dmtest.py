@@ -249,3 +249,22 @@ def write_obj_unchecked(path, V, F):
         fh.writelines(f"v {x!r} {y!r} {z!r}\n" for x, y, z in np.asarray(V, float).tolist())
         fh.writelines("f " + " ".join(str(i + 1) for i in f) + "\n"
                       for f in np.asarray(F).tolist())
+
+
+def libpng_depth_png(path, mm):
+    """Write (h, w) uint16 millimetres as a 16-bit greyscale PNG through
+    Blender's writer (libpng, with its row filters), as a sensor's tools
+    write them (``core.png`` writes none)."""
+    import bpy
+    import numpy as np
+
+    h, w = mm.shape
+    image = bpy.data.images.new("libpng", w, h, float_buffer=True)
+    image.colorspace_settings.is_data = True
+    rgba = np.ones((h, w, 4), np.float32)
+    rgba[..., :3] = (mm[::-1] / 65535.0)[..., None]
+    image.pixels.foreach_set(rgba.ravel())
+    settings = bpy.context.scene.render.image_settings
+    settings.file_format, settings.color_depth, settings.color_mode = 'PNG', '16', 'BW'
+    image.save_render(str(path), scene=bpy.context.scene)
+    bpy.data.images.remove(image)

@@ -124,6 +124,7 @@ def test_png_frames_through_blender_match_the_python_decoder(ext, tmp_path):
     """Blender's loader reads the 16-bit millimetres exactly, from the core's
     unfiltered files and from libpng's filtered ones; 8-bit PNGs are refused."""
     from deformation_morph.core import png
+    from dmtest import libpng_depth_png
 
     depth_io = _bridge(ext, "depth_io")
     rng = np.random.default_rng(3)
@@ -132,16 +133,8 @@ def test_png_frames_through_blender_match_the_python_decoder(ext, tmp_path):
     mm[10:20, 5:30] = 0
     ours = tmp_path / "ours.png"
     png.write_png(ours, mm)
-    image = bpy.data.images.new("libpng", 64, 48, float_buffer=True)
-    image.colorspace_settings.is_data = True
-    rgba = np.ones((48, 64, 4), np.float32)
-    rgba[..., :3] = (mm[::-1] / 65535.0)[..., None]
-    image.pixels.foreach_set(rgba.ravel())
-    settings = bpy.context.scene.render.image_settings
-    settings.file_format, settings.color_depth, settings.color_mode = 'PNG', '16', 'BW'
     filtered = tmp_path / "libpng.png"
-    image.save_render(str(filtered), scene=bpy.context.scene)
-    bpy.data.images.remove(image)
+    libpng_depth_png(filtered, mm)
     assert np.array_equal(png.read_png(filtered), mm)      # a real 16-bit grey PNG
     for path in (ours, filtered):
         np.testing.assert_array_equal(depth_io.read_depth_image(str(path)), mm * 0.001)
