@@ -11,6 +11,15 @@ REPO = pathlib.Path(__file__).resolve().parent.parent
 SHARED_DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
 
 
+def dmorph(*args, timeout=600):
+    """Run ``dmorph ARGS`` as a user does: a separate process, from the checkout."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=REPO, timeout=timeout)
+
+
 def shared_data(*parts):
     """Path inside ../shared/data, or skip the test saying why it cannot run."""
     path = SHARED_DATA.joinpath(*parts)

@@ -3,8 +3,6 @@
 files in, a .blend, PNG frames and an MP4 out."""
 
 import json
-import subprocess
-import sys
 
 import bpy
 import numpy as np
@@ -12,12 +10,7 @@ import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.primitives import CAT, DOG, HORSE, creature
-from dmtest import REPO, write_obj_unchecked
-
-
-def dmorph(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO, timeout=timeout)
+from dmtest import dmorph, write_obj_unchecked
 
 
 @pytest.fixture(scope="module")
@@ -62,14 +55,6 @@ def evaluated(ob, frame):
     me.vertices.foreach_get("co", co)
     ob.evaluated_get(depsgraph).to_mesh_clear()
     return co.reshape(-1, 3).astype(np.float64)
-
-
-def test_help():
-    for verb, option in (("rig", "--models"), ("render", "--engine")):
-        r = dmorph(verb, "--help")
-        assert r.returncode == 0 and option in r.stdout, r.stderr
-    r = dmorph("--help")
-    assert "rig" in r.stdout and "render" in r.stdout and "check" in r.stdout
 
 
 def test_rig_from_models_plays_the_morph_and_renders(files, tmp_path):

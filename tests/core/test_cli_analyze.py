@@ -4,21 +4,14 @@
 import csv
 import json
 import struct
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from deformation_morph.core import analysis, meshfile
-from dmtest import REPO, uv_sphere, write_obj_unchecked
+from dmtest import dmorph, uv_sphere, write_obj_unchecked
 
 PARAMS = [(1.0, 0.0), (1.2, 0.0), (1.5, 0.0), (1.0, 0.2), (1.2, 0.2), (1.5, 0.3)]
-
-
-def dmorph(*args):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO)
 
 
 def shape(V, stretch, bulge):

@@ -3,7 +3,6 @@
 per-target markers, the worst exit code, a progress line."""
 
 import json
-import subprocess
 import sys
 
 import numpy as np
@@ -12,12 +11,7 @@ import pytest
 from deformation_morph.core import meshfile
 from deformation_morph.core.mesh import bounding_box_diagonal
 from deformation_morph.core.primitives import CAT, DOG, HORSE, creature, subdivide
-from dmtest import REPO
-
-
-def dmorph(*args):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO, timeout=600)
+from dmtest import dmorph
 
 
 @pytest.fixture(scope="module")
@@ -105,12 +99,6 @@ def test_same_stem_twice_is_refused(files, tmp_path):
     r = dmorph("correspond", d / "cat.obj", d / "dog.off", d / "dog.off",
                "--markers", d / "dog.txt", "--out-dir", tmp_path)
     assert r.returncode == 2 and "collide" in r.stderr, r.stderr
-
-
-def test_help_names_the_batch_options():
-    r = dmorph("correspond", "--help")
-    assert r.returncode == 0
-    assert "--jobs" in r.stdout and "--out-dir" in r.stdout and "{stem}" in r.stdout
 
 
 def test_jobs_use_threads_where_processes_cannot_be_forked(files, tmp_path, monkeypatch, capsys):

@@ -2,8 +2,6 @@
 """The check verb, run as a user runs it: a separate process on files the project makes."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -11,12 +9,7 @@ import pytest
 from deformation_morph.core import meshfile
 from deformation_morph.core.mesh import bounding_box_diagonal, edges
 from deformation_morph.core.primitives import CAT, DOG, creature
-from dmtest import REPO, write_obj_unchecked
-
-
-def dmorph(*args):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO)
+from dmtest import dmorph, write_obj_unchecked
 
 
 @pytest.fixture(scope="module")
@@ -105,12 +98,6 @@ def test_one_bad_mesh_does_not_stop_the_batch(meshes):
     edge, cat, fin = json.loads(r.stdout)
     assert not edge["ok"] and "edge.obj: line 5: a face needs at least 3" in edge["errors"][0]
     assert cat["ok"] and fin["ok"] and fin["counts"]["non-manifold"] == 1
-
-
-def test_help():
-    r = dmorph("check", "--help")
-    assert r.returncode == 0 and "--json" in r.stdout and "non-manifold" in r.stdout
-    assert "check" in dmorph("--help").stdout
 
 
 def test_shared_data_counts_match_their_provenance():

@@ -2,8 +2,6 @@
 """The correspond verb, run as a user runs it: a separate process, files in and out."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,14 +10,9 @@ from deformation_morph.core import meshfile
 from deformation_morph.core.correspond import apply_similarity
 from deformation_morph.core.mesh import bounding_box_diagonal
 from deformation_morph.core.primitives import CAT, DOG, creature, subdivide
-from dmtest import REPO
+from dmtest import dmorph
 
 TURN = (2.0, np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), np.array([1.0, 2.0, 3.0]))
-
-
-def dmorph(*args):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO)
 
 
 @pytest.fixture(scope="module")
@@ -99,13 +92,6 @@ def test_rigidity_reaches_the_core(files, tmp_path):
                "--out", tmp_path / "no.obj", "--rigidity", "-1")
     assert r.returncode == 2 and "--rigidity" in r.stderr
     assert not (tmp_path / "no.obj").exists()
-
-
-def test_help():
-    r = dmorph("--help")
-    assert r.returncode == 0 and "correspond" in r.stdout
-    r = dmorph("correspond", "--help")
-    assert r.returncode == 0 and "--markers" in r.stdout and "--frame" in r.stdout
 
 
 @pytest.mark.parametrize("case, message", [

@@ -2,20 +2,13 @@
 """The morph verb, run as a user runs it: a separate process, files in and out."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.morph import morph
-from dmtest import REPO, bumpy, uv_sphere, write_obj_unchecked
-
-
-def dmorph(*args):
-    return subprocess.run([sys.executable, "-m", "deformation_morph.cli", *map(str, args)],
-                          capture_output=True, text=True, cwd=REPO)
+from dmtest import bumpy, dmorph, uv_sphere, write_obj_unchecked
 
 
 @pytest.fixture
@@ -60,13 +53,6 @@ def test_half_weight_matches_core_and_reports_json(pair):
     assert report["vertices"] == len(V) and report["weights"] == [0.5]
     out = meshfile.read_mesh(d / "o.obj")
     assert np.abs(out.V - morph(V, F, W[None], [0.5])).max() < 1e-6
-
-
-def test_help_lists_the_verb():
-    r = dmorph("--help")
-    assert r.returncode == 0 and "morph" in r.stdout
-    r = dmorph("morph", "--help")
-    assert r.returncode == 0 and "--weights" in r.stdout and "--normalize" in r.stdout
 
 
 @pytest.mark.parametrize("case, message", [

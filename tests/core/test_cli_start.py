@@ -14,7 +14,7 @@ import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.primitives import CAT, DOG, creature
-from dmtest import REPO
+from dmtest import REPO, dmorph
 
 # Runs one verb as the CLI does and says which heavy modules it brought in.
 CHILD = """
@@ -47,6 +47,28 @@ def loaded_by(argv):
     r = subprocess.run([sys.executable, "-I", "-c", CHILD, json.dumps([str(a) for a in argv])],
                        capture_output=True, text=True, timeout=300)
     return json.loads(r.stderr.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("verb, words", [
+    ("correspond", ("--markers", "--frame", "--jobs", "--out-dir", "{stem}")),
+    ("morph", ("--weights", "--normalize")),
+    ("check", ("--json", "non-manifold")),
+    ("analyze", ("--descriptor", "--components")),
+    ("rig", ("--models", "--spec")),
+    ("render", ("--engine", "--frames")),
+    ("drive", ("--intrinsics", "--camera")),
+])
+def test_every_verb_has_its_help(verb, words):
+    r = dmorph(verb, "--help")
+    assert r.returncode == 0, r.stderr
+    assert all(word in r.stdout for word in words), (verb, r.stdout)
+
+
+def test_the_help_lists_every_verb():
+    r = dmorph("--help")
+    assert r.returncode == 0
+    assert all(verb in r.stdout for verb in ("correspond", "morph", "check", "analyze", "rig",
+                                             "render", "drive"))
 
 
 def test_help_imports_neither_blender_nor_numpy():
