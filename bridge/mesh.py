@@ -22,6 +22,7 @@ __all__ = [
     "read_polygons",
     "read_mesh",
     "read_object_from_file",
+    "evaluated_vertices",
     "write_vertices",
     "new_mesh_object",
     "decimated",
@@ -177,6 +178,28 @@ def read_object_from_file(path, object_name):
         # The appended data (a mesh, or a camera's data) is ours to drop too.
         if data is not None and data.users == 0:
             bpy.data.batch_remove([data])
+
+
+def evaluated_vertices(ob, frame=None):
+    """Vertices of ``ob`` as Blender evaluates them (shape keys, drivers,
+    modifiers), at ``frame`` when given.
+
+    Returns
+    -------
+    (n, 3) float64 array
+        Local frame; the float32 values Blender holds.
+    """
+    if frame is not None:
+        bpy.context.scene.frame_set(frame)
+    bpy.context.view_layer.update()
+    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    me = evaluated.to_mesh()
+    try:
+        co = np.empty(3 * len(me.vertices), dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+    finally:
+        evaluated.to_mesh_clear()
+    return co.reshape(-1, 3).astype(np.float64)
 
 
 def write_vertices(me, V):

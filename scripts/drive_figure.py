@@ -22,6 +22,7 @@ import bpy
 import numpy as np
 
 from deformation_morph.bridge import armature as armature_io
+from deformation_morph.bridge.mesh import evaluated_vertices
 from deformation_morph.bridge import render as render_io
 from deformation_morph.core import depth as core_depth
 from deformation_morph.core import humanoid, skinning
@@ -51,15 +52,6 @@ def camera(name, location, rotation, lens):
     bpy.context.scene.collection.objects.link(ob)
     ob.location, ob.rotation_euler = location, rotation
     return ob
-
-
-def evaluated_vertices(ob):
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    me = ob.evaluated_get(depsgraph).to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    ob.evaluated_get(depsgraph).to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64)
 
 
 def load_rgb(path):

@@ -51,6 +51,19 @@ def uv_sphere(n_u=24, n_v=16, radius=1.0):
     return V, np.concatenate([quads, caps]).astype(np.int64)
 
 
+def farthest_points(V, k):
+    """k well-spread vertex indices of V (n, 3): farthest-point sampling from
+    the +x extreme. Markers for the correspondence tests."""
+    import numpy as np
+
+    picked = [int(np.argmax(V[:, 0]))]
+    d = np.linalg.norm(V - V[picked[0]], axis=1)
+    for _ in range(k - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
+    return np.array(picked)
+
+
 def bumpy(V, amount=0.3, seed=0):
     """A smooth non-rigid deformation of V: anisotropic scale plus low-frequency waves."""
     import numpy as np
@@ -111,22 +124,6 @@ class RecordingLayout:
                 object.__setattr__(self, key, value)
 
         return Props()
-
-
-def evaluated_vertices(ob, frame=None):
-    """Vertices of ``ob`` as Blender evaluates them (shape keys, drivers,
-    modifiers), at ``frame`` if given: (n, 3) float32."""
-    import bpy
-    import numpy as np
-
-    if frame is not None:
-        bpy.context.scene.frame_set(frame)
-    evaluated = ob.evaluated_get(bpy.context.evaluated_depsgraph_get())
-    me = evaluated.to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    evaluated.to_mesh_clear()
-    return co.reshape(-1, 3)
 
 
 _PLAY_CHILD = '''

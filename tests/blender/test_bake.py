@@ -7,19 +7,11 @@ import struct
 import bpy
 import numpy as np
 import pytest
+
+from deformation_morph.bridge.mesh import evaluated_vertices
 from dmtest import play_without_extension
 
 FRAMES = range(1, 10)
-
-def evaluated(ob, frame):
-    bpy.context.scene.frame_set(frame)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    me = ob.evaluated_get(depsgraph).to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    ob.evaluated_get(depsgraph).to_mesh_clear()
-    return co.reshape(-1, 3)
-
 
 @pytest.fixture
 def dog(ext):
@@ -65,7 +57,7 @@ def test_bake_is_the_exact_morph_and_the_modifier_plays_it(ext, dog, tmp_path):
     rig = ext.services.rig
     keys = ext.bridge.shape_keys
     ob, V, V_cat = dog
-    rig_frames = {f: evaluated(ob, f) for f in FRAMES}   # the shape keys' hat mix
+    rig_frames = {f: evaluated_vertices(ob, f) for f in FRAMES}   # the shape keys' hat mix
 
     path = tmp_path / "dog.pc2"
     result = bake.bake_point_cache(ob, str(path), 1, 9)
@@ -93,13 +85,13 @@ def test_bake_is_the_exact_morph_and_the_modifier_plays_it(ext, dog, tmp_path):
 
     # The Mesh Cache modifier plays the file: the evaluated mesh is the bake.
     for f in FRAMES:
-        assert np.array_equal(evaluated(ob, f), X[f - 1].astype(np.float32)), f
+        assert np.array_equal(evaluated_vertices(ob, f), X[f - 1].astype(np.float32)), f
 
     # Clearing gives the rig back.
     assert bake.clear_bake(ob)
     assert not ob.modifiers and not any(ob.data.shape_keys.key_blocks[k].mute
                                         for k in result.muted)
-    assert np.array_equal(evaluated(ob, 7), rig_frames[7])
+    assert np.array_equal(evaluated_vertices(ob, 7), rig_frames[7])
 
 
 def test_baked_file_plays_in_a_fresh_process_without_the_extension(ext, dog, tmp_path):
@@ -108,7 +100,7 @@ def test_baked_file_plays_in_a_fresh_process_without_the_extension(ext, dog, tmp
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     assert bpy.ops.dmorph.bake_point_cache() == {'FINISHED'}, ob.dmorph.status
     assert ob.modifiers[0].filepath == "//Dog.pc2" and (tmp_path / "Dog.pc2").is_file()
-    here = {f: evaluated(ob, f) for f in FRAMES}
+    here = {f: evaluated_vertices(ob, f) for f in FRAMES}
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
     child, there = play_without_extension(tmp_path, blend, "Dog", FRAMES)
     assert child["dmorph_registered"] is False

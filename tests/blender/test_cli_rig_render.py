@@ -8,6 +8,7 @@ import bpy
 import numpy as np
 import pytest
 
+from deformation_morph.bridge.mesh import evaluated_vertices
 from deformation_morph.core import meshfile
 from deformation_morph.core.primitives import CAT, DOG, HORSE, creature
 from dmtest import dmorph, write_obj_unchecked
@@ -47,16 +48,6 @@ def files(tmp_path_factory):
     return d, V, F, V_horse, V_dog, V_up
 
 
-def evaluated(ob, frame):
-    bpy.context.scene.frame_set(frame)
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    me = ob.evaluated_get(depsgraph).to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    ob.evaluated_get(depsgraph).to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64)
-
-
 def test_rig_from_models_plays_the_morph_and_renders(files, tmp_path):
     d, V, F, V_horse, _, _ = files
     toml = tmp_path / "cat.toml"
@@ -72,9 +63,9 @@ def test_rig_from_models_plays_the_morph_and_renders(files, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(out))
     ob = bpy.data.objects["Cat"]
     assert [k.name for k in ob.data.shape_keys.key_blocks] == ["Basis", "Horse", "dmorph:Horse"]
-    assert np.allclose(evaluated(ob, 1), V, atol=1e-5)
+    assert np.allclose(evaluated_vertices(ob, 1), V, atol=1e-5)
     # The linear slider at ω = 1 with exact matrices is the horse.
-    assert np.allclose(evaluated(ob, 3), V_horse, atol=1e-4)
+    assert np.allclose(evaluated_vertices(ob, 3), V_horse, atol=1e-4)
     assert bpy.context.scene.camera is not None
 
     frames = tmp_path / "frames"
@@ -103,9 +94,9 @@ def test_rig_pose_slider_from_json_groups_and_render_range(files, tmp_path):
     assert [k for k in keys if k.startswith("dmorph:Ears@")] == [
         f"dmorph:Ears@{k}" for k in range(1, 5)]    # sample 0 is the Basis
     assert {g.name for g in ob.vertex_groups} >= {"part.ear_l", "part.ear_r", "blend.ear_root"}
-    assert np.allclose(evaluated(ob, 5), V_up, atol=1e-4)
+    assert np.allclose(evaluated_vertices(ob, 5), V_up, atol=1e-4)
     # Half-way the ears have turned, not shrunk: their length is kept.
-    mid = evaluated(ob, 3)
+    mid = evaluated_vertices(ob, 3)
     moved = np.linalg.norm(V_up - V_dog, axis=1)
     ear = np.flatnonzero(moved > 0.25 * moved.max())
     spread = [np.linalg.norm(X[ear] - X[ear].mean(0), axis=1).mean() for X in (V_dog, mid)]
@@ -204,7 +195,7 @@ def test_rig_bake_writes_a_point_cache_the_file_plays(files, tmp_path):
     assert ob.modifiers[0].type == 'MESH_CACHE' and ob.modifiers[0].filepath == "//dog.pc2"
     assert all(k.mute for k in ob.data.shape_keys.key_blocks if k.name.startswith("dmorph:"))
     for frame in (1, 3, 5):
-        assert np.array_equal(evaluated(ob, frame).astype(np.float32), P[frame - 1]), frame
+        assert np.array_equal(evaluated_vertices(ob, frame).astype(np.float32), P[frame - 1]), frame
 
 
 def test_verbs_inside_blender_through_the_registered_command(ext, files, tmp_path):
@@ -251,9 +242,9 @@ def test_rig_and_render_on_shared_data(tmp_path):
     diag = np.linalg.norm(np.ptp(reference, axis=0))
     # Frame 1 the reference; frame 3 Pose1 alone at 1, which exact matrices
     # reproduce; frame 2 half of Pose1 and a ramped half of Pose2.
-    assert np.abs(evaluated(ob, 1) - reference).max() < 1e-6 * diag
-    assert np.abs(evaluated(ob, 3) - pose1).max() < 1e-4 * diag
-    mid = evaluated(ob, 2)
+    assert np.abs(evaluated_vertices(ob, 1) - reference).max() < 1e-6 * diag
+    assert np.abs(evaluated_vertices(ob, 3) - pose1).max() < 1e-4 * diag
+    mid = evaluated_vertices(ob, 2)
     assert np.abs(mid - reference).max() > 1e-3 * diag and np.abs(mid - pose1).max() > 1e-3 * diag
 
 

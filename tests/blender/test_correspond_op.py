@@ -11,11 +11,10 @@ same index) and markers come from that correspondence.
 import types
 
 import bpy
-from dmtest import RecordingLayout
+from dmtest import RecordingLayout, farthest_points, shared_data
 import numpy as np
 import pytest
 
-from dmtest import shared_data
 from deformation_morph.core.primitives import CAT, DOG, creature
 
 
@@ -23,16 +22,6 @@ def prepare(ext, template, target):
     """What the operator's invoke makes before its worker starts: a checked job."""
     scene = ext.services.correspond_scene
     return scene.prepare(template, target, scene.options_from_settings(template.dmorph_correspond))
-
-
-def spread(V, k):
-    """k well-spread vertex indices (farthest-point sampling)."""
-    picked = [int(np.argmax(V[:, 0]))]
-    d = np.linalg.norm(V - V[picked[0]], axis=1)
-    for _ in range(k - 1):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    return np.array(picked)
 
 
 def decimate(ob, ratio=0.5):
@@ -65,7 +54,7 @@ def scene(ext):
     bpy.context.view_layer.update()
     Vdec = ext.bridge.mesh.read_vertices(dog)
     assert len(Vdec) < 0.8 * len(Vd)   # another topology
-    picked = spread(Vc, 30)
+    picked = farthest_points(Vc, 30)
     nearest = np.argmin(np.linalg.norm(Vdec[None] - Vd[picked][:, None], axis=2), axis=1)
     for k, (a, b) in enumerate(zip(picked, nearest)):
         ext.bridge.markers.add_marker(cat, f"marker.{k:03d}", int(a))
@@ -199,7 +188,7 @@ def test_a_holed_non_manifold_target_still_works(ext):
     Vfin = np.vstack([Vd, (Vd[a] + Vd[b]) / 2 + [0, 0, 0.05]])
     Ffin = np.vstack([Fd[keep], [[a, b, len(Vd)]]])
     dog = ext.bridge.mesh.new_mesh_object("Dog", Vfin, Ffin)
-    picked = spread(Vc, 30)
+    picked = farthest_points(Vc, 30)
     for k, v in enumerate(picked):
         ext.bridge.markers.add_marker(cat, f"marker.{k:03d}", int(v))
         ext.bridge.markers.add_marker(dog, f"marker.{k:03d}", int(v))

@@ -14,6 +14,7 @@ import pytest
 
 import drive_sequence
 from deformation_morph.core import humanoid, skinning
+from deformation_morph.bridge.mesh import evaluated_vertices
 from deformation_morph.core.skeleton import Pose
 from deformation_morph.core.closest import SurfaceQuery
 
@@ -22,17 +23,6 @@ FRAMES = 6
 
 def _bridge(ext, name):
     return getattr(ext.bridge, name)
-
-
-def _evaluated_vertices(ob):
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    me = ob.evaluated_get(depsgraph).to_mesh()
-    try:
-        co = np.empty(3 * len(me.vertices), dtype=np.float32)
-        me.vertices.foreach_get("co", co)
-    finally:
-        ob.evaluated_get(depsgraph).to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64)
 
 
 def _make_rig(ext, resolution=0.6):
@@ -62,7 +52,7 @@ def _truth(ext, arm, body, directory, floor=False):
     seen = []
     for i, pose in enumerate(poses):
         armature_io.apply_pose(arm, pose.rotations, pose.translation)
-        V = _evaluated_vertices(body)  # Blender's own skinning
+        V = evaluated_vertices(body)  # Blender's own skinning
         seen.append(V)
         from deformation_morph.core import depth as core_depth
         d = view.render(V, model.F)
@@ -84,7 +74,7 @@ def _check_replay(ext, arm, body, model, poses, directory, frame_start=1):
         angles.append(np.degrees(skinning.joint_angle_errors(pose, truth)).mean())
         d = core_depth.read_depth_png(f"{directory}/frame_{i + 1:04d}.png")
         points = view.frame(d, remove_floor=True)["points"]
-        distances.append(SurfaceQuery(_evaluated_vertices(body), model.F).distances(points).mean()
+        distances.append(SurfaceQuery(evaluated_vertices(body), model.F).distances(points).mean()
                          / model.height)
     return np.array(angles), np.array(distances)
 
@@ -100,7 +90,7 @@ def test_rig_reads_back_as_the_core_model(ext, tmp_path):
     # Core LBS equals Blender's Armature modifier on a posed frame.
     pose = humanoid.walk_animation(model.skeleton, 4)[-1]
     armature_io.apply_pose(arm, pose.rotations, pose.translation)
-    np.testing.assert_allclose(_evaluated_vertices(body), model.posed(pose), atol=2e-5)
+    np.testing.assert_allclose(evaluated_vertices(body), model.posed(pose), atol=2e-5)
     # The Blender camera is the test's pinhole camera.
     view = depth_io.camera_view(arm, bpy.context.scene, cam)
     k = view.intrinsics

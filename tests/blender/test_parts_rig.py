@@ -12,6 +12,7 @@ from dmtest import RecordingLayout, bend, play_without_extension, tube
 import numpy as np
 import pytest
 
+from deformation_morph.bridge.mesh import evaluated_vertices
 from deformation_morph.core import collide, mesh, parts, primitives, regions
 from deformation_morph.core.deformation import matrices_to_models
 
@@ -58,21 +59,10 @@ def paint_tube(ob, base, end, joint):
     paint(ob, 'BLEND', "joint", joint)
 
 
-def evaluated(ob):
-    bpy.context.view_layer.update()
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    ev = ob.evaluated_get(depsgraph)
-    me = ev.to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64)
-
-
 def play(ob, prop, value):
     ob[prop] = value
     ob.update_tag()
-    return evaluated(ob)
+    return evaluated_vertices(ob)
 
 
 def diagonal(V):
@@ -540,7 +530,7 @@ def test_saved_sampled_rig_plays_without_the_extension(ext, tmp_path):
     here = {}
     for frame in FRAMES:
         scene.frame_set(frame)
-        here[frame] = evaluated(ob).astype(np.float32)
+        here[frame] = evaluated_vertices(ob).astype(np.float32)
     assert np.abs(here[40] - here[1]).max() > 0.5
     path = tmp_path / "parts_rig.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))

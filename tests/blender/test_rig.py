@@ -5,6 +5,7 @@ import bpy
 import numpy as np
 import pytest
 
+from deformation_morph.bridge.mesh import evaluated_vertices
 from deformation_morph.core import blend
 from deformation_morph.core import morph as core_morph
 
@@ -26,18 +27,6 @@ def bent(V, a=0.3, b=0.4):
 
 def modules(ext):
     return ext.bridge.mesh, ext.bridge.shape_keys, ext.services.rig, ext.services.sliders
-
-
-def evaluated_vertices(ob):
-    """Vertices of the evaluated object (shape keys and drivers applied)."""
-    bpy.context.view_layer.update()
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    evaluated = ob.evaluated_get(depsgraph)
-    me = evaluated.to_mesh()
-    co = np.empty(3 * len(me.vertices), dtype=np.float32)
-    me.vertices.foreach_get("co", co)
-    evaluated.to_mesh_clear()
-    return co.reshape(-1, 3).astype(np.float64)
 
 
 def set_value(ob, prop, value):

@@ -8,7 +8,8 @@ auto-run off must evaluate exactly the mesh the building process evaluated.
 
 import bpy
 import numpy as np
-from dmtest import evaluated_vertices, play_without_extension
+from dmtest import play_without_extension
+from deformation_morph.bridge.mesh import evaluated_vertices
 
 FRAMES = (1, 12, 24, 37, 48)
 
