@@ -2,26 +2,39 @@
 """Deformation Morph: morph and merge meshes through per-triangle deformation
 matrices (Peng et al.), with marker-guided correspondence (Sumner & Popović).
 
-This file only registers. Blender modules are imported inside register(), so
-``core`` stays importable from any Python without Blender.
+This file only registers (the layers are docs/architecture.md). Blender
+modules are imported inside register(), so ``core`` stays importable from
+any Python without Blender.
 """
 
-# Registration order: properties before the operators and panels that use them.
+# Registration order: the settings before the operators and panels that use them.
 _MODULE_NAMES = ("properties", "operators", "panels", "commands")
-_modules = []
+_registered = []
 
 
 def register():
     import importlib
 
-    _modules.clear()
+    import bpy
+
+    _registered.clear()
     for name in _MODULE_NAMES:
         module = importlib.import_module(f".{name}", __package__)
-        module.register()
-        _modules.append(module)
+        if hasattr(module, "register"):
+            module.register()
+        else:  # a package of classes
+            for cls in module.classes:
+                bpy.utils.register_class(cls)
+        _registered.append(module)
 
 
 def unregister():
-    for module in reversed(_modules):
-        module.unregister()
-    _modules.clear()
+    import bpy
+
+    for module in reversed(_registered):
+        if hasattr(module, "unregister"):
+            module.unregister()
+        else:
+            for cls in reversed(module.classes):
+                bpy.utils.unregister_class(cls)
+    _registered.clear()

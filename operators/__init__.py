@@ -4,25 +4,8 @@
 settings, call their service (imported inside the method that runs, so
 registering the add-on imports no service), report (:mod:`.base`)."""
 
-import importlib
+from . import analysis, bake, correspond, drive, markers, parts, render, replace, rig, sliders
 
-import bpy
-
-_MODULE_NAMES = ("sliders", "rig", "parts", "analysis", "markers", "correspond", "replace",
-                 "render", "bake", "drive")
-_classes = []
-
-
-def register():
-    _classes.clear()
-    for name in _MODULE_NAMES:
-        module = importlib.import_module(f".{name}", __package__)
-        for cls in module.classes:
-            bpy.utils.register_class(cls)
-            _classes.append(cls)
-
-
-def unregister():
-    for cls in reversed(_classes):
-        bpy.utils.unregister_class(cls)
-    _classes.clear()
+classes = (*sliders.classes, *rig.classes, *parts.classes, *analysis.classes, *markers.classes,
+           *correspond.classes, *replace.classes, *render.classes, *bake.classes,
+           *drive.classes)

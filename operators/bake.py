@@ -5,12 +5,12 @@ import bpy
 from bpy.props import BoolProperty, IntProperty, StringProperty
 
 from ..bridge.context import active_template
-from .base import TemplateOperator
+from .base import SliderOperator, TemplateOperator
 
 __all__ = ["DMORPH_OT_bake_point_cache", "DMORPH_OT_bake_clear"]
 
 
-class DMORPH_OT_bake_point_cache(TemplateOperator, bpy.types.Operator):
+class DMORPH_OT_bake_point_cache(SliderOperator, bpy.types.Operator):
     """Bake the sliders' exact morph per frame to a PC2 cache; renders without the extension"""
 
     bl_idname = "dmorph.bake_point_cache"
@@ -22,11 +22,6 @@ class DMORPH_OT_bake_point_cache(TemplateOperator, bpy.types.Operator):
                                   description="Bake the scene's frame range")
     frame_start: IntProperty(name="Start", default=1)
     frame_end: IntProperty(name="End", default=250)
-
-    @classmethod
-    def poll(cls, context):
-        ob = active_template(context)
-        return ob is not None and len(ob.dmorph.sliders) > 0
 
     def run(self, context):
         from ..services import bake

@@ -13,7 +13,7 @@ An operator subclasses :class:`DmorphOperator` and writes ``run(context)``
 from ..bridge.context import active_template
 from ..core.errors import InputError
 
-__all__ = ["DmorphOperator", "TemplateOperator", "ModalProgress"]
+__all__ = ["DmorphOperator", "TemplateOperator", "SliderOperator", "ModalProgress"]
 
 
 class DmorphOperator:
@@ -71,6 +71,15 @@ class TemplateOperator(DmorphOperator):
     @classmethod
     def poll(cls, context):
         return active_template(context) is not None
+
+
+class SliderOperator(TemplateOperator):
+    """An operator on the sliders of the active template: only when it has some."""
+
+    @classmethod
+    def poll(cls, context):
+        ob = active_template(context)
+        return ob is not None and len(ob.dmorph.sliders) > 0
 
 
 class ModalProgress:

@@ -6,7 +6,7 @@ import bpy
 from bpy.props import StringProperty
 
 from ..bridge.context import active_template
-from .base import DmorphOperator, TemplateOperator
+from .base import DmorphOperator, SliderOperator, TemplateOperator
 
 __all__ = ["DMORPH_OT_slider_add", "DMORPH_OT_slider_remove", "DMORPH_OT_merge_part_add",
            "DMORPH_OT_merge_part_remove"]
@@ -30,16 +30,11 @@ class DMORPH_OT_slider_add(TemplateOperator, bpy.types.Operator):
         return self.done(context, f"Added slider '{slider.name}' to '{ob.name}'")
 
 
-class DMORPH_OT_slider_remove(TemplateOperator, bpy.types.Operator):
+class DMORPH_OT_slider_remove(SliderOperator, bpy.types.Operator):
     """Remove the active slider, its value property, keyframes and rig key"""
 
     bl_idname = "dmorph.slider_remove"
     bl_label = "Remove Slider"
-
-    @classmethod
-    def poll(cls, context):
-        ob = active_template(context)
-        return ob is not None and len(ob.dmorph.sliders) > 0
 
     def run(self, context):
         from ..services import sliders
@@ -50,11 +45,18 @@ class DMORPH_OT_slider_remove(TemplateOperator, bpy.types.Operator):
 
 
 class _MergePartOperator(DmorphOperator):
+    """On the rows of the active merge slider, when ``_ready(slider)``."""
+
     @staticmethod
     def _slider(context):
         from ..services import sliders
 
         return sliders.active_slider(active_template(context))
+
+    @classmethod
+    def poll(cls, context):
+        slider = cls._slider(context)
+        return slider is not None and cls._ready(slider)
 
 
 class DMORPH_OT_merge_part_add(_MergePartOperator, bpy.types.Operator):
@@ -63,10 +65,9 @@ class DMORPH_OT_merge_part_add(_MergePartOperator, bpy.types.Operator):
     bl_idname = "dmorph.merge_part_add"
     bl_label = "Add Merge Part"
 
-    @classmethod
-    def poll(cls, context):
-        slider = cls._slider(context)
-        return slider is not None and slider.kind == 'MERGE'
+    @staticmethod
+    def _ready(slider):
+        return slider.kind == 'MERGE'
 
     def run(self, context):
         from ..services import sliders
@@ -82,10 +83,9 @@ class DMORPH_OT_merge_part_remove(_MergePartOperator, bpy.types.Operator):
     bl_idname = "dmorph.merge_part_remove"
     bl_label = "Remove Merge Part"
 
-    @classmethod
-    def poll(cls, context):
-        slider = cls._slider(context)
-        return slider is not None and len(slider.merge_parts) > 0
+    @staticmethod
+    def _ready(slider):
+        return len(slider.merge_parts) > 0
 
     def run(self, context):
         from ..services import sliders

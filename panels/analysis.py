@@ -5,8 +5,9 @@ the paper's Fig. 3a) and the buttons. It only draws."""
 
 import bpy
 from bpy.props import EnumProperty
+
 from ..bridge.context import active_template as _template
-from .common import MorphTabPanel, draw_status
+from .common import MorphTabPanel, draw_status, prop_column, prop_rows, settings_or_hint
 
 
 class DMORPH_UL_analysis(bpy.types.UIList):
@@ -66,23 +67,14 @@ class VIEW3D_PT_dmorph_analysis(MorphTabPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        ob = _template(context)
-        if ob is None:
-            layout.label(text="Select the template mesh", icon='INFO')
+        settings = settings_or_hint(layout, _template(context), "dmorph_analysis",
+                                    "Select the template mesh")
+        if settings is None:
             return
-        settings = ob.dmorph_analysis
+        col = prop_column(layout, settings, "source", "include_template", "descriptor", "scale")
+        prop_rows(col, settings, ("components", "groups"))
         col = layout.column(align=True)
-        col.prop(settings, "source")
-        col.prop(settings, "include_template")
-        col.prop(settings, "descriptor")
-        col.prop(settings, "scale")
-        row = col.row(align=True)
-        row.prop(settings, "components")
-        row.prop(settings, "groups")
-        col = layout.column(align=True)
-        row = col.row(align=True)
-        row.prop(settings, "make_scatter")
-        row.prop(settings, "write_files")
+        prop_rows(col, settings, ("make_scatter", "write_files"))
         if settings.write_files:
             col.prop(settings, "directory", text="")
         row = layout.row(align=True)

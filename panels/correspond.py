@@ -8,9 +8,9 @@ import textwrap
 
 import bpy
 
-from ..bridge.markers import MARKER_PREFIX
 from ..bridge.context import active_template as _template
-from .common import TemplateSubPanel, draw_status
+from ..bridge.markers import MARKER_PREFIX
+from .common import TemplateSubPanel, draw_status, list_with_buttons, prop_column, prop_rows
 
 
 class DMORPH_UL_markers(bpy.types.UIList):
@@ -46,6 +46,7 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
 
     bl_idname = "VIEW3D_PT_dmorph_correspond"
     bl_label = "Correspondence"
+
     def draw(self, context):
         from ..services.correspond_scene import stored_report, summary
         from ..services.markers import target_or_none
@@ -60,15 +61,11 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
                          else "Target: select one other mesh, or set it", icon='INFO')
 
         layout.label(text="Marker Pairs")
-        row = layout.row()
-        row.template_list("DMORPH_UL_markers", "", ob, "vertex_groups", ob.vertex_groups,
-                          "active_index", rows=4)
-        col = row.column(align=True)
-        col.operator("dmorph.marker_add", icon='ADD', text="")
-        col.operator("dmorph.marker_remove", icon='REMOVE', text="")
-        col.separator()
-        col.operator("dmorph.marker_rename", icon='GREASEPENCIL', text="")
-        col.operator("dmorph.marker_select", icon='RESTRICT_SELECT_OFF', text="")
+        list_with_buttons(layout, "DMORPH_UL_markers", ob, "vertex_groups", ob.vertex_groups,
+                          "active_index", (("dmorph.marker_add", 'ADD'),
+                                           ("dmorph.marker_remove", 'REMOVE'), None,
+                                           ("dmorph.marker_rename", 'GREASEPENCIL'),
+                                           ("dmorph.marker_select", 'RESTRICT_SELECT_OFF')))
         if target is not None:
             only = [g.name for g in target.vertex_groups if g.name.startswith(MARKER_PREFIX)
                     and ob.vertex_groups.get(g.name) is None]
@@ -82,26 +79,11 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
         col = layout.column(align=True)
         col.prop(settings, "schedule")
         if settings.schedule == 'PAPER':
-            row = col.row(align=True)
-            row.prop(settings, "w_smooth")
-            row.prop(settings, "w_identity")
-            row = col.row(align=True)
-            row.prop(settings, "closest_first")
-            row.prop(settings, "closest_last")
-            row = col.row(align=True)
-            row.prop(settings, "marker_first")
-            row.prop(settings, "marker_after")
-            row = col.row(align=True)
-            row.prop(settings, "steps")
-            row.prop(settings, "paper_iterations")
+            prop_rows(col, settings, ("w_smooth", "w_identity"), ("closest_first", "closest_last"),
+                      ("marker_first", "marker_after"), ("steps", "paper_iterations"))
         else:
             col.prop(settings, "iterations")
-        col = layout.column(align=True)
-        col.prop(settings, "max_angle")
-        col.prop(settings, "max_distance")
-        col.prop(settings, "reverse")
-        col.prop(settings, "rigidity")
-        col.prop(settings, "frame")
+        prop_column(layout, settings, "max_angle", "max_distance", "reverse", "rigidity", "frame")
         layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
 
         keys = ob.data.shape_keys

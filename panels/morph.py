@@ -8,9 +8,9 @@ rig's drivers read.
 
 import bpy
 
-from ..properties.template import slider_prop_name
 from ..bridge.context import active_template as _template
-from .common import MorphTabPanel, draw_status
+from ..properties.template import slider_prop_name
+from .common import MorphTabPanel, draw_status, list_with_buttons, prop_rows, settings_or_hint
 
 
 def _draw_value(layout, ob, slider, text=""):
@@ -57,22 +57,18 @@ class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         ob = _template(context)
-        if ob is None:
-            layout.label(text="Select a mesh object (the template)", icon='INFO')
+        settings = settings_or_hint(layout, ob, "dmorph", "Select a mesh object (the template)")
+        if settings is None:
             return
-        settings = ob.dmorph
         layout.label(text=f"Template: {ob.name}", icon='MESH_DATA')
         col = layout.column(align=True)
         col.prop(settings, "method")
         if settings.method == 'SMOOTH':
             col.prop(settings, "w_s")
 
-        row = layout.row()
-        row.template_list("DMORPH_UL_sliders", "", settings, "sliders",
-                          settings, "active_slider", rows=4)
-        col = row.column(align=True)
-        col.operator("dmorph.slider_add", icon='ADD', text="")
-        col.operator("dmorph.slider_remove", icon='REMOVE', text="")
+        list_with_buttons(layout, "DMORPH_UL_sliders", settings, "sliders", settings,
+                          "active_slider", (("dmorph.slider_add", 'ADD'),
+                                            ("dmorph.slider_remove", 'REMOVE')))
 
         if 0 <= settings.active_slider < len(settings.sliders):
             self._draw_slider(layout, ob, settings.sliders[settings.active_slider])
@@ -98,12 +94,10 @@ class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
             else:
                 box.prop(slider, "model_object")
         elif slider.kind == 'MERGE':
-            row = box.row()
-            row.template_list("DMORPH_UL_merge_parts", "", slider, "merge_parts",
-                              slider, "active_merge_part", rows=3)
-            col = row.column(align=True)
-            col.operator("dmorph.merge_part_add", icon='ADD', text="")
-            col.operator("dmorph.merge_part_remove", icon='REMOVE', text="")
+            list_with_buttons(box, "DMORPH_UL_merge_parts", slider, "merge_parts", slider,
+                              "active_merge_part", (("dmorph.merge_part_add", 'ADD'),
+                                                    ("dmorph.merge_part_remove", 'REMOVE')),
+                              rows=3)
             row = box.row(align=True)
             row.prop(slider, "merge_mode", text="")
             row.prop(slider, "merge_stiffness")
@@ -117,9 +111,7 @@ class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
                 box.prop_search(slider, "part", ob, "vertex_groups")
             elif slider.field == 'AXIS':
                 box.row().prop(slider, "axis", expand=True)
-                row = box.row(align=True)
-                row.prop(slider, "ramp_low")
-                row.prop(slider, "ramp_high")
+                prop_rows(box, slider, ("ramp_low", "ramp_high"))
         if slider.kind == 'SIZE' or slider.mode != 'LINEAR' or slider.refine:
             box.prop(slider, "samples")
         box.prop(slider, "refine")
@@ -127,15 +119,9 @@ class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
             col = box.column(align=True)
             col.prop_search(slider, "refine_moving", ob, "vertex_groups")
             col.prop_search(slider, "refine_obstacle", ob, "vertex_groups")
-            row = box.row(align=True)
-            row.prop(slider, "refine_epsilon")
-            row.prop(slider, "refine_iterations")
-            row = box.row(align=True)
-            row.prop(slider, "refine_w_s")
-            row.prop(slider, "refine_w_d")
-        row = box.row(align=True)
-        row.prop(slider, "minimum")
-        row.prop(slider, "maximum")
+            prop_rows(box, slider, ("refine_epsilon", "refine_iterations"),
+                      ("refine_w_s", "refine_w_d"))
+        prop_rows(box, slider, ("minimum", "maximum"))
 
 
 classes = (DMORPH_UL_sliders, DMORPH_UL_merge_parts, VIEW3D_PT_dmorph)

@@ -4,8 +4,8 @@ selection, their ramps, and the geodesics the ramps use."""
 
 import bpy
 
-from ..properties.template import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
 from ..bridge.context import active_template as _template
+from ..properties.template import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
 from .common import TemplateSubPanel
 
 
@@ -14,6 +14,7 @@ class VIEW3D_PT_dmorph_parts(TemplateSubPanel, bpy.types.Panel):
 
     bl_idname = "VIEW3D_PT_dmorph_parts"
     bl_label = "Parts"
+
     def draw(self, context):
         layout = self.layout
         ob = _template(context)

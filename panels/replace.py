@@ -6,7 +6,7 @@ It only draws; what it shows comes from :mod:`services.replace`."""
 import bpy
 
 from ..bridge.context import active_armature as _armature
-from .common import MorphTabPanel, draw_status
+from .common import MorphTabPanel, draw_status, prop_column, settings_or_hint
 
 # Rows of the joint list drawn before it folds the rest into a count.
 MAX_ROWS = 40
@@ -24,12 +24,11 @@ class VIEW3D_PT_dmorph_replace(MorphTabPanel, bpy.types.Panel):
 
         layout = self.layout
         ob = _armature(context)
-        if ob is None:
-            layout.label(text="Select the character's armature", icon='INFO')
+        settings = settings_or_hint(layout, ob, "dmorph_replace",
+                                    "Select the character's armature")
+        if settings is None:
             return
-        settings = ob.dmorph_replace
-        col = layout.column(align=True)
-        col.prop(settings, "image")
+        col = prop_column(layout, settings, "image")
         row = col.row(align=True)
         row.prop(settings, "use_scale")
         sub = row.row(align=True)

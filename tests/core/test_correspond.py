@@ -15,16 +15,7 @@ from deformation_morph.core.closest import SurfaceQuery
 from deformation_morph.core.mesh import MeshError, bounding_box_diagonal
 from deformation_morph.core.primitives import CAT, DOG, creature, icosphere, subdivide
 from deformation_morph.core.solve import available_backends
-
-
-def farthest_points(V, k):
-    """k well-spread vertex indices (farthest-point sampling)."""
-    picked = [int(np.argmax(V[:, 0]))]
-    d = np.linalg.norm(V - V[picked[0]], axis=1)
-    for _ in range(k - 1):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    return np.array(picked)
+from dmtest import farthest_points
 
 
 def rotation(axis, angle):

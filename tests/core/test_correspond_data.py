@@ -18,21 +18,12 @@ import pytest
 
 from deformation_morph.core.correspond import correspond, default_schedule, read_markers
 from deformation_morph.core.meshfile import read_mesh
-from dmtest import shared_data
+from dmtest import farthest_points, shared_data
 
 
 def load(*parts):
     mesh = read_mesh(shared_data(*parts))
     return mesh.V, mesh.triangles()[0]
-
-
-def farthest_points(V, k):
-    picked = [int(np.argmax(V[:, 0]))]
-    d = np.linalg.norm(V - V[picked[0]], axis=1)
-    for _ in range(k - 1):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    return np.array(picked)
 
 
 def held_out_error(result, V_target, pairs):
