@@ -59,6 +59,22 @@ def forearm_parts(V, F, regions):
     return arm, body, elbow
 
 
+def most_turned_pose(V, arm, body, read_mesh):
+    """(angle in degrees, k, vertices) of the pose mesh001..009 whose forearm
+    turns most relative to the body (a pose may turn the whole body)."""
+    from deformation_morph.core.rotation import kabsch, rotation_angle
+
+    best = None
+    for k in range(1, 10):
+        Vk = read_mesh(SCAPE / f"mesh{k:03d}.off").V
+        Rb, _ = kabsch(V[body], Vk[body])
+        Ra, _ = kabsch(V[arm], Vk[arm])
+        angle = np.degrees(rotation_angle(Rb.T @ Ra))
+        if best is None or angle > best[0]:
+            best = (angle, k, Vk)
+    return best
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -68,7 +84,6 @@ def main(argv=None):
     from deformation_morph.core import mesh, parts, reconstruct, regions
     from deformation_morph.core.deformation import deformation_matrices, edge_matrices
     from deformation_morph.core.meshfile import read_mesh
-    from deformation_morph.core.rotation import kabsch, rotation_angle
     from deformation_morph.core.solve import default_backend
 
     if not (SCAPE / "mesh000.off").exists():
@@ -77,16 +92,7 @@ def main(argv=None):
     T = read_mesh(SCAPE / "mesh000.off")
     V, F = T.V, T.triangles()[0]
     arm, body, elbow = forearm_parts(V, F, regions)
-    best = None
-    for k in range(1, 10):
-        Vk = read_mesh(SCAPE / f"mesh{k:03d}.off").V
-        # The forearm's turn relative to the body (a pose may turn the whole body).
-        Rb, _ = kabsch(V[body], Vk[body])
-        Ra, _ = kabsch(V[arm], Vk[arm])
-        angle = np.degrees(rotation_angle(Rb.T @ Ra))
-        if best is None or angle > best[0]:
-            best = (angle, k, Vk)
-    angle, k, M = best
+    angle, k, M = most_turned_pose(V, arm, body, read_mesh)
     n, m, N = len(V), len(F), args.samples
     print(f"SCAPE mesh000 -> mesh{k:03d} ({n} vertices, {m} triangles); right forearm turns "
           f"{angle:.0f}° relative to the body ({arm.sum()} forearm vertices); {N} samples; "

@@ -48,27 +48,16 @@ def enable_extension():
     return import_all(enable_checkout(prefix="dmorph-bench-", cleanup=True))
 
 
-def scape_case(regions, kabsch, rotation_angle, read_mesh):
+def scape_case(regions, read_mesh):
     """(label, V, F, model, {group: mask}) for SCAPE, or None when absent."""
+    from bench_parts import forearm_parts, most_turned_pose
+
     if not (SCAPE / "mesh000.off").exists():
         return None
     T = read_mesh(SCAPE / "mesh000.off")
     V, F = T.V, T.triangles()[0]
-    lm = np.loadtxt(SCAPE / "landmarks" / "1.pid", usecols=0).astype(np.int64)
-    d_tip = regions.geodesic_distance(V, F, [lm[11]])
-    reach = d_tip[lm[13]]
-    arm = d_tip < 0.85 * reach
-    elbow = (d_tip >= 0.85 * reach) & (d_tip <= 1.15 * reach)
-    body = ~arm & ~elbow
-    best = None
-    for k in range(1, 10):
-        Vk = read_mesh(SCAPE / f"mesh{k:03d}.off").V
-        Rb, _ = kabsch(V[body], Vk[body])
-        Ra, _ = kabsch(V[arm], Vk[arm])
-        angle = np.degrees(rotation_angle(Rb.T @ Ra))
-        if best is None or angle > best[0]:
-            best = (angle, k, Vk)
-    angle, k, M = best
+    arm, body, elbow = forearm_parts(V, F, regions)
+    angle, k, M = most_turned_pose(V, arm, body, read_mesh)
     label = f"SCAPE mesh000 -> mesh{k:03d} (forearm turns {angle:.0f}° against the body)"
     return label, V, F, M, {"part.arm": arm, "blend.elbow": elbow}
 
@@ -149,13 +138,12 @@ def main(argv=None):
     ext = enable_extension()
     from deformation_morph.core import primitives, regions
     from deformation_morph.core.meshfile import read_mesh
-    from deformation_morph.core.rotation import kabsch, rotation_angle
     from deformation_morph.core.solve import default_backend
 
     print(f"{args.samples}-sample pose-separated slider through Build Rig; solver back-end "
           f"{default_backend()}; best of {args.repeats}")
     cases = [dog_case(primitives)]
-    scape = scape_case(regions, kabsch, rotation_angle, read_mesh)
+    scape = scape_case(regions, read_mesh)
     if scape is None:
         print(f"SCAPE not found at {SCAPE}: only the made mesh (research data, not in the "
               "repository)")

@@ -10,6 +10,8 @@ vertices' groups costs about the same whatever the painting, and is what
 Writes call ``VertexGroup.add`` once per distinct weight.
 """
 
+import bmesh
+import bpy
 import numpy as np
 
 from .mesh import ensure_object_mode_data
@@ -80,6 +82,37 @@ def selected_vertices(ob):
     select = np.zeros(len(vertices), dtype=bool)
     vertices.foreach_get("select", select)
     return np.flatnonzero(select)
+
+
+def select_vertices(ob, mask):
+    """Select exactly the vertices of ``mask`` in Edit Mode (and the edges
+    and faces they close), as a user's selection; ``ob`` is left in Edit Mode.
+
+    The vertices are written in one bulk write to the mesh, which Edit Mode
+    reads on entering; the edges' and faces' old selection is dropped first
+    (Edit Mode would select their vertices again), and the flush to edges and
+    faces is BMesh's.
+
+    Parameters
+    ----------
+    ob : bpy.types.Object
+        The active mesh object.
+    mask : (n,) bool array
+    """
+    if ob.mode == 'EDIT':
+        bpy.ops.object.mode_set(mode='OBJECT')
+    me = ob.data
+    me.vertices.foreach_set("select", np.asarray(mask, dtype=bool))
+    for name in (".select_edge", ".select_poly"):
+        stale = me.attributes.get(name)
+        if stale is not None:
+            me.attributes.remove(stale)
+    me.update()
+    bpy.ops.object.mode_set(mode='EDIT')
+    bpy.ops.mesh.select_mode(type='VERT')
+    bm = bmesh.from_edit_mesh(me)
+    bm.select_flush_mode()
+    bmesh.update_edit_mesh(me)
 
 
 def assign_weight(ob, name, indices, weight=1.0):

@@ -144,17 +144,9 @@ def _rig(bpy, ob):
 def _group_from(bpy, ob, mask, kind, name):
     """Select ``mask`` in Edit Mode and make it part.<name> / blend.<name>
     with the extension's operator, as a user would."""
-    import bmesh
-
     bpy.context.view_layer.objects.active = ob
     with bpy.context.temp_override(object=ob, active_object=ob):
-        bpy.ops.object.mode_set(mode='EDIT')
-        bm = bmesh.from_edit_mesh(ob.data)
-        bm.verts.ensure_lookup_table()
-        for v in bm.verts:
-            v.select_set(bool(mask[v.index]))
-        bm.select_flush_mode()
-        bmesh.update_edit_mesh(ob.data)
+        enable_extension().bridge.vertex_groups.select_vertices(ob, mask)
         result = bpy.ops.dmorph.group_from_selection(kind=kind, name=name)
         bpy.ops.object.mode_set(mode='OBJECT')
     if result != {'FINISHED'}:

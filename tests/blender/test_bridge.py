@@ -142,6 +142,19 @@ def test_vertex_groups_round_trip(bridge):
         bridge.groups.write_weights(ob, "part.a", w[:3])
 
 
+def test_select_vertices_is_the_edit_mode_selection(bridge):
+    ob = bridge.mesh.new_mesh_object("Mixed", V, POLYGONS)   # made with everything selected
+    bpy.context.view_layer.objects.active = ob
+    mask = np.zeros(len(V), dtype=bool)
+    mask[[0, 1, 2, 3]] = True                                  # closes the first quad only
+    bridge.groups.select_vertices(ob, mask)
+    assert ob.mode == 'EDIT'
+    bm = bmesh.from_edit_mesh(ob.data)
+    assert [f.select for f in bm.faces] == [True, False, False, False]
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert bridge.groups.selected_vertices(ob).tolist() == [0, 1, 2, 3]
+
+
 def test_compat_fcurves_of_a_custom_property(bridge):
     ob = bridge.mesh.new_mesh_object("Anim", V, POLYGONS)
     assert bridge.compat.action_fcurves(ob) == []

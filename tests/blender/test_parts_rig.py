@@ -6,13 +6,13 @@ saved file that plays without the extension."""
 
 import importlib
 
-import bmesh
 import bpy
 from dmtest import RecordingLayout, bend, play_without_extension, tube
 import numpy as np
 import pytest
 
 from deformation_morph.bridge.mesh import evaluated_vertices
+from deformation_morph.bridge.vertex_groups import select_vertices
 from deformation_morph.core import collide, mesh, parts, primitives, regions
 from deformation_morph.core.deformation import matrices_to_models
 
@@ -36,14 +36,7 @@ def bent_tube(ext, degrees=120.0, z0=1.4, rho=0.4):
 def select(ob, mask):
     """Select the vertices in ``mask`` in Edit Mode, as a user would."""
     bpy.context.view_layer.objects.active = ob
-    if ob.mode != 'EDIT':
-        bpy.ops.object.mode_set(mode='EDIT')
-    bm = bmesh.from_edit_mesh(ob.data)
-    bm.verts.ensure_lookup_table()
-    for v in bm.verts:
-        v.select_set(bool(mask[v.index]))
-    bm.select_flush_mode()
-    bmesh.update_edit_mesh(ob.data)
+    select_vertices(ob, mask)
 
 
 def paint(ob, kind, name, mask):
