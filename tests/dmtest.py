@@ -257,6 +257,35 @@ def write_obj_unchecked(path, V, F):
                       for f in np.asarray(F).tolist())
 
 
+def made_dog(ext):
+    """The made dog (Blender object "Dog", quads) with its ears pricked and
+    the made cat as shape keys "Ears up" and "Cat", the ears as parts
+    ``part.ear_l``/``part.ear_r`` and their roots as ``blend.ear_root``.
+
+    Returns
+    -------
+    ob : bpy.types.Object
+    V, V_up, V_cat : (n, 3) float64 arrays
+    """
+    import numpy as np
+
+    prims = ext.core.primitives
+    V, Q = prims.creature_quads(prims.DOG, resolution=1)
+    V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
+    V_cat, _ = prims.creature_quads(prims.CAT, resolution=1)
+    ob = ext.bridge.mesh.new_mesh_object("Dog", V, Q)
+    keys, groups = ext.bridge.shape_keys, ext.bridge.vertex_groups
+    keys.ensure_basis(ob)
+    keys.write_key(ob, "Ears up", V_up)
+    keys.write_key(ob, "Cat", V_cat)
+    moved = np.linalg.norm(V_up - V, axis=1)
+    ears = moved > 0.25 * moved.max()
+    groups.write_weights(ob, "part.ear_l", (ears & (V[:, 1] > 0)) * 1.0)
+    groups.write_weights(ob, "part.ear_r", (ears & (V[:, 1] < 0)) * 1.0)
+    groups.write_weights(ob, "blend.ear_root", ((moved > 1e-9) & ~ears) * 1.0)
+    return ob, V, V_up, V_cat
+
+
 def libpng_depth_png(path, mm):
     """Write (h, w) uint16 millimetres as a 16-bit greyscale PNG through
     Blender's writer (libpng, with its row filters), as a sensor's tools

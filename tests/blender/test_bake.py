@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from deformation_morph.bridge.mesh import evaluated_vertices
-from dmtest import play_without_extension
+from dmtest import made_dog, play_without_extension
 
 FRAMES = range(1, 10)
 
@@ -17,26 +17,10 @@ FRAMES = range(1, 10)
 def dog(ext):
     """A dog with a pose-separated ear slider and a per-triangle "Cat" slider
     (4 samples each: ω = 0, 1/3, 2/3, 1), keyframed to move together."""
-    prims = ext.core.primitives
-    mesh_io = ext.bridge.mesh
-    keys = ext.bridge.shape_keys
-    groups = ext.bridge.vertex_groups
-    sliders = ext.services.sliders
-    V, Q = prims.creature_quads(prims.DOG, resolution=1)
-    V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
-    V_cat, _ = prims.creature_quads(prims.CAT, resolution=1)
-    ob = mesh_io.new_mesh_object("Dog", V, Q)
+    ob, V, _, V_cat = made_dog(ext)
     bpy.context.view_layer.objects.active = ob
-    keys.ensure_basis(ob)
-    keys.write_key(ob, "Ears up", V_up)
-    keys.write_key(ob, "Cat", V_cat)
-    moved = np.linalg.norm(V_up - V, axis=1)
-    ears = moved > 0.25 * moved.max()
-    groups.write_weights(ob, "part.ear_l", (ears & (V[:, 1] > 0)) * 1.0)
-    groups.write_weights(ob, "part.ear_r", (ears & (V[:, 1] < 0)) * 1.0)
-    groups.write_weights(ob, "blend.ear_root", ((moved > 1e-9) & ~ears) * 1.0)
     for name, key, mode in (("Ears", "Ears up", 'POSE'), ("Cat", "Cat", 'TRIANGLE')):
-        slider = sliders.add_slider(ob, name, model_key=key, mode=mode)
+        slider = ext.services.sliders.add_slider(ob, name, model_key=key, mode=mode)
         slider.samples = 4
     assert bpy.ops.dmorph.rig_build() == {'FINISHED'}, ob.dmorph.status
     # Frame 5: the ears at a sample (1/3), the cat at rest; frame 9: the ears

@@ -55,25 +55,10 @@ def _pixels(path):
 
 
 def _rigged_dog(ext):
-    prims = ext.core.primitives
-    mesh_io = ext.bridge.mesh
-    shape_keys = ext.bridge.shape_keys
-    groups = ext.bridge.vertex_groups
-    sliders = ext.services.sliders
-    rig = ext.services.rig
+    from dmtest import made_dog
 
-    V, Q = prims.creature_quads(prims.DOG, resolution=1)
-    V_up, _ = prims.creature_quads(prims.DOG, resolution=1, ear_angle=5.0)
-    V_cat, _ = prims.creature_quads(prims.CAT, resolution=1)
-    ob = mesh_io.new_mesh_object("Dog", V, Q)
-    shape_keys.ensure_basis(ob)
-    shape_keys.write_key(ob, "Ears up", V_up)
-    shape_keys.write_key(ob, "Cat", V_cat)
-    moved = np.linalg.norm(V_up - V, axis=1)
-    ears = moved > 0.25 * moved.max()
-    groups.write_weights(ob, "part.ear_l", (ears & (V[:, 1] > 0)) * 1.0)
-    groups.write_weights(ob, "part.ear_r", (ears & (V[:, 1] < 0)) * 1.0)
-    groups.write_weights(ob, "blend.ear_root", ((moved > 1e-9) & ~ears) * 1.0)
+    sliders, rig = ext.services.sliders, ext.services.rig
+    ob = made_dog(ext)[0]
     ears_slider = sliders.add_slider(ob, "Ears", model_key="Ears up", mode='POSE')
     ears_slider.samples = 4
     cat_slider = sliders.add_slider(ob, "Cat", model_key="Cat")

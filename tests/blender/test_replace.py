@@ -113,6 +113,16 @@ def _make_photo(images, gt_mask, path):
     return images.save_png(rgba, path)
 
 
+def _subject(ext, name):
+    """The posing subject as an armature ``name`` and its capsule body 'Body'
+    (not bound yet): (arm_ob, body, owner bone of each body vertex, bone
+    names, parents, body vertices)."""
+    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
+    arm_ob = ext.bridge.armature.new_armature(name, names, parents, heads, tails)
+    V, F, owner = pose_subject.capsule_body(heads, tails, radii)
+    return arm_ob, ext.bridge.mesh.new_mesh_object("Body", V, F), owner, names, parents, V
+
+
 @pytest.fixture
 def photo_size():
     return PHOTO_SIZE
@@ -133,10 +143,7 @@ def case(ext, tmp_path, photo_size, arm_transform):
     replace = ext.services.replace
     scene = bpy.context.scene
 
-    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
-    arm_ob = arm_io.new_armature("Character", names, parents, heads, tails)
-    V, F, _ = pose_subject.capsule_body(heads, tails, radii)
-    body = mesh_io.new_mesh_object("Body", V, F)
+    arm_ob, body = _subject(ext, "Character")[:2]
     if arm_transform is not None:
         location, degrees, scale = arm_transform
         for ob in (arm_ob, body):
@@ -229,12 +236,8 @@ def test_bind_uses_blender_automatic_weights_headless(case):
 
 def test_distance_weights_fallback_binds_and_deforms(ext):
     arm_io = ext.bridge.armature
-    mesh_io = ext.bridge.mesh
     vertex_groups = ext.bridge.vertex_groups
-    names, parents, heads, tails, radii = pose_subject.humanoid_skeleton(HEIGHT)
-    arm_ob = arm_io.new_armature("Rig", names, parents, heads, tails)
-    V, F, owner = pose_subject.capsule_body(heads, tails, radii)
-    body = mesh_io.new_mesh_object("Body", V, F)
+    arm_ob, body, owner, names, parents, V = _subject(ext, "Rig")
     assert arm_io.bind_mesh(body, arm_ob, 'DISTANCE') == 'DISTANCE'
     order = [b.name for b in arm_ob.data.bones]
     W = vertex_groups.read_group_weights(body, order)
