@@ -186,6 +186,22 @@ def play_without_extension(tmp_path, blend, object_name, frames):
     return report, vertices
 
 
+def assert_plays_without_extension(tmp_path, ob, frames, here):
+    """Save the file and play it in a fresh process without the extension
+    (scripts not allowed to run): every frame in ``frames`` evaluates to
+    ``here[frame]`` exactly."""
+    import bpy
+    import numpy as np
+
+    path = tmp_path / "played.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    child, there = play_without_extension(tmp_path, path, ob.name, frames)
+    assert not child["extension_enabled"] and not child["dmorph_registered"]
+    assert child["auto_exec"] is False
+    for frame in frames:
+        assert np.array_equal(there[frame], np.asarray(here[frame], dtype=np.float32)), frame
+
+
 def tube(n_around=24, n_along=65, radius=0.2, length=3.2):
     """Open tube along z, (V, F): the limb of the rotation-aware tests."""
     import numpy as np

@@ -7,7 +7,7 @@ saved file that plays without the extension."""
 import importlib
 
 import bpy
-from dmtest import RecordingLayout, bend, play_without_extension, tube
+from dmtest import RecordingLayout, assert_plays_without_extension, bend, tube
 import numpy as np
 import pytest
 
@@ -525,13 +525,7 @@ def test_saved_sampled_rig_plays_without_the_extension(ext, tmp_path):
         scene.frame_set(frame)
         here[frame] = evaluated_vertices(ob).astype(np.float32)
     assert np.abs(here[40] - here[1]).max() > 0.5
-    path = tmp_path / "parts_rig.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    child, there = play_without_extension(tmp_path, path, "Arm", FRAMES)
-    assert not child["extension_enabled"] and not child["dmorph_registered"]
-    assert child["auto_exec"] is False
-    for frame in FRAMES:
-        assert np.array_equal(there[frame], here[frame]), frame
+    assert_plays_without_extension(tmp_path, ob, FRAMES, here)
 
 
 # ---------------------------------------------------------------- the demo's creatures

@@ -359,11 +359,15 @@ def test_composite_keeps_the_photo_where_the_render_is_empty(case, tmp_path):
     assert np.abs(composite[inside, :3] - photo[inside, :3]).mean() > 0.1
 
 
-@pytest.mark.parametrize("given_scale", [False, True], ids=["smallest-scale", "given-scale"])
-def test_noisy_marks_stay_close(case, given_scale):
-    """Marks moved by noise of 1% of the height (RMS length of the 2D error per joint),
-    the mark tolerance set to twice that; the scale the likeliest or the true one, then
-    the whole skeleton refined (core.pose.refine)."""
+def _noisy_marks(case, given_scale):
+    """Marks moved by 2D noise of 1% of the height (RMS per joint), the true depth
+    signs, the mark tolerance twice the noise and, if ``given_scale``, the true scale.
+
+    Returns
+    -------
+    noise : (J, 2) float array, pixels
+    height_px : float
+    """
     rng = np.random.default_rng(7)
     px_per_metre = max(PHOTO_SIZE) / PHOTO_ORTHO
     height_px = HEIGHT * px_per_metre
@@ -376,6 +380,15 @@ def test_noisy_marks_stay_close(case, given_scale):
         frame = case["replace"].image_frame(case["image"])
         settings.use_scale = True
         settings.scale = px_per_metre * frame.extent[0] / frame.pixels[0]
+    return noise, height_px
+
+
+@pytest.mark.parametrize("given_scale", [False, True], ids=["smallest-scale", "given-scale"])
+def test_noisy_marks_stay_close(case, given_scale):
+    """Marks moved by noise of 1% of the height (RMS length of the 2D error per joint),
+    the mark tolerance set to twice that; the scale the likeliest or the true one, then
+    the whole skeleton refined (core.pose.refine)."""
+    noise, height_px = _noisy_marks(case, given_scale)
     _run_operator(case, case["tmp"] / "noisy.png")
     err = _joint_error(case)
     iou = _iou(case)
@@ -397,17 +410,7 @@ def test_noisy_marks_against_an_oracle(case, monkeypatch):
     error mean 2.83% of the height, IoU 0.891. So at 1% noise neither the 1% joint
     error nor IoU 0.95 is in the marks: the fit that best explains them is that far
     from the truth, and only a prior on poses could do better."""
-    rng = np.random.default_rng(7)
-    px_per_metre = max(PHOTO_SIZE) / PHOTO_ORTHO
-    height_px = HEIGHT * px_per_metre
-    noise = rng.normal(scale=0.01 * height_px / math.sqrt(2), size=case["truth_px"].shape)
-    _place_marks(case, case["truth_px"] + noise)
-    _set_true_signs(case)
-    settings = case["arm"].dmorph_replace
-    settings.tolerance = 2 * 0.01 * height_px
-    frame = case["replace"].image_frame(case["image"])
-    settings.use_scale = True
-    settings.scale = px_per_metre * frame.extent[0] / frame.pixels[0]
+    _noisy_marks(case, given_scale=True)
     _run_operator(case, case["tmp"] / "ours.png")
     ours_err, ours_iou = _joint_error(case), _iou(case)
 

@@ -8,7 +8,7 @@ auto-run off must evaluate exactly the mesh the building process evaluated.
 
 import bpy
 import numpy as np
-from dmtest import play_without_extension
+from dmtest import assert_plays_without_extension
 from deformation_morph.bridge.mesh import evaluated_vertices
 
 FRAMES = (1, 12, 24, 37, 48)
@@ -41,10 +41,4 @@ def test_saved_rig_plays_in_a_fresh_process_without_the_extension(ext, tmp_path)
     assert np.abs(here[1] - here[48]).max() > 0.1
     assert np.abs(here[24] - here[1]).max() > 0.01
 
-    path = tmp_path / "rig.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(path))
-    child, there = play_without_extension(tmp_path, path, "Template", FRAMES)
-    assert not child["extension_enabled"] and not child["dmorph_registered"]
-    assert child["auto_exec"] is False
-    for frame in FRAMES:
-        assert np.array_equal(there[frame], here[frame]), frame
+    assert_plays_without_extension(tmp_path, ob, FRAMES, here)
