@@ -56,6 +56,10 @@ conjugates every gradient by the rotation of the markers' similarity.
 Everything here is numpy and scipy. A :class:`TransferSetup` pickles
 without its factor, which is rebuilt when first needed (a worker that
 receives it pays one factorisation, no correspondence).
+
+Length: the pairing, the set-up and the two per-pose answers (the transfer
+and the displacement copy it is measured against) share the pairs, the
+reduced terms and the pieces; kept together so one set-up carries them.
 """
 
 import time
