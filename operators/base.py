@@ -10,6 +10,8 @@ An operator subclasses :class:`DmorphOperator` and writes ``run(context)``
 ``execute`` is the base's.
 """
 
+import bpy
+
 from ..bridge.context import active_template
 from ..core.errors import InputError
 
@@ -28,8 +30,14 @@ class DmorphOperator:
     status_owner = None
 
     def execute(self, context):
+        return self.guarded(context, self.run, context)
+
+    def guarded(self, context, step, *args):
+        """``step(*args)``, an :class:`InputError` refused: the one place
+        the operators catch it (``execute`` here, ``invoke`` and ``modal``
+        in :class:`ModalProgress`)."""
         try:
-            return self.run(context)
+            return step(*args)
         except InputError as error:
             return self.refuse(context, error)
 
@@ -87,11 +95,31 @@ class ModalProgress:
     that wakes its ``modal()``, the window manager's progress bar and a
     status-bar line, started together and always taken down together.
 
-    ``_begin_modal`` in ``invoke``; ``_cleanup`` on every way out of
-    ``modal`` and in ``cancel`` (safe to call twice).
+    The operator writes ``start(context)`` (check, start the work, end with
+    ``_begin_modal``) and ``step(context, event)`` (one tick); ``invoke``
+    and ``modal`` are the mixin's. Headless Blender has no event loop, so
+    there ``invoke`` runs ``execute`` to the end. ``_cleanup`` runs on every
+    way out of ``modal`` and in ``cancel`` (safe to call twice).
     """
 
     _timer = None
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        return self.guarded(context, self.start, context)
+
+    def modal(self, context, event):
+        result = self.guarded(context, self.step, context, event)
+        if not result & {'RUNNING_MODAL', 'PASS_THROUGH'}:
+            self._cleanup(context)
+        return result
+
+    def start(self, context):
+        raise NotImplementedError
+
+    def step(self, context, event):
+        raise NotImplementedError
 
     def _begin_modal(self, context, total, interval):
         """Progress bar over ``0..total``, a timer every ``interval`` seconds,

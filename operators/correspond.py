@@ -82,16 +82,10 @@ class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
             wm.progress_end()
         return self._finish(context, job, result)
 
-    def invoke(self, context, event):
-        from ..core.errors import InputError
+    def start(self, context):
         from ..services import correspond
 
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        try:
-            job = self._prepare(context)
-        except InputError as error:
-            return self.refuse(context, error)
+        job = self._prepare(context)
         self._worker = correspond.BackgroundRun(job)
         result = self._begin_modal(context, 100, 0.1)
         self._worker.thread.start()
@@ -107,8 +101,7 @@ class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
             f"{100 * worker.fraction:.0f}%, {state} (Esc to cancel)")
         context.window_manager.progress_update(int(100 * worker.fraction))
 
-    def modal(self, context, event):
-        from ..core.errors import InputError
+    def step(self, context, event):
         from ..services import correspond
 
         worker = self._worker
@@ -127,10 +120,7 @@ class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
             return self._cancelled(worker.job)
         if worker.error is not None:
             return self.refuse(context, worker.error)
-        try:
-            return self._finish(context, worker.job, worker.result)
-        except InputError as error:
-            return self.refuse(context, error)
+        return self._finish(context, worker.job, worker.result)
 
     def cancel(self, context):
         # Blender ends the operator (file load, window closed): stop the worker.

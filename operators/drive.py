@@ -10,7 +10,6 @@ nothing. Headless (no events) and from scripts, ``execute()`` runs to the end.
 import bpy
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
-from ..core.errors import InputError
 from .base import DmorphOperator, ModalProgress
 
 __all__ = ["DMORPH_OT_drive_depth"]
@@ -87,12 +86,10 @@ class DMORPH_OT_drive_depth(ModalProgress, DmorphOperator, bpy.types.Operator):
             self._after_browser = True
             context.window_manager.fileselect_add(self)
             return {'RUNNING_MODAL'}
-        if bpy.app.background or context.window is None:
-            return self.execute(context)
-        try:
-            self._run = self._start(context)
-        except InputError as error:
-            return self.refuse(context, error)
+        return super().invoke(context, event)
+
+    def start(self, context):
+        self._run = self._start(context)
         # One frame per tick: the handler returns between frames, so the
         # window redraws and an Esc is seen before the next one.
         result = self._begin_modal(context, max(self._run.total, 1), 0.05)
@@ -106,26 +103,21 @@ class DMORPH_OT_drive_depth(ModalProgress, DmorphOperator, bpy.types.Operator):
             f"(Esc cancels before the next frame, nothing written)")
         context.window_manager.progress_update(len(run.poses))
 
-    def modal(self, context, event):
+    def step(self, context, event):
         run = self._run
         if event.type == 'ESC' and event.value == 'PRESS':
-            self._cleanup(context)
             self.report({'WARNING'}, f"cancelled after {len(run.poses)} of {run.total} frames: "
                                      f"nothing keyed on '{run.armature_name}'")
             return {'CANCELLED'}
         if event.type != 'TIMER':
             return {'PASS_THROUGH'}
-        try:
-            if not run.finished:
-                run.step()
-                self._status(context)
-                return {'RUNNING_MODAL'}
-            self._cleanup(context)
-            run.write()
-            return self._finish(context, run)
-        except InputError as error:
-            self._cleanup(context)
-            return self.refuse(context, error)
+        if not run.finished:
+            run.step()
+            self._status(context)
+            return {'RUNNING_MODAL'}
+        self._cleanup(context)
+        run.write()
+        return self._finish(context, run)
 
     def cancel(self, context):
         # Blender ends the operator (file load, window closed): drop the run, write nothing.

@@ -255,7 +255,8 @@ def modal_stand_in(cls, **state):
     reports = []
     fake = types.SimpleNamespace(
         _timer=None, report=lambda kind, text: reports.append((kind, text)), **state)
-    for name in ("_status", "_cleanup", "_finish", "_cancelled", "_set_status", "done", "refuse"):
+    for name in ("_status", "_cleanup", "_finish", "_cancelled", "_set_status", "done", "refuse",
+                 "guarded", "step"):
         if hasattr(cls, name):
             setattr(fake, name, functools.partial(getattr(cls, name), fake))
     fake.status_owner = getattr(cls, "status_owner", None)
