@@ -285,12 +285,7 @@ def build_scene(args):
 
     with bpy.context.temp_override(object=cat, active_object=cat):
         bpy.ops.dmorph.slider_add(name="Horse", model_key="Horse")
-        start = time.perf_counter()
-        result = bpy.ops.dmorph.rig_build()
-        rig_seconds = time.perf_counter() - start
-    if result != {'FINISHED'}:
-        raise SystemExit(f"building the rig on '{cat.name}' failed: {cat.dmorph.status}")
-    print(f"rig built in {rig_seconds:.2f} s: {cat.dmorph.status}")
+    _rig(bpy, cat)
     slider = cat.dmorph.sliders[0]
     prop = slider.prop_name
 

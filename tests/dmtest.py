@@ -274,6 +274,20 @@ def write_obj_unchecked(path, V, F):
                       for f in np.asarray(F).tolist())
 
 
+def key_values(ob, keyframes, scene=None):
+    """Keyframe custom properties of ``ob`` (the sliders' ``dm_<name>``):
+    ``keyframes`` maps a property to its ``(frame, value)`` pairs. With
+    ``scene``, its frame range becomes the keyframes' span."""
+    frames = []
+    for prop, pairs in keyframes.items():
+        for frame, value in pairs:
+            ob[prop] = value
+            ob.keyframe_insert(f'["{prop}"]', frame=frame)
+            frames.append(frame)
+    if scene is not None:
+        scene.frame_start, scene.frame_end = min(frames), max(frames)
+
+
 def made_dog(ext):
     """The made dog (Blender object "Dog", quads) with its ears pricked and
     the made cat as shape keys "Ears up" and "Cat", the ears as parts

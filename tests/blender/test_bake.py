@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from deformation_morph.bridge.mesh import evaluated_vertices
-from dmtest import made_dog, play_without_extension
+from dmtest import key_values, made_dog, play_without_extension
 
 FRAMES = range(1, 10)
 
@@ -25,13 +25,8 @@ def dog(ext):
     assert bpy.ops.dmorph.rig_build() == {'FINISHED'}, ob.dmorph.status
     # Frame 5: the ears at a sample (1/3), the cat at rest; frame 9: the ears
     # at 1 and the cat half-way (between samples); in between both move.
-    for prop, keyframes in (("dm_Ears", ((1, 0.0), (5, 1 / 3), (9, 1.0))),
-                            ("dm_Cat", ((1, 0.0), (5, 0.0), (9, 0.5)))):
-        for frame, value in keyframes:
-            ob[prop] = value
-            ob.keyframe_insert(f'["{prop}"]', frame=frame)
-    scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 1, 9
+    key_values(ob, {"dm_Ears": ((1, 0.0), (5, 1 / 3), (9, 1.0)),
+                    "dm_Cat": ((1, 0.0), (5, 0.0), (9, 0.5))}, bpy.context.scene)
     return ob, V, V_cat
 
 

@@ -7,7 +7,7 @@ saved file that plays without the extension."""
 import importlib
 
 import bpy
-from dmtest import RecordingLayout, assert_plays_without_extension, bend, tube
+from dmtest import RecordingLayout, assert_plays_without_extension, bend, key_values, tube
 import numpy as np
 import pytest
 
@@ -347,13 +347,20 @@ def ear_into_head(depth=0.15):
     return V0, V1, F, ear, len(Fh)
 
 
-def test_refinement_pushes_the_ear_out_in_every_sample(ext):
-    V0, V1, F, ear, n_head_faces = ear_into_head()
+def sunk_ear_head(ext, depth=0.15):
+    """:func:`ear_into_head` as the object "Head": the sunk ear its key
+    "Sunk", the ear and the head its parts ``part.ear``, ``part.head``."""
+    V0, V1, F, ear, n_head_faces = ear_into_head(depth)
     ob = ext.bridge.mesh.new_mesh_object("Head", V0, F)
     ext.bridge.shape_keys.ensure_basis(ob)
     ext.bridge.shape_keys.write_key(ob, "Sunk", V1)
     paint(ob, 'PART', "ear", ear)
     paint(ob, 'PART', "head", ~ear)
+    return ob, V0, F, ear, n_head_faces
+
+
+def test_refinement_pushes_the_ear_out_in_every_sample(ext):
+    ob, V0, F, ear, n_head_faces = sunk_ear_head(ext)
     plain = ext.services.sliders.add_slider(ob, "Plain", model_key="Sunk")
     refined = ext.services.sliders.add_slider(ob, "Refined", model_key="Sunk")
     refined.refine, refined.samples = True, 3
@@ -380,20 +387,13 @@ def test_refinement_pushes_the_ear_out_in_every_sample(ext):
 def test_a_refinement_that_stops_short_is_reported_by_the_rig_and_the_bake(ext, tmp_path):
     """One iteration cannot push a deeply sunk ear out: Build Rig says so, and
     so does the bake of the same slider (which once dropped the warning)."""
-    V0, V1, F, ear, _ = ear_into_head(depth=0.4)
-    ob = ext.bridge.mesh.new_mesh_object("Head", V0, F)
-    ext.bridge.shape_keys.ensure_basis(ob)
-    ext.bridge.shape_keys.write_key(ob, "Sunk", V1)
-    paint(ob, 'PART', "ear", ear)
-    paint(ob, 'PART', "head", ~ear)
+    ob = sunk_ear_head(ext, depth=0.4)[0]
     slider = ext.services.sliders.add_slider(ob, "Refined", model_key="Sunk")
     slider.refine, slider.samples, slider.refine_iterations = True, 3, 1
     slider.refine_moving, slider.refine_obstacle = "part.ear", "part.head"
     stuck = "still have vertices inside 'part.head' after 1 iterations"
     assert any(stuck in w for w in ext.services.rig.build_rig(ob).warnings)
-    for frame, value in ((1, 0.0), (3, 1.0)):
-        ob[slider.prop_name] = value
-        ob.keyframe_insert(f'["{slider.prop_name}"]', frame=frame)
+    key_values(ob, {slider.prop_name: ((1, 0.0), (3, 1.0))})
     baked = ext.services.bake.bake_point_cache(ob, str(tmp_path / "head.pc2"), 1, 3)
     assert any(stuck in w for w in baked.warnings), baked.warnings
     bpy.context.view_layer.objects.active = ob
@@ -514,12 +514,8 @@ def test_saved_sampled_rig_plays_without_the_extension(ext, tmp_path):
     size = ext.services.sliders.add_slider(ob, "Size", kind='SIZE')
     size.part = "part.end"
     ext.services.rig.build_rig(ob)
-    for frame, pose, grow in ((1, 0.0, 0.0), (40, 1.0, 1.0)):
-        ob["dm_Pose"], ob["dm_Size"] = pose, grow
-        ob.keyframe_insert('["dm_Pose"]', frame=frame)
-        ob.keyframe_insert('["dm_Size"]', frame=frame)
     scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 1, 40
+    key_values(ob, {"dm_Pose": ((1, 0.0), (40, 1.0)), "dm_Size": ((1, 0.0), (40, 1.0))}, scene)
     here = {}
     for frame in FRAMES:
         scene.frame_set(frame)

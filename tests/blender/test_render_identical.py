@@ -55,7 +55,7 @@ def _pixels(path):
 
 
 def _rigged_dog(ext):
-    from dmtest import made_dog
+    from dmtest import key_values, made_dog
 
     sliders, rig = ext.services.sliders, ext.services.rig
     ob = made_dog(ext)[0]
@@ -64,11 +64,8 @@ def _rigged_dog(ext):
     cat_slider = sliders.add_slider(ob, "Cat", model_key="Cat")
     result = rig.build_rig(ob)
     assert any("@" in k for k in result.keys) and "dmorph:Cat" in result.keys
-    for prop, values in ((ears_slider.prop_name, (0.0, 1.0)),
-                         (cat_slider.prop_name, (1.0, 0.2))):
-        for frame, value in zip((1, 5), values):
-            ob[prop] = value
-            ob.keyframe_insert(f'["{prop}"]', frame=frame)
+    key_values(ob, {ears_slider.prop_name: ((1, 0.0), (5, 1.0)),
+                    cat_slider.prop_name: ((1, 1.0), (5, 0.2))})
     return ob
 
 

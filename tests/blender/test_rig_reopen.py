@@ -8,7 +8,7 @@ auto-run off must evaluate exactly the mesh the building process evaluated.
 
 import bpy
 import numpy as np
-from dmtest import assert_plays_without_extension
+from dmtest import assert_plays_without_extension, key_values
 from deformation_morph.bridge.mesh import evaluated_vertices
 
 FRAMES = (1, 12, 24, 37, 48)
@@ -30,12 +30,8 @@ def test_saved_rig_plays_in_a_fresh_process_without_the_extension(ext, tmp_path)
     lean.field, lean.axis, lean.ramp_low, lean.ramp_high = 'AXIS', 'Z', 0.2, 0.8
     bpy.ops.dmorph.rig_build()
 
-    for frame, stretch, lean_value in ((1, 0.0, 1.0), (48, 1.0, 0.0)):
-        ob["dm_Stretch"], ob["dm_Lean"] = stretch, lean_value
-        ob.keyframe_insert('["dm_Stretch"]', frame=frame)
-        ob.keyframe_insert('["dm_Lean"]', frame=frame)
-    scene = bpy.context.scene
-    scene.frame_start, scene.frame_end = 1, 48
+    key_values(ob, {"dm_Stretch": ((1, 0.0), (48, 1.0)), "dm_Lean": ((1, 1.0), (48, 0.0))},
+               bpy.context.scene)
     here = {frame: evaluated_vertices(ob, frame) for frame in FRAMES}
     # The frames differ, so equal results cannot come from a rig that does nothing.
     assert np.abs(here[1] - here[48]).max() > 0.1

@@ -3,7 +3,6 @@
 per-target markers, the worst exit code, a progress line."""
 
 import json
-import sys
 
 import numpy as np
 import pytest

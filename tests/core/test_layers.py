@@ -8,7 +8,6 @@ Read from the source alone (ast), so it needs no Blender and cannot be
 fooled by what happens to be imported already."""
 
 import ast
-import pathlib
 
 from dmtest import REPO
 
