@@ -276,10 +276,10 @@ def run(job, progress=None, cancel=None):
     -------
     core.correspond.Correspondence
     """
+    options = job.options.core_options()
     return core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
                            job.markers, progress=progress, cancel=cancel,
-                           name=job.template.name, target_name=job.target.name,
-                           **job.options.core_options())
+                           name=job.template.name, target_name=job.target.name, **options)
 
 
 def unified_vertices(result, frame):
