@@ -7,6 +7,9 @@ modules are imported inside register(), so ``core`` stays importable from
 any Python without Blender.
 """
 
+import atexit
+import sys
+
 # Registration order: the settings before the operators and panels that use them.
 _MODULE_NAMES = ("properties", "operators", "panels", "commands")
 _registered = []
@@ -26,9 +29,13 @@ def register():
             for cls in module.classes:
                 bpy.utils.register_class(cls)
         _registered.append(module)
+    atexit.register(_at_exit)
 
 
 def unregister():
+    atexit.unregister(_at_exit)
+    if not _registered:
+        return
     import bpy
 
     for module in reversed(_registered):
@@ -38,3 +45,23 @@ def unregister():
             for cls in reversed(module.classes):
                 bpy.utils.unregister_class(cls)
     _registered.clear()
+
+
+def _at_exit():
+    """Unregister, and let go of ``bpy``, when Python exits with the add-on on.
+
+    Blender 4.2 as a Python module (the venv's ``bpy``, ``./dmorph``) shuts
+    Blender down only when the ``bpy`` module object is freed. Blender keeps
+    the registered classes and their property callbacks, and so the globals
+    of the modules that define them; a ``bpy`` bound there can outlive
+    Python's clean-up, and then Blender's own destructors run after Python
+    is gone and the process dies with SIGSEGV after a run that went well.
+    Whether it does hangs on the order modules happen to be freed in, so the
+    names are dropped here. In Blender itself the add-ons are disabled
+    before Python ends, and :func:`unregister` has taken this hook away.
+    """
+    unregister()
+    prefix = __package__ + "."
+    for name, module in list(sys.modules.items()):
+        if (name == __package__ or name.startswith(prefix)) and module is not None:
+            vars(module).pop("bpy", None)
