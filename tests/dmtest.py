@@ -332,5 +332,9 @@ def libpng_depth_png(path, mm):
     image.pixels.foreach_set(rgba.ravel())
     settings = bpy.context.scene.render.image_settings
     settings.file_format, settings.color_depth, settings.color_mode = 'PNG', '16', 'BW'
+    # save_render puts pixels through a view transform; 4.2 does it even to
+    # data images (AgX by default), so the millimetres are asked for raw.
+    settings.color_management = 'OVERRIDE'
+    settings.view_settings.view_transform = 'Raw'
     image.save_render(str(path), scene=bpy.context.scene)
     bpy.data.images.remove(image)
