@@ -11,6 +11,16 @@ Six equations fix six of its nine entries; the rest come either from
 * the paper's smoothness regularisation over adjacent triangles, a sparse
   least-squares problem solved for the whole mesh or per part
   (:func:`smooth_matrices`).
+
+Thin template triangles (zero area, a T-junction's fill, a needle: see
+:func:`thin_triangles`) have no frame that can be inverted to any use: the
+inverse of a frame of height h grows like 1/h, so a needle that a model
+opens into a proper triangle gets a matrix of size edge/h (1e7 for a 1e-7
+needle), which swamps a smooth solve, a blend or an analysis. Their
+matrices are the mean of their neighbours' instead (the matrix of the
+surface around them), and the reconstruction does not read their edges
+(:func:`core.reconstruct.Reconstructor`, ``face_weights``), so a model at
+weight one still comes back exactly.
 """
 
 import numpy as np
@@ -21,6 +31,9 @@ from .solve import factorize
 
 __all__ = [
     "edge_matrices",
+    "thin_triangles",
+    "cluster_neighbours",
+    "neighbour_mean",
     "normal_frames",
     "invert_frames",
     "normal_frame_matrices",
@@ -45,6 +58,106 @@ def edge_matrices(V, F):
     V = np.asarray(V, dtype=np.float64)
     v1 = V[F[:, 0]]
     return np.stack([V[F[:, 1]] - v1, V[F[:, 2]] - v1], axis=2)
+
+
+def thin_triangles(V, F, ratio=1e-4):
+    """Triangles too thin for a frame of their own.
+
+    A triangle is thin when the smaller singular value of its edge matrix is
+    below ``ratio`` times the larger: its height is below about ``ratio``
+    times its longest edge (zero area with distinct corners, a needle, a
+    sliver) or two corners coincide. The measure does not change with the
+    mesh's size.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    ratio : float
+        The default 1e-4 is far below what real meshes have (the smallest
+        among SCAPE, TOSCA and Sumner's horse and camel, decimated or not, is
+        3e-3) and far above where a frame starts to spoil a fit (1e-5,
+        measured on a made T-junction in the correspondence).
+
+    Returns
+    -------
+    (m,) bool array
+    """
+    E = edge_matrices(V, F)
+    gram = np.einsum("mki,mkj->mij", E, E)
+    a, b, c = gram[:, 0, 0], gram[:, 0, 1], gram[:, 1, 1]
+    largest = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    # sigma_min / sigma_max = |e1 x e2| / sigma_max^2, computed without the
+    # cancellation of sigma_min^2 = (a + c) / 2 - sqrt(...).
+    cross = np.linalg.norm(np.cross(E[:, :, 0], E[:, :, 1]), axis=1)
+    return ~(cross > ratio * largest)
+
+
+def neighbour_mean(values, F, which, pairs=None):
+    """Replace ``values`` of the triangles ``which`` by the mean over the
+    nearest other triangles across edges.
+
+    Each connected cluster of ``which`` triangles (across edges) takes the
+    mean of the triangles around it; a cluster with none around it (a piece
+    made only of such triangles) keeps its values.
+
+    Parameters
+    ----------
+    values : (m, ...) float array
+    F : (m, 3) int array
+    which : (m,) bool array
+    pairs : (p, 2) int array, optional
+        :func:`core.mesh.face_adjacency` of ``F``.
+
+    Returns
+    -------
+    (m, ...) float64 array
+        A copy.
+    """
+    out = np.array(values, dtype=np.float64)
+    if not np.any(which):
+        return out
+    cluster, donor = cluster_neighbours(F, which, pairs)
+    count = np.bincount(donor[:, 0], minlength=cluster.max() + 1)
+    flat = out.reshape(len(out), -1)
+    sums = np.zeros((len(count), flat.shape[1]))
+    np.add.at(sums, donor[:, 0], flat[donor[:, 1]])
+    mine = np.flatnonzero(which)
+    has = count[cluster[mine]] > 0
+    flat[mine[has]] = sums[cluster[mine[has]]] / count[cluster[mine[has]], None]
+    return out
+
+
+def cluster_neighbours(F, which, pairs=None):
+    """Clusters of the ``which`` triangles and the other triangles around each.
+
+    The parameters are :func:`neighbour_mean`'s.
+
+    Returns
+    -------
+    cluster : (m,) int array
+        Cluster of each ``which`` triangle (-1 for the others).
+    donor : (d, 2) int array
+        Rows (cluster, triangle): each triangle that is not in ``which`` and
+        shares an edge with the cluster, once.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    if pairs is None:
+        pairs = face_adjacency(F)
+    m = len(F)
+    inside = which[pairs[:, 0]] & which[pairs[:, 1]]
+    graph = sp.coo_matrix((np.ones(inside.sum()), (pairs[inside, 0], pairs[inside, 1])),
+                          shape=(m, m))
+    _, label = connected_components(graph, directed=False)
+    cluster = np.full(m, -1)
+    mine = np.flatnonzero(which)
+    _, cluster[mine] = np.unique(label[mine], return_inverse=True)
+    edge = which[pairs[:, 0]] ^ which[pairs[:, 1]]
+    inner = np.where(which[pairs[edge, 0]], pairs[edge, 0], pairs[edge, 1])
+    outer = np.where(which[pairs[edge, 0]], pairs[edge, 1], pairs[edge, 0])
+    donor = np.unique(np.column_stack([cluster[inner], outer]), axis=0)
+    return cluster, donor.reshape(-1, 2)
 
 
 def normal_frames(V, F):
@@ -112,9 +225,11 @@ def normal_frame_matrices(V_source, V_target, F):
     -------
     Q : (m, 3, 3) float64 array
         ``Q[k] @ edge_matrices(V_source, F)[k] == edge_matrices(V_target, F)[k]``
-        exactly for non-degenerate source triangles; finite always.
+        exactly for source triangles that are not thin (:func:`thin_triangles`);
+        a thin one gets the mean of its neighbours' (module notes).
     """
-    return normal_frames(V_target, F) @ invert_frames(normal_frames(V_source, F))
+    Q = normal_frames(V_target, F) @ invert_frames(normal_frames(V_source, F))
+    return neighbour_mean(Q, F, thin_triangles(V_source, F))
 
 
 def _face_laplacian(pairs, m, weights=None):
@@ -180,6 +295,8 @@ def smooth_matrices(V_source, V_target, F, w_s=1.0, face_parts=None, pairs=None,
     blocks = sp.coo_matrix((M.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, 3 * m))
     A = blocks + w_s * sp.kron(_face_laplacian(pairs, m), sp.identity(3)) \
         + anchor_weight * sp.identity(3 * m)
+    # The anchor is bounded on thin triangles too: there it is their
+    # neighbours' closed form (module notes).
     Q0 = normal_frame_matrices(V_source, V_target, F)
     # RHS for row r at block k: E_k Ê_k[r, :]^T / s² + anchor * Q0_k[r, :]^T.
     rhs = np.einsum("kcj,krj->kcr", E, Et) / scale2 + anchor_weight * Q0.transpose(0, 2, 1)
@@ -241,7 +358,9 @@ def matrices_to_models(V_source, models, F, method="normal", **kwargs):
     unique = models[np.unique(which, return_index=True)[1]]
     if method == "normal":
         source_inverse = invert_frames(normal_frames(V_source, F))
-        Q = np.stack([normal_frames(M, F) @ source_inverse for M in unique])
+        thin = thin_triangles(V_source, F)
+        Q = np.stack([neighbour_mean(normal_frames(M, F) @ source_inverse, F, thin)
+                      for M in unique])
     else:
         Q = np.stack([deformation_matrices(V_source, M, F, method, **kwargs) for M in unique])
     return Q[which]

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from .blend import blend_matrices, normalization
 from .checks import OptionError, require_finite
 from .deformation import edge_matrices, matrices_to_models
-from .reconstruct import reconstructor_for
+from .reconstruct import edge_weights, reconstructor_for
 
 __all__ = ["vertex_weights_from_faces", "checked_method_options", "morph", "slider_deltas"]
 
@@ -195,8 +195,8 @@ def morph(V_template, F, models, weights, method="normal", normalize=False, up="
         # Overflow is refused before the solve: NaN has no place in a factorisation.
         _require_finite_result(Q_blend.reshape(m, 9), W, "morph", "blended matrices")
         _require_finite_result(reference, W, "morph")
-        X = _solve_about_centre(reconstructor_for(F, n, backend), Q_blend @ edge_matrices(T, F),
-                                reference, hold)
+        X = _solve_about_centre(reconstructor_for(F, n, backend, edge_weights(T, F)),
+                                Q_blend @ edge_matrices(T, F), reference, hold)
     _require_finite_result(X, W, "morph")
     return frame.invert(X) if normalize else X
 
@@ -239,5 +239,6 @@ def slider_deltas(V_template, F, models, face_omegas, method="normal", hold="cen
         reference = Wv[:, :, None] * (models - V_template)
         _require_finite_result(edges.reshape(-1, 6), W, "slider offsets", "target triangles")
         _require_finite_result(reference, W, "slider offsets")
-        deltas = _solve_about_centre(reconstructor_for(F, n, backend), edges, reference, hold)
+        deltas = _solve_about_centre(
+            reconstructor_for(F, n, backend, edge_weights(V_template, F)), edges, reference, hold)
     return _require_finite_result(deltas, W, "slider offsets")

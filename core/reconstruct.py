@@ -10,6 +10,11 @@ and reused for any number of right-hand sides. The pinned solution is then
 shifted per component so its centroid (or its anchor vertex) sits where a
 reference shape puts it: the shift is exact, since the solutions differ only
 by that translation.
+
+Triangles may be weighted (``face_weights``); a weight of zero leaves a
+triangle's edges out, which is what thin template triangles need (no
+matrix maps their edges onto a model's: :mod:`core.deformation`). A vertex
+left in no weighted triangle is copied from the reference, as a loose one.
 """
 
 import hashlib
@@ -18,10 +23,12 @@ from collections import OrderedDict
 import numpy as np
 import scipy.sparse as sp
 
+from .deformation import thin_triangles
 from .mesh import vertex_components, used_vertices
 from .solve import factorize
 
-__all__ = ["edge_operator", "Reconstructor", "reconstructor_for", "clear_cache", "reconstruct"]
+__all__ = ["edge_operator", "Reconstructor", "reconstructor_for", "clear_cache", "edge_weights",
+           "reconstruct"]
 
 
 def edge_operator(F, n_vertices):
@@ -56,6 +63,9 @@ class Reconstructor:
         Vertex count, which may include loose vertices (in no triangle).
     backend : str, optional
         Solver back-end, see :mod:`core.solve`.
+    face_weights : (m,) float array, optional
+        Weight (>= 0) of each triangle's two edge equations; 1 by default, 0
+        leaves a triangle out (see :func:`edge_weights`).
 
     Attributes
     ----------
@@ -65,13 +75,21 @@ class Reconstructor:
         The pinned vertex of each component (its lowest index).
     """
 
-    def __init__(self, F, n_vertices, backend=None):
+    def __init__(self, F, n_vertices, backend=None, face_weights=None):
         F = np.asarray(F, dtype=np.int64)
         self.F = F
         self.n = int(n_vertices)
+        m = len(F)
+        w = np.ones(m) if face_weights is None else np.asarray(face_weights, dtype=np.float64)
+        if w.shape != (m,) or not np.all(np.isfinite(w) & (w >= 0)):
+            raise ValueError(f"face weights must be {m} finite numbers of 0 or more")
+        self.face_weights = w
         self.D = edge_operator(F, self.n)
-        used = used_vertices(F, self.n)
-        _, labels = vertex_components(F, self.n)
+        # Components and loose vertices of the weighted triangles: a vertex
+        # only in left-out triangles is loose.
+        weighted = F[w > 0]
+        used = used_vertices(weighted, self.n)
+        _, labels = vertex_components(weighted, self.n)
         # Renumber components of used vertices 0..c-1; loose vertices get -1.
         uniq, first = np.unique(labels[used], return_index=True)
         remap = np.full(labels.max() + 1, -1)
@@ -86,44 +104,58 @@ class Reconstructor:
         # Pinned vertices (anchors, loose vertices) keep their rows with a unit
         # diagonal and zero right-hand side instead of being cut out: the system
         # stays n x n, so its solution is the whole mesh with no gather/scatter.
-        keep = sp.diags((~pinned).astype(np.float64))
-        DtD = (self.D.T @ self.D).tocsc()
-        L = keep @ DtD @ keep + sp.diags(pinned.astype(np.float64))
-        self.factor = factorize(L.tocsc(), backend)
-        self._rhs_operator = self._rhs_operator_for(keep).tocsc()
+        keep = (~pinned).astype(np.float64)
+        DtD = (self.D.T @ sp.diags(np.repeat(w, 2)) @ self.D).tocsc()
+        self.L = (sp.diags(keep) @ DtD @ sp.diags(keep) + sp.diags(pinned.astype(np.float64))).tocsc()
+        self.factor = factorize(self.L, backend)
+        self._rhs_operator = self._rhs_operator_for(keep, w)
         counts = np.bincount(self.component[used], minlength=self.n_components)
-        used_idx = np.flatnonzero(used)
         # (c, n) averaging matrix: row j takes the mean of component j's vertices.
         self._mean = sp.csr_matrix(
-            (1.0 / counts[self.component[used]], (self.component[used], used_idx)),
+            (1.0 / counts[self.component[used]], (self.component[used], np.flatnonzero(used))),
             shape=(self.n_components, self.n))
         # Placing each piece is folded into the right-hand side, so one solve
         # gives the final vertices. Moving piece j by δ_j changes the system's
         # right-hand side by S[:, j] δ_j (the anchor's row takes δ_j, its free
-        # neighbours lose its column of DᵀD); and the pinned solution's centroids
-        # are Wᵀ B with W = L⁻¹ Meanᵀ, known before solving.
+        # neighbours lose its column of DᵀWD); and the pinned solution's
+        # centroids are Pᵀ B with P = L⁻¹ Meanᵀ, known before solving.
         E_anchor = sp.csc_matrix((np.ones(self.n_components), (self.anchors,
                                   np.arange(self.n_components))),
                                  shape=(self.n, self.n_components))
-        self._shift = (E_anchor - keep @ DtD @ E_anchor).tocsr()
+        self._shift = (E_anchor - sp.diags(keep) @ DtD @ E_anchor).tocsr()
         self._pinned_means = self.factor.solve(self._mean.T.toarray()).T.copy()  # (c, n)
+        # One piece holding every vertex (most meshes): the means and the
+        # shift as dense vector products, a few rows of the right-hand side.
+        self._whole = self.n_components == 1 and bool(used.all())
+        if self._whole:
+            self._mean_row = np.full(self.n, 1.0 / self.n)
+            column = self._shift.tocsc()
+            self._shift_rows, self._shift_values = column.indices, column.data
         self._loose = np.flatnonzero(~used)
 
-    def _rhs_operator_for(self, keep):
-        """``Dᵀ`` without the pinned rows, reading edges in their natural layout.
+    def _rhs_operator_for(self, keep, w):
+        """``Dᵀ W`` without the pinned rows, reading edges in their natural layout.
 
         Target edges come as (m, 3, 2) arrays (triangle, coordinate, edge). Rather
         than transposing them into (2m, 3) for every solve, the operator is
         built once to read that layout flat and write vertex coordinates
         interleaved, (n * 3,): the solve's right-hand side with no copy between.
         """
-        Dt = (keep @ self.D.T).tocoo()  # (n, 2m)
+        Dt = (sp.diags(keep) @ self.D.T @ sp.diags(np.repeat(w, 2))).tocoo()  # (n, 2m)
         row, col, val = Dt.row, Dt.col, Dt.data
         d = np.arange(3)
         rows = (3 * row[:, None] + d).ravel()
         cols = ((col // 2)[:, None] * 6 + 2 * d + (col % 2)[:, None]).ravel()
         return sp.csr_matrix((np.repeat(val, 3), (rows, cols)),
                              shape=(3 * self.n, 6 * len(self.F)))
+
+    def _rhs(self, target_edges):
+        """``Dᵀ W e`` for (k, m, 3, 2) edges: (n, 3k), columns (coordinate, shape)."""
+        k = target_edges.shape[0]
+        flat = target_edges.reshape(k, -1)
+        if k == 1:
+            return (self._rhs_operator @ flat[0]).reshape(self.n, 3)
+        return (self._rhs_operator @ flat.T).reshape(self.n, 3 * k)
 
     def solve(self, target_edges, reference, hold="centroid"):
         """Vertices whose triangle edges best match ``target_edges``.
@@ -151,52 +183,55 @@ class Reconstructor:
             raise ValueError(f"edges of shape {target_edges.shape[1:]} for a mesh of "
                              f"{len(self.F)} triangles, expected ({len(self.F)}, 3, 2)")
         reference = np.asarray(reference, dtype=np.float64)
-        if reference.ndim == 2 and reference.shape == (self.n, 3):
-            reference = np.broadcast_to(reference, (k, self.n, 3))
-        if reference.shape != (k, self.n, 3):
+        if reference.shape not in ((self.n, 3), (k, self.n, 3)):
             raise ValueError(f"reference has shape {reference.shape}, expected {(k, self.n, 3)}")
         if hold not in ("centroid", "anchor"):
             raise ValueError(f"hold must be 'centroid' or 'anchor', not {hold!r}")
-        flat = target_edges.reshape(k, -1)
-        n, c = self.n, self.n_components
+        n = self.n
         if k == 1:  # the live-morph path: no stacking or transposes
-            B = (self._rhs_operator @ flat[0]).reshape(n, 3)
-            delta = (self._mean @ reference[0] - self._pinned_means @ B) if hold == "centroid" \
-                else reference[0, self.anchors]
+            ref = reference if reference.ndim == 2 else reference[0]
+        else:  # columns (coordinate, shape), as the right-hand side's
+            ref = np.broadcast_to(reference, (k, n, 3)).transpose(1, 2, 0).reshape(n, 3 * k)
+        B = self._rhs(target_edges)
+        if self._whole and k == 1:
+            delta = (self._mean_row @ ref - self._pinned_means[0] @ B) if hold == "centroid" \
+                else ref[self.anchors[0]]
+            B[self._shift_rows] += self._shift_values[:, None] * delta
         else:
-            # Columns are (coordinate, shape), i.e. B is laid out as (n, 3, k).
-            B = (self._rhs_operator @ flat.T).reshape(n, 3 * k)
-            if hold == "centroid":
-                wanted = np.stack([self._mean @ reference[b] for b in range(k)], axis=2)
-                delta = wanted.reshape(c, 3 * k) - self._pinned_means @ B
-            else:
-                delta = reference[:, self.anchors].transpose(1, 2, 0).reshape(c, 3 * k)
-        B += self._shift @ delta
+            delta = (self._mean @ ref - self._pinned_means @ B) if hold == "centroid" \
+                else ref[self.anchors]
+            B += self._shift @ delta
         if len(self._loose):
-            B.reshape(n, 3, k)[self._loose] = reference[:, self._loose].transpose(1, 2, 0)
+            B[self._loose] = ref[self._loose]
         X = self.factor.solve(B)
-        X = X[None] if k == 1 else np.ascontiguousarray(X.reshape(n, 3, k).transpose(2, 0, 1))
-        return X[0] if single else X
+        if k == 1:
+            return X if single else X[None]
+        return np.ascontiguousarray(X.reshape(n, 3, k).transpose(2, 0, 1))
 
 
 _CACHE = OrderedDict()
 _CACHE_SIZE = 8
 
 
-def _topology_key(F, n_vertices, backend):
+def _topology_key(F, n_vertices, backend, face_weights=None):
     F = np.ascontiguousarray(F, dtype=np.int64)
-    digest = hashlib.blake2b(F.tobytes(), digest_size=16).hexdigest()
-    return (digest, F.shape[0], int(n_vertices), backend)
+    h = hashlib.blake2b(F.tobytes(), digest_size=16)
+    if face_weights is not None:
+        h.update(b"|" + np.ascontiguousarray(face_weights, dtype=np.float64).tobytes())
+    return (h.hexdigest(), F.shape[0], int(n_vertices), backend)
 
 
-def reconstructor_for(F, n_vertices, backend=None):
+def reconstructor_for(F, n_vertices, backend=None, face_weights=None):
     """A cached :class:`Reconstructor`: the factorisation is made once per
-    topology (triangles and vertex count) and back-end, then reused."""
-    key = _topology_key(F, n_vertices, backend)
+    topology (triangles, vertex count, face weights) and back-end, then
+    reused."""
+    if face_weights is not None and np.all(np.asarray(face_weights) == 1.0):
+        face_weights = None  # the same system as no weights: one cache entry
+    key = _topology_key(F, n_vertices, backend, face_weights)
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
-    rec = Reconstructor(F, n_vertices, backend)
+    rec = Reconstructor(F, n_vertices, backend, face_weights)
     _CACHE[key] = rec
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -208,7 +243,14 @@ def clear_cache():
     _CACHE.clear()
 
 
-def reconstruct(F, target_edges, reference, hold="centroid", backend=None):
+def edge_weights(V, F):
+    """Face weights for a template's reconstruction: 0 for thin triangles
+    (:func:`core.deformation.thin_triangles`), whose edges no matrix maps
+    onto a model's, 1 elsewhere; (m,) float64."""
+    return (~thin_triangles(V, F)).astype(np.float64)
+
+
+def reconstruct(F, target_edges, reference, hold="centroid", backend=None, face_weights=None):
     """One-call form of :meth:`Reconstructor.solve` through the cache.
 
     Parameters
@@ -216,13 +258,15 @@ def reconstruct(F, target_edges, reference, hold="centroid", backend=None):
     F : (m, 3) int array
     target_edges : (m, 3, 2) or (k, m, 3, 2) float array
     reference : (n, 3) or (k, n, 3) float array
+    face_weights : (m,) float array, optional
+        See :class:`Reconstructor` and :func:`edge_weights`.
 
     Returns
     -------
     X : (n, 3) or (k, n, 3) float64 array
     """
     n = np.shape(reference)[-2]
-    return reconstructor_for(F, n, backend).solve(target_edges, reference, hold)
+    return reconstructor_for(F, n, backend, face_weights).solve(target_edges, reference, hold)
 
 
 # ---------------------------------------------------------------------------

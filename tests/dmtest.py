@@ -338,3 +338,37 @@ def libpng_depth_png(path, mm):
     settings.view_settings.view_transform = 'Raw'
     image.save_render(str(path), scene=bpy.context.scene)
     bpy.data.images.remove(image)
+
+
+def thin_defect(V, F, kind, face=0):
+    """``(V, F)`` with one thin triangle as real meshes have them.
+
+    The edge (a, b) of triangle ``face`` is split at a new vertex p on this
+    side only and the crack closed with the triangle (a, b, p):
+
+    * ``"t-junction"``: p at the middle of the edge, the fill has zero area
+      with distinct corners (a T-junction's fill);
+    * ``"sliver"``: p a millionth of the edge off the middle;
+    * ``"needle"``: p a millionth of the edge from a, on the edge (then the
+      triangle (a, p, c) that replaces ``face`` is a needle too);
+    * ``"zero-edge"``: p exactly at a (a zero-length edge; (a, p, c) too).
+
+    Returns
+    -------
+    V : (n + 1, 3) float array
+    F : (m + 2, 3) int array
+        The fill is the last triangle.
+    """
+    import numpy as np
+
+    V = np.asarray(V, dtype=np.float64)
+    a, b, c = F[face]
+    t, lift = {"t-junction": (0.5, 0.0), "sliver": (0.5, 1e-6), "needle": (1e-6, 0.0),
+               "zero-edge": (0.0, 0.0)}[kind]
+    normal = np.cross(V[b] - V[a], V[c] - V[a])
+    normal /= np.linalg.norm(normal)
+    p = (1 - t) * V[a] + t * V[b] + lift * np.linalg.norm(V[b] - V[a]) * normal
+    n = len(V)
+    F2 = np.array(F, copy=True)
+    F2[face] = [a, n, c]
+    return np.vstack([V, p]), np.vstack([F2, [n, b, c], [a, b, n]])

@@ -97,3 +97,38 @@ def test_matrices_to_many_models_equal_one_at_a_time(method, options):
     assert np.array_equal(Q[0], Q[2])
     with pytest.raises(ValueError, match="correspondence"):
         deformation.matrices_to_models(V, np.stack([A[:-1]]), F)
+
+
+@pytest.mark.parametrize("kind", ["t-junction", "sliver", "needle", "zero-edge"])
+def test_thin_template_triangles_take_their_neighbours_matrices(kind):
+    """A T-junction's fill, a sliver, a needle, a zero-length edge in the
+    template: the thin triangle is found, its matrix is its neighbours'
+    (bounded, where a 1e-6 needle opened by the model used to give 1e6), and
+    every other triangle's stays exact."""
+    from dmtest import thin_defect
+
+    V, F = uv_sphere()
+    V2, F2 = thin_defect(V, F, kind)
+    thin = deformation.thin_triangles(V2, F2)
+    # The fill; with p at (or a hair from) a, the triangle (a, p, c) too.
+    expected = [0, len(F2) - 1] if kind in ("needle", "zero-edge") else [len(F2) - 1]
+    assert np.flatnonzero(thin).tolist() == expected
+    W = bumpy(V2)                      # the model opens the thin triangle
+    Q = deformation.normal_frame_matrices(V2, W, F2)
+    E, Et = deformation.edge_matrices(V2, F2), deformation.edge_matrices(W, F2)
+    assert np.abs(Q[~thin] @ E[~thin] - Et[~thin]).max() < 1e-9
+    assert np.abs(Q).max() < 10
+    for method, options in (("smooth", {"w_s": 0.1}), ("normal", {})):
+        Qm = deformation.matrices_to_models(V2, W[None], F2, method, **options)[0]
+        assert np.abs(Qm).max() < 10, (method, np.abs(Qm).max())
+
+
+def test_thin_measure_does_not_depend_on_size_or_place():
+    V, F = uv_sphere()
+    from dmtest import thin_defect
+
+    V2, F2 = thin_defect(V, F, "sliver")
+    for scale, shift in ((1e-4, 0.0), (1e4, 1e5)):
+        assert np.array_equal(deformation.thin_triangles(V2 * scale + shift, F2),
+                              deformation.thin_triangles(V2, F2))
+    assert not deformation.thin_triangles(V, F).any()

@@ -181,3 +181,25 @@ def test_smoothness_is_checked(w_s, message):
         morph.slider_deltas(V, F, W[None], np.ones((1, len(F))), method="smooth", w_s=w_s)
     with pytest.raises(OptionError, match="method 'smoth'"):
         morph.morph(V, F, W[None], [1.0], method="smoth")
+
+
+@pytest.mark.parametrize("kind", ["t-junction", "sliver", "needle", "zero-edge"])
+def test_a_thin_template_triangle_does_not_spoil_the_morph(kind):
+    """A model at weight one is still reproduced exactly when the template
+    has a thin triangle the model does not share (the T-junction's middle
+    vertex moved along the edge, the needle opened): measured before, 1.7e-3
+    of the diagonal off for the T-junction and 1.6e7 (!) for the needle with
+    the smooth method."""
+    from dmtest import thin_defect
+
+    V, F = uv_sphere()
+    V2, F2 = thin_defect(V, F, kind)
+    W = bumpy(V2)
+    diag = np.linalg.norm(np.ptp(W, 0))
+    assert np.abs(morph.morph(V2, F2, W[None], [1.0]) - W).max() < 1e-9 * diag
+    clean = np.abs(morph.morph(V, F, bumpy(V)[None], [1.0], method="smooth", w_s=0.1)
+                   - bumpy(V)).max()
+    X = morph.morph(V2, F2, W[None], [1.0], method="smooth", w_s=0.1)
+    assert np.abs(X - W).max() < 2 * clean + 1e-9 * diag
+    D = morph.slider_deltas(V2, F2, W[None], np.ones((1, len(F2))))
+    assert np.abs(V2 + D[0] - W).max() < 1e-9 * diag

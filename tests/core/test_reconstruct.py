@@ -76,3 +76,32 @@ def test_shape_errors_are_clear():
         rec.solve(edge_matrices(V, F)[:-1], V)
     with pytest.raises(ValueError, match="reference"):
         rec.solve(edge_matrices(V, F), V[:-1])
+
+
+def test_face_weights_leave_triangles_out():
+    """A triangle of weight 0 does not pull; a vertex left in none of the
+    weighted triangles is copied from the reference, as a loose one."""
+    from dmtest import thin_defect
+
+    V, F = uv_sphere()
+    V2, F2 = thin_defect(V, F, "t-junction")
+    W = bumpy(V2)
+    E = edge_matrices(W, F2)
+    E[-1] *= 3.0                       # inconsistent edges on the thin fill only
+    w = np.ones(len(F2))
+    w[-1] = 0.0
+    rec = reconstruct.Reconstructor(F2, len(V2), face_weights=w)
+    assert np.abs(rec.solve(E, W) - W).max() < 1e-10
+    assert np.abs(reconstruct.Reconstructor(F2, len(V2)).solve(E, W) - W).max() > 1e-3
+    # Only in left-out triangles: loose.
+    w2 = np.ones(len(F2))
+    w2[[0, -2, -1]] = 0.0              # every triangle around the new vertex
+    X = reconstruct.Reconstructor(F2, len(V2), face_weights=w2).solve(E, W)
+    assert np.array_equal(X[-1], W[-1])
+    assert reconstruct.edge_weights(V2, F2).tolist() == [1.0] * (len(F2) - 1) + [0.0]
+    with pytest.raises(ValueError, match="face weights"):
+        reconstruct.Reconstructor(F2, len(V2), face_weights=-w)
+    # All ones share the cache entry of no weights.
+    reconstruct.clear_cache()
+    assert reconstruct.reconstructor_for(F, len(V), face_weights=np.ones(len(F))) \
+        is reconstruct.reconstructor_for(F, len(V))
