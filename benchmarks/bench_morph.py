@@ -245,20 +245,19 @@ def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
     right-hand side also places every piece, see ``core/reconstruct.py``);
     if they change, the breakdown is reported as skipped, not timed wrongly.
     """
-    if not all(hasattr(rec, a) for a in ("_rhs_operator", "_mean", "_pinned_means", "_shift")):
+    if not all(hasattr(rec, a) for a in ("_rhs", "_mean", "_pinned_means", "_shift")):
         print("  (solve breakdown skipped: the Reconstructor's internals changed)")
         return
-    flat = edges.reshape(-1)
-    B = (rec._rhs_operator @ flat).reshape(rec.n, 3)
+    B = rec._rhs(edges[None])
 
     def place():
         delta = rec._mean @ reference - rec._pinned_means @ B
         return B + rec._shift @ delta
 
     steps = [
-        ("  of which: right-hand side (one sparse product, edges in place)",
-         lambda: rec._rhs_operator @ flat),
-        ("  of which: place the pieces (centroids from the RHS, shift)", place),
+        ("  of which: right-hand side Dᵀe (one sparse product, edges in place)",
+         lambda: rec._rhs(edges[None])),
+        ("  of which: place the pieces (general path: centroids from the RHS, shift)", place),
         ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),
     ]
     for what, fn in steps:
