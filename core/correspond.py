@@ -82,7 +82,7 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from .closest import SurfaceQuery
-from .deformation import invert_frames, normal_frames
+from .deformation import cluster_neighbours, invert_frames, normal_frames, thin_triangles
 from .mesh import (MeshError, bounding_box_diagonal, face_adjacency, face_normals,
                    used_vertices, vertex_normals)
 from .solve import default_backend, factorize
@@ -97,6 +97,8 @@ __all__ = [
     "apply_similarity",
     "check_markers",
     "read_markers",
+    "pleated_triangles",
+    "WrapState",
     "correspond",
 ]
 
@@ -209,6 +211,8 @@ class Correspondence:
         Figures for a user, see :func:`correspond`.
     log : list of dict
         One entry per solve: phase, iteration, weights, seconds, movement.
+    state : WrapState
+        What a warm start (``correspond(..., start=this)``) reuses.
     """
 
     vertices: np.ndarray
@@ -218,6 +222,7 @@ class Correspondence:
     similarity: tuple
     report: dict
     log: list = field(default_factory=list)
+    state: object = None
 
     def in_template_frame(self):
         """The deformed template mapped back by the inverse similarity, (n, 3)."""
@@ -462,6 +467,38 @@ def _pcg(A, B, X0, precondition, tol, max_sweeps):
     return X, max_sweeps, False
 
 
+def pleated_triangles(V, F, pairs=None):
+    """Triangles folded against their neighbours: pleats.
+
+    A triangle is pleated when its normal points against the mean of the
+    unit normals of the triangles that share an edge with it (their dot
+    product is negative). It needs no target: a fit is compared with its
+    template, triangle for triangle (``pleated(fit) & ~pleated(template)``
+    are the pleats the fit made).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    pairs : (p, 2) int array, optional
+        :func:`core.mesh.face_adjacency` of ``F``.
+
+    Returns
+    -------
+    (m,) bool array
+        Triangles with no edge neighbour, or zero area, are never pleated.
+    """
+    if pairs is None:
+        pairs = face_adjacency(F)
+    N = face_normals(V, F)
+    m = len(F)
+    around = np.zeros((m, 3))
+    for c in range(3):
+        around[:, c] = np.bincount(pairs[:, 0], N[pairs[:, 1], c], m) \
+            + np.bincount(pairs[:, 1], N[pairs[:, 0], c], m)
+    return np.einsum("ij,ij->i", N, around) < 0
+
+
 def _facing_away(X, F, surface):
     """Triangles of ``(X, F)`` whose normal points more than 90° away from
     ``surface``'s normal at the closest point to their centroid, (m,) bool."""
@@ -469,7 +506,7 @@ def _facing_away(X, F, surface):
     return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
 
 
-def _untangle(X, F, surface, fixed, rounds, rings, smooth):
+def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None):
     """Smooth out folds, keeping only the moves that mend them.
 
     Most folds the solve leaves are pleats on the surface: a vertex pushed
@@ -480,7 +517,8 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
     its move only if fewer of the triangles touching it face away after it;
     repeated ``rounds`` times or until no region gains. Parts on the wrong
     sheet of the target (a tail lying on the back) are not mended this way:
-    their regions gain nothing and stay as the solve left them.
+    their regions gain nothing and stay as the solve left them. Triangles
+    in ``ignore`` (thin ones, whose direction is noise) are never counted.
 
     Returns
     -------
@@ -496,7 +534,8 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
     W = ((W + W.T) > 0).astype(np.float64)
     degree = np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
     X = X.copy()
-    folded = _facing_away(X, F, surface)
+    counted = np.ones(len(F), dtype=bool) if ignore is None else ~ignore
+    folded = _facing_away(X, F, surface) & counted
     for _ in range(rounds):
         if not folded.any():
             break
@@ -518,7 +557,7 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
         vertex_region[moving] = region
         face_region = vertex_region[F].max(axis=1)
         touched = np.flatnonzero(face_region >= 0)
-        trial_folded = _facing_away(trial, F[touched], surface)
+        trial_folded = _facing_away(trial, F[touched], surface) & counted[touched]
         # Keep the moves of each connected moving region that lowers the
         # count of folded triangles touching it.
         count = region.max() + 1
@@ -534,13 +573,198 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth):
     return X, folded
 
 
+class _Problem:
+    """The parts of one template-onto-target wrap that no marker changes.
+
+    The alignment and units, the target's closest-point search, and the
+    system's fixed matrices: ``G`` (unknowns to per-triangle maps), the
+    smoothness ``GᵀKG``, the identity ``GᵀG``, the ties of thin triangles
+    ``HᵀH``, each level's matrix without its diagonal. A warm start
+    (:func:`correspond` with ``start``) reuses all of it, and the last
+    factorisation.
+
+    Thin template triangles (:func:`core.deformation.thin_triangles`: zero
+    area with distinct corners, needles, zero-length edges) have no frame to
+    invert: their map would be noise (zero area) or so stiff it swamps the
+    system (1/height). They carry no map of their own: smoothness runs
+    between the triangles around them as if they were not there, and each of
+    their edges follows the mean map of those triangles (``HᵀH``); their
+    normal vertices are held where they are.
+    """
+
+    def __init__(self, V_template, F_template, V_target, F_target, similarity, units,
+                 backend, name, target_name):
+        self.V_template, self.F_template = V_template, F_template
+        self.V_target, self.F_target = V_target, F_target
+        self.name, self.target_name = name, target_name
+        self.similarity, self.units, self.backend = similarity, units, backend
+        diag = bounding_box_diagonal(V_target)
+        if diag <= 0:
+            raise MeshError(f"{target_name}: all vertices are at one point")
+        centre = 0.5 * (V_target.min(axis=0) + V_target.max(axis=0))
+        aligned = apply_similarity(V_template, similarity)
+        edges = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)],
+                               axis=2)
+        mean_edge = float(edges.mean())
+        if mean_edge <= 0:
+            raise MeshError(f"{name}: all triangle edges have zero length")
+        if units == "edge":
+            unit = mean_edge
+        elif units == "diagonal":
+            unit = diag
+        else:
+            raise ValueError(f"units must be 'edge' or 'diagonal', not {units!r}")
+        self.diag, self.centre, self.unit, self.mean_edge = diag, centre, unit, mean_edge
+        self.rel = unit / diag  # internal lengths -> shares of the target's diagonal
+        F = F_template
+        self.X0 = X0 = (aligned - centre) / unit
+        self.T = (V_target - centre) / unit
+        n, m = len(X0), len(F)
+        self.n, self.m = n, m
+        self.surface = SurfaceQuery(self.T, F_target)
+        self.target_normals = vertex_normals(self.T, F_target)
+        # Vertex normals of the fit: area-weighted sums of face normals, as
+        # one product with the vertex-face incidence.
+        self._incidence = sp.csr_matrix((np.ones(3 * m), (F.ravel(), np.repeat(np.arange(m), 3))),
+                                        shape=(n, m))
+
+        frames = normal_frames(X0, F)
+        self.thin = thin_triangles(X0, F)
+        self.G = G = _transform_operator(F, n, invert_frames(frames))
+        pairs = face_adjacency(F)
+        self.pairs = pairs
+        solid = ~self.thin
+        tie_rows, tie_target = None, None
+        if self.thin.any():
+            cluster, around = cluster_neighbours(F, self.thin, pairs)
+            # Smoothness between the triangles around each thin cluster,
+            # as if it were not there.
+            a, b = np.meshgrid(np.arange(len(around)), np.arange(len(around)), indexing="ij")
+            same = (around[a, 0] == around[b, 0]) & (a < b)
+            bridges = np.column_stack([around[a[same], 1], around[b[same], 1]])
+            keep = solid[pairs[:, 0]] & solid[pairs[:, 1]]
+            pairs = np.vstack([pairs[keep], bridges])
+            tie_rows, tie_target = self._ties(X0, F, cluster, around)
+        K = sp.kron(_face_laplacian(pairs, m), sp.identity(3), format="csr")
+        self.GtKG = (G.T @ K @ G).tocsr()
+        Gs = sp.diags(np.repeat(solid.astype(np.float64), 3)) @ G if self.thin.any() else G
+        self.GtG = (Gs.T @ Gs).tocsr()
+        self.solid_G = Gs
+        # G^T e_r per coordinate: the identity term's right-hand side.
+        self.identity_rhs = Gs.T @ np.tile(np.eye(3), (m, 1))
+        if tie_rows is not None:
+            self.HtH = (tie_rows.T @ tie_rows).tocsr()
+            self.tie_rhs = tie_rows.T @ tie_target
+        else:
+            self.HtH, self.tie_rhs = None, None
+        # Normal vertices of thin triangles appear in no term: held.
+        self.held = n + np.flatnonzero(self.thin)
+        # A faint pull to the current solution keeps A positive definite where a
+        # piece has neither marker nor closest points (translation is then free).
+        self.damping = 1e-9 * max(float(self.GtKG.diagonal().mean() + self.GtG.diagonal().mean()),
+                                  1e-12)
+        self.Y0 = np.vstack([X0, X0[F[:, 0]] + frames[:, :, 2]])  # (n+m, 3)
+        self.bases = {}
+        # The factorisation in use and what it was made for, kept between runs.
+        self.factor = self.factor_diag = None
+        self.factor_closest = 0.0
+
+    def _ties(self, X0, F, cluster, around):
+        """Rows tying each thin triangle's edges to the mean map around it.
+
+        Edge ``v_b - v_a`` of a thin triangle should be ``T̄ (x_b - x_a)``
+        with ``T̄`` the mean of the maps of the triangles around its cluster
+        (linear in the unknowns, through ``G``); one with none around keeps
+        its rest edge. Returns the rows (2t, n + m) and their targets (2t, 3).
+        """
+        n, m = self.n, self.m
+        thin = np.flatnonzero(self.thin)
+        t = len(thin)
+        count = np.bincount(around[:, 0], minlength=cluster.max() + 1)
+        rest = np.concatenate([X0[F[thin, 1]] - X0[F[thin, 0]],
+                               X0[F[thin, 2]] - X0[F[thin, 0]]])  # (2t, 3)
+        head, tail = np.r_[F[thin, 1], F[thin, 2]], np.r_[F[thin, 0], F[thin, 0]]
+        rows = np.arange(2 * t)
+        D = sp.csr_matrix((np.r_[np.ones(2 * t), -np.ones(2 * t)],
+                           (np.r_[rows, rows], np.r_[head, tail])), shape=(2 * t, n + m))
+        # Donors of each row: the triangles around its triangle's cluster.
+        row_cluster = np.r_[cluster[thin], cluster[thin]]
+        order = np.argsort(around[:, 0], kind="stable")
+        starts = np.searchsorted(around[order, 0], row_cluster)
+        per = count[row_cluster]
+        pair_row = np.repeat(rows, per)
+        donor = around[order, 1][np.repeat(starts, per) + np.arange(per.sum())
+                                 - np.repeat(np.cumsum(per) - per, per)]
+        weight = rest[pair_row] / per[pair_row, None]  # (d, 3): e[c] / |donors|
+        S = sp.csr_matrix((weight.ravel(), (np.repeat(pair_row, 3),
+                                            (3 * donor[:, None] + np.arange(3)).ravel())),
+                          shape=(2 * t, 3 * m))
+        H = (D - S @ self.G).tocsr()
+        target = np.where((per == 0)[:, None], rest, 0.0)
+        return H, target
+
+    def vertex_normals(self, X):
+        """Area-weighted unit vertex normals of the fit ``X`` (n, 3)."""
+        F = self.F_template
+        N = self._incidence @ np.cross(X[F[:, 1]] - X[F[:, 0]], X[F[:, 2]] - X[F[:, 0]])
+        norm = np.linalg.norm(N, axis=1, keepdims=True)
+        return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+
+    def base(self, w_smooth, w_identity):
+        """The level's matrix without its diagonal terms, canonical CSC, and
+        the positions of its diagonal in ``data`` (None if some are missing)."""
+        key = (w_smooth, w_identity)
+        if key not in self.bases:  # levels of one schedule mostly share them
+            A = w_smooth * self.GtKG + w_identity * self.GtG
+            if self.HtH is not None:
+                A = A + w_smooth * self.HtH
+            A = A.tocsc()
+            A.sum_duplicates()  # canonical: sorted, one entry per place
+            # Only the diagonal changes between solves: it is added in place on
+            # a copy of the level's matrix (the same sums as base + diag,
+            # without a sparse addition and a conversion per solve).
+            self.bases[key] = A, _diagonal_positions(A)
+        return self.bases[key]
+
+    def same_inputs(self, V_template, F_template, V_target, F_target):
+        return all(a.shape == b.shape and np.array_equal(a, b) for a, b in (
+            (V_template, self.V_template), (F_template, self.F_template),
+            (V_target, self.V_target), (F_target, self.F_target)))
+
+
+@dataclass
+class WrapState:
+    """What a later :func:`correspond` can start from (``start=``).
+
+    Held by a :class:`Correspondence` as ``state``; a service keeps the last
+    result of a template-target pair and passes it back when a marker moves,
+    appears or goes.
+
+    Attributes
+    ----------
+    problem : _Problem
+        The fixed parts: alignment, target search, matrices, the factor.
+    unknowns : (n + m, 3) float64 array
+        The fit's vertices and normal vertices, internal frame.
+    markers : (k, 2) int64 array
+        The markers it was fitted with.
+    cold_seconds : float
+        Seconds of the cold run the chain of warm starts began with.
+    """
+
+    problem: object
+    unknowns: np.ndarray
+    markers: np.ndarray
+    cold_seconds: float
+
+
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
-               match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
+               match_tolerance=0.01, neighbours=None, reverse=1.0, cg_tolerance=1e-6,
                cg_sweeps=5, refactor_ratio=None, reverse_reach=1.0, units="edge",
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
-               w_rotation=0.0):
+               w_rotation=0.0, closest_reach=0.2, start=None, warm_levels=1):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -575,8 +799,9 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     match_tolerance : float
         A vertex counts as matched in the report when it lies within this
         share of the diagonal of the target surface.
-    neighbours : int
-        Candidate triangles per closest-point query, see :class:`SurfaceQuery`.
+    neighbours : None
+        Not used: closest points are exact (:class:`SurfaceQuery`). Kept so
+        callers that gave it still run.
     cg_tolerance : float
         Relative residual at which the preconditioned conjugate gradients
         stop. Each solve is one step of an iteration that finds closest points
@@ -636,6 +861,25 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         resolution) or the target's bounding-box diagonal.
     backend : str, optional
         Solver back-end, see :mod:`core.solve`.
+    closest_reach : float
+        A compatible closest point counts only when it is at most this much
+        (in template mean edges) farther than the nearest point of the target
+        (compatible or not): where all of the nearby surface faces the other
+        way, a point much farther is on another part. Measured (true error,
+        made cat onto dog / SCAPE 0 -> decimated 3; held-out markers horse
+        -> camel): 0.05 0.0028 / 0.00691, 0.2 0.0029 / 0.00687 / 0.0340, 1
+        0.0032 / 0.00693, 3 0.0032 / 0.00685; the nearer reaches also keep
+        the searches short.
+    start : Correspondence, optional
+        An earlier result for the same template and target (its ``state``):
+        the warm start of a live wrap. Its alignment, the target's search,
+        the system's matrices and the last factorisation are reused, and
+        only the last ``warm_levels`` closest-point levels of the schedule are
+        run, from its fit, with the markers given now (moved, added or
+        removed ones). The report's ``warm_start`` says what was reused and
+        how many seconds it saved against the cold run the chain began with.
+    warm_levels : int
+        Closest-point levels a warm start runs (the schedule's last ones).
     name, target_name : str
         Used in messages.
 
@@ -650,8 +894,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
         the diagonal), ``flipped`` (share of triangles whose normal points
         more than 90° away from the target surface normal at the closest
-        point to their centroid: folds; after ``untangle``), ``seconds``
-        and ``solves``.
+        point to their centroid: folds; after ``untangle``; thin triangles
+        left out), ``thin_triangles`` (template triangles too thin for a frame,
+        see :class:`_Problem`), ``seconds`` and ``solves``; after a warm start
+        also ``warm_start``. ``state`` holds what a warm start reuses.
     """
     t_start = time.perf_counter()
     V_template = np.asarray(V_template, dtype=np.float64)
@@ -676,63 +922,46 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     if not schedule:
         raise ValueError("the schedule has no phases")
 
-    # Frames: template -> target by the markers' similarity; lengths in the
-    # aligned template's mean edge length (see the module notes).
-    if align == "similarity":
-        similarity = similarity_from_markers(V_template[M[:, 0]], V_target[M[:, 1]])
-    elif align == "none":
-        similarity = (1.0, np.eye(3), np.zeros(3))
+    warm = start is not None
+    if warm:
+        state = getattr(start, "state", start)
+        if not isinstance(state, WrapState):
+            raise ValueError("start must be a Correspondence (or its state) of an earlier run")
+        problem = state.problem
+        if not problem.same_inputs(V_template, F_template, V_target, F_target):
+            raise ValueError(f"start is a wrap of other meshes than {name} -> {target_name}: "
+                             "a warm start needs the same template and target")
+        Y = state.unknowns.copy()
+        closest_levels = [k for k, ph in enumerate(schedule) if ph.w_closest > 0]
+        if not closest_levels:
+            raise ValueError("a warm start needs a schedule with a closest-point level")
+        run = closest_levels[-max(1, int(warm_levels)):]
+        cold_seconds = state.cold_seconds
     else:
-        raise ValueError(f"align must be 'similarity' or 'none', not {align!r}")
-    diag = bounding_box_diagonal(V_target)
-    if diag <= 0:
-        raise MeshError(f"{target_name}: all vertices are at one point")
-    centre = 0.5 * (V_target.min(axis=0) + V_target.max(axis=0))
-    aligned = apply_similarity(V_template, similarity)
-    edges = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)], axis=2)
-    mean_edge = float(edges.mean())
-    if mean_edge <= 0:
-        raise MeshError(f"{name}: all triangle edges have zero length")
-    if units == "edge":
-        unit = mean_edge
-    elif units == "diagonal":
-        unit = diag
-    else:
-        raise ValueError(f"units must be 'edge' or 'diagonal', not {units!r}")
-    X0 = (aligned - centre) / unit
-    T = (V_target - centre) / unit
-    rel = unit / diag  # internal lengths -> shares of the target's diagonal
-    n, m = len(X0), len(F_template)
-
-    surface = SurfaceQuery(T, F_target, neighbours)
+        # Frames: template -> target by the markers' similarity; lengths in the
+        # aligned template's mean edge length (see the module notes).
+        if align == "similarity":
+            similarity = similarity_from_markers(V_template[M[:, 0]], V_target[M[:, 1]])
+        elif align == "none":
+            similarity = (1.0, np.eye(3), np.zeros(3))
+        else:
+            raise ValueError(f"align must be 'similarity' or 'none', not {align!r}")
+        problem = _Problem(V_template, F_template, V_target, F_target, similarity, units,
+                           backend, name, target_name)
+        Y = problem.Y0.copy()
+        run = list(range(len(schedule)))
+        cold_seconds = None
+    n, m, F = problem.n, problem.m, F_template
+    rel, unit, T = problem.rel, problem.unit, problem.T
+    surface = problem.surface
     marker_positions = T[M[:, 1]]
     is_marker = np.zeros(n, dtype=bool)
     is_marker[M[:, 0]] = True
-
-    # Fixed parts of the system, built once.
-    frames = normal_frames(X0, F_template)
-    G = _transform_operator(F_template, n, invert_frames(frames))
-    pairs = face_adjacency(F_template)
-    K = sp.kron(_face_laplacian(pairs, m), sp.identity(3), format="csr")
-    GtKG = (G.T @ K @ G).tocsr()
-    GtG = (G.T @ G).tocsr()
-    identity_rhs = G.T @ np.tile(np.eye(3), (m, 1))  # (n+m, 3): G^T e_r per coordinate
-    # A faint pull to the current solution keeps A positive definite where a
-    # piece has neither marker nor closest points (translation is then free).
-    damping = 1e-9 * max(float(GtKG.diagonal().mean() + GtG.diagonal().mean()), 1e-12)
-
-    Y = np.vstack([X0, X0[F_template[:, 0]] + frames[:, :, 2]])  # (n+m, 3)
-    total_steps = sum(1 if ph.w_closest == 0 else max(1, ph.iterations) for ph in schedule)
-    log, step = [], 0
-    factor = factor_diag = None
-    factor_closest = 0.0
-    closest = X0.copy()
-    valid = np.zeros(n, dtype=bool)
-    cfaces = np.full(n, -1, dtype=np.int64)
-
-    target_normals = vertex_normals(T, F_target)
-    reach = reverse_reach * mean_edge / unit
+    limit = None if max_distance is None else max_distance / rel
+    reach = reverse_reach * problem.mean_edge / unit
+    valid_reach = closest_reach * problem.mean_edge / unit
     reverse_share = n / len(T)
+    target_normals = problem.target_normals
 
     def reverse_pull(X, normals):
         """Target vertices pulling their nearest compatible template vertex.
@@ -765,15 +994,17 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         """Closest valid target points (n, 3), their faces (n,), validity (n,)
         and the template's vertex normals (n, 3); with ``unfiltered`` also
         the distances to the target without the normal test (n,)."""
-        normals = vertex_normals(X, F_template)
-        pts, faces, dist, *surface_distance = surface.query(X, normals, max_angle, unfiltered)
-        ok = faces >= 0
-        if max_distance is not None:
-            ok &= dist * rel <= max_distance
-        return (pts, faces, ok, normals) + tuple(surface_distance)
+        normals = problem.vertex_normals(X)
+        pts, faces, dist, *surface_distance = surface.query(
+            X, normals, max_angle, unfiltered, max_distance=limit, reach=valid_reach)
+        return (pts, faces, faces >= 0, normals) + tuple(surface_distance)
 
-    bases = {}
-    for phase_index, phase in enumerate(schedule):
+    total_steps = sum(1 if schedule[k].w_closest == 0 else max(1, schedule[k].iterations)
+                      for k in run)
+    log, step = [], 0
+    valid = np.zeros(n, dtype=bool)
+    for phase_index in run:
+        phase = schedule[phase_index]
         iterations = 1 if phase.w_closest == 0 else max(1, int(phase.iterations))
         closest_levels = sum(ph.w_closest > 0 for ph in schedule[:phase_index])
         if phase.w_closest <= 0:
@@ -782,29 +1013,26 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             w_rot = float(w_rotation[min(closest_levels, len(w_rotation) - 1)])
         else:
             w_rot = float(w_rotation)
-        weights = (phase.w_smooth, phase.w_identity + w_rot)
-        if weights not in bases:  # levels of one schedule mostly share them
-            base = (weights[0] * GtKG + weights[1] * GtG).tocsc()
-            base.sum_duplicates()  # canonical: sorted, one entry per place
-            # Only the diagonal changes between solves: it is added in place on
-            # a copy of the level's matrix (the same sums as base + diag,
-            # without a sparse addition and a conversion per solve).
-            bases[weights] = base, _diagonal_positions(base)
-        base, base_diagonal = bases[weights]
+        base, base_diagonal = problem.base(phase.w_smooth, phase.w_identity + w_rot)
         for it in range(iterations):
             if cancel is not None and cancel():
                 raise CorrespondenceCancelled(f"correspondence {name}->{target_name} cancelled")
             t0 = time.perf_counter()
             X = Y[:n]
-            diag_w = np.full(n + m, damping)
-            rhs = phase.w_identity * identity_rhs + damping * Y
+            diag_w = np.full(n + m, problem.damping)
+            rhs = phase.w_identity * problem.identity_rhs + problem.damping * Y
+            if problem.tie_rhs is not None:
+                rhs += phase.w_smooth * problem.tie_rhs
+            # Held unknowns (thin triangles' normal vertices) stay put.
+            diag_w[problem.held] += 1.0
+            rhs[problem.held] += Y[problem.held]
             if w_rot > 0:
                 # Each map held to its nearest rotation, lagged one iteration.
-                TT = (G @ Y).reshape(m, 3, 3)
+                TT = (problem.G @ Y).reshape(m, 3, 3)
                 U, _, Vt = np.linalg.svd(TT)
                 flip = np.linalg.det(U @ Vt) < 0
                 U[flip, :, 2] *= -1
-                rhs += w_rot * (G.T @ (U @ Vt).reshape(3 * m, 3))
+                rhs += w_rot * (problem.solid_G.T @ (U @ Vt).reshape(3 * m, 3))
             if phase.w_closest > 0:
                 closest, cfaces, valid, template_normals = find_closest(X)
                 # A marker vertex knows where it goes: no closest point for it.
@@ -825,17 +1053,19 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                 A = base.copy()
                 A.data[base_diagonal] += diag_w
             sweeps = 0
-            if it == 0 and (factor is None or phase.w_closest > refactor_ratio * factor_closest
-                            or (factor_closest == 0 and phase.w_closest > 0)):
+            factor = problem.factor
+            if it == 0 and not warm and (
+                    factor is None or phase.w_closest > refactor_ratio * problem.factor_closest
+                    or (problem.factor_closest == 0 and phase.w_closest > 0)):
                 # A level whose weights are far from the factored ones: factor
                 # afresh. Closer levels are solved on the old factor (below).
                 # Every level's matrix has the same pattern: a back-end that
                 # keeps the symbolic analysis redoes only the numbers.
                 factor = factorize(A, backend) if factor is None else factor.refactor(A)
-                factor_diag = diag_w
-                factor_closest = phase.w_closest
+                problem.factor, problem.factor_diag = factor, diag_w
+                problem.factor_closest = phase.w_closest
                 Y_new, how = factor.solve(rhs), "factor"
-            elif np.array_equal(diag_w, factor_diag):
+            elif np.array_equal(diag_w, problem.factor_diag):
                 Y_new, how = factor.solve(rhs), "reuse"
             else:
                 # The matrix differs from the factored one on its diagonal
@@ -860,27 +1090,30 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                          f"iteration {it + 1}: moved {moved * rel:.2e} of the diagonal")
             if phase.w_closest > 0 and moved * rel < tolerance:
                 break
-        step = sum(1 if ph.w_closest == 0 else max(1, ph.iterations)
-                   for ph in schedule[:phase_index + 1])
+        step = sum(1 if schedule[k].w_closest == 0 else max(1, schedule[k].iterations)
+                   for k in run[:run.index(phase_index) + 1])
 
     X = Y[:n]
     if untangle > 0:
-        X, folded = _untangle(X, F_template, surface, is_marker, untangle, untangle_rings,
-                              untangle_smooth)
+        X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
+                              untangle_smooth, problem.thin)
     else:
-        folded = _facing_away(X, F_template, surface)
+        folded = _facing_away(X, F, surface) & ~problem.thin
     closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True)
     # Figures over the vertices of the surface: a loose vertex (in no
     # triangle) only follows the alignment and says nothing about the fit.
-    on_surface = used_vertices(F_template, n)
+    on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    wrapped = SurfaceQuery(X, F_template, neighbours)
+    wrapped = SurfaceQuery(X, F)
     coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
-    # Folded triangles: facing away from the target surface they lie on.
-    flipped = float(np.mean(folded))
+    # Folded triangles: facing away from the target surface they lie on;
+    # thin ones have no direction to face.
+    solid = ~problem.thin
+    flipped = float(np.mean(folded[solid])) if solid.any() else 0.0
     marker_err = np.linalg.norm(X[M[:, 0]] - marker_positions, axis=1) if len(M) else np.zeros(1)
 
-    out = X * unit + centre
+    out = X * unit + problem.centre
+    seconds = time.perf_counter() - t_start
     report = {
         "template": name, "target": target_name,
         "vertices": n, "triangles": m, "target_vertices": len(V_target),
@@ -892,8 +1125,17 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         "marker_mean": float(marker_err.mean() * unit), "marker_max": float(marker_err.max() * unit),
         "coverage_mean_rel": float(coverage.mean() * rel),
         "coverage_max_rel": float(coverage.max() * rel),
-        "flipped": flipped, "target_diagonal": diag, "unit": unit,
-        "seconds": time.perf_counter() - t_start, "solves": len(log),
+        "flipped": flipped, "thin_triangles": int(problem.thin.sum()),
+        "target_diagonal": problem.diag, "unit": unit,
+        "seconds": seconds, "solves": len(log),
     }
-    return Correspondence(out, closest * unit + centre, cfaces, dist * unit, similarity,
-                          report, log)
+    if warm:
+        report["warm_start"] = {
+            "levels": len(run), "solves": len(log), "cold_seconds": cold_seconds,
+            "saved_seconds": cold_seconds - seconds,
+            "reused": ["alignment", "target search", "system matrices", "factorisation"]}
+    # A later warm start begins from the repaired fit.
+    state = WrapState(problem, np.vstack([X, Y[n:]]), M,
+                      seconds if cold_seconds is None else cold_seconds)
+    return Correspondence(out, closest * unit + problem.centre, cfaces, dist * unit,
+                          problem.similarity, report, log, state)

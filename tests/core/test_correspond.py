@@ -333,3 +333,29 @@ def test_rotation_term_holds_a_bent_pose():
         assert result.report["mean_distance_rel"] < 2e-3, (w, result.report)
     assert errors["0.3"] < 0.85 * errors["0.0"], errors
     assert errors["(0.3, 0.3, 0.3)"] == pytest.approx(errors["0.3"], rel=1e-9), errors
+
+
+@pytest.mark.parametrize("kind", ["t-junction", "sliver", "needle", "zero-edge"])
+def test_a_thin_template_triangle_does_not_wreck_the_wrap(cat_dog, wrapped, kind):
+    """Issue 12, 1: one zero-area triangle with distinct corners in the
+    template (a T-junction's fill) used to wreck the fit with no warning
+    (measured here: 62% matched, markers off by 1.5% of the diagonal, true
+    error 0.022 against 0.003; the needle 58% matched). Thin triangles carry
+    no map of their own now: the fit is the clean one's."""
+    from dmtest import thin_defect
+
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    V2, F2 = thin_defect(Vc, Fc, kind, face=100)
+    result = cc.correspond(V2, F2, Vt, Ft, markers)
+    rep, clean = result.report, wrapped.report
+    assert rep["thin_triangles"] in (1, 2) and clean["thin_triangles"] == 0
+    err = np.linalg.norm(result.vertices[:len(Vc)] - truth, axis=1) / bounding_box_diagonal(Vt)
+    assert err.mean() < 1.1 * truth_error(wrapped, truth, Vt).mean(), err.mean()
+    assert rep["matched"] >= clean["matched"] - 0.005, rep["matched"]
+    assert rep["marker_max"] < 2 * clean["marker_max"] + 1e-9
+    assert rep["mean_distance_rel"] < 2 * clean["mean_distance_rel"]
+    # A vertex on a (a zero-length edge, a needle's tip) stays by it.
+    if kind in ("needle", "zero-edge"):
+        a, b = Fc[100, 0], Fc[100, 1]
+        edge = np.linalg.norm(result.vertices[b] - result.vertices[a])
+        assert np.linalg.norm(result.vertices[-1] - result.vertices[a]) < 0.05 * edge
