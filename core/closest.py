@@ -155,6 +155,11 @@ class SurfaceQuery:
     F : (m, 3) int array
     neighbours : None
         Not used (see the module notes).
+    scale : float, optional
+        How far from the surface most queries will be, about: the grid's
+        cells are at least half this wide (and half a median edge), so that
+        queries of a sparser mesh onto a denser one are settled in their
+        cell too. Any value gives the same answers.
 
     Attributes
     ----------
@@ -162,7 +167,7 @@ class SurfaceQuery:
         Unit normals of the triangles (zero on degenerate ones).
     """
 
-    def __init__(self, V, F, neighbours=None):
+    def __init__(self, V, F, neighbours=None, scale=None):
         self.V = np.ascontiguousarray(V, dtype=np.float64)
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         m = len(self.F)
@@ -177,8 +182,15 @@ class SurfaceQuery:
             [corners[:, 0], corners[:, 1], corners[:, 2], corners[:, 1] - corners[:, 0],
              corners[:, 2] - corners[:, 0], self.face_normals], axis=1).T)
         lo, hi = corners.min(axis=1), corners.max(axis=1)
-        self._grid = _CellLists(lo, hi, corners, self.face_normals)
-        self._centroid_tree = cKDTree(corners.mean(axis=1))
+        self._grid = _CellLists(lo, hi, corners, self.face_normals, scale)
+        # Bounding spheres: a cheap lower bound that spares most exact tests.
+        self._centres = np.ascontiguousarray(corners.mean(axis=1))
+        self._radius = np.linalg.norm(corners - self._centres[:, None], axis=2).max(axis=1)
+        self._centroid_tree = cKDTree(self._centres)
+        # Rounding in a distance could make it look a hair shorter than its
+        # bound: bounds keep this margin (a few ulps of the mesh's size),
+        # which can only cost a test, never an answer.
+        self._margin = 1e-12 * max(float(np.ptp(self.V, axis=0).max()), 1e-300)
         self._boxes = _BoxTree(lo, hi, corners.mean(axis=1))
         # Every point of the surface is within this (its box's diagonal) of
         # any other.
@@ -282,11 +294,29 @@ class SurfaceQuery:
             if filtered:
                 raw_d2[who] = np.minimum(raw_d2[who], np.minimum.reduceat(raw, starts))
 
+        def sift(rows, faces):
+            """:func:`test` on pairs grouped by query, sparing the costly test
+            where it cannot win: first each query's triangle with the nearest
+            centroid, then only those whose bounding sphere comes nearer than
+            the bound that gave."""
+            if not len(rows):
+                return
+            gap = P[rows] - self._centres[faces]
+            centre = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+            starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+            low = np.repeat(np.minimum.reduceat(centre, starts), np.diff(np.r_[starts, len(rows)]))
+            hit = np.flatnonzero(centre == low)
+            first = hit[np.r_[True, rows[hit[1:]] != rows[hit[:-1]]]]
+            test(rows[first], faces[first])
+            lower = np.maximum(centre - self._radius[faces] - self._margin, 0.0)
+            later = lower * lower < need2(rows)
+            later[first] = False
+            test(rows[later], faces[later])
+
         # 1. Every triangle listed in the query's cell. The list holds every
         # triangle whose box comes within the grid's margin of the cell, so
         # it holds the answer whenever the answer is nearer than the margin.
-        rows, faces = self._grid.pairs(P)
-        test(rows, faces)
+        sift(*self._grid.pairs(P))
         # Queries far from the surface (an empty cell) get a first answer from
         # the nearest centroids, which bounds their search below.
         far = np.flatnonzero(~np.isfinite(raw_d2))
@@ -305,7 +335,7 @@ class SurfaceQuery:
         while len(rest):
             bound2 = np.minimum(need2(rest), radius2)
             rows, faces = self._boxes.within(P[rest], bound2)
-            test(rest[rows], faces)
+            sift(rest[rows], faces)
             unresolved = need2(rest) > bound2
             whole = bound2 >= np.square(np.sqrt(raw_d2[rest]) + self._extent)
             rest, radius2 = rest[unresolved & ~whole], 4.0 * radius2[unresolved & ~whole]
@@ -342,9 +372,9 @@ class _CellLists:
     every cell of its box.
     """
 
-    def __init__(self, lo, hi, corners, normals, cell=0.5, margin=0.3, big=64):
+    def __init__(self, lo, hi, corners, normals, scale=None, cell=0.5, margin=0.5, big=64):
         edges = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2)
-        size = cell * float(np.median(edges))
+        size = cell * max(float(np.median(edges)), 0.0 if scale is None else float(scale))
         extent = float(np.max(hi.max(axis=0) - lo.min(axis=0)))
         # Keys must fit one int64: at most 2^20 cells along an axis.
         size = max(size, extent / (1 << 20), 1e-300)
@@ -369,11 +399,12 @@ class _CellLists:
             keys.append(self._key(cell))
             faces.append(face)
         keys, faces = np.concatenate(keys), np.concatenate(faces)
-        order = np.lexsort((faces, keys))
-        keys, faces = keys[order], faces[order]
-        fresh = np.r_[True, (keys[1:] != keys[:-1]) | (faces[1:] != faces[:-1])]
-        keys, self.faces = keys[fresh], faces[fresh]
-        self.keys, starts = np.unique(keys, return_index=True)
+        # Each (cell, triangle) comes once (a box's cells, a column's
+        # cells along the plane): grouping by cell is one sort.
+        order = np.argsort(keys)
+        keys, self.faces = keys[order], faces[order]
+        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        self.keys = keys[starts]
         self.ptr = np.r_[starts, len(keys)].astype(np.int64)
 
     def _plane_cells(self, which, first, span, corners, normals):
@@ -493,21 +524,22 @@ class _BoxTree:
     """Axis-aligned boxes of triangles in a tree, for "which triangles could
     be nearer than d to this point" over many points at once.
 
-    Triangles are ordered along a Morton curve of their centroids and taken
-    ``leaf`` at a time; each node's box holds its ``fan`` children's. A
-    query walks down level by level, all queries together, keeping only the
-    nodes whose box is nearer than its bound.
+    Triangles are ordered by halving their set again and again at the
+    median of their centroids along its longest side, and taken ``leaf`` at a
+    time; each node's box holds its ``fan`` children's. A query walks down
+    level by level, all queries together, keeping only the nodes whose box
+    is nearer than its bound.
     """
 
     def __init__(self, lo, hi, centroids, leaf=8, fan=4):
         m = len(lo)
         self.leaf, self.fan = leaf, fan
-        self.order = _morton_order(centroids)
-        pad = -m % leaf
-        # Padding triangles have empty boxes (+inf lower corner): never near.
-        self.faces = np.r_[self.order, np.full(pad, -1)]
-        self.tri_lo = np.vstack([lo[self.order], np.full((pad, 3), np.inf)])
-        self.tri_hi = np.vstack([hi[self.order], np.full((pad, 3), -np.inf)])
+        order = _median_order(centroids, leaf)
+        real = order < m
+        # Padding (order >= m) has empty boxes (+inf lower corner): never near.
+        self.faces = np.where(real, order, -1)
+        self.tri_lo = np.where(real[:, None], lo[np.minimum(order, m - 1)], np.inf)
+        self.tri_hi = np.where(real[:, None], hi[np.minimum(order, m - 1)], -np.inf)
         levels_lo = [self.tri_lo.reshape(-1, leaf, 3).min(axis=1)]
         levels_hi = [self.tri_hi.reshape(-1, leaf, 3).max(axis=1)]
         while len(levels_lo[-1]) > 1:
@@ -554,13 +586,38 @@ class _BoxTree:
         return query[keep], self.faces[slot[keep]]
 
 
-def _morton_order(points, bits=10):
-    """Indices sorting ``points`` (m, 3) along a Morton (Z-order) curve."""
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    span = np.where(hi > lo, hi - lo, 1.0)
-    cells = np.minimum(((points - lo) / span * (1 << bits)).astype(np.int64), (1 << bits) - 1)
-    code = np.zeros(len(points), dtype=np.int64)
-    for bit in range(bits):
-        for axis in range(3):
-            code |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return np.argsort(code, kind="stable")
+def _median_order(points, leaf):
+    """An order of ``points`` (m, 3) in which every block of ``leaf``, and of
+    ``2 leaf``, ``4 leaf``... from the start is one half of the block above,
+    cut at the median along its longest side: compact boxes all the way up.
+
+    Returns
+    -------
+    (leaf 2^L,) int64 array
+        Indices of the points, padded with indices >= m to a power of two
+        times ``leaf``.
+    """
+    m = len(points)
+    levels = int(np.ceil(np.log2(max(m / leaf, 1.0))))
+    total = leaf << levels
+    P = np.vstack([points, np.full((total - m, 3), np.nan)])
+    order = np.arange(total)
+    size = total
+    while size > leaf:
+        segment = np.arange(total) // size
+        Q = P[order]
+        real = ~np.isnan(Q[:, 0])
+        starts = np.arange(0, total, size)
+        low = np.minimum.reduceat(np.where(real[:, None], Q, np.inf), starts)
+        high = np.maximum.reduceat(np.where(real[:, None], Q, -np.inf), starts)
+        span = np.nan_to_num(high - low, nan=0.0, neginf=0.0, posinf=0.0)
+        axis = np.argmax(span, axis=1)
+        # One sort key: the segment, plus the coordinate along its longest
+        # side scaled into [0, 0.5] (padding at 0.75, last).
+        side = np.arange(len(starts))
+        scale = np.where(span[side, axis] > 0, 0.5 / np.where(span[side, axis] > 0,
+                                                             span[side, axis], 1.0), 0.0)
+        along = (Q[np.arange(total), axis[segment]] - low[segment, axis[segment]]) * scale[segment]
+        order = order[np.argsort(segment + np.where(real, along, 0.75))]
+        size //= 2
+    return order

@@ -621,7 +621,9 @@ class _Problem:
         self.T = (V_target - centre) / unit
         n, m = len(X0), len(F)
         self.n, self.m = n, m
-        self.surface = SurfaceQuery(self.T, F_target)
+        # Queries (template vertices) come about a template edge (the unit
+        # with units="edge") from the target, whatever its resolution.
+        self.surface = SurfaceQuery(self.T, F_target, scale=mean_edge / unit)
         self.target_normals = vertex_normals(self.T, F_target)
         # Vertex normals of the fit: area-weighted sums of face normals, as
         # one product with the vertex-face incidence.
@@ -1104,7 +1106,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    wrapped = SurfaceQuery(X, F)
+    wrapped = SurfaceQuery(X, F, scale=problem.mean_edge / unit)
     coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
     # Folded triangles: facing away from the target surface they lie on;
     # thin ones have no direction to face.
