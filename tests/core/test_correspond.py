@@ -359,3 +359,59 @@ def test_a_thin_template_triangle_does_not_wreck_the_wrap(cat_dog, wrapped, kind
         a, b = Fc[100, 0], Fc[100, 1]
         edge = np.linalg.norm(result.vertices[b] - result.vertices[a])
         assert np.linalg.norm(result.vertices[-1] - result.vertices[a]) < 0.05 * edge
+
+
+# Warm starts (the live wrap): the previous result as a start.
+
+def test_a_warm_start_with_the_same_markers_keeps_the_fit(cat_dog, wrapped):
+    """Started from its own result, a wrap stays where it was, as accurate,
+    and says what it reused. The fit is free to slide a little along the
+    surface where nothing holds it (ear tips, the tail): measured 5e-4 of
+    the diagonal on average, 0.9% at the 99th percentile, true error
+    0.00287 against the cold run's 0.00294."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    again = cc.correspond(Vc, Fc, Vt, Ft, markers, start=wrapped)
+    gap = np.linalg.norm(again.vertices - wrapped.vertices, axis=1) / bounding_box_diagonal(Vt)
+    assert gap.mean() < 1e-3 and np.percentile(gap, 99) < 1.5e-2, (gap.mean(), gap.max())
+    assert truth_error(again, truth, Vt).mean() <= truth_error(wrapped, truth, Vt).mean() * 1.05
+    assert again.report["mean_distance_rel"] < 1e-3
+    warm = again.report["warm_start"]
+    assert warm["levels"] == 1 and warm["solves"] < wrapped.report["solves"]
+    assert "factorisation" in warm["reused"] and warm["cold_seconds"] > 0
+    assert "warm_start" not in wrapped.report
+
+
+@pytest.mark.parametrize("change", ["moved", "added", "removed"])
+def test_a_warm_start_after_a_marker_change_equals_a_cold_wrap(cat_dog, wrapped, change):
+    """A marker moved to its neighbour's place, a marker added, one removed:
+    the warm wrap from the old result lands where a cold wrap with the new
+    markers does, to a small share of the diagonal, in fewer solves, and at
+    least as close to the truth (measured: gaps 0.0010 / 0.0006 / 0.0014 of
+    the diagonal on average; true error 0.0030 / 0.0029 / 0.0029 warm against
+    0.0034 / 0.0030 / 0.0035 cold)."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    new = markers.copy()
+    if change == "moved":
+        ring = np.unique(Fc[np.any(Fc == new[3, 0], axis=1)])
+        new[3, 1] = ring[ring != new[3, 0]][0]   # the target end slides one vertex
+    elif change == "added":
+        extra = farthest_points(Vc, 31)[-1]
+        new = np.vstack([new, [extra, extra]])
+    else:
+        new = new[1:]
+    cold = cc.correspond(Vc, Fc, Vt, Ft, new)
+    warm = cc.correspond(Vc, Fc, Vt, Ft, new, start=wrapped)
+    diag = bounding_box_diagonal(Vt)
+    gap = np.linalg.norm(warm.vertices - cold.vertices, axis=1) / diag
+    assert gap.mean() < 2e-3 and np.percentile(gap, 99) < 2e-2, (gap.mean(), gap.max())
+    assert truth_error(warm, truth, Vt).mean() <= truth_error(cold, truth, Vt).mean() * 1.1
+    assert abs(warm.report["marker_max"] - cold.report["marker_max"]) / diag < 2e-3
+    assert warm.report["solves"] < cold.report["solves"]
+
+
+def test_a_warm_start_of_other_meshes_is_refused(cat_dog, wrapped):
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    with pytest.raises(ValueError, match="same template and target"):
+        cc.correspond(Vc, Fc, Vt * 1.01, Ft, markers, start=wrapped)
+    with pytest.raises(ValueError, match="earlier run"):
+        cc.correspond(Vc, Fc, Vt, Ft, markers, start="previous")
