@@ -336,6 +336,38 @@ def run_ours(case, schedule_name):
                              "coverage_max": result.report["coverage_max_rel"]}
 
 
+CLI_OPTIONS = {"default": [], "fast": ["--iterations", "1"],
+               "rigid": ["--rigidity", "1", "--iterations", "8"]}
+
+
+def run_cli(case, schedule_name, repeats):
+    """Seconds (best of ``repeats``) of the whole ``./dmorph correspond``
+    process on the case written as OBJ files and a marker file, as a user
+    runs it: interpreter start, imports, reading, the wrap, writing. Also
+    the largest distance between its output and the in-process result (the
+    same wrap: a share of the diagonal, ~1e-16 when all is well)."""
+    import tempfile
+
+    from deformation_morph.core.meshfile import read_mesh, write_mesh
+    from deformation_morph.core.mesh import bounding_box_diagonal
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        write_mesh(tmp / "template.obj", *case["template"])
+        write_mesh(tmp / "target.obj", *case["target"])
+        np.savetxt(tmp / "markers.txt", case["markers"], fmt="%d")
+        command = [str(REPO / "dmorph"), "correspond", str(tmp / "template.obj"),
+                   str(tmp / "target.obj"), "--markers", str(tmp / "markers.txt"),
+                   "--out", str(tmp / "out.obj"), *CLI_OPTIONS[schedule_name]]
+        best = float("inf")
+        for _ in range(max(1, repeats)):
+            t = time.perf_counter()
+            subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+            best = min(best, time.perf_counter() - t)
+        X = read_mesh(tmp / "out.obj").V
+    return best, X
+
+
 def trimesh_available():
     try:
         import rtree  # noqa: F401  (trimesh's closest points on faces need it)
@@ -435,7 +467,7 @@ def measure(name, case, method, repeats, trimesh_repeat=1, traced_memory=False):
     row = {"case": name, "schedule": method, "vertices": len(case["template"][0]),
            "target_vertices": len(case["target"][0]), "markers": len(case["markers"]),
            "seconds": best, "traced_mb": peak, **info, **errors(X, case)}
-    return row
+    return row, X
 
 
 def fmt(value, width=8, digits=4):
@@ -479,6 +511,8 @@ def main(argv=None):
                         help="skip the child processes that measure each solve's peak RSS")
     parser.add_argument("--traced", action="store_true",
                         help="also run each solve under tracemalloc for its peak (slow)")
+    parser.add_argument("--no-end-to-end", action="store_true",
+                        help="skip timing the whole ./dmorph correspond process")
     parser.add_argument("--json", help="also write the rows as JSON to this file")
     parser.add_argument("--child", nargs=2, metavar=("CASE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -505,13 +539,22 @@ def main(argv=None):
             methods.append("trimesh")
         by_method = {}
         for method in methods:
-            row = measure(name, case, method, args.repeats, args.trimesh_repeat, args.traced)
+            row, X_ours = measure(name, case, method, args.repeats, args.trimesh_repeat,
+                                  args.traced)
             row["one_factorisation"], row["unknowns"] = one_factor, unknowns
             if not args.no_rss:
                 row.update(child_rss(case, method, args.trimesh_repeat))
+            if method in CLI_OPTIONS and not args.no_end_to_end:
+                row["cli_seconds"], X = run_cli(case, method, args.repeats)
+                row["cli_gap"] = float(np.abs(X - X_ours).max()
+                                       / np.linalg.norm(np.ptp(case["target"][0], axis=0)))
             rows.append(row)
             by_method[method] = row
             print_row(row, one_factor)
+            if "cli_seconds" in row:
+                print(f"{'':17} ./dmorph correspond, whole process: {row['cli_seconds']:.2f} s; "
+                      f"its output against the in-process wrap: {row['cli_gap']:.1e} of the "
+                      "diagonal", flush=True)
         if "trimesh" in by_method:
             pairs.extend((name, ours, by_method["trimesh"]) for method, ours in by_method.items()
                          if method != "trimesh")
@@ -527,7 +570,8 @@ def main(argv=None):
     if pairs:
         print()
         print("ours against trimesh.registration.nricp_sumner, same pair, same markers:")
-        head = (f"{'case':17} {'ours':7} {'ours s':>7} {'tm s':>7} {'speed-up':>8} {'error':>7} {'ours':>8} "
+        head = (f"{'case':17} {'ours':7} {'ours s':>7} {'tm s':>7} {'speed-up':>8} "
+                f"{'cli s':>6} {'cli x':>6} {'error':>7} {'ours':>8} "
                 f"{'trimesh':>8} {'ratio':>6} {'dist ours':>9} {'dist tm':>8} {'ratio':>6} "
                 f"{'flip ours':>9} {'flip tm':>8} {'RSS ours':>8} {'RSS tm':>7}")
         print(head)
@@ -536,13 +580,17 @@ def main(argv=None):
             kind = "true" if "true_mean" in ours else "held" if "held_mean" in ours else "dist"
             key = {"true": "true_mean", "held": "held_mean", "dist": "mean_distance"}[kind]
             line = (f"{name:17} {ours['schedule']:7} {ours['seconds']:7.2f} {theirs['seconds']:7.2f} "
-                    f"{fmt(ratio(theirs['seconds'], ours['seconds']), 7, 1)}x {kind:>7} "
+                    f"{fmt(ratio(theirs['seconds'], ours['seconds']), 7, 1)}x "
+                    f"{fmt(ours.get('cli_seconds'), 6, 2)} "
+                    f"{fmt(ratio(theirs['seconds'], ours.get('cli_seconds')), 5, 1)}x {kind:>7} "
                     f"{fmt(ours[key], 8)} {fmt(theirs[key], 8)} {fmt(ratio(ours[key], theirs[key]), 6, 2)} "
                     f"{fmt(ours['mean_distance'], 9, 5)} {fmt(theirs['mean_distance'], 8, 5)} "
                     f"{fmt(ratio(ours['mean_distance'], theirs['mean_distance']), 6, 2)} "
                     f"{fmt(ours['flipped'], 9)} {fmt(theirs['flipped'], 8)} "
                     f"{fmt(ours.get('rss_added_mb'), 8, 0)} {fmt(theirs.get('rss_added_mb'), 7, 0)}")
             print(line)
+        print("cli s: the whole ./dmorph correspond process (start, reading the OBJ files, "
+              "the wrap, writing); cli x: trimesh in-process seconds / that.")
         print("speed-up: trimesh seconds / ours; ratio: our error / trimesh's (below 1: ours is "
               "closer). Goals (issue 3): at least 10x faster at equal or lower error; TOSCA cat "
               "(28k vertices) in under 20 s.")
