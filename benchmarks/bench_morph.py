@@ -36,6 +36,9 @@ REPO = pathlib.Path(__file__).resolve().parent.parent
 SCAPE = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data")) / "scape"
 EXTENSION_ID = "deformation_morph"
 MODULE = f"bl_ext.dev.{EXTENSION_ID}"
+# Millisecond figures (solves) are the best of this many runs at least: on
+# shared cores a best of 10 is often a busy moment, not the solve.
+MS_REPEATS = 200
 
 
 class Table:
@@ -155,7 +158,7 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
                                                           cholespy.MatrixType.COO), r)
         table.add(label, "bare factor: cholespy called directly", t, key=f"{key}.bare_factor")
         X = np.empty_like(B)
-        t, _ = best_of(lambda: raw.solve(B, X), max(r, 10))
+        t, _ = best_of(lambda: raw.solve(B, X), max(r, MS_REPEATS))
         table.add(label, "bare solve, 3 columns: cholespy directly", t, key=f"{key}.bare_solve")
         bare["cholespy"] = t
     except ImportError:
@@ -175,10 +178,10 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     E = deformation.edge_matrices(T, F)
     edges = (w * Q[0] + (1 - w) * np.eye(3)) @ E
     reference = T + w * (models[0] - T)
-    t_solve, _ = best_of(lambda: rec.solve(edges, reference), max(r, 10))
+    t_solve, _ = best_of(lambda: rec.solve(edges, reference), max(r, MS_REPEATS))
     table.add(label, "morph solve, 3 columns (Reconstructor.solve)", t_solve,
               "Dᵀe, solve, centroid shift", key=f"{key}.morph_solve")
-    profile_morph_solve(table, label, key, rec, edges, reference, max(r, 5))
+    profile_morph_solve(table, label, key, rec, edges, reference, max(r, MS_REPEATS))
     t, _ = best_of(lambda: morph.morph(T, F, models[:1], [w]), r)
     table.add(label, "whole morph of one model at ω = 0.5 (core.morph.morph, warm)", t,
               "Q + blend + solve", key=f"{key}.morph_whole")
