@@ -11,7 +11,7 @@ import atexit
 import sys
 
 # Registration order: the settings before the operators and panels that use them.
-_MODULE_NAMES = ("properties", "operators", "panels", "commands")
+_MODULE_NAMES = ("properties", "operators", "panels", "handlers", "commands")
 _registered = []
 
 

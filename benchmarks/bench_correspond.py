@@ -279,6 +279,7 @@ def folded(X, F, V_surface, F_surface):
 def errors(X, case):
     """The same accuracy measures for any wrapped template ``X`` (n, 3)."""
     from deformation_morph.core.closest import SurfaceQuery
+    from deformation_morph.core.correspond import pleated_triangles
     from deformation_morph.core.mesh import bounding_box_diagonal
 
     (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
@@ -286,6 +287,9 @@ def errors(X, case):
     dist = SurfaceQuery(Vt, Ft).distances(X) / diag
     row = {"mean_distance": float(dist.mean()), "max_distance": float(dist.max()),
            "flipped": folded(X, Fs, Vt, Ft),
+           # Pleats the wrap made: triangles facing against their edge
+           # neighbours' mean normal that do not in the template.
+           "pleats_new": int(np.sum(pleated_triangles(X, Fs) & ~pleated_triangles(Vs, Fs))),
            "marker_mean": float(np.mean(np.linalg.norm(
                X[case["markers"][:, 0]] - Vt[case["markers"][:, 1]], axis=1)) / diag)}
     if case.get("full_target") is not None:
@@ -573,7 +577,8 @@ def main(argv=None):
         head = (f"{'case':17} {'ours':7} {'ours s':>7} {'tm s':>7} {'speed-up':>8} "
                 f"{'cli s':>6} {'cli x':>6} {'error':>7} {'ours':>8} "
                 f"{'trimesh':>8} {'ratio':>6} {'dist ours':>9} {'dist tm':>8} {'ratio':>6} "
-                f"{'flip ours':>9} {'flip tm':>8} {'RSS ours':>8} {'RSS tm':>7}")
+                f"{'flip ours':>9} {'flip tm':>8} {'pleats':>7} {'pl tm':>6} "
+                f"{'RSS ours':>8} {'RSS tm':>7}")
         print(head)
         print("-" * len(head))
         for name, ours, theirs in pairs:
@@ -587,8 +592,11 @@ def main(argv=None):
                     f"{fmt(ours['mean_distance'], 9, 5)} {fmt(theirs['mean_distance'], 8, 5)} "
                     f"{fmt(ratio(ours['mean_distance'], theirs['mean_distance']), 6, 2)} "
                     f"{fmt(ours['flipped'], 9)} {fmt(theirs['flipped'], 8)} "
+                    f"{ours['pleats_new']:7d} {theirs['pleats_new']:6d} "
                     f"{fmt(ours.get('rss_added_mb'), 8, 0)} {fmt(theirs.get('rss_added_mb'), 7, 0)}")
             print(line)
+        print("pleats / pl tm: triangles pleated against their edge neighbours that are not in "
+              "the template (new pleats; core.correspond.pleated_triangles), ours / trimesh's.")
         print("cli s: the whole ./dmorph correspond process (start, reading the OBJ files, "
               "the wrap, writing); cli x: trimesh in-process seconds / that.")
         print("speed-up: trimesh seconds / ours; ratio: our error / trimesh's (below 1: ours is "

@@ -34,6 +34,10 @@ Each test is Ericson's closest point on a triangle (*Real-Time Collision
 Detection*, §5.1.5) on one contiguous array per coordinate: the triangles'
 corners, edges and normals are stored as rows and gathered in one
 ``np.take``.
+
+Length: the grid, the box tree and the exact test are one query's three
+steps, each proving what the one before could not; apart, each would need
+the others' arrays (the packed triangles, the bounds) passed in.
 """
 
 import numpy as np

@@ -84,7 +84,9 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
         else:
             col.prop(settings, "iterations")
         prop_column(layout, settings, "max_angle", "max_distance", "reverse", "rigidity", "frame")
-        layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
+        row = layout.row(align=True)
+        row.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
+        row.prop(settings, "live", toggle=True, icon='REC')
 
         keys = ob.data.shape_keys
         shown = []

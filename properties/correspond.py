@@ -4,7 +4,8 @@
 the last status line."""
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
 from bpy.types import PropertyGroup
 
 
@@ -17,6 +18,12 @@ def _schedule_changed(settings, context):
         settings.max_angle, settings.reverse = 60.0, 1.0
 
 
+def _tag_for_live(settings, context):
+    # Setting a property does not update the depsgraph; the live wrap's
+    # handler (services.live_wrap) runs on the update this asks for.
+    settings.id_data.update_tag()
+
+
 def _is_mesh(settings, ob):
     return ob.type == 'MESH'
 
@@ -26,7 +33,8 @@ class DMORPH_PG_correspond(PropertyGroup):
 
     target: PointerProperty(
         name="Target", type=bpy.types.Object, poll=_is_mesh,
-        description="Mesh to wrap the template onto (empty: the other selected mesh)")
+        description="Mesh to wrap the template onto (empty: the other selected mesh)",
+        update=_tag_for_live)
     schedule: EnumProperty(
         name="Schedule",
         items=[('DEFAULT', "Measured", "Markers first, then w_C 0.1 to 10 in three levels, "
@@ -81,4 +89,9 @@ class DMORPH_PG_correspond(PropertyGroup):
                                            "similarity: the key sits where the template is"),
                ('TARGET', "At Target", "Keep the result where the target is in the scene")],
         default='TEMPLATE')
+    live: BoolProperty(
+        name="Live", default=False, update=_tag_for_live,
+        description="Wrap again, from the last result, whenever the marker pairs change (a "
+                    "marker added, moved or removed; Edit Mode left), and update the key: the "
+                    "fit follows the markers while you place them. Needs the Target set")
     status: StringProperty(name="Status")

@@ -269,8 +269,14 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
     return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name)
 
 
-def run(job, progress=None, cancel=None):
+def run(job, progress=None, cancel=None, start=None):
     """Wrap the job's template onto its target (arrays only: safe in a thread).
+
+    Parameters
+    ----------
+    start : core.correspond.Correspondence, optional
+        An earlier wrap of the same meshes to start from (a warm start: the
+        live wrap after a marker change).
 
     Returns
     -------
@@ -278,7 +284,7 @@ def run(job, progress=None, cancel=None):
     """
     options = job.options.core_options()
     return core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
-                           job.markers, progress=progress, cancel=cancel,
+                           job.markers, progress=progress, cancel=cancel, start=start,
                            name=job.template.name, target_name=job.target.name, **options)
 
 

@@ -23,10 +23,11 @@ ALLOWED = {
     "verbs": {"core", "services", "verbs"},
     "cli": {"core", "extension", "verbs"},
     "commands": {"cli"},
+    "handlers": {"services"},
     "extension": set(),
     "__init__": set(),
 }
-FRONT_DOORS = ("operators", "panels", "verbs", "commands")
+FRONT_DOORS = ("operators", "panels", "verbs", "commands", "handlers")
 # Of core a front door imports only the error base: its services do the rest.
 FRONT_DOOR_CORE = {"core", "core.errors"}
 # Services that mesh-file verbs stand on: no Blender when they are imported.
