@@ -593,7 +593,7 @@ class _Problem:
     """
 
     def __init__(self, V_template, F_template, V_target, F_target, similarity, units,
-                 backend, name, target_name):
+                 backend, name, target_name, neighbours=6):
         self.V_template, self.F_template = V_template, F_template
         self.V_target, self.F_target = V_target, F_target
         self.name, self.target_name = name, target_name
@@ -621,9 +621,8 @@ class _Problem:
         self.T = (V_target - centre) / unit
         n, m = len(X0), len(F)
         self.n, self.m = n, m
-        # Queries (template vertices) come about a template edge (the unit
-        # with units="edge") from the target, whatever its resolution.
-        self.surface = SurfaceQuery(self.T, F_target, scale=mean_edge / unit)
+        self.neighbours = neighbours
+        self.surface = SurfaceQuery(self.T, F_target, neighbours)
         self.target_normals = vertex_normals(self.T, F_target)
         # Vertex normals of the fit: area-weighted sums of face normals, as
         # one product with the vertex-face incidence.
@@ -762,11 +761,11 @@ class WrapState:
 
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
-               match_tolerance=0.01, neighbours=None, reverse=1.0, cg_tolerance=1e-6,
+               match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
                cg_sweeps=5, refactor_ratio=None, reverse_reach=1.0, units="edge",
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
-               w_rotation=0.0, closest_reach=0.2, start=None, warm_levels=1):
+               w_rotation=0.0, start=None, warm_levels=1):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -801,9 +800,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     match_tolerance : float
         A vertex counts as matched in the report when it lies within this
         share of the diagonal of the target surface.
-    neighbours : None
-        Not used: closest points are exact (:class:`SurfaceQuery`). Kept so
-        callers that gave it still run.
+    neighbours : int
+        Candidate triangles per closest-point query, see :class:`SurfaceQuery`.
     cg_tolerance : float
         Relative residual at which the preconditioned conjugate gradients
         stop. Each solve is one step of an iteration that finds closest points
@@ -863,15 +861,6 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         resolution) or the target's bounding-box diagonal.
     backend : str, optional
         Solver back-end, see :mod:`core.solve`.
-    closest_reach : float
-        A compatible closest point counts only when it is at most this much
-        (in template mean edges) farther than the nearest point of the target
-        (compatible or not): where all of the nearby surface faces the other
-        way, a point much farther is on another part. Measured (true error,
-        made cat onto dog / SCAPE 0 -> decimated 3; held-out markers horse
-        -> camel): 0.05 0.0028 / 0.00691, 0.2 0.0029 / 0.00687 / 0.0340, 1
-        0.0032 / 0.00693, 3 0.0032 / 0.00685; the nearer reaches also keep
-        the searches short.
     start : Correspondence, optional
         An earlier result for the same template and target (its ``state``):
         the warm start of a live wrap. Its alignment, the target's search,
@@ -949,7 +938,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         else:
             raise ValueError(f"align must be 'similarity' or 'none', not {align!r}")
         problem = _Problem(V_template, F_template, V_target, F_target, similarity, units,
-                           backend, name, target_name)
+                           backend, name, target_name, neighbours)
         Y = problem.Y0.copy()
         run = list(range(len(schedule)))
         cold_seconds = None
@@ -961,7 +950,6 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     is_marker[M[:, 0]] = True
     limit = None if max_distance is None else max_distance / rel
     reach = reverse_reach * problem.mean_edge / unit
-    valid_reach = closest_reach * problem.mean_edge / unit
     reverse_share = n / len(T)
     target_normals = problem.target_normals
 
@@ -997,9 +985,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         and the template's vertex normals (n, 3); with ``unfiltered`` also
         the distances to the target without the normal test (n,)."""
         normals = problem.vertex_normals(X)
-        pts, faces, dist, *surface_distance = surface.query(
-            X, normals, max_angle, unfiltered, max_distance=limit, reach=valid_reach)
-        return (pts, faces, faces >= 0, normals) + tuple(surface_distance)
+        pts, faces, dist, *surface_distance = surface.query(X, normals, max_angle, unfiltered)
+        ok = faces >= 0
+        if limit is not None:
+            ok &= dist <= limit
+        return (pts, faces, ok, normals) + tuple(surface_distance)
 
     total_steps = sum(1 if schedule[k].w_closest == 0 else max(1, schedule[k].iterations)
                       for k in run)
@@ -1106,7 +1096,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    wrapped = SurfaceQuery(X, F, scale=problem.mean_edge / unit)
+    wrapped = SurfaceQuery(X, F, problem.neighbours)
     coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
     # Folded triangles: facing away from the target surface they lie on;
     # thin ones have no direction to face.

@@ -4,12 +4,8 @@
 import numpy as np
 import pytest
 
-from deformation_morph.core import closest
 from deformation_morph.core.closest import SurfaceQuery, closest_points_on_triangles
-from deformation_morph.core.mesh import face_normals
-from deformation_morph.core.primitives import CAT, creature, icosphere, subdivide
-
-from dmtest import shared_data
+from deformation_morph.core.primitives import CAT, creature, icosphere
 
 
 def sampled_distance(P, A, B, C, steps=200):
@@ -105,12 +101,11 @@ def test_one_query_gives_the_filtered_answer_and_the_plain_distance():
     N = rng.normal(size=(400, 3))
     N /= np.linalg.norm(N, axis=1, keepdims=True)
     q = SurfaceQuery(V, F)
-    points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True, reach=0.05)
-    for got, want in zip((points, faces, dist), q.query(P, N, 60.0, reach=0.05)):
+    points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True)
+    for got, want in zip((points, faces, dist), q.query(P, N, 60.0)):
         assert np.array_equal(got, want)
     assert np.array_equal(plain, q.distances(P))
-    # Random normals: many queries have no compatible point within the
-    # reach, all have a distance.
+    # Random normals: many queries have no compatible point, all have a distance.
     assert np.any(faces < 0) and np.all(np.isfinite(plain)) and np.all(plain <= dist)
     assert np.array_equal(q.query(P, unfiltered=True)[3], plain)
     assert [a.shape for a in q.query(P[:0], N[:0], unfiltered=True)] == [(0, 3), (0,), (0,), (0,)]
@@ -149,113 +144,3 @@ def test_degenerate_triangles_among_a_surfaces_candidates():
     # The degenerate triangles themselves give finite answers, pairwise too.
     X = closest_points_on_triangles(P[:40], V[F[:40, 0]], V[F[:40, 1]], V[F[:40, 2]])
     assert np.isfinite(X).all()
-
-
-def brute_force(P, V, F, normals=None, max_angle=90.0):
-    """Distance from each query to the nearest point of every triangle,
-    (q,); with ``normals`` also to the nearest compatible one, (q,), inf
-    where none is."""
-    corners = V[F]
-    a, b, c = (np.ascontiguousarray(corners[:, i].T)[:, None, :] for i in range(3))
-    N = face_normals(V, F)
-    plain, compatible = np.full(len(P), np.inf), np.full(len(P), np.inf)
-    for lo in range(0, len(P), 64):
-        p = P[lo:lo + 64].T[:, :, None]
-        _, d2 = closest._closest_on_triangles(p, a, b, c, b - a, c - a)
-        plain[lo:lo + 64] = np.sqrt(d2.min(axis=1))
-        if normals is not None:
-            agree = normals[lo:lo + 64] @ N.T > np.cos(np.radians(max_angle))
-            compatible[lo:lo + 64] = np.sqrt(np.where(agree, d2, np.inf).min(axis=1))
-    return plain if normals is None else (plain, compatible)
-
-
-def irregular_mesh():
-    """A made surface with what trips a candidate search: triangles of very
-    different sizes (one part split 4 times finer), long slivers and a
-    large flat face next to small ones."""
-    V, F = creature(CAT, resolution=1)
-    fine, fine_F = subdivide(V, F[:400], 2, method="midpoint")
-    V = np.vstack([V, fine[len(V):]])
-    F = np.vstack([fine_F, F[400:]])
-    # Slivers: split triangles at a point a hair off their longest edge's middle.
-    rng = np.random.default_rng(7)
-    split = rng.choice(np.arange(len(fine_F), len(F)), 40, replace=False)
-    new_V, new_F = [V], []
-    for k, t in enumerate(split):
-        a, b, c = F[t]
-        p = len(V) + k
-        new_V.append((0.5 * (V[a] + V[b]) + 1e-3 * (V[c] - V[a]))[None])
-        new_F += [[a, p, c], [p, b, c]]
-    keep = np.setdiff1d(np.arange(len(F)), split)
-    V = np.vstack(new_V)
-    F = np.vstack([F[keep], new_F])
-    # A big triangle floating above the back.
-    top = V[:, 2].max()
-    n = len(V)
-    V = np.vstack([V, [[-0.5, -0.4, top + 0.05], [0.6, -0.3, top + 0.05], [0.0, 0.5, top + 0.08]]])
-    F = np.vstack([F, [[n, n + 1, n + 2]]])
-    return V, F
-
-
-def test_exact_on_an_irregular_mesh_against_brute_force():
-    """2000 queries near and far from a surface of mixed sizes, slivers and
-    a big face: every distance is brute force's, every point on its
-    triangle at that distance, with and without the normal test."""
-    V, F = irregular_mesh()
-    rng = np.random.default_rng(11)
-    spread = np.repeat([0.003, 0.03, 0.3], [1000, 500, 500])[:, None]
-    P = V[rng.integers(0, len(V), 2000)] + spread * rng.normal(size=(2000, 3))
-    N = rng.normal(size=P.shape)
-    N /= np.linalg.norm(N, axis=1, keepdims=True)
-    want, want_f = brute_force(P, V, F, N, 60.0)
-    q = SurfaceQuery(V, F)
-    points, faces, dist = q.query(P)
-    np.testing.assert_allclose(dist, want, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(points - P, axis=1), dist, rtol=1e-9, atol=1e-12)
-    # The answers lie on their triangles.
-    on = closest_points_on_triangles(points, *(V[F[faces, i]] for i in range(3)))
-    np.testing.assert_allclose(on, points, atol=1e-12)
-    # With normals (random ones: many queries have their compatible point far).
-    points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True)
-    np.testing.assert_allclose(dist, want_f, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(plain, want, rtol=1e-12, atol=1e-12)
-    assert np.all(np.einsum("ij,ij->i", q.face_normals[faces[faces >= 0]], N[faces >= 0])
-                  > np.cos(np.radians(60.0)))
-
-
-def test_reach_and_max_distance_bound_the_compatible_search():
-    """A compatible point counts only within the limits; within them the
-    answer is brute force's."""
-    V, F = irregular_mesh()
-    rng = np.random.default_rng(12)
-    P = V[rng.integers(0, len(V), 1000)] + rng.normal(scale=0.02, size=(1000, 3))
-    N = rng.normal(size=P.shape)
-    N /= np.linalg.norm(N, axis=1, keepdims=True)
-    q = SurfaceQuery(V, F)
-    plain, want = brute_force(P, V, F, N, 60.0)
-    for reach, limit in ((0.05, None), (None, 0.1), (0.02, 0.05)):
-        _, faces, dist = q.query(P, N, 60.0, reach=reach, max_distance=limit)
-        allowed = np.full(len(P), np.inf)
-        if reach is not None:
-            allowed = np.minimum(allowed, plain + reach)
-        if limit is not None:
-            allowed = np.minimum(allowed, limit)
-        inside = want <= allowed
-        np.testing.assert_allclose(dist[inside], want[inside], rtol=1e-12, atol=1e-12)
-        assert np.all(faces[~inside] == -1) and np.all(np.isinf(dist[~inside]))
-        assert inside.any() and (~inside).any()
-
-
-def test_exact_on_scape_against_brute_force():
-    """SCAPE (the mesh the candidate search missed on 0.1% of queries, up to
-    1.9x the true distance): 2000 random queries about the surface."""
-    from deformation_morph.core.meshfile import read_mesh
-
-    mesh = read_mesh(shared_data("scape", "mesh003.off"))
-    V, F = mesh.V, mesh.triangles()[0]
-    diag = np.linalg.norm(np.ptp(V, axis=0))
-    rng = np.random.default_rng(13)
-    P = V[rng.integers(0, len(V), 2000)] + rng.normal(scale=0.01 * diag, size=(2000, 3))
-    dist = SurfaceQuery(V, F).distances(P)
-    want = brute_force(P, V, F)
-    np.testing.assert_allclose(dist, want, rtol=1e-12, atol=1e-15)
