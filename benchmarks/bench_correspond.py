@@ -280,7 +280,6 @@ def errors(X, case):
     """The same accuracy measures for any wrapped template ``X`` (n, 3)."""
     from deformation_morph.core.closest import SurfaceQuery
     from deformation_morph.core.correspond import pleated_triangles
-    from deformation_morph.core.mesh import bounding_box_diagonal
 
     (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
     diag = bounding_box_diagonal(Vt)
@@ -353,7 +352,6 @@ def run_cli(case, schedule_name, repeats):
     import tempfile
 
     from deformation_morph.core.meshfile import read_mesh, write_mesh
-    from deformation_morph.core.mesh import bounding_box_diagonal
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)

@@ -95,3 +95,34 @@ def test_lowpoly_cat_onto_dog():
     baseline = np.linalg.norm(aligned[pairs[held, 0]] - Vb[pairs[held, 1]], axis=1) \
         / result.report["target_diagonal"]
     assert err.mean() < 0.045 and err.mean() < 0.85 * baseline.mean(), (err.mean(), baseline.mean())
+
+
+def new_pleats(X, V_template, F):
+    """Triangles the fit pleated (against their edge neighbours' mean normal)
+    that are not pleated in the template."""
+    from deformation_morph.core.correspond import pleated_triangles
+
+    return int(np.sum(pleated_triangles(X, F) & ~pleated_triangles(V_template, F)))
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 16 aim not met: the default wrap leaves 25 new pleats on horse -> camel, trimesh's "
+    "nricp_sumner 1 (ours lies 6x closer to the surface, 0.047% against 0.27% of the diagonal; "
+    "the pleats are where the fit is pressed onto the camel's creases: ears, elbows, the "
+    "hind legs' join). Smoothing and projecting them (the fold repair judged by pleats) took "
+    "25 to 27; measured on the other pairs: SCAPE 0 -> decimated 3 0 against 4, TOSCA cat "
+    "0 -> decimated 1 336 against 118"))
+def test_horse_onto_camel_makes_no_more_pleats_than_trimesh():
+    trimesh_registration = pytest.importorskip("trimesh.registration")
+    import trimesh
+
+    (Vh, Fh), (Vc, Fc) = load("sumner_deftransfer", "horse", "horse-reference.obj"), \
+        load("sumner_deftransfer", "camel", "camel-reference.obj")
+    pairs = read_markers(shared_data("sumner_deftransfer", "markers", "horse_camel_markers.txt"))
+    ours = correspond(Vh, Fh, Vc, Fc, pairs[:107]).vertices
+    theirs = trimesh_registration.nricp_sumner(
+        trimesh.Trimesh(Vh.copy(), Fh.copy(), process=False),
+        trimesh.Trimesh(Vc.copy(), Fc.copy(), process=False),
+        source_landmarks=pairs[:107, 0].copy(), target_positions=Vc[pairs[:107, 1]].copy())
+    assert new_pleats(ours, Vh, Fh) <= new_pleats(np.asarray(theirs), Vh, Fh)
+
