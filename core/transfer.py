@@ -79,6 +79,7 @@ from .solve import default_backend, factorize
 
 __all__ = [
     "TransferError",
+    "check_poses",
     "TriangleCorrespondence",
     "transfer_wrap_options",
     "pair_triangles",
@@ -380,7 +381,7 @@ def _scaled_normals(P, F):
     return c.transpose(1, 0, 2).reshape(len(F), -1)
 
 
-def _check_poses(poses, n, source_name, names):
+def check_poses(poses, n, source_name, names):
     """Poses as a (k, n, 3) float64 array, or a TransferError naming the bad one."""
     try:
         P = np.asarray(poses, dtype=np.float64)
@@ -677,7 +678,7 @@ class TransferSetup:
         -------
         (k, n_t, 3) float64 array (or (n_t, 3) for one pose given as (n_s, 3))
         """
-        P = _check_poses(poses, self.n_source, self.source_name, names)
+        P = check_poses(poses, self.n_source, self.source_name, names)
         out = self.V_target + self.displacement(P)
         return out[0] if np.ndim(poses) == 2 else out
 
@@ -704,7 +705,7 @@ class TransferSetup:
         TransferError
             A pose with another vertex count than the source, or NaNs.
         """
-        P = _check_poses(poses, self.n_source, self.source_name, names)
+        P = check_poses(poses, self.n_source, self.source_name, names)
         out = np.empty((len(P), self.n_target, 3))
         for where, block in self._blocks(P, chunk):
             out[where] = block
@@ -722,7 +723,7 @@ class TransferSetup:
             The poses of this block.
         block : (len, n_t, 3) float64 array
         """
-        P = _check_poses(poses, self.n_source, self.source_name, names)
+        P = check_poses(poses, self.n_source, self.source_name, names)
         yield from self._blocks(P, chunk)
 
     def _blocks(self, P, chunk):

@@ -32,7 +32,7 @@ FRONT_DOORS = ("operators", "panels", "verbs", "commands", "handlers")
 FRONT_DOOR_CORE = {"core", "core.errors"}
 # Services that mesh-file verbs stand on: no Blender when they are imported.
 BPY_FREE_SERVICES = ("services.meshfiles", "services.correspond", "services.analysis",
-                     "services.morph")
+                     "services.morph", "services.transfer")
 
 
 def package_files():
