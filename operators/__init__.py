@@ -4,8 +4,9 @@
 settings, call their service (imported inside the method that runs, so
 registering the add-on imports no service), report (:mod:`.base`)."""
 
-from . import analysis, bake, correspond, drive, markers, parts, render, replace, rig, sliders
+from . import (analysis, bake, correspond, drive, markers, parts, render, replace, rig, sliders,
+               transfer)
 
 classes = (*sliders.classes, *rig.classes, *parts.classes, *analysis.classes, *markers.classes,
-           *correspond.classes, *replace.classes, *render.classes, *bake.classes,
+           *correspond.classes, *transfer.classes, *replace.classes, *render.classes, *bake.classes,
            *drive.classes)

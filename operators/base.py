@@ -11,11 +11,22 @@ An operator subclasses :class:`DmorphOperator` and writes ``run(context)``
 """
 
 import bpy
+from bpy.props import IntProperty
 
 from ..bridge.context import active_template
 from ..core.errors import InputError
 
-__all__ = ["DmorphOperator", "TemplateOperator", "SliderOperator", "ModalProgress"]
+__all__ = ["DmorphOperator", "TemplateOperator", "SliderOperator", "ModalProgress",
+           "BackgroundProgress", "cancel_after_property"]
+
+
+def cancel_after_property():
+    """The hidden ``cancel_after`` of a :class:`BackgroundProgress` operator:
+    tests cancel a synchronous run once it has reported progress that often."""
+    return IntProperty(
+        name="Cancel After", default=0, min=0, options={'HIDDEN', 'SKIP_SAVE'},
+        description="For tests: cancel once the run has reported progress this many times "
+                    "(0: never)")
 
 
 class DmorphOperator:
@@ -137,3 +148,87 @@ class ModalProgress:
             self._timer = None
         wm.progress_end()
         context.workspace.status_text_set(None)
+
+
+class BackgroundProgress(ModalProgress):
+    """A :class:`ModalProgress` whose work runs in a worker thread (a
+    :class:`services.correspond.BackgroundRun`: ``fraction``, ``message``,
+    ``cancel_requested``, ``result``, ``error``), written on the main thread
+    when it ends; Esc asks the worker to stop at its next step. ``execute``
+    runs the same to the end on the main thread.
+
+    The operator writes ``_prepare(context)`` (read and check: the job),
+    ``_service()`` (the service module: ``run(job, progress, cancel)``, its
+    worker class as ``_worker_class()``'s answer and ``CorrespondenceCancelled``),
+    ``_doing(job)`` (the status line's start), ``_finish(context, job, result)``
+    and ``_cancelled(job)``; and has a ``cancel_after`` property (tests:
+    cancel once progress has been reported that many times).
+    """
+
+    _worker = None
+
+    def _worker_class(self):
+        raise NotImplementedError
+
+    def run(self, context):
+        service = self._service()
+        job = self._prepare(context)
+        wm = context.window_manager
+        calls = [0]
+
+        def progress(fraction, message):
+            calls[0] += 1
+            wm.progress_update(int(100 * fraction))
+
+        def cancel():
+            return self.cancel_after > 0 and calls[0] >= self.cancel_after
+
+        wm.progress_begin(0, 100)
+        try:
+            result = service.run(job, progress, cancel)
+        except service.CorrespondenceCancelled:
+            return self._cancelled(job)
+        finally:
+            wm.progress_end()
+        return self._finish(context, job, result)
+
+    def start(self, context):
+        job = self._prepare(context)
+        self._worker = self._worker_class()(job)
+        result = self._begin_modal(context, 100, 0.1)
+        self._worker.thread.start()
+        self._status(context)
+        return result
+
+    def _status(self, context):
+        worker = self._worker
+        state = "cancelling" if worker.cancel_requested else worker.message
+        context.workspace.status_text_set(
+            f"{self._doing(worker.job)}: {100 * worker.fraction:.0f}%, {state} (Esc to cancel)")
+        context.window_manager.progress_update(int(100 * worker.fraction))
+
+    def step(self, context, event):
+        worker = self._worker
+        if event.type == 'ESC' and event.value == 'PRESS':
+            worker.cancel_requested = True
+            self._status(context)
+            return {'RUNNING_MODAL'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        if worker.thread.is_alive():
+            self._status(context)
+            return {'RUNNING_MODAL'}
+        worker.thread.join()
+        self._cleanup(context)
+        if isinstance(worker.error, self._service().CorrespondenceCancelled):
+            return self._cancelled(worker.job)
+        if worker.error is not None:
+            return self.refuse(context, worker.error)
+        return self._finish(context, worker.job, worker.result)
+
+    def cancel(self, context):
+        # Blender ends the operator (file load, window closed): stop the worker.
+        if self._worker is not None:
+            self._worker.cancel_requested = True
+            self._worker.thread.join()
+        self._cleanup(context)

@@ -10,14 +10,14 @@ to the end synchronously (headless Blender has no event loop).
 """
 
 import bpy
-from bpy.props import IntProperty, StringProperty
+from bpy.props import StringProperty
 
-from .base import DmorphOperator, ModalProgress
+from .base import BackgroundProgress, TemplateOperator, cancel_after_property
 
 __all__ = ["DMORPH_OT_correspond"]
 
 
-class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
+class DMORPH_OT_correspond(BackgroundProgress, TemplateOperator, bpy.types.Operator):
     """Wrap the template (active object) onto the target by its marker pairs: the result is a
     shape key on the template named after the target. Esc cancels"""
 
@@ -28,17 +28,7 @@ class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
     target: StringProperty(
         name="Target", options={'SKIP_SAVE'},
         description="Target object (empty: the panel's target, else the other selected mesh)")
-    cancel_after: IntProperty(
-        name="Cancel After", default=0, min=0, options={'HIDDEN', 'SKIP_SAVE'},
-        description="For tests: cancel once the run has reported progress this many times "
-                    "(0: never)")
-
-    _worker = None
-
-    @classmethod
-    def poll(cls, context):
-        ob = context.object
-        return ob is not None and ob.type == 'MESH'
+    cancel_after: cancel_after_property()
 
     def _prepare(self, context):
         from ..services import correspond_scene, markers
@@ -59,75 +49,16 @@ class DMORPH_OT_correspond(ModalProgress, DmorphOperator, bpy.types.Operator):
         self.report({'WARNING'}, f"cancelled: nothing written on '{job.template.name}'")
         return {'CANCELLED'}
 
-    def run(self, context):
+    def _service(self):
         from ..services import correspond
 
-        job = self._prepare(context)
-        wm = context.window_manager
-        calls = [0]
+        return correspond
 
-        def progress(fraction, message):
-            calls[0] += 1
-            wm.progress_update(int(100 * fraction))
+    def _worker_class(self):
+        return self._service().BackgroundRun
 
-        def cancel():
-            return self.cancel_after > 0 and calls[0] >= self.cancel_after
-
-        wm.progress_begin(0, 100)
-        try:
-            result = correspond.run(job, progress, cancel)
-        except correspond.CorrespondenceCancelled:
-            return self._cancelled(job)
-        finally:
-            wm.progress_end()
-        return self._finish(context, job, result)
-
-    def start(self, context):
-        from ..services import correspond
-
-        job = self._prepare(context)
-        self._worker = correspond.BackgroundRun(job)
-        result = self._begin_modal(context, 100, 0.1)
-        self._worker.thread.start()
-        self._status(context)
-        return result
-
-    def _status(self, context):
-        worker = self._worker
-        job = worker.job
-        state = "cancelling" if worker.cancel_requested else worker.message
-        context.workspace.status_text_set(
-            f"Wrapping '{job.template.name}' onto '{job.target.name}': "
-            f"{100 * worker.fraction:.0f}%, {state} (Esc to cancel)")
-        context.window_manager.progress_update(int(100 * worker.fraction))
-
-    def step(self, context, event):
-        from ..services import correspond
-
-        worker = self._worker
-        if event.type == 'ESC' and event.value == 'PRESS':
-            worker.cancel_requested = True
-            self._status(context)
-            return {'RUNNING_MODAL'}
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        if worker.thread.is_alive():
-            self._status(context)
-            return {'RUNNING_MODAL'}
-        worker.thread.join()
-        self._cleanup(context)
-        if isinstance(worker.error, correspond.CorrespondenceCancelled):
-            return self._cancelled(worker.job)
-        if worker.error is not None:
-            return self.refuse(context, worker.error)
-        return self._finish(context, worker.job, worker.result)
-
-    def cancel(self, context):
-        # Blender ends the operator (file load, window closed): stop the worker.
-        if self._worker is not None:
-            self._worker.cancel_requested = True
-            self._worker.thread.join()
-        self._cleanup(context)
+    def _doing(self, job):
+        return f"Wrapping '{job.template.name}' onto '{job.target.name}'"
 
 
 classes = (DMORPH_OT_correspond,)

@@ -2,8 +2,8 @@
 """Panels and lists, one module per concern, each with a ``classes`` tuple;
 they only draw, reading state through services and properties."""
 
-from . import analysis, correspond, morph, output, parts, replace
+from . import analysis, correspond, morph, output, parts, replace, transfer
 
 # The Morph panel before its sub-panels.
 classes = (*morph.classes, *parts.classes, *output.classes, *analysis.classes,
-           *correspond.classes, *replace.classes)
+           *correspond.classes, *transfer.classes, *replace.classes)

@@ -295,7 +295,10 @@ def unified_vertices(result, frame):
 
 class BackgroundRun:
     """A wrap in a thread: progress and cancel are plain attributes a modal
-    timer reads and sets (numpy and scipy release the GIL in the heavy parts)."""
+    timer reads and sets (numpy and scipy release the GIL in the heavy parts).
+    ``work`` is what it runs (:func:`run`; a subclass runs another capability's)."""
+
+    work = staticmethod(run)
 
     def __init__(self, job):
         self.job = job
@@ -312,7 +315,7 @@ class BackgroundRun:
 
     def _run(self):
         try:
-            self.result = run(self.job, self._progress, self._cancel)
+            self.result = self.work(self.job, self._progress, self._cancel)
         except BaseException as exc:  # handed to the main thread, which reports it
             self.error = exc
 

@@ -28,10 +28,10 @@ from ..core.errors import InputError
 from ..core.mesh import bounding_box_diagonal
 from ..core.mirror import side_weights
 from . import meshfiles
-from .correspond import BackgroundRun, Side, check_sides
+from .correspond import Side, check_sides
 
 __all__ = ["TransferOptions", "TransferJob", "TransferResult", "choose_keys", "prepare", "run",
-           "mirror_weights", "BackgroundTransfer", "plan_outputs", "transfer_files", "CorrespondenceCancelled"]
+           "mirror_weights", "plan_outputs", "transfer_files", "CorrespondenceCancelled"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 # Share of the progress bar the wrap takes (it is nearly all the time).
@@ -291,16 +291,6 @@ def mirror_weights(V_target, options, group_weights=None):
         return np.clip(np.asarray(group_weights, dtype=np.float64), 0.0, 1.0)
     seam = options.seam * bounding_box_diagonal(V_target)
     return side_weights(V_target, normal=AXES[options.mirror_axis], seam=seam)
-
-
-class BackgroundTransfer(BackgroundRun):
-    """A transfer in a thread (:class:`services.correspond.BackgroundRun`)."""
-
-    def _run(self):
-        try:
-            self.result = run(self.job, self._progress, self._cancel)
-        except BaseException as exc:  # handed to the main thread, which reports it
-            self.error = exc
 
 
 def _pose_stem(spec):

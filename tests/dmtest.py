@@ -256,7 +256,7 @@ def modal_stand_in(cls, **state):
     fake = types.SimpleNamespace(
         _timer=None, report=lambda kind, text: reports.append((kind, text)), **state)
     for name in ("_status", "_cleanup", "_finish", "_cancelled", "_set_status", "done", "refuse",
-                 "guarded", "step"):
+                 "guarded", "step", "_service", "_doing"):
         if hasattr(cls, name):
             setattr(fake, name, functools.partial(getattr(cls, name), fake))
     fake.status_owner = getattr(cls, "status_owner", None)

@@ -1,0 +1,68 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Transfer Shape Keys, ``dmorph.transfer_shape_keys``: the source's shape
+keys carried onto the target (the active object), a mesh of another
+topology, by deformation transfer (:mod:`services.transfer_scene`).
+
+In the UI the run is modal: a worker thread wraps the source onto the
+target and solves every key (:class:`services.transfer_scene.BackgroundTransfer`)
+while a timer moves the progress bar; Esc stops it at its next step. The
+keys are written only when every one of them is computed, so a cancelled or
+failed run writes nothing. ``execute()`` runs the same to the end.
+"""
+
+import bpy
+from bpy.props import StringProperty
+
+from .base import BackgroundProgress, TemplateOperator, cancel_after_property
+
+__all__ = ["DMORPH_OT_transfer_shape_keys"]
+
+
+class DMORPH_OT_transfer_shape_keys(BackgroundProgress, TemplateOperator, bpy.types.Operator):
+    """Carry the source's shape keys (and their drivers) onto the active mesh, of another
+    topology, by deformation transfer. Esc cancels"""
+
+    bl_idname = "dmorph.transfer_shape_keys"
+    bl_label = "Transfer Shape Keys"
+    status_owner = "dmorph_transfer"
+
+    source: StringProperty(
+        name="Source", options={'SKIP_SAVE'},
+        description="Source object (empty: the panel's source, else the other selected mesh)")
+    cancel_after: cancel_after_property()
+
+    def _prepare(self, context):
+        from ..services import transfer_scene
+
+        target = context.object
+        source = transfer_scene.pick_source(context, target, self.source)
+        settings = target.dmorph_transfer
+        options = transfer_scene.options_from_settings(settings)
+        return transfer_scene.prepare(source, target, options,
+                                      bpy.path.abspath(settings.markers_file))
+
+    def _service(self):
+        from ..services import transfer_scene
+
+        return transfer_scene
+
+    def _worker_class(self):
+        return self._service().BackgroundTransfer
+
+    def _doing(self, job):
+        return f"Transferring the keys of '{job.source_name}' onto '{job.target_name}'"
+
+    def _finish(self, context, job, result):
+        from ..services import transfer_scene
+
+        written = transfer_scene.write(job, result)
+        return self.done(context, transfer_scene.summary(written, job.source_name,
+                                                         job.target_name),
+                         written["warnings"], ob=bpy.data.objects[job.target_name])
+
+    def _cancelled(self, job):
+        self.report({'WARNING'}, f"cancelled: nothing written on '{job.target_name}'")
+        return {'CANCELLED'}
+
+
+classes = (DMORPH_OT_transfer_shape_keys,)

@@ -1,0 +1,342 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Transfer Shape Keys (``dmorph.transfer_shape_keys``, issue 14) in real bpy.
+
+A made cat (778 vertices, quads) carries its keys onto a made dog of
+another topology (3,106 vertices: one more subdivision) placed elsewhere in
+the scene. The subdivision keeps the cage's vertices first, so cage vertex
+i is vertex i on both: those are the markers (``marker.*`` groups).
+
+The cat's keys: "Nod" (the head nods; a slider range, a value, linear
+interpolation, limited to the vertex group "head" both have), driven by a
+custom property of the cat itself; "Blink" (a bump on the back, muted,
+limited to a group only the cat has), driven by an empty's height through a
+driver curve; "Fix" (relative to "Nod"), driven by Nod's own value.
+"""
+
+import types
+
+import bpy
+import numpy as np
+import pytest
+from dmtest import assert_plays_without_extension, key_values
+
+from deformation_morph.core.primitives import CAT, DOG, creature_quads
+
+CAGE = range(0, 196, 4)
+NECK = np.array([0.55, 0.0, 0.75])
+
+
+def nod(V, degrees=-35.0):
+    """The head (beyond the neck) turned about the y axis, smoothly from x = 0.5."""
+    s = np.clip((V[:, 0] - 0.5) / 0.25, 0, 1)
+    a = np.radians(degrees) * s * s * (3 - 2 * s)
+    d = V - NECK
+    x = np.cos(a) * d[:, 0] + np.sin(a) * d[:, 2]
+    z = -np.sin(a) * d[:, 0] + np.cos(a) * d[:, 2]
+    return np.stack([x, d[:, 1], z], 1) + NECK
+
+
+def bump(V):
+    return V + np.exp(-np.sum((V - [0.0, 0.0, 1.0]) ** 2, axis=1) / 0.05)[:, None] * [0, 0, 0.1]
+
+
+def key_co(ob, name):
+    kb = ob.data.shape_keys.key_blocks[name]
+    co = np.empty(3 * len(kb.data), dtype=np.float32)
+    kb.points.foreach_get("co", co)
+    return co.reshape(-1, 3)
+
+
+def snapshot(ob):
+    """Every key of ``ob`` (name -> bytes) and its drivers' paths."""
+    keys = ob.data.shape_keys
+    if keys is None:
+        return {}, []
+    anim = keys.animation_data
+    return ({kb.name: key_co(ob, kb.name).tobytes() for kb in keys.key_blocks},
+            sorted(fc.data_path for fc in anim.drivers) if anim else [])
+
+
+def add_driver(ext, key_id, name, var_type, id_type, id_, path, expression=None, **target):
+    fc = key_id.driver_add(f'key_blocks["{name}"].value')
+    ext.bridge.compat.clear_driver_curve(fc)
+    driver = fc.driver
+    driver.type = 'SCRIPTED' if expression else 'AVERAGE'
+    if expression:
+        driver.expression = expression
+    var = driver.variables.new()
+    var.name, var.type = "v", var_type
+    t = var.targets[0]
+    if var_type == 'SINGLE_PROP':
+        t.id_type = id_type
+    t.id = id_
+    if path:
+        t.data_path = path
+    for k, v in target.items():
+        setattr(t, k, v)
+    return fc
+
+
+@pytest.fixture
+def scene(ext):
+    mesh, keys, markers = ext.bridge.mesh, ext.bridge.shape_keys, ext.bridge.markers
+    Vc, Qc = creature_quads(CAT, resolution=1)
+    Vd, Qd = creature_quads(DOG, resolution=2)
+    cat = mesh.new_mesh_object("Cat", Vc, Qc)
+    dog = mesh.new_mesh_object("Dog", Vd, Qd)
+    dog.location = (3.0, 1.0, 0.0)   # elsewhere: the keys are in the dog's own frame
+    bpy.context.view_layer.update()
+    for i in CAGE:
+        markers.add_marker(cat, f"marker.{i:03d}", i)
+        markers.add_marker(dog, f"marker.{i:03d}", i)
+    for ob, V in ((cat, Vc), (dog, Vd)):
+        ext.bridge.vertex_groups.write_weights(ob, "head", (V[:, 0] > 0.5) * 1.0)
+    ext.bridge.vertex_groups.write_weights(cat, "back", (Vc[:, 2] > 0.9) * 1.0)
+    keys.ensure_basis(cat)
+    kb = keys.write_key(cat, "Nod", nod(Vc))
+    kb.slider_min, kb.slider_max, kb.value = -1.0, 2.0, 0.25
+    kb.interpolation, kb.vertex_group = 'KEY_LINEAR', "head"
+    kb = keys.write_key(cat, "Blink", bump(Vc))
+    kb.mute, kb.vertex_group = True, "back"
+    keys.write_key(cat, "Fix", nod(Vc) + [0.0, 0.0, 0.02],
+                   relative_key=cat.data.shape_keys.key_blocks["Nod"])
+    cat["nod"] = 0.5
+    control = bpy.data.objects.new("Control", None)
+    bpy.context.scene.collection.objects.link(control)
+    key_id = cat.data.shape_keys
+    add_driver(ext, key_id, "Nod", 'SINGLE_PROP', 'OBJECT', cat, '["nod"]', "v * 2")
+    fc = add_driver(ext, key_id, "Blink", 'TRANSFORMS', 'OBJECT', control, None,
+                    transform_type='LOC_Z', transform_space='WORLD_SPACE')
+    fc.keyframe_points.add(2)
+    fc.keyframe_points[0].co, fc.keyframe_points[1].co = (0.0, 0.0), (2.0, 1.0)
+    add_driver(ext, key_id, "Fix", 'SINGLE_PROP', 'KEY', key_id, 'key_blocks["Nod"].value')
+    keys.ensure_basis(dog)
+    keys.write_key(dog, "Own", Vd * 1.1)
+    for ob in (cat, dog):
+        ob.select_set(True)
+    bpy.context.view_layer.objects.active = dog
+    dog.dmorph_transfer.quality = 'FAST'
+    return cat, dog
+
+
+def transfer(**settings):
+    dog = bpy.data.objects["Dog"]
+    for name, value in settings.items():
+        setattr(dog.dmorph_transfer, name, value)
+    return bpy.ops.dmorph.transfer_shape_keys()
+
+
+def test_keys_names_ranges_relatives_and_groups(ext, scene):
+    cat, dog = scene
+    # Undriven here, so the value is the one set (a driver would set its own).
+    cat.data.shape_keys.driver_remove('key_blocks["Nod"].value')
+    cat.data.shape_keys.key_blocks["Nod"].value = 0.25
+    before = key_co(dog, "Basis").copy(), key_co(dog, "Own").copy()
+    mesh_before = ext.bridge.mesh.read_vertices(dog)
+    assert transfer() == {'FINISHED'}
+    blocks = dog.data.shape_keys.key_blocks
+    assert [kb.name for kb in blocks] == ["Basis", "Own", "Nod", "Blink", "Fix"]
+    # The target's Basis, its own key and its mesh: bit-identical.
+    assert key_co(dog, "Basis").tobytes() == before[0].tobytes()
+    assert key_co(dog, "Own").tobytes() == before[1].tobytes()
+    assert np.array_equal(ext.bridge.mesh.read_vertices(dog), mesh_before)
+    nod_key = blocks["Nod"]
+    assert (nod_key.slider_min, nod_key.slider_max) == (-1.0, 2.0)
+    assert nod_key.value == pytest.approx(0.25) and nod_key.interpolation == 'KEY_LINEAR'
+    assert nod_key.vertex_group == "head" and nod_key.relative_key.name == "Basis"
+    assert blocks["Blink"].mute and blocks["Blink"].vertex_group == ""  # the dog has no "back"
+    assert blocks["Fix"].relative_key.name == "Nod"
+    assert set(ext.services.transfer_scene.made_keys(dog)) == {"Nod", "Blink", "Fix"}
+
+    # The dog's head nods: its tip moves, its rump does not.
+    Vd = before[0].astype(np.float64)
+    moved = np.linalg.norm(key_co(dog, "Nod") - Vd, axis=1)
+    head, rump = Vd[:, 0] > 0.9, Vd[:, 0] < 0.0
+    assert moved[head].mean() > 0.1 and moved[rump].max() < 0.01, (moved[head].mean(),
+                                                                     moved[rump].max())
+    # Nod's relative key is the Basis, Fix's is Nod: Fix - Nod is the cat's lift, carried over.
+    lift = key_co(dog, "Fix") - key_co(dog, "Nod")
+    assert np.allclose(lift[:, 2].mean(), 0.02, atol=0.004) and np.abs(lift[:, :2]).max() < 0.01
+
+
+def test_the_keys_are_what_the_core_gives(ext, scene):
+    """Scene plumbing (frames, order, markers) adds nothing to the core's answer."""
+    cat, dog = scene
+    assert transfer() == {'FINISHED'}
+    core = ext.core.transfer
+    Vc, Qc = creature_quads(CAT, resolution=1)
+    Vd, Qd = creature_quads(DOG, resolution=2)
+    tri = ext.core.primitives.quads_to_triangles
+    M = np.linalg.inv(np.array(dog.matrix_world)) @ np.array(cat.matrix_world)
+    setup = core.TransferSetup.build(Vc @ M[:3, :3].T + M[:3, 3], tri(Qc), Vd, tri(Qd),
+                                     np.array([[i, i] for i in CAGE]),
+                                     wrap_options=core.transfer_wrap_options("fast"))
+    X = setup.transfer(nod(Vc) @ M[:3, :3].T + M[:3, 3])
+    assert np.abs(key_co(dog, "Nod") - X).max() < 1e-5
+
+
+def test_drivers_point_where_the_source_did_and_self_references_become_the_target(ext, scene):
+    cat, dog = scene
+    assert transfer() == {'FINISHED'}
+    key_id = dog.data.shape_keys
+    drivers = {fc.data_path: fc for fc in key_id.animation_data.drivers}
+    assert set(drivers) == {f'key_blocks["{k}"].value' for k in ("Nod", "Blink", "Fix")}
+    nod_d = drivers['key_blocks["Nod"].value'].driver
+    assert nod_d.type == 'SCRIPTED' and nod_d.expression == "v * 2"
+    assert nod_d.variables[0].targets[0].id == dog                      # was the cat itself
+    assert nod_d.variables[0].targets[0].data_path == '["nod"]' and dog["nod"] == 0.5
+    blink = drivers['key_blocks["Blink"].value']
+    t = blink.driver.variables[0].targets[0]
+    assert blink.driver.variables[0].type == 'TRANSFORMS' and t.id == bpy.data.objects["Control"]
+    assert t.transform_type == 'LOC_Z' and t.transform_space == 'WORLD_SPACE'
+    assert [tuple(p.co) for p in blink.keyframe_points] == [(0.0, 0.0), (2.0, 1.0)]
+    fix = drivers['key_blocks["Fix"].value'].driver.variables[0].targets[0]
+    assert fix.id == key_id and fix.data_path == 'key_blocks["Nod"].value'   # the dog's own Key
+
+    # They drive: the dog's own property moves its Nod, the control its Blink.
+    bpy.context.view_layer.update()
+    dog["nod"] = 0.3
+    bpy.data.objects["Control"].location.z = 1.0
+    key_id.update_tag()
+    bpy.context.view_layer.update()
+    bpy.context.evaluated_depsgraph_get().update()
+    blocks = key_id.key_blocks
+    assert blocks["Nod"].value == pytest.approx(0.6)
+    assert blocks["Blink"].value == pytest.approx(0.5)
+    assert blocks["Fix"].value == pytest.approx(0.6)
+
+
+def test_a_rerun_updates_its_keys_and_never_a_users_key(ext, scene):
+    cat, dog = scene
+    assert transfer() == {'FINISHED'}
+    first = key_co(dog, "Nod").copy()
+    Vc = ext.bridge.mesh.read_vertices(cat)
+    ext.bridge.shape_keys.write_key(cat, "Nod", nod(Vc, degrees=-50.0))
+    own = key_co(dog, "Own").copy()
+    assert transfer() == {'FINISHED'}
+    names = [kb.name for kb in dog.data.shape_keys.key_blocks]
+    assert names == ["Basis", "Own", "Nod", "Blink", "Fix"]          # updated, none added
+    assert np.abs(key_co(dog, "Nod") - first).max() > 0.02
+    assert key_co(dog, "Own").tobytes() == own.tobytes()
+    assert len(dog.data.shape_keys.animation_data.drivers) == 3       # not doubled
+
+    # A key the user made under one of those names is never overwritten.
+    ext.bridge.shape_keys.write_key(cat, "Own", Vc + [0.0, 0.0, 0.1])
+    before = snapshot(dog)
+    with pytest.raises(RuntimeError, match="already has keys of its own named Own"):
+        transfer(keys="Own")
+    assert snapshot(dog) == before
+
+
+def test_mirror_halves_sum_to_the_whole_key(ext, scene):
+    cat, dog = scene
+    assert transfer(keys="Nod, Blink") == {'FINISHED'}
+    whole = {k: key_co(dog, k).astype(np.float64) for k in ("Nod", "Blink")}
+    rest = key_co(dog, "Basis").astype(np.float64)
+    # Keep the whole keys apart from the halves: rename them (they are no longer the extension's).
+    for k in ("Nod", "Blink"):
+        dog.data.shape_keys.key_blocks[k].name = k + " whole"
+    assert transfer(mirror='PLANE', mirror_axis='Y', seam=0.05) == {'FINISHED'}
+    blocks = dog.data.shape_keys.key_blocks
+    for k in ("Nod", "Blink"):
+        left, right = key_co(dog, k + ".L"), key_co(dog, k + ".R")
+        assert np.abs((left - rest) + (right - rest) - (whole[k] - rest)).max() < 1e-5
+    assert blocks["Nod.L"].vertex_group == blocks["Nod.R"].vertex_group == "head"
+    left = np.linalg.norm(key_co(dog, "Nod.L") - rest, axis=1)
+    y = rest[:, 1]
+    assert left[y < -0.1].max() < 1e-6 and left[y > 0.1].max() > 0.05   # +Y is .L
+    assert len([fc for fc in dog.data.shape_keys.animation_data.drivers
+                if fc.data_path.startswith('key_blocks["Nod.')]) == 2   # each half driven
+
+
+def test_cancelled_and_failed_runs_write_nothing(ext, scene):
+    cat, dog = scene
+    before = snapshot(dog)
+    assert bpy.ops.dmorph.transfer_shape_keys(cancel_after=1) == {'CANCELLED'}
+    assert snapshot(dog) == before
+    # A NaN in a source key: refused, naming it, before anything runs.
+    Vc = ext.bridge.mesh.read_vertices(cat)
+    bad = nod(Vc)
+    bad[7] = np.nan
+    ext.bridge.shape_keys.write_key(cat, "Nod", bad)
+    with pytest.raises(RuntimeError, match="'Cat': pose 'Nod' has NaN"):
+        transfer()
+    assert snapshot(dog) == before
+    assert "NaN" in dog.dmorph_transfer.status
+    # No keys at all on the source.
+    cat.shape_key_clear()
+    with pytest.raises(RuntimeError, match="'Cat' has no shape keys"):
+        transfer()
+    assert snapshot(dog) == before
+
+
+def test_the_modal_run_escape_writes_nothing_and_a_full_run_writes(ext, scene):
+    import time
+
+    from dmtest import modal_stand_in
+
+    cat, dog = scene
+    cls = bpy.types.DMORPH_OT_transfer_shape_keys
+    scene_service = ext.services.transfer_scene
+    before = snapshot(dog)
+    for first, final in ((types.SimpleNamespace(type='ESC', value='PRESS'), {'CANCELLED'}),
+                         (types.SimpleNamespace(type='MOUSEMOVE', value='NOTHING'), {'FINISHED'})):
+        job = scene_service.prepare(cat, dog, scene_service.options_from_settings(
+            dog.dmorph_transfer))
+        fake, reports = modal_stand_in(cls, _worker=scene_service.BackgroundTransfer(job))
+        bpy.context.window_manager.progress_begin(0, 100)
+        fake._worker.thread.start()
+        results = [cls.modal(fake, bpy.context, first)]
+        while results[-1] & {'RUNNING_MODAL', 'PASS_THROUGH'}:
+            time.sleep(0.05)
+            results.append(cls.modal(fake, bpy.context,
+                                     types.SimpleNamespace(type='TIMER', value='NOTHING')))
+        assert results[-1] == final, reports
+        if final == {'CANCELLED'}:
+            assert snapshot(dog) == before
+            assert any("nothing written on 'Dog'" in text for _, text in reports)
+    assert "Nod" in ext.bridge.shape_keys.key_names(dog)
+
+
+def test_a_marker_file_serves_as_well_as_groups(ext, scene, tmp_path):
+    cat, dog = scene
+    for ob in (cat, dog):
+        for name in [g.name for g in ob.vertex_groups if g.name.startswith("marker.")]:
+            ob.vertex_groups.remove(ob.vertex_groups[name])
+    with pytest.raises(RuntimeError, match="share 0 marker pairs"):
+        transfer(keys="Nod")
+    path = tmp_path / "pairs.txt"
+    path.write_text("".join(f"{i} {i}\n" for i in CAGE))
+    assert transfer(keys="Nod", markers_file=str(path)) == {'FINISHED'}
+    assert "Nod" in ext.bridge.shape_keys.key_names(dog)
+
+
+def test_a_saved_file_plays_the_transferred_keys_without_the_extension(ext, scene, tmp_path):
+    cat, dog = scene
+    assert transfer() == {'FINISHED'}
+    dog.data.shape_keys.key_blocks["Blink"].mute = False
+    key_values(dog, {"nod": ((1, 0.0), (20, 0.5))}, bpy.context.scene)
+    control = bpy.data.objects["Control"]
+    control.location.z = 0.0
+    control.keyframe_insert("location", index=2, frame=1)
+    control.location.z = 2.0
+    control.keyframe_insert("location", index=2, frame=20)
+    frames = (1, 7, 20)
+    here = {f: ext.bridge.mesh.evaluated_vertices(dog, f) for f in frames}
+    assert np.abs(here[20] - here[1]).max() > 0.1      # the keys play
+    assert_plays_without_extension(tmp_path, dog, frames, here)
+
+
+def test_the_panel_draws(ext, scene):
+    from dmtest import RecordingLayout
+
+    cat, dog = scene
+    log = []
+    for mirror in ('NONE', 'PLANE', 'GROUP'):
+        dog.dmorph_transfer.mirror = mirror
+        bpy.types.VIEW3D_PT_dmorph_transfer.draw(
+            types.SimpleNamespace(layout=RecordingLayout(log)), bpy.context)
+    drawn = {entry[1] for entry in log}
+    assert {"source", "keys", "markers_file", "quality", "frame", "mirror", "mirror_axis",
+            "seam", "mirror_group", "dmorph.transfer_shape_keys"} <= drawn
+    assert "3 keys on 'Cat', 49 shared markers" in drawn
