@@ -20,7 +20,7 @@ import sys
 
 from .core.errors import InputError
 
-VERBS = ("morph", "analyze", "correspond", "check", "rig", "render", "drive")
+VERBS = ("morph", "analyze", "correspond", "transfer", "check", "rig", "render", "drive")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 

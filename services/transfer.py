@@ -31,7 +31,8 @@ from . import meshfiles
 from .correspond import Side, check_sides
 
 __all__ = ["TransferOptions", "TransferJob", "TransferResult", "choose_keys", "prepare", "run",
-           "mirror_weights", "plan_outputs", "transfer_files", "CorrespondenceCancelled"]
+           "mirror_weights", "plan_outputs", "transfer_files", "plain_report",
+           "CorrespondenceCancelled"]
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 # Share of the progress bar the wrap takes (it is nearly all the time).
@@ -158,7 +159,8 @@ class TransferResult:
         Target vertices in the target's own order, pose by pose.
     report : dict
         The set-up's report (:class:`core.transfer.TransferSetup`, wrap
-        included) with ``poses``, ``solve_seconds`` and ``seconds``.
+        included; its ``seconds`` are the correspondence's) with ``poses``,
+        ``solve_seconds`` (every pose) and ``run_seconds`` (all of it).
     """
 
     vertices: np.ndarray
@@ -268,7 +270,7 @@ def run(job, progress=None, cancel=None):
                          "finite (degenerate meshes?): nothing written")
     rec = dict(setup.report, poses=len(job.poses),
                solve_seconds=time.perf_counter() - solve_start,
-               seconds=time.perf_counter() - start)
+               run_seconds=time.perf_counter() - start)
     return TransferResult(out, rec)
 
 
@@ -366,18 +368,18 @@ def transfer_files(source_spec, target_spec, markers_path, pose_specs, outs, opt
         for out in written:
             os.remove(out)
         raise
-    return dict(_plain(result.report), source=source_spec, target=target_spec,
+    return dict(plain_report(result.report), source=source_spec, target=target_spec,
                 outputs=dict(zip(pose_specs, outs)), options=options.record(),
                 warnings=job.warnings + list(result.report.get("warnings", [])),
                 seconds_total=round(time.perf_counter() - start, 4))
 
 
-def _plain(value):
+def plain_report(value):
     """A report with numpy scalars and arrays made plain (JSON, ID properties)."""
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain_report(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain_report(v) for v in value]
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

@@ -410,7 +410,7 @@ def write(scene_job, result):
     names = list(positions)
     return {"keys": names, "created": [k for k in names if k not in existing],
             "updated": [k for k in names if k in existing], "drivers": drivers,
-            "seconds": float(result.report.get("seconds", 0.0)),
+            "seconds": float(result.report.get("run_seconds", 0.0)),
             "unpaired": int(result.report.get("unpaired", 0)),
             "warnings": list(scene_job.warnings) + list(result.report.get("warnings", []))}
 

@@ -372,3 +372,110 @@ def thin_defect(V, F, kind, face=0):
     F2 = np.array(F, copy=True)
     F2[face] = [a, n, c]
     return np.vstack([V, p]), np.vstack([F2, [n, b, c], [a, b, n]])
+
+
+# Markers of the made creatures: every fourth cage vertex (cage vertex i is
+# vertex i at every resolution).
+CAGE = range(0, 196, 4)
+NECK = (0.55, 0.0, 0.75)
+
+
+def nod(V, degrees=-35.0):
+    import numpy as np
+
+    """The head (beyond the neck) turned about the y axis, smoothly from x = 0.5."""
+    s = np.clip((V[:, 0] - 0.5) / 0.25, 0, 1)
+    a = np.radians(degrees) * s * s * (3 - 2 * s)
+    d = V - np.array(NECK)
+    x = np.cos(a) * d[:, 0] + np.sin(a) * d[:, 2]
+    z = -np.sin(a) * d[:, 0] + np.cos(a) * d[:, 2]
+    return np.stack([x, d[:, 1], z], 1) + np.array(NECK)
+
+
+def bump(V):
+    import numpy as np
+
+    return V + np.exp(-np.sum((V - [0.0, 0.0, 1.0]) ** 2, axis=1) / 0.05)[:, None] * [0, 0, 0.1]
+
+
+def _add_driver(ext, key_id, name, var_type, id_type, id_, path, expression=None, **target):
+    fc = key_id.driver_add(f'key_blocks["{name}"].value')
+    ext.bridge.compat.clear_driver_curve(fc)
+    driver = fc.driver
+    driver.type = 'SCRIPTED' if expression else 'AVERAGE'
+    if expression:
+        driver.expression = expression
+    var = driver.variables.new()
+    var.name, var.type = "v", var_type
+    t = var.targets[0]
+    if var_type == 'SINGLE_PROP':
+        t.id_type = id_type
+    t.id = id_
+    if path:
+        t.data_path = path
+    for k, v in target.items():
+        setattr(t, k, v)
+    return fc
+
+
+def made_cat_and_dog_keys(ext):
+    """A made cat (778 vertices, quads) with shape keys and drivers, and a made
+    dog of another topology (3,106 vertices: one more subdivision) placed
+    elsewhere, with a Basis and a key of its own ("Own"); both carry the
+    cage's vertices as ``marker.*`` groups (cage vertex i is vertex i on
+    both) and a "head" group; the dog is active, both selected, its
+    transfer settings on the fast wrap.
+
+    The cat's keys: "Nod" (:func:`nod`; range -1..2, linear, limited to
+    "head") driven by the cat's custom property ``["nod"]`` (``v * 2``);
+    "Blink" (:func:`bump`, muted, limited to "back", which only the cat has)
+    driven by the empty "Control"'s height through a driver curve; "Fix"
+    (relative to "Nod") driven by Nod's own value.
+
+    Returns
+    -------
+    cat, dog : bpy.types.Object
+    """
+    import bpy
+    import numpy as np
+
+    from deformation_morph.core.primitives import CAT, DOG, creature_quads
+
+    mesh, keys, markers = ext.bridge.mesh, ext.bridge.shape_keys, ext.bridge.markers
+    Vc, Qc = creature_quads(CAT, resolution=1)
+    Vd, Qd = creature_quads(DOG, resolution=2)
+    cat = mesh.new_mesh_object("Cat", Vc, Qc)
+    dog = mesh.new_mesh_object("Dog", Vd, Qd)
+    dog.location = (3.0, 1.0, 0.0)   # elsewhere: the keys are in the dog's own frame
+    bpy.context.view_layer.update()
+    for i in CAGE:
+        markers.add_marker(cat, f"marker.{i:03d}", i)
+        markers.add_marker(dog, f"marker.{i:03d}", i)
+    for ob, V in ((cat, Vc), (dog, Vd)):
+        ext.bridge.vertex_groups.write_weights(ob, "head", (V[:, 0] > 0.5) * 1.0)
+    ext.bridge.vertex_groups.write_weights(cat, "back", (Vc[:, 2] > 0.9) * 1.0)
+    keys.ensure_basis(cat)
+    kb = keys.write_key(cat, "Nod", nod(Vc))
+    kb.slider_min, kb.slider_max, kb.value = -1.0, 2.0, 0.25
+    kb.interpolation, kb.vertex_group = 'KEY_LINEAR', "head"
+    kb = keys.write_key(cat, "Blink", bump(Vc))
+    kb.mute, kb.vertex_group = True, "back"
+    keys.write_key(cat, "Fix", nod(Vc) + [0.0, 0.0, 0.02],
+                   relative_key=cat.data.shape_keys.key_blocks["Nod"])
+    cat["nod"] = 0.5
+    control = bpy.data.objects.new("Control", None)
+    bpy.context.scene.collection.objects.link(control)
+    key_id = cat.data.shape_keys
+    _add_driver(ext, key_id, "Nod", 'SINGLE_PROP', 'OBJECT', cat, '["nod"]', "v * 2")
+    fc = _add_driver(ext, key_id, "Blink", 'TRANSFORMS', 'OBJECT', control, None,
+                    transform_type='LOC_Z', transform_space='WORLD_SPACE')
+    fc.keyframe_points.add(2)
+    fc.keyframe_points[0].co, fc.keyframe_points[1].co = (0.0, 0.0), (2.0, 1.0)
+    _add_driver(ext, key_id, "Fix", 'SINGLE_PROP', 'KEY', key_id, 'key_blocks["Nod"].value')
+    keys.ensure_basis(dog)
+    keys.write_key(dog, "Own", Vd * 1.1)
+    for ob in (cat, dog):
+        ob.select_set(True)
+    bpy.context.view_layer.objects.active = dog
+    dog.dmorph_transfer.quality = 'FAST'
+    return cat, dog

@@ -18,26 +18,10 @@ import types
 import bpy
 import numpy as np
 import pytest
-from dmtest import assert_plays_without_extension, key_values
+from dmtest import (CAGE, assert_plays_without_extension, bump, key_values,
+                    made_cat_and_dog_keys, nod)
 
 from deformation_morph.core.primitives import CAT, DOG, creature_quads
-
-CAGE = range(0, 196, 4)
-NECK = np.array([0.55, 0.0, 0.75])
-
-
-def nod(V, degrees=-35.0):
-    """The head (beyond the neck) turned about the y axis, smoothly from x = 0.5."""
-    s = np.clip((V[:, 0] - 0.5) / 0.25, 0, 1)
-    a = np.radians(degrees) * s * s * (3 - 2 * s)
-    d = V - NECK
-    x = np.cos(a) * d[:, 0] + np.sin(a) * d[:, 2]
-    z = -np.sin(a) * d[:, 0] + np.cos(a) * d[:, 2]
-    return np.stack([x, d[:, 1], z], 1) + NECK
-
-
-def bump(V):
-    return V + np.exp(-np.sum((V - [0.0, 0.0, 1.0]) ** 2, axis=1) / 0.05)[:, None] * [0, 0, 0.1]
 
 
 def key_co(ob, name):
@@ -57,66 +41,9 @@ def snapshot(ob):
             sorted(fc.data_path for fc in anim.drivers) if anim else [])
 
 
-def add_driver(ext, key_id, name, var_type, id_type, id_, path, expression=None, **target):
-    fc = key_id.driver_add(f'key_blocks["{name}"].value')
-    ext.bridge.compat.clear_driver_curve(fc)
-    driver = fc.driver
-    driver.type = 'SCRIPTED' if expression else 'AVERAGE'
-    if expression:
-        driver.expression = expression
-    var = driver.variables.new()
-    var.name, var.type = "v", var_type
-    t = var.targets[0]
-    if var_type == 'SINGLE_PROP':
-        t.id_type = id_type
-    t.id = id_
-    if path:
-        t.data_path = path
-    for k, v in target.items():
-        setattr(t, k, v)
-    return fc
-
-
 @pytest.fixture
 def scene(ext):
-    mesh, keys, markers = ext.bridge.mesh, ext.bridge.shape_keys, ext.bridge.markers
-    Vc, Qc = creature_quads(CAT, resolution=1)
-    Vd, Qd = creature_quads(DOG, resolution=2)
-    cat = mesh.new_mesh_object("Cat", Vc, Qc)
-    dog = mesh.new_mesh_object("Dog", Vd, Qd)
-    dog.location = (3.0, 1.0, 0.0)   # elsewhere: the keys are in the dog's own frame
-    bpy.context.view_layer.update()
-    for i in CAGE:
-        markers.add_marker(cat, f"marker.{i:03d}", i)
-        markers.add_marker(dog, f"marker.{i:03d}", i)
-    for ob, V in ((cat, Vc), (dog, Vd)):
-        ext.bridge.vertex_groups.write_weights(ob, "head", (V[:, 0] > 0.5) * 1.0)
-    ext.bridge.vertex_groups.write_weights(cat, "back", (Vc[:, 2] > 0.9) * 1.0)
-    keys.ensure_basis(cat)
-    kb = keys.write_key(cat, "Nod", nod(Vc))
-    kb.slider_min, kb.slider_max, kb.value = -1.0, 2.0, 0.25
-    kb.interpolation, kb.vertex_group = 'KEY_LINEAR', "head"
-    kb = keys.write_key(cat, "Blink", bump(Vc))
-    kb.mute, kb.vertex_group = True, "back"
-    keys.write_key(cat, "Fix", nod(Vc) + [0.0, 0.0, 0.02],
-                   relative_key=cat.data.shape_keys.key_blocks["Nod"])
-    cat["nod"] = 0.5
-    control = bpy.data.objects.new("Control", None)
-    bpy.context.scene.collection.objects.link(control)
-    key_id = cat.data.shape_keys
-    add_driver(ext, key_id, "Nod", 'SINGLE_PROP', 'OBJECT', cat, '["nod"]', "v * 2")
-    fc = add_driver(ext, key_id, "Blink", 'TRANSFORMS', 'OBJECT', control, None,
-                    transform_type='LOC_Z', transform_space='WORLD_SPACE')
-    fc.keyframe_points.add(2)
-    fc.keyframe_points[0].co, fc.keyframe_points[1].co = (0.0, 0.0), (2.0, 1.0)
-    add_driver(ext, key_id, "Fix", 'SINGLE_PROP', 'KEY', key_id, 'key_blocks["Nod"].value')
-    keys.ensure_basis(dog)
-    keys.write_key(dog, "Own", Vd * 1.1)
-    for ob in (cat, dog):
-        ob.select_set(True)
-    bpy.context.view_layer.objects.active = dog
-    dog.dmorph_transfer.quality = 'FAST'
-    return cat, dog
+    return made_cat_and_dog_keys(ext)
 
 
 def transfer(**settings):
