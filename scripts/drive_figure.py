@@ -110,18 +110,22 @@ def main():
         # Centre-crop the 320x240 depth frame to the tile's 240x240.
         crop = grey[:, 40:280]
         tiles_top.append(np.repeat(crop[:, :, None], 3, axis=2))
-    figure = np.concatenate([np.concatenate(tiles_top, axis=1),
-                             np.concatenate(tiles_bottom, axis=1)], axis=0)
+    save_figure([tiles_top, tiles_bottom], args.out)
+    return 0
+
+
+def save_figure(rows, path):
+    """Rows of RGB tiles ((h, w, 3) float arrays, top row first) as one PNG."""
+    figure = np.concatenate([np.concatenate(row, axis=1) for row in rows], axis=0)
     h, w, _ = figure.shape
-    image = bpy.data.images.new("drive_figure", w, h, alpha=False)
+    image = bpy.data.images.new("figure", w, h, alpha=False)
     rgba = np.ones((h, w, 4), dtype=np.float32)
     rgba[..., :3] = figure[::-1]
     image.pixels.foreach_set(rgba.ravel())
-    image.filepath_raw = os.path.abspath(args.out)
+    image.filepath_raw = os.path.abspath(path)
     image.file_format = 'PNG'
     image.save()
-    print(f"wrote {os.path.abspath(args.out)} ({os.path.getsize(args.out) // 1024} KB, {w}x{h})")
-    return 0
+    print(f"wrote {os.path.abspath(path)} ({os.path.getsize(path) // 1024} KB, {w}x{h})")
 
 
 if __name__ == "__main__":
