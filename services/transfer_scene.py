@@ -216,6 +216,15 @@ def _plans(source, target, keys, options, warnings):
         relative = "" if kb.relative_key in (None, basis) else kb.relative_key.name
         names = (name + options.left, name + options.right) if split else (name,)
         plans.append(KeyPlan(name, names, relative, settings, described))
+    split = {p.source_key for p in plans if len(p.names) == 2}
+    for plan in plans:
+        read = {t["data_path"] for d in plan.drivers for v in d["variables"]
+                for t in v["targets"]
+                if t["id_type"] == 'KEY' and t["id"] == source.data.shape_keys.name}
+        for other in sorted(split):
+            if any(path.startswith(f'key_blocks["{other}"]') for path in read):
+                warnings.append(f"a driver of '{plan.source_key}' reads key '{other}', which "
+                                f"is split into halves: on '{target.name}' it reads nothing")
     return plans
 
 

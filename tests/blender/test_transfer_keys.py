@@ -176,6 +176,26 @@ def test_mirror_halves_sum_to_the_whole_key(ext, scene):
                 if fc.data_path.startswith('key_blocks["Nod.')]) == 2   # each half driven
 
 
+def test_a_driver_reading_a_split_key_is_reported(ext, scene):
+    cat, dog = scene
+    job = ext.services.transfer_scene.prepare(cat, dog, ext.services.transfer.TransferOptions(
+        keys=("Fix", "Blink"), mirror="plane", quality="fast"))
+    # Fix is relative to Nod, so Nod comes along whole; Fix's driver reads Nod: fine.
+    assert [p.names for p in job.plans] == [("Blink.L", "Blink.R"), ("Fix.L", "Fix.R"),
+                                            ("Nod",)]
+    assert not any("which is split" in w for w in job.warnings)
+    # A driver on Blink reading Fix, which is split: the copy would read nothing.
+    key_id = cat.data.shape_keys
+    key_id.driver_remove('key_blocks["Blink"].value')
+    fc = key_id.driver_add('key_blocks["Blink"].value')
+    var = fc.driver.variables.new()
+    var.targets[0].id_type, var.targets[0].id = 'KEY', key_id
+    var.targets[0].data_path = 'key_blocks["Fix"].value'
+    job = ext.services.transfer_scene.prepare(cat, dog, ext.services.transfer.TransferOptions(
+        keys=("Fix", "Blink"), mirror="plane", quality="fast"))
+    assert any("a driver of 'Blink' reads key 'Fix', which is split" in w for w in job.warnings)
+
+
 def test_cancelled_and_failed_runs_write_nothing(ext, scene):
     cat, dog = scene
     before = snapshot(dog)
