@@ -3,7 +3,9 @@
 
 import numpy as np
 
-__all__ = ["key_blocks", "reference_key", "ensure_basis", "read_key", "write_key",
+from .mesh import read_vertices
+
+__all__ = ["key_blocks", "reference_key", "ensure_basis", "read_key", "read_rest", "write_key",
            "remove_keys", "key_names"]
 
 
@@ -51,6 +53,20 @@ def read_key(ob, name):
     co = np.empty(3 * n, dtype=np.float32)
     block.points.foreach_get("co", co)
     return co.reshape(n, 3).astype(np.float64)
+
+
+def read_rest(ob):
+    """The rest shape: the Basis key's positions, or the mesh's vertices when
+    the object has no keys.
+
+    Returns
+    -------
+    (n, 3) float64 array
+    """
+    basis = reference_key(ob)
+    if basis is None:
+        return read_vertices(ob)
+    return read_key(ob, basis.name)
 
 
 def write_key(ob, name, V, relative_key=None):

@@ -15,21 +15,31 @@ from bpy.props import StringProperty
 
 from .base import BackgroundProgress, TemplateOperator, cancel_after_property
 
-__all__ = ["DMORPH_OT_transfer_shape_keys"]
+__all__ = ["DMORPH_OT_transfer_shape_keys", "DMORPH_OT_transfer_animation"]
 
 
-class DMORPH_OT_transfer_shape_keys(BackgroundProgress, TemplateOperator, bpy.types.Operator):
-    """Carry the source's shape keys (and their drivers) onto the active mesh, of another
-    topology, by deformation transfer. Esc cancels"""
+class TransferOperator(BackgroundProgress, TemplateOperator):
+    """What the two transfer operators share: the source, the status, the way
+    a cancelled run ends (the keys or the cache are then not written)."""
 
-    bl_idname = "dmorph.transfer_shape_keys"
-    bl_label = "Transfer Shape Keys"
     status_owner = "dmorph_transfer"
 
     source: StringProperty(
         name="Source", options={'SKIP_SAVE'},
         description="Source object (empty: the panel's source, else the other selected mesh)")
     cancel_after: cancel_after_property()
+
+    def _cancelled(self, job):
+        self.report({'WARNING'}, f"cancelled: nothing written on '{job.target_name}'")
+        return {'CANCELLED'}
+
+
+class DMORPH_OT_transfer_shape_keys(TransferOperator, bpy.types.Operator):
+    """Carry the source's shape keys (and their drivers) onto the active mesh, of another
+    topology, by deformation transfer. Esc cancels"""
+
+    bl_idname = "dmorph.transfer_shape_keys"
+    bl_label = "Transfer Shape Keys"
 
     def _prepare(self, context):
         from ..services import transfer_scene
@@ -60,9 +70,44 @@ class DMORPH_OT_transfer_shape_keys(BackgroundProgress, TemplateOperator, bpy.ty
                                                          job.target_name),
                          written["warnings"], ob=bpy.data.objects[job.target_name])
 
-    def _cancelled(self, job):
-        self.report({'WARNING'}, f"cancelled: nothing written on '{job.target_name}'")
-        return {'CANCELLED'}
+
+class DMORPH_OT_transfer_animation(TransferOperator, bpy.types.Operator):
+    """Carry the source's animation over the scene's frame range (armature, shape keys,
+    anything that moves its vertices) onto the active mesh, frame by frame, as a PC2 point
+    cache played by a Mesh Cache modifier. Esc cancels"""
+
+    bl_idname = "dmorph.transfer_animation"
+    bl_label = "Transfer Animation"
+
+    def _prepare(self, context):
+        from ..services import transfer_animation, transfer_scene
+
+        target = context.object
+        source = transfer_scene.pick_source(context, target, self.source)
+        settings = target.dmorph_transfer
+        scene = context.scene
+        return transfer_animation.prepare(
+            source, target, scene.frame_start, scene.frame_end, settings.cache_path,
+            transfer_scene.options_from_settings(settings),
+            bpy.path.abspath(settings.markers_file))
+
+    def _service(self):
+        from ..services import transfer_animation
+
+        return transfer_animation
+
+    def _worker_class(self):
+        return self._service().BackgroundAnimation
+
+    def _doing(self, job):
+        return f"Transferring the animation of '{job.source_name}' onto '{job.target_name}'"
+
+    def _finish(self, context, job, result):
+        written = self._service().write(job, result)
+        return self.done(context, f"'{job.source_name}' -> '{job.target_name}': "
+                                  f"{written['frames']} frames to {written['path']} in "
+                                  f"{written['seconds']:.1f} s", written["warnings"],
+                         ob=bpy.data.objects[job.target_name])
 
 
-classes = (DMORPH_OT_transfer_shape_keys,)
+classes = (DMORPH_OT_transfer_shape_keys, DMORPH_OT_transfer_animation)

@@ -1,8 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The "Transfer Shape Keys" sub-panel of the Morph tab, on the target (the
 active mesh): the source, which keys, the marker pairs (shared ``marker.*``
-groups or a pair file), the wrap, the mirror split, the button, the keys a
-transfer made and the status line. It only draws."""
+groups or a pair file), the wrap, the mirror split, the button, the
+animation's point cache and its button, the keys a transfer made and the
+status line. It only draws."""
 
 import bpy
 
@@ -49,6 +50,11 @@ class VIEW3D_PT_dmorph_transfer(TemplateSubPanel, bpy.types.Panel):
         elif settings.mirror == 'GROUP':
             col.prop_search(settings, "mirror_group", ob, "vertex_groups")
         layout.operator("dmorph.transfer_shape_keys", icon='SHAPEKEY_DATA')
+        box = layout.box()
+        box.label(text=f"Animation, frames {context.scene.frame_start}-"
+                       f"{context.scene.frame_end}", icon='RENDER_ANIMATION')
+        box.prop(settings, "cache_path")
+        box.operator("dmorph.transfer_animation", icon='MOD_MESHDEFORM')
         made = made_keys(ob)
         if made:
             sources = sorted({v["source"] for v in made.values()})

@@ -1,10 +1,12 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The Transfer Shape Keys settings of a target object: ``Object.dmorph_transfer``
-(the source, which keys, the wrap, the mirror split, a marker file) and the
-last status line."""
+(the source, which keys, the wrap, the mirror split, a marker file, the
+point cache of Transfer Animation) and the last status line."""
 
 import bpy
 from bpy.props import EnumProperty, FloatProperty, PointerProperty, StringProperty
+
+from ..bridge.compat import BLEND_RELATIVE_PATH
 from bpy.types import PropertyGroup
 
 
@@ -57,4 +59,9 @@ class DMORPH_PG_transfer(PropertyGroup):
     mirror_group: StringProperty(
         name="Group", default="",
         description="Vertex group of the target whose weight goes to the .L half")
+    cache_path: StringProperty(
+        name="Cache", subtype='FILE_PATH', default="//transfer.pc2",
+        options=set(BLEND_RELATIVE_PATH),
+        description="PC2 file Transfer Animation writes (the scene's frame range, one sample a "
+                    "frame), played by a Mesh Cache modifier on the target")
     status: StringProperty(name="Status")

@@ -46,7 +46,7 @@ import numpy as np
 from ..bridge import drivers as bm_drivers
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import matrix_world, read_mesh, read_vertices
+from ..bridge.mesh import matrix_world, read_mesh
 from ..bridge.vertex_groups import read_weights
 from ..core.correspond import read_markers
 from ..core.errors import InputError
@@ -57,7 +57,8 @@ from .transfer import prepare as prepare_arrays
 from .transfer import run as run_arrays
 
 __all__ = ["RECORD_PROPERTY", "TransferSceneError", "KeyPlan", "SceneTransfer",
-           "options_from_settings", "pick_source", "made_keys", "prepare", "run",
+           "options_from_settings", "pick_source", "made_keys", "check_objects", "marker_pairs",
+           "prepare", "run",
            "BackgroundTransfer", "write", "summary", "CorrespondenceCancelled"]
 
 RECORD_PROPERTY = "dmorph_transfer"
@@ -168,7 +169,8 @@ def made_keys(target):
     return {name: value for name, value in record.items() if name in present}
 
 
-def _check_objects(source, target):
+def check_objects(source, target):
+    """Two different mesh objects, neither in Edit Mode, or TransferSceneError."""
     for ob, role in ((source, "source"), (target, "target")):
         if ob is None:
             raise TransferSceneError(f"no {role} object")
@@ -264,7 +266,9 @@ def _source_properties(source, plans):
     return found
 
 
-def _markers(source, target, V_source, V_target, markers_path, warnings):
+def marker_pairs(source, target, V_source, V_target, markers_path, warnings):
+    """The pairs of a file, or of the ``marker.*`` groups both objects share,
+    and what messages call them; groups with no partner become a warning."""
     if markers_path:
         return read_markers(markers_path), markers_path
     found = bm_markers.pair_markers(source, target, V_source, V_target)
@@ -300,7 +304,7 @@ def prepare(source, target, options, markers_path=""):
         make, too few markers, a bad pose (NaN), a missing mirror group.
     """
     options.check()
-    _check_objects(source, target)
+    check_objects(source, target)
     basis = shape_keys.reference_key(source)
     if basis is None:
         raise TransferSceneError(f"'{source.name}' has no shape keys to transfer")
@@ -319,10 +323,8 @@ def prepare(source, target, options, markers_path=""):
 
     V_rest = shape_keys.read_key(source, basis.name)
     poses = np.stack([to_target(shape_keys.read_key(source, k)) for k in keys])
-    target_basis = shape_keys.reference_key(target)
-    V_target = (shape_keys.read_key(target, target_basis.name) if target_basis is not None
-                else read_vertices(target))
-    pairs, label = _markers(source, target, V_rest, V_target, markers_path, warnings)
+    V_target = shape_keys.read_rest(target)
+    pairs, label = marker_pairs(source, target, V_rest, V_target, markers_path, warnings)
     job = prepare_arrays(Side(source.name, f"'{source.name}'", to_target(V_rest),
                               read_mesh(source).F),
                          Side(target.name, f"'{target.name}'", V_target, read_mesh(target).F),
@@ -391,7 +393,7 @@ def write(scene_job, result):
     """
     source = bpy.data.objects.get(scene_job.source_name)
     target = bpy.data.objects.get(scene_job.target_name)
-    _check_objects(source, target)
+    check_objects(source, target)
     n = len(scene_job.job.target.V)
     if len(target.data.vertices) != n:
         raise TransferSceneError(f"'{target.name}' changed its vertex count during the run "

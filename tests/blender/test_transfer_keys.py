@@ -285,5 +285,50 @@ def test_the_panel_draws(ext, scene):
             types.SimpleNamespace(layout=RecordingLayout(log)), bpy.context)
     drawn = {entry[1] for entry in log}
     assert {"source", "keys", "markers_file", "quality", "frame", "mirror", "mirror_axis",
-            "seam", "mirror_group", "dmorph.transfer_shape_keys"} <= drawn
+            "seam", "mirror_group", "dmorph.transfer_shape_keys", "cache_path",
+            "dmorph.transfer_animation"} <= drawn
     assert "3 keys on 'Cat', 49 shared markers" in drawn
+
+
+def test_an_animation_is_transferred_frame_by_frame_to_a_point_cache(ext, scene, tmp_path):
+    """The cat's keys keyframed over 6 frames (its animation); the dog plays
+    each frame's transfer from a PC2 file, with or without the extension."""
+    cat, dog = scene
+    for name in ("Nod", "Blink", "Fix"):
+        cat.data.shape_keys.driver_remove(f'key_blocks["{name}"].value')
+    blocks = cat.data.shape_keys.key_blocks
+    blocks["Blink"].mute = False
+    for frame, (nod_value, blink_value) in ((1, (0.0, 0.0)), (6, (1.0, 1.0))):
+        blocks["Nod"].value, blocks["Blink"].value = nod_value, blink_value
+        blocks["Nod"].keyframe_insert("value", frame=frame)
+        blocks["Blink"].keyframe_insert("value", frame=frame)
+    scene_ = bpy.context.scene
+    scene_.frame_start, scene_.frame_end = 1, 6
+    frames = list(range(1, 7))
+    evaluated = np.stack([ext.bridge.mesh.evaluated_vertices(cat, f) for f in frames])
+    before = snapshot(dog)
+    path = tmp_path / "dog.pc2"
+    dog.dmorph_transfer.cache_path = str(path)
+    assert bpy.ops.dmorph.transfer_animation(cancel_after=1) == {'CANCELLED'}
+    assert not path.exists() and "dmorph transfer" not in dog.modifiers
+
+    assert bpy.ops.dmorph.transfer_animation() == {'FINISHED'}
+    assert snapshot(dog) == before                       # its keys untouched
+    samples, start, _ = ext.bridge.pointcache.read_pc2(str(path))
+    assert samples.shape == (6, len(dog.data.vertices), 3) and start == 1
+    core = ext.core.transfer
+    M = np.linalg.inv(np.array(dog.matrix_world)) @ np.array(cat.matrix_world)
+    Vc = ext.bridge.mesh.read_vertices(cat)
+    Vd = ext.bridge.mesh.read_vertices(dog)
+    Fc = ext.bridge.mesh.read_mesh(cat).F
+    Fd = ext.bridge.mesh.read_mesh(dog).F
+    setup = core.TransferSetup.build(Vc @ M[:3, :3].T + M[:3, 3], Fc, Vd, Fd,
+                                     np.array([[i, i] for i in range(0, 196, 4)]),
+                                     wrap_options=core.transfer_wrap_options("fast"))
+    X = setup.transfer(evaluated @ M[:3, :3].T + M[:3, 3])
+    assert np.abs(samples - X).max() < 1e-5
+    assert np.abs(samples[-1] - samples[0]).max() > 0.1    # it moves
+    here = {f: ext.bridge.mesh.evaluated_vertices(dog, f) for f in frames}
+    for k, f in enumerate(frames):
+        assert np.array_equal(here[f].astype(np.float32), samples[k]), f
+    assert_plays_without_extension(tmp_path, dog, frames, here)
