@@ -28,8 +28,10 @@ empty) keep reading it, so one rig drives every character it was
 transferred to.
 
 The keys the extension made are recorded on the target's Key ID as
-``key["dmorph_transfer"][<key name>] = {"source": ..., "key": ...}``: a
-re-run updates them; a key of the same name that is not recorded is the
+``key["dmorph_transfer"][<key name>] = {"source", "key", "digest"}`` (the
+digest a fingerprint of the positions written): a re-run updates them. A key
+of the same name that is not recorded, or whose positions are no longer the
+ones written (sculpted since, or deleted and made again by the user), is the
 user's, and the run refuses (naming it) rather than overwrite it. The
 target's Basis and its other keys are never written.
 
@@ -37,7 +39,7 @@ Frames: the source is read in the target's local frame (object transforms
 count as the user sees them), so the keys are in the target's own space.
 """
 
-import time
+import hashlib
 from dataclasses import dataclass, field
 
 import bpy
@@ -159,14 +161,30 @@ def pick_source(context, target, source_name=""):
     return others[0]
 
 
-def made_keys(target):
-    """The keys of ``target`` a transfer made: {key name: {"source", "key"}}."""
+def _digest(target, name):
+    """A fingerprint of a key's positions (float32 bytes as Blender holds them)."""
+    V = shape_keys.read_key(target, name).astype(np.float32)
+    return hashlib.blake2b(V.tobytes(), digest_size=8).hexdigest()
+
+
+def made_keys(target, unchanged=False):
+    """The keys of ``target`` a transfer made: {key name: {"source", "key", "digest"}}.
+
+    Parameters
+    ----------
+    target : bpy.types.Object
+    unchanged : bool
+        Only those whose positions are still the ones the transfer wrote (a
+        key the user has sculpted since, or replaced by one of the same name,
+        is the user's).
+    """
     keys = target.data.shape_keys if target is not None and target.type == 'MESH' else None
     if keys is None or RECORD_PROPERTY not in keys.keys():
         return {}
     record = keys[RECORD_PROPERTY].to_dict()
     present = {kb.name for kb in keys.key_blocks}
-    return {name: value for name, value in record.items() if name in present}
+    return {name: value for name, value in record.items() if name in present
+            and (not unchanged or value.get("digest") == _digest(target, name))}
 
 
 def check_objects(source, target):
@@ -241,13 +259,16 @@ def _refuse_clashes(target, plans):
     if basis is not None and basis.name in written:
         raise TransferSceneError(f"'{target.name}': its Basis is called '{basis.name}', like a "
                                  "key the transfer would make: rename one of them")
-    ours = made_keys(target)
+    made, ours = made_keys(target), made_keys(target, unchanged=True)
     theirs = [n for n in written if n in shape_keys.key_names(target) and n not in ours]
     if theirs:
+        edited = [n for n in theirs if n in made]
         raise TransferSceneError(
             f"'{target.name}' already has keys of its own named {', '.join(theirs[:6])}"
-            f"{' ...' if len(theirs) > 6 else ''}: the transfer does not overwrite them "
-            "(rename them, or leave those keys out)")
+            f"{' ...' if len(theirs) > 6 else ''}"
+            + (f" ({', '.join(edited[:6])} made by a transfer, but edited since)" if edited
+               else "")
+            + ": the transfer does not overwrite them (rename them, or leave those keys out)")
 
 
 def _source_properties(source, plans):
@@ -437,6 +458,8 @@ def _write_keys(scene_job, source, target, positions):
     for prop, value in scene_job.copied_properties.items():
         if prop not in target.keys():
             target[prop] = value
+            if prop in source.keys():  # its range and step, for the slider a user drags
+                target.id_properties_ui(prop).update_from(source.id_properties_ui(prop))
     drivers = 0
     record = key_id[RECORD_PROPERTY].to_dict() if RECORD_PROPERTY in key_id.keys() else {}
     for plan in scene_job.plans:
@@ -451,7 +474,8 @@ def _write_keys(scene_job, source, target, positions):
             for described in plan.drivers:
                 bm_drivers.write_driver(key_id, prefix, described, remap)
                 drivers += 1
-            record[name] = {"source": scene_job.source_name, "key": plan.source_key}
+            record[name] = {"source": scene_job.source_name, "key": plan.source_key,
+                            "digest": _digest(target, name)}
     key_id[RECORD_PROPERTY] = record
     target.data.update()
     return drivers

@@ -463,6 +463,7 @@ def made_cat_and_dog_keys(ext):
     keys.write_key(cat, "Fix", nod(Vc) + [0.0, 0.0, 0.02],
                    relative_key=cat.data.shape_keys.key_blocks["Nod"])
     cat["nod"] = 0.5
+    cat.id_properties_ui("nod").update(min=0.0, max=3.0)
     control = bpy.data.objects.new("Control", None)
     bpy.context.scene.collection.objects.link(control)
     key_id = cat.data.shape_keys

@@ -112,6 +112,7 @@ def test_drivers_point_where_the_source_did_and_self_references_become_the_targe
     assert nod_d.type == 'SCRIPTED' and nod_d.expression == "v * 2"
     assert nod_d.variables[0].targets[0].id == dog                      # was the cat itself
     assert nod_d.variables[0].targets[0].data_path == '["nod"]' and dog["nod"] == 0.5
+    assert dog.id_properties_ui("nod").as_dict()["max"] == 3.0      # its range came along
     blink = drivers['key_blocks["Blink"].value']
     t = blink.driver.variables[0].targets[0]
     assert blink.driver.variables[0].type == 'TRANSFORMS' and t.id == bpy.data.objects["Control"]
@@ -146,6 +147,18 @@ def test_a_rerun_updates_its_keys_and_never_a_users_key(ext, scene):
     assert np.abs(key_co(dog, "Nod") - first).max() > 0.02
     assert key_co(dog, "Own").tobytes() == own.tobytes()
     assert len(dog.data.shape_keys.animation_data.drivers) == 3       # not doubled
+
+    # A transferred key the user has sculpted since is the user's now.
+    blocks = dog.data.shape_keys.key_blocks
+    sculpted = key_co(dog, "Blink").copy()
+    sculpted[0] += 0.01
+    blocks["Blink"].points.foreach_set("co", sculpted.ravel())
+    before = snapshot(dog)
+    with pytest.raises(RuntimeError, match=r"own named Blink \(Blink made by a transfer, but "
+                                           r"edited since\)"):
+        transfer()
+    assert snapshot(dog) == before
+    assert transfer(keys="Nod") == {'FINISHED'}          # the untouched ones still update
 
     # A key the user made under one of those names is never overwritten.
     ext.bridge.shape_keys.write_key(cat, "Own", Vc + [0.0, 0.0, 0.1])
