@@ -381,9 +381,9 @@ NECK = (0.55, 0.0, 0.75)
 
 
 def nod(V, degrees=-35.0):
+    """The head (beyond the neck) turned about the y axis, smoothly from x = 0.5."""
     import numpy as np
 
-    """The head (beyond the neck) turned about the y axis, smoothly from x = 0.5."""
     s = np.clip((V[:, 0] - 0.5) / 0.25, 0, 1)
     a = np.radians(degrees) * s * s * (3 - 2 * s)
     d = V - np.array(NECK)
@@ -393,6 +393,7 @@ def nod(V, degrees=-35.0):
 
 
 def bump(V):
+    """A bump raised on the back (around x = 0, z = 1)."""
     import numpy as np
 
     return V + np.exp(-np.sum((V - [0.0, 0.0, 1.0]) ** 2, axis=1) / 0.05)[:, None] * [0, 0, 0.1]
