@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Depth driving in Blender: depth images, cameras, skinned models and keyframes.
 
-- :func:`read_depth_image` reads a frame, 16-bit PNG in millimetres or
-  float EXR in metres, through Blender's image loader (its first channel,
-  rows top first).
+- :func:`read_depth_image` reads a frame, 16-bit PNG in millimetres
+  (Blender's image loader, as data) or float EXR in metres (:mod:`core.exr`,
+  as stored, a colour tag's encoding undone), rows top first.
 - :func:`camera_view` turns a Blender camera (or given intrinsics and the
   camera's placement) into a :class:`core.depth.View` in armature space.
 - :func:`skinned_model` reads a mesh bound to an armature (its base mesh,
@@ -22,6 +22,7 @@ import bpy
 import numpy as np
 
 from ..core import depth as core_depth
+from ..core import exr as core_exr
 from ..core import skinning as core_skinning
 from ..core.errors import InputError
 from ..core.mesh import triangulate_polygons
@@ -44,30 +45,58 @@ class DriveError(InputError):
 def read_depth_image(path):
     """One depth frame -> (H, W) float64 metres, 0 where nothing was measured.
 
-    ``.png``: 16-bit greyscale in millimetres; ``.exr``: float metres in the
-    first channel, infinite or negative values counting as no reading. Both
-    through Blender's image loader, which on frames that libpng wrote with
-    row filters (most sensors' tools) is faster than the pure-Python decoder
-    of :mod:`core.png` (``benchmarks/bench_bridge.py``); that decoder serves
-    where there is no Blender.
+    ``.png``: 16-bit greyscale in millimetres, through Blender's image
+    loader told before it decodes that the file is data (no colour
+    conversion: the 16-bit values exactly), which on frames that libpng
+    wrote with row filters (most sensors' tools) is faster than the
+    pure-Python decoder of :mod:`core.png` (``benchmarks/bench_bridge.py``);
+    that decoder serves where there is no Blender.
+
+    ``.exr``: float metres, read as stored by :mod:`core.exr` (scanline
+    files compressed NONE, RLE, ZIPS or ZIP: Blender's own and most tools'),
+    whatever colour space the file is tagged with; a colour channel under a
+    colour tag that encodes (Blender 5.0's plain ``image.save()`` of a float
+    image stores sRGB-encoded values tagged ``srgb_rec709_display``) is
+    decoded back to the linear values the writer was given
+    (:func:`core.exr.depth_from_exr`). Other EXRs (PIZ, PXR24, B44, DWA,
+    tiled, multi-part) go through Blender's loader as scene-linear values
+    under the file's own colour space, which decodes such a tag the same
+    way. Infinite, NaN or negative depths count as no reading.
     """
     ext = os.path.splitext(path)[1].lower()
     if not os.path.isfile(path):
         raise core_depth.DepthError(f"{path}: no such file")
     if ext not in (".png", ".exr"):
         raise core_depth.DepthError(f"{path}: depth frames must be .png (16-bit mm) or .exr (m)")
+    if ext == ".exr":
+        depth = _read_depth_exr(path)
+        depth[~np.isfinite(depth) | (depth < 0)] = 0.0
+        return np.ascontiguousarray(depth)
     try:
         pixels, is_float = images.read_image_file(path)
     except images.ImageError as exc:
         raise core_depth.DepthError(str(exc)) from None
-    depth = pixels[..., 0].astype(np.float64)
-    if ext == ".png":
-        if not is_float:
-            raise core_depth.DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; "
-                                        "need 16-bit greyscale")
-        return np.rint(depth * 65535.0) * 0.001
-    depth[~np.isfinite(depth) | (depth < 0)] = 0.0
-    return np.ascontiguousarray(depth)
+    if not is_float:
+        raise core_depth.DepthError(f"{path}: an 8-bit PNG cannot hold millimetre depths; "
+                                    "need 16-bit greyscale")
+    return np.rint(pixels[..., 0].astype(np.float64) * 65535.0) * 0.001
+
+
+def _read_depth_exr(path):
+    """An EXR's depth as the writer meant it: :mod:`core.exr`, else Blender's loader."""
+    try:
+        return core_exr.depth_from_exr(core_exr.read_exr(path), path)[0]
+    except core_exr.ExrUnsupported:
+        pass
+    except core_exr.ExrError as exc:
+        raise core_depth.DepthError(str(exc)) from None
+    # Scene-linear under the file's own colour space (never data after the load: on a
+    # file tagged sRGB that hands out the encoded values).
+    try:
+        pixels, _ = images.read_image_file(path, data=False)
+    except images.ImageError as exc:
+        raise core_depth.DepthError(str(exc)) from None
+    return pixels[..., 0].astype(np.float64)
 
 
 def write_depth_exr(path, depth):

@@ -11,7 +11,7 @@ point ``X = (x, y, z)`` lands on ``u = fx x / z + cx``, ``v = fy y / z + cy``.
 
 Frames come as 16-bit greyscale PNGs in millimetres (:mod:`core.png`; inside
 Blender the bridge reads them through Blender's image loader) or float EXRs
-in metres (read through Blender in ``bridge.depth_io``). :func:`render_depth` is an
+in metres (:mod:`core.exr`, as stored, through ``bridge.depth_io``). :func:`render_depth` is an
 exact z-buffer ray cast of a triangle mesh through the same intrinsics:
 what a perfect sensor would see, used to make test sequences and to know
 which model vertices the camera sees.
