@@ -76,9 +76,12 @@ class DMORPH_OT_drive_depth(ModalProgress, DmorphOperator, bpy.types.Operator):
 
         drive.show_keyed_frames(run, context.scene)
         worst = max(r.mean_distance for r in run.reports)
-        return self.done(context, f"keyed {len(run.poses)} frames of '{run.armature_name}' from "
-                                  f"'{run.mesh_name}'; mean point-to-vertex distance at most "
-                                  f"{100 * worst:.1f} cm")
+        warnings = run.warnings
+        text = (f"keyed {len(run.poses)} frames of '{run.armature_name}' from '{run.mesh_name}'; "
+                f"mean point-to-vertex distance at most {100 * worst:.1f} cm")
+        if warnings:
+            text = f"Warning: {warnings[0]} ({text})"
+        return self.done(context, text, warnings)
 
     def invoke(self, context, event):
         if not self.directory:

@@ -8,10 +8,15 @@ camera (its lens gives the intrinsics unless they are typed in, its
 placement the view). Every frame is fitted starting from the previous one
 (articulated ICP on point-to-plane distances with linear-blend skinning,
 :mod:`core.skinning`; joint limits from Limit Rotation constraints) and keyed
-from the first frame on, so the mesh replays the motion and renders.
+from the first frame on, so the mesh replays the motion and renders. The
+first frame, which starts from the rig's own pose, is fitted to convergence.
+A sequence that disagrees with the rig beyond reason (points at another
+scale than the model, the first frame far from where the rig stands:
+:mod:`core.plausibility`) is fitted and keyed still, but reported in
+:attr:`DriveRun.warnings`, which the verb's report and the operator show.
 
 :class:`DriveRun` holds a run a frame at a time: the modal operator steps it
-on timer ticks (EXR frames are read through ``bpy``, which a worker thread
+on timer ticks (frames may be read through ``bpy``, which a worker thread
 must not touch) and writes nothing when cancelled; :func:`run_drive` runs it
 to the end for a script or the verb.
 """
@@ -25,6 +30,7 @@ import numpy as np
 from ..bridge import armature as armature_io
 from ..bridge import depth_io
 from ..core import depth as core_depth
+from ..core import plausibility
 from ..core import skinning as core_skinning
 from ..core.errors import InputError
 from ..core.skeleton import Pose
@@ -94,6 +100,14 @@ class DriveRun:
     poses : list of core.skeleton.Pose
     reports : list of core.skinning.FitReport
         The frames fitted so far.
+    scales : list of float or None
+        Per frame fitted, the size of the depth points near the fitted model
+        against the model's (:func:`core.plausibility.extent_ratio`).
+    root_jump : float or None
+        How far the first frame moved the root from where the rig stood, in
+        model heights.
+    warnings : list of str
+        What disagrees with the rig beyond reason (:attr:`warnings`).
     total : int
         Frames in the sequence.
     """
@@ -120,9 +134,14 @@ class DriveRun:
                         f"{path}: only {len(frame['points'])} depth points within the near/far "
                         f"cut [{options.near}, {options.far}] m and threshold {options.threshold}")
                 frame["visibility"] = visibility
+                self._frame = frame
                 yield frame
 
         start = Pose(armature_io.read_pose(arm_ob), depth_io.root_offset(arm_ob))
+        self._model, self._visibility = model, visibility
+        self._rig_translation = start.translation.copy()
+        self._frame = None
+        self.scales, self.root_jump = [], None
         if options.align and paths:
             first = points(paths[0])
             V = model.posed(start)
@@ -142,7 +161,45 @@ class DriveRun:
         pose, report = next(self._steps)
         self.poses.append(pose)
         self.reports.append(report)
+        self._check(pose)
         return report
+
+    def _check(self, pose):
+        """Measure how the frame just fitted agrees with the rig (:mod:`core.plausibility`)."""
+        model = self._model
+        V = model.posed(pose)
+        self.scales.append(plausibility.extent_ratio(self._frame["points"], V,
+                                                     self._visibility(V)))
+        if len(self.poses) == 1:
+            self.root_jump = plausibility.root_jump(self._rig_translation, pose.translation,
+                                                    model.height)
+
+    @property
+    def warnings(self):
+        """The frames fitted so far that disagree with the rig beyond reason, in words."""
+        out = []
+        lo, hi = plausibility.SCALE_RANGE
+        off = [(path, r) for path, r in zip(self.paths, self.scales)
+               if r is not None and not lo <= r <= hi]
+        if off:
+            names = [os.path.basename(p) for p, _ in off]
+            ratios = [r for _, r in off]
+            out.append(
+                f"{len(off)} of {len(self.scales)} frames ({names[0]}"
+                f"{f' .. {names[-1]}' if len(names) > 1 else ''}): the depth points span "
+                f"{min(ratios):.2f}-{max(ratios):.2f} times the size of '{self.mesh_name}' "
+                f"(plausible {lo}-{hi}): the depths are off by a factor, so the fit is wrong. An "
+                "EXR saved from a float image that was not Non-Color holds sRGB-encoded values, "
+                "untagged on Blender 4.2; or the units are not metres (EXR) / millimetres (PNG); or "
+                "the near/far cut leaves more than the subject in (set a foreground threshold, "
+                "remove the floor)")
+        if self.root_jump is not None and self.root_jump > plausibility.MAX_ROOT_JUMP:
+            metres = self.root_jump * self._model.height
+            out.append(
+                f"{os.path.basename(self.paths[0])}: the first frame moved the root of "
+                f"'{self.armature_name}' {metres:.2f} m ({self.root_jump:.2f} of its height) "
+                "from where the rig stands: check the camera's placement and the depth values")
+        return out
 
     def write(self):
         """Keyframe the armature with the frames fitted so far."""

@@ -9,7 +9,11 @@ is, or at the world origin looking down -Z when there is none) or a camera
 object of the file (--camera). Every frame is fitted starting from the
 previous one (articulated ICP on point-to-plane distances with linear-blend
 skinning, joint limits from Limit Rotation constraints) and keyed, and the
-result is saved to OUT.blend; RIG.blend is not touched.
+result is saved to OUT.blend; RIG.blend is not touched. EXR depths are read
+as stored (an sRGB colour tag's encoding undone); a sequence that disagrees
+with the rig (points at another scale than the model, the first frame far
+from where the rig stands) is reported as warnings (stderr, and "warnings"
+in the --json report).
 
 examples:
   dmorph drive rig.blend frames/ --camera Kinect --out driven.blend
@@ -90,10 +94,13 @@ def run(args):
     report = {
         "armature": run.armature_name, "mesh": run.mesh_name, "frames": len(run.poses),
         "frame_start": run.frame_start, "seconds": round(seconds, 3), "out": out,
+        "warnings": run.warnings, "first_frame_root_jump": run.root_jump,
         "per_frame": [{"file": os.path.basename(p), "points": r.points, "iterations": r.iterations,
-                       "rms_m": r.rms, "mean_distance_m": r.mean_distance}
-                      for p, r in zip(run.paths, run.reports)],
+                       "rms_m": r.rms, "mean_distance_m": r.mean_distance, "scale": scale}
+                      for p, r, scale in zip(run.paths, run.reports, run.scales)],
     }
+    for warning in run.warnings:
+        print(f"dmorph drive: warning: {warning}", file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=2))
     else:

@@ -133,6 +133,39 @@ def test_png_frames_through_blender_match_the_python_decoder(ext, tmp_path):
         depth_io.read_depth_image(str(tmp_path / "eight.png"))
 
 
+def _with_chunks(path, chunks):
+    """The PNG at ``path`` with ancillary chunks (type, data) inserted after IHDR."""
+    import struct
+    import zlib
+
+    data = path.read_bytes()
+    at = 8 + 8 + 13 + 4  # signature, IHDR length/type, IHDR data, CRC
+    extra = b"".join(struct.pack(">I", len(body)) + kind + body
+                     + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+                     for kind, body in chunks)
+    path.write_bytes(data[:at] + extra + data[at:])
+    return path
+
+
+@pytest.mark.parametrize("tag", ["untagged", "sRGB", "gAMA", "cICP"])
+def test_png_frames_are_read_as_stored_whatever_colour_tag(ext, tmp_path, tag):
+    """A 16-bit PNG tagged sRGB, gamma 1/2.2 or cICP sRGB is read as its stored
+    millimetres: no colour conversion on the way."""
+    import struct
+    from deformation_morph.core import png
+
+    v, u = np.mgrid[0:24, 0:40]
+    mm = (800 + 97 * u + 131 * v).astype(np.uint16)   # 0.8 .. 4.6 m, where curves bend most
+    png.write_png(tmp_path / "frame.png", mm)
+    chunks = {"untagged": [], "sRGB": [(b"sRGB", b"\0")],
+              "gAMA": [(b"gAMA", struct.pack(">I", 45455))],
+              "cICP": [(b"cICP", bytes([1, 13, 0, 1]))]}[tag]
+    _with_chunks(tmp_path / "frame.png", chunks)
+    assert np.array_equal(png.read_png(tmp_path / "frame.png"), mm)
+    np.testing.assert_array_equal(
+        _bridge(ext, "depth_io").read_depth_image(str(tmp_path / "frame.png")), mm * 0.001)
+
+
 def test_operator_keys_the_armature_and_the_mesh_replays_the_motion(ext, tmp_path):
     arm, body, cam = _make_rig(ext)
     model, poses, _ = _truth(ext, arm, body, tmp_path)
