@@ -415,7 +415,7 @@ def fit_sequence(model, frames, pose=None, *, progress=None, cancel=None, **opti
             progress(len(poses), report)
 
 
-def settle_pose(model, frame, pose, *, rounds=20, prior=0.1, settled=1e-3, **options):
+def settle_pose(model, frame, pose, *, rounds=40, settled=1e-3, **options):
     """Fit one frame to convergence from a start pose that is no previous frame's.
 
     :func:`fit_pose` pulls every bone towards its start rotation (``prior``),
@@ -424,11 +424,13 @@ def settle_pose(model, frame, pose, *, rounds=20, prior=0.1, settled=1e-3, **opt
     (2 % of the height off, against 0.3 % on frames that start from the
     one before). Here the frame is fitted in rounds, each starting from and
     pulled towards the last round's pose (a proximal-point iteration: the
-    pull only steadies each step, so the rounds end where the points alone
-    put what they show, and what they cannot show stays where it started),
-    with a tenth of ``prior``, until a round turns no bone by more than
+    pull only steadies each step, so the rounds end where the points put
+    what they show, while what they cannot show, a foot's twist, moves only
+    as far as each round lets it), until a round turns no bone by more than
     ``settled`` radians and moves the root by less than ``settled`` times
-    the model's height.
+    the model's height. (A weaker pull settles in fewer rounds but lets
+    the unseen turns run: a tenth of it turned the made humanoid's foot
+    by 106°.)
 
     Parameters
     ----------
@@ -438,11 +440,9 @@ def settle_pose(model, frame, pose, *, rounds=20, prior=0.1, settled=1e-3, **opt
     pose : Pose
     rounds : int
         Most rounds.
-    prior : float
-        The sequence's prior (:func:`fit_pose`).
     settled : float
     **options
-        Passed to :func:`fit_pose`.
+        Passed to :func:`fit_pose` (``prior`` among them: the pull of each round).
 
     Returns
     -------
@@ -454,8 +454,7 @@ def settle_pose(model, frame, pose, *, rounds=20, prior=0.1, settled=1e-3, **opt
     for _ in range(max(int(rounds), 1)):
         fitted, report = fit_pose(model, frame["points"], pose,
                                   point_normals=frame.get("point_normals"),
-                                  visibility=frame.get("visibility"), prior=0.1 * prior,
-                                  **options)
+                                  visibility=frame.get("visibility"), **options)
         iterations += report.iterations
         turned = float(np.max(joint_angle_errors(fitted, pose)))
         moved = float(np.max(np.abs(fitted.translation - pose.translation))) / model.height

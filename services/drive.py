@@ -79,8 +79,8 @@ class DriveRun:
 
     Made from the scene on the main thread (the rig read into a skinned
     model, the start pose, the first frame's alignment); :meth:`step` reads
-    and fits the next frame (an EXR frame is read through ``bpy``, so steps
-    run on the main thread too); :meth:`write` keyframes the frames fitted.
+    and fits the next frame (PNG frames, and EXRs that :mod:`core.exr` does
+    not decode, are read through ``bpy``, so steps run on the main thread too); :meth:`write` keyframes the frames fitted.
     Nothing in the scene changes before :meth:`write`, so a run dropped half
     way (a cancelled modal operator) leaves the rig as it was. Blender data is
     held by name, not by reference: an object deleted meanwhile is reported,

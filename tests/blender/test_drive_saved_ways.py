@@ -282,6 +282,9 @@ def test_drive_fits_every_frame_within_one_percent_of_the_height(ext, sequence, 
         return
     assert report["warnings"] == []
     assert np.all(errors < 0.01), errors
+    # The first frame, which starts from the rig's rest pose, as well as the later ones
+    # (one fit from rest left it at 0.90 % against 0.17-0.59 %).
+    assert errors[0] <= 1.5 * np.median(errors[1:]), errors
 
 
 def test_the_operator_reports_the_warnings_in_its_status(ext, sequence):

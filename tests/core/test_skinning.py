@@ -197,3 +197,25 @@ def test_the_floor_is_found_and_removed_from_the_points():
     # Without a floor in view nothing is taken for one (the flat chest faces the camera).
     d = view.render(model.posed(poses[0]), model.F)
     assert view.frame(d, remove_floor=True)["floor"] is None
+
+
+def test_a_first_frame_settled_from_the_rest_pose_lands_where_one_fit_falls_short():
+    """One fit from the rig's rest pose is pulled back towards rest by the prior; the
+    rounds of settle_pose, each anchored where the last ended, go on to the points."""
+    model = humanoid.humanoid(0.6)
+    truth = humanoid.walk_animation(model.skeleton, 4)[3]
+    view = drive_sequence.view()
+    frame = view.frame(view.render(model.posed(truth), model.F))
+    frame["visibility"] = view.visibility(model.F)
+    rest = Pose.rest(model.skeleton)
+    once, _ = skinning.fit_pose(model, frame["points"], rest, point_normals=frame["point_normals"],
+                                visibility=frame["visibility"])
+    settled, report = skinning.settle_pose(model, frame, rest)
+    surface = SurfaceQuery(model.posed(truth), model.F)
+    off = [surface.distances(model.posed(p)).mean() / model.height for p in (once, settled)]
+    angles = [np.degrees(skinning.joint_angle_errors(p, truth)).mean() for p in (once, settled)]
+    print("one fit / settled: vertex-to-surface (% of height)", np.round(100 * np.array(off), 3),
+          "joint angle (deg)", np.round(angles, 2), "iterations", report.iterations)
+    assert off[1] < 0.7 * off[0]
+    assert angles[1] < angles[0]  # what the depth cannot see has not run off either
+    assert report.iterations < 40 * 30  # the rounds stopped on their own
