@@ -2,19 +2,21 @@
 """Validation of the numbers a user gives: weights, smoothness, counts, sizes.
 
 One helper, :func:`require_finite`, that the core entry points, the verbs
-and the operators share, so every option is refused the same way: an
+and the operators share (the services' options objects through
+:func:`check_numbers`), so every option is refused the same way: an
 :class:`OptionError` naming the option, the value and what it must be. A
 NaN never passes (it fails every comparison, so ``value <= 0`` alone lets it
 through), nor does an infinity, a bool or a string.
 """
 
+import dataclasses
 import numbers
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["OptionError", "require_finite"]
+__all__ = ["OptionError", "require_finite", "Number", "check_numbers"]
 
 
 class OptionError(InputError):
@@ -103,3 +105,66 @@ def require_finite(value, name, low=None, high=None, *, low_open=False, high_ope
             return int(array)
         return array.astype(np.int64)
     return float(array) if scalar else array
+
+
+@dataclasses.dataclass(frozen=True)
+class Number:
+    """What one number option must be, for :func:`check_numbers`.
+
+    Attributes
+    ----------
+    low, high : float, optional
+        Bounds, inclusive unless ``low_open`` / ``high_open``.
+    integer : bool
+        A whole number.
+    optional : bool
+        ``None`` is allowed (the option's "not given").
+    """
+
+    low: float = None
+    high: float = None
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+    optional: bool = False
+
+
+def check_numbers(options, rules, name=str):
+    """A dataclass of options with its number fields checked by :func:`require_finite`.
+
+    The one check every options object of the services runs (a verb builds
+    the object from its arguments, an operator from its settings), so the
+    command line and the panel refuse a number the same way.
+
+    Parameters
+    ----------
+    options : dataclass instance
+    rules : dict of str -> Number
+        Field name to what it must be.
+    name : callable
+        ``name(field)`` is what the message calls the field (``--max-angle``
+        on the command line, ``max_angle`` elsewhere).
+
+    Returns
+    -------
+    dataclass instance
+        ``options`` with each checked field as the plain ``int`` or ``float``
+        :func:`require_finite` gives (a copy; ``options`` itself when nothing
+        changed).
+
+    Raises
+    ------
+    OptionError
+        Naming the option, its value and what it must be.
+    """
+    checked = {}
+    for field, rule in rules.items():
+        value = getattr(options, field)
+        if value is None and rule.optional:
+            continue
+        checked[field] = require_finite(value, name(field), rule.low, rule.high,
+                                        low_open=rule.low_open, high_open=rule.high_open,
+                                        integer=rule.integer)
+    changed = {k: v for k, v in checked.items()
+               if type(v) is not type(getattr(options, k)) or v != getattr(options, k)}
+    return dataclasses.replace(options, **changed) if changed else options

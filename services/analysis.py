@@ -17,11 +17,20 @@ from dataclasses import dataclass
 from ..core import analysis as core_analysis
 from ..core import chart
 from ..core import correspond as core_correspond
+from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
 from . import correspond, meshfiles
 
 __all__ = ["AnalysisOptions", "analyze", "write_files", "unique_names", "split_model_spec",
            "model_name", "wrap_model"]
+
+
+_NUMBERS = {
+    "components": Number(low=1, integer=True),
+    "groups": Number(low=1, integer=True, optional=True),
+    "group_distance": Number(low=0, low_open=True, optional=True),
+    "smoothness": Number(low=0, low_open=True),
+}
 
 
 @dataclass(frozen=True)
@@ -62,13 +71,9 @@ class AnalysisOptions:
 
     def check(self, name=str):
         """The options, or :class:`InputError` naming the bad one as ``name(field)`` gives it."""
-        if self.components < 1:
-            raise InputError(f"{name('components')} must be at least 1, got {self.components}")
         if self.groups is not None and self.group_distance is not None:
             raise InputError(f"give {name('groups')} or {name('group_distance')}, not both")
-        if self.groups is not None and self.groups < 1:
-            raise InputError(f"{name('groups')} must be at least 1, got {self.groups}")
-        return self
+        return check_numbers(self, _NUMBERS, name)
 
 
 def analyze(V, F, models, names, options):
@@ -78,7 +83,7 @@ def analyze(V, F, models, names, options):
     -------
     core.analysis.Analysis
     """
-    options.check()
+    options = options.check()
     method_options = {"w_s": options.smoothness} if options.method == "smooth" else {}
     return core_analysis.analyze(
         V, F, models, names, n_components=options.components, descriptor=options.descriptor,

@@ -32,6 +32,7 @@ from ..bridge import depth_io
 from ..core import depth as core_depth
 from ..core import plausibility
 from ..core import skinning as core_skinning
+from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
 from ..core.skeleton import Pose
 
@@ -41,6 +42,15 @@ __all__ = ["DriveInputError", "DriveOptions", "DriveRun", "armature_and_mesh", "
 
 class DriveInputError(InputError):
     """The scene lacks what the depth driving needs; names the object or folder."""
+
+
+_NUMBERS = {
+    "near": Number(low=0, low_open=True),
+    "far": Number(low=0, low_open=True),
+    "threshold": Number(low=0, low_open=True, optional=True),
+    "frame_start": Number(integer=True, optional=True),
+    "iterations": Number(low=1, integer=True),
+}
 
 
 @dataclass(frozen=True)
@@ -72,6 +82,15 @@ class DriveOptions:
     frame_start: int = None
     align: bool = True
     iterations: int = 30
+
+    def check(self, name=str):
+        """The options, their numbers plain ``int``/``float``, or
+        :class:`InputError` naming the bad one as ``name(field)`` gives it."""
+        options = check_numbers(self, _NUMBERS, name)
+        if not options.far > options.near:
+            raise InputError(f"{name('far')} {options.far:g} must be beyond {name('near')} "
+                             f"{options.near:g}")
+        return options
 
 
 class DriveRun:
@@ -298,6 +317,7 @@ def start_drive(arm_ob, mesh_ob, scene, directory, options=DriveOptions(), camer
     intrinsics : core.depth.Intrinsics or str, optional
         ``"fx,fy,cx,cy"`` in pixels; default from the camera's lens.
     """
+    options = options.check()
     paths = core_depth.depth_frame_paths(directory)
     if isinstance(intrinsics, str):
         intrinsics = core_depth.Intrinsics.parse(intrinsics)

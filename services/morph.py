@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
 from ..core.morph import morph
 from . import meshfiles
@@ -40,6 +41,14 @@ class MorphOptions:
     normalize: bool = False
     up: str = "Z"
 
+    def check(self, name=str):
+        """The options, or :class:`InputError` naming the bad one as ``name(field)`` gives it."""
+        if self.method not in ("normal", "smooth"):
+            raise InputError(f"{name('method')} must be 'normal' or 'smooth', got {self.method!r}")
+        if self.up not in ("X", "Y", "Z"):
+            raise InputError(f"{name('up')} must be X, Y or Z, got {self.up!r}")
+        return check_numbers(self, {"smoothness": Number(low=0, low_open=True)}, name)
+
 
 def parse_weights(text, count):
     """'0.2,0.8' -> (count,) float64 array; the count must match the models."""
@@ -64,6 +73,8 @@ def morph_files(template_spec, model_specs, weights, out, options=MorphOptions()
         ``normalize``, ``seconds``.
     """
     start = time.perf_counter()
+    options = options.check()
+    meshfiles.check_output(out)
     template, F = meshfiles.load_checked(template_spec)
     models = np.stack([meshfiles.load_unified(spec, template, F, template_spec)
                        for spec in model_specs])

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import bpy
 
 from ..bridge import render
+from ..core.checks import Number, check_numbers, require_finite
 from ..core.errors import InputError
 
 __all__ = ["RenderError", "RenderOptions", "blend_relative_path", "render_animation"]
@@ -21,6 +22,14 @@ __all__ = ["RenderError", "RenderOptions", "blend_relative_path", "render_animat
 
 class RenderError(InputError):
     """A render that cannot start; the message says why."""
+
+
+_NUMBERS = {
+    "samples": Number(low=1, integer=True),
+    "frame_start": Number(integer=True, optional=True),
+    "frame_end": Number(integer=True, optional=True),
+    "fps": Number(low=1, high=1000, integer=True, optional=True),
+}
 
 
 @dataclass(frozen=True)
@@ -58,9 +67,12 @@ class RenderOptions:
         if self.engine not in render.ENGINES:
             raise RenderError(f"{name('engine')} must be one of {', '.join(render.ENGINES)}, got "
                               f"{self.engine!r}")
-        if self.samples < 1:
-            raise RenderError(f"{name('samples')} must be at least 1, got {self.samples}")
-        return self
+        if self.size is not None:
+            if len(self.size) != 2:
+                raise RenderError(f"{name('size')} must be (width, height), got {self.size!r}")
+            for side, value in zip(("width", "height"), self.size):
+                require_finite(value, f"{name('size')} {side}", low=4, integer=True)
+        return check_numbers(self, _NUMBERS, name)
 
 
 def blend_relative_path(path, what="path"):
@@ -96,7 +108,7 @@ def render_animation(scene, directory, options, progress=None):
     video : str or None
         The MP4.
     """
-    options.check()
+    options = options.check()
     if scene.camera is None:
         raise RenderError(f"scene '{scene.name}' has no camera to render from")
     out = blend_relative_path(directory, "folder")
@@ -119,7 +131,7 @@ def render_animation(scene, directory, options, progress=None):
     mp4 = None
     if options.video:
         stem = os.path.splitext(os.path.basename(bpy.data.filepath))[0] or scene.name
-        fps = options.fps or max(1, round(r.fps / r.fps_base))
+        fps = options.fps if options.fps is not None else max(1, round(r.fps / r.fps_base))
         mp4 = render.render_video(scene, os.path.join(out, f"{stem}.mp4"), options.engine,
                                   frame_start=first, frame_end=last, fps=fps, **engine)
         if progress is not None:

@@ -49,7 +49,7 @@ def run(args):
 
     weights = parse_weights(args.weights, len(args.models))
     options = MorphOptions(method=args.method, smoothness=args.smoothness,
-                           normalize=args.normalize, up=args.up)
+                           normalize=args.normalize, up=args.up).check(lambda field: "--" + field)
     report = morph_files(args.template, args.models, weights, args.out, options)
     if args.json:
         json.dump(report, sys.stdout)

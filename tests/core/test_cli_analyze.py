@@ -106,8 +106,8 @@ def test_plain_output_prints_the_grouping(family):
     ("pairs", "nope.pairs: no such marker-pair file"),
     ("reference", "--reference 'horse'"),
     ("nan", "NaN"),
-    ("smoothness", "smoothness w_s nan: must be a finite number"),   # was a LinAlgError, exit 1
-    ("zero", "smoothness w_s 0.0: must be > 0"),
+    ("smoothness", "--smoothness nan: must be a finite number"),   # was a LinAlgError, exit 1
+    ("zero", "--smoothness 0.0: must be > 0"),
 ])
 def test_bad_input_exits_2_naming_the_file(family, case, message):
     d, V, F, paths = family

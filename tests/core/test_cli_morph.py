@@ -62,8 +62,8 @@ def test_half_weight_matches_core_and_reports_json(pair):
     ("weights", "2 values for 1 models"),
     ("stl", "vertex order"),
     ("huge", "too large for floating point"),              # was an all-NaN mesh, exit 0
-    ("smoothness", "smoothness w_s nan: must be a finite number"),   # the same
-    ("zero", "smoothness w_s 0.0: must be > 0"),
+    ("smoothness", "--smoothness nan: must be a finite number"),   # the same
+    ("zero", "--smoothness 0.0: must be > 0"),
 ])
 def test_bad_input_exits_2_naming_the_problem(pair, case, message):
     d, V, W, F = pair
