@@ -4,8 +4,16 @@
 
 Each verb is a module of ``verbs/`` with ``HELP``, ``add_arguments(parser)``,
 ``run(args) -> int`` and, when it may need Blender, ``needs_blender(args)``.
-Exit codes: 0 done, 2 bad input (a message on stderr names the file and the
-problem), 1 any other failure.
+Exit codes: 0 done, 2 bad input or usage (a message on stderr names the file
+or option and the problem, an unwritable output included), 1 a failure that
+is a bug of ours, 128 + N stopped by signal N (130 Ctrl-C, 143 SIGTERM).
+
+Every file is written under a temporary name and renamed into place
+(:mod:`core.atomic`); SIGTERM, SIGINT and SIGHUP stop a run by an exception,
+so the writers' own clean-up runs, and the temporaries still registered are
+removed before the exit: a stopped run leaves nothing. Numerical warnings
+(numpy's ``RuntimeWarning``) are not shown: a result they would warn of is
+refused as non-finite where it is checked.
 
 A verb on mesh files runs here without Blender (``--help`` and parsing
 import no numpy either: a verb imports its service when it runs). A verb
@@ -16,13 +24,40 @@ same ``main`` there: its modules are the ones Blender registered.
 
 import argparse
 import importlib
+import signal
 import sys
+import warnings
 
+from .core import atomic
 from .core.errors import InputError
 
 VERBS = ("morph", "analyze", "correspond", "transfer", "check", "rig", "render", "drive")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGINT", "SIGHUP")
+                     if hasattr(signal, name))
+
+
+class Stopped(BaseException):
+    """A signal stopped the run (a ``BaseException``, so ``except Exception``
+    clean-ups do not swallow it; ``finally`` and the writers' handlers run)."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+
+def _stop(signum, frame):
+    raise Stopped(signum)
+
+
+def _catch_stop_signals():
+    """SIGTERM, SIGINT, SIGHUP raise :class:`Stopped` (the main thread only can)."""
+    try:
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, _stop)
+    except ValueError:  # not the main thread: the embedding program handles signals
+        pass
 
 
 def build_parser():
@@ -48,6 +83,8 @@ def main(argv=None):
     """Run one verb; returns the process exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    _catch_stop_signals()
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
     try:
         if _hand_to_blender(args._verb, args):
             # Only a verb that needs Blender pays for finding the registered copy.
@@ -59,12 +96,17 @@ def main(argv=None):
     except InputError as exc:
         print(f"dmorph {args.verb}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"dmorph {args.verb}: cancelled", file=sys.stderr)
-        return EXIT_FAILURE
+    except (Stopped, KeyboardInterrupt) as exc:
+        signum = getattr(exc, "signum", int(signal.SIGINT))
+        print(f"dmorph {args.verb}: stopped by {signal.Signals(signum).name} (unfinished files "
+              "removed)",
+              file=sys.stderr)
+        return 128 + signum
     except Exception as exc:  # noqa: BLE001 - the last line of defence for a CLI
         print(f"dmorph {args.verb}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        atomic.discard_all()
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ import struct
 
 import numpy as np
 
+from ..core.atomic import open_replacing
 from ..core.errors import InputError
 
 __all__ = ["PC2_MAGIC", "PointCacheError", "write_pc2", "read_pc2", "add_mesh_cache",
@@ -68,7 +69,7 @@ def write_pc2(path, positions, start_frame=1.0, sample_rate=1.0):
         raise PointCacheError(f"{path}: the sample rate must be positive, got {sample_rate}")
     k, n, _ = P.shape
     header = _HEADER.pack(PC2_MAGIC, 1, n, float(start_frame), float(sample_rate), k)
-    with open(path, "wb") as fh:
+    with open_replacing(path, "wb") as fh:
         fh.write(header)
         fh.write(np.ascontiguousarray(P, dtype="<f4").tobytes())
     return path

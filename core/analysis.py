@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .atomic import open_replacing
 from .deformation import deformation_matrices, invert_frames, normal_frames
 from .errors import InputError
 from .mesh import face_areas
@@ -523,7 +524,7 @@ def analyze(V_template, F, models, names=None, n_components=DEFAULT_COMPONENTS,
 
 
 def _write_square_csv(path, names, matrix):
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with open_replacing(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["model", *names])
         for name, row in zip(names, matrix):
@@ -554,13 +555,13 @@ def write_tables(directory, analysis, reference=0):
     paths = {name: os.path.join(directory, name) for name in
              ("distances.csv", "beta.csv", "groups.csv")}
     _write_square_csv(paths["distances.csv"], names, analysis.distances)
-    with open(paths["beta.csv"], "w", newline="", encoding="utf-8") as fh:
+    with open_replacing(paths["beta.csv"], "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["model", *(f"beta{k + 1}" for k in range(analysis.beta.shape[1]))])
         for name, row in zip(names, analysis.beta):
             w.writerow([name, *(f"{v:.9g}" for v in row)])
     ref = analysis.index(reference)
-    with open(paths["groups.csv"], "w", newline="", encoding="utf-8") as fh:
+    with open_replacing(paths["groups.csv"], "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(["model", "group", "nearest", "distance_to_nearest",
                     f"distance_to_{names[ref]}"])

@@ -22,6 +22,7 @@ import struct
 
 import numpy as np
 
+from .atomic import replacing
 from .errors import MeshFileError
 from .mesh import Polygons
 from .meshformats import obj, off, ply, stl
@@ -144,6 +145,7 @@ def write_mesh(path, V, polygons, binary=False):
         raise MeshFileError(f"{path}: not written: {len(bad)} vertices have NaN or infinite "
                             f"coordinates (first: {bad[:5].tolist()})")
     _require_polygons(path, mesh, len(V))
-    _format(suffix).write(path, V, mesh, binary)
+    with replacing(path) as temporary:
+        _format(suffix).write(temporary, V, mesh, binary)
 
 

@@ -21,6 +21,7 @@ import zlib
 
 import numpy as np
 
+from .atomic import open_replacing
 from .errors import InputError
 
 __all__ = ["PNG_SIGNATURE", "PngError", "read_png", "write_png"]
@@ -174,7 +175,7 @@ def write_png(path, image):
                 + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF))
 
     header = struct.pack(">IIBBBBB", w, h, depth, _COLOUR_TYPE[c], 0, 0, 0)
-    with open(path, "wb") as fh:
+    with open_replacing(path, "wb") as fh:
         fh.write(PNG_SIGNATURE + chunk(b"IHDR", header)
                  + chunk(b"IDAT", zlib.compress(raw.tobytes(), 9 if depth == 8 else 6))
                  + chunk(b"IEND", b""))

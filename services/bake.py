@@ -151,7 +151,7 @@ def _absolute(path):
     return os.path.abspath(bpy.path.abspath(path))
 
 
-def bake_point_cache(ob, path, frame_start, frame_end, backend=None):
+def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None):
     """Bake the exact morph of ``ob`` over a frame range to a PC2 file and play it.
 
     Parameters
@@ -161,6 +161,10 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None):
         The .pc2 to write; a ``//`` path is kept relative in the modifier.
     frame_start, frame_end : int
         Inclusive range, one sample a frame.
+    stage : core.atomic.Stage, optional
+        Write the cache to its temporary for ``path``, moved into place when
+        the stage is committed (with the .blend that plays it); without one
+        the file is in place on return (written whole, :mod:`core.atomic`).
 
     Returns
     -------
@@ -180,7 +184,8 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None):
         raise RigError(f"'{path}': folder {os.path.dirname(target)} does not exist")
     frames = np.arange(frame_start, frame_end + 1)
     X, omegas, warnings = exact_positions(ob, frames, backend)
-    pointcache.write_pc2(target, X, start_frame=frame_start, sample_rate=1.0)
+    pointcache.write_pc2(target if stage is None else stage.path(target), X,
+                         start_frame=frame_start, sample_rate=1.0)
     pointcache.add_mesh_cache(ob, path, frame_start)
     muted = []
     keys = ob.data.shape_keys

@@ -7,9 +7,11 @@ import os
 
 import bpy
 
+from ..core import atomic
 from ..core.errors import InputError
+from . import outputs
 
-__all__ = ["open_blend", "pick_scene", "save_blend"]
+__all__ = ["open_blend", "pick_scene", "check_output", "save_blend"]
 
 # Plain, gzip'd (before 3.0) or zstd-compressed (3.0 and later) .blend files.
 _MAGIC = (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd")
@@ -40,10 +42,44 @@ def pick_scene(path, name=None):
     return scene
 
 
-def save_blend(path):
-    """Save the open file as ``path`` (its folder made if missing), without a .blend1 backup."""
+def check_output(path, what="--out"):
+    """Refuse, before any work, an output that is not a .blend or cannot be written."""
+    outputs.check_output(path, what, (".blend",))
+
+
+def save_blend(path, stage=None):
+    """Save the open file as ``path`` without a .blend1 backup.
+
+    Saved under a temporary name beside ``path`` and renamed into place
+    (:mod:`core.atomic`), so a reader never finds half a file.
+
+    Parameters
+    ----------
+    path : str
+    stage : core.atomic.Stage, optional
+        Save to its temporary for ``path``, replaced last when the stage is
+        committed (after the files the .blend refers to, a point cache);
+        without one the file is in place on return.
+
+    Returns
+    -------
+    str
+        ``path``, absolute.
+    """
     path = os.path.abspath(path)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     bpy.context.preferences.filepaths.save_version = 0
-    bpy.ops.wm.save_as_mainfile(filepath=path, check_existing=False)
+    if stage is None:
+        with atomic.staged() as own:
+            _save_as(own.path(path, last=True), path)
+    else:
+        _save_as(stage.path(path, last=True), path)
     return path
+
+
+def _save_as(temporary, path):
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=temporary, check_existing=False)
+    except RuntimeError as error:
+        raise atomic.OutputError(f"{path}: Blender cannot save it: {str(error).strip()}") \
+            from None

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import correspond as core
+from ..core.checks import Number, check_numbers
 from ..core.correspond import CorrespondenceCancelled
 from ..core.errors import InputError
 from ..core.mesh import (MeshError, bounding_box_diagonal, require_valid, used_vertices,
@@ -48,6 +49,15 @@ class PaperWeights:
     iterations: int = 3
     marker_first: float = 10.0
     marker_after: float = 1.0
+
+
+_NUMBERS = {
+    "iterations": Number(low=1, integer=True),
+    "max_angle": Number(low=0, high=180, low_open=True),
+    "max_distance": Number(low=0, low_open=True, optional=True),
+    "reverse": Number(low=0),
+    "rigidity": Number(low=0),
+}
 
 
 @dataclass(frozen=True)
@@ -89,24 +99,15 @@ class CorrespondOptions:
     align: bool = True
 
     def check(self, name=str):
-        """The options themselves, or :class:`InputError` naming the bad one
-        as ``name(field)`` gives it (a command-line flag, a panel label)."""
+        """The options, their numbers as plain ``int``/``float``, or
+        :class:`InputError` naming the bad one as ``name(field)`` gives it (a
+        command-line flag, a panel label)."""
         if self.schedule not in ("default", "paper"):
             raise InputError(f"{name('schedule')} must be 'default' or 'paper', got "
                              f"{self.schedule!r}")
         if self.frame not in ("target", "template"):
             raise InputError(f"{name('frame')} must be 'target' or 'template', got {self.frame!r}")
-        if self.max_distance is not None and not self.max_distance > 0:
-            raise InputError(f"{name('max_distance')} must be positive, got {self.max_distance}")
-        if not 0 < self.max_angle <= 180:
-            raise InputError(f"{name('max_angle')} must be in (0, 180], got {self.max_angle}")
-        if self.iterations < 1:
-            raise InputError(f"{name('iterations')} must be at least 1, got {self.iterations}")
-        if not self.rigidity >= 0:
-            raise InputError(f"{name('rigidity')} must be 0 or more, got {self.rigidity}")
-        if not self.reverse >= 0:
-            raise InputError(f"{name('reverse')} must be 0 or more, got {self.reverse}")
-        return self
+        return check_numbers(self, _NUMBERS, name)
 
     def phases(self):
         """The weight schedule, a tuple of :class:`core.correspond.Phase`."""
@@ -258,7 +259,7 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
         range, fewer than 3 pairs to align by, a piece of the template
         that nothing holds; the message names the mesh or file.
     """
-    options.check()
+    options = options.check()
     warnings = check_sides(template, target) if warnings is None else list(warnings)
     pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
     if options.align:
@@ -355,7 +356,7 @@ def wrap_files(template_spec, target_spec, markers_path, out, options, progress=
                   core.read_markers(markers_path), options, markers_label=markers_path,
                   advice=advice)
     result = run(job, progress=progress)
-    meshfiles.save_atomic(out, unified_vertices(result, options.frame), template)
+    meshfiles.save_mesh(out, unified_vertices(result, options.frame), template)
     report = dict(result.report)
     scale, rotation, translation = result.similarity
     report.update({"out": out, "frame": options.frame, "schedule": options.schedule,

@@ -19,6 +19,7 @@ import bpy
 
 from ..bridge import markers as bm_markers
 from ..bridge.markers import MARKER_PREFIX, MarkerError
+from ..core.atomic import open_replacing
 from ..core.correspond import check_markers, read_markers
 from ..core.mesh import MeshError
 
@@ -125,7 +126,7 @@ def export_pairs(template, target, path):
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise MarkerError(f"{path}: its folder does not exist")
-    with open(path, "w", encoding="utf-8") as fh:
+    with open_replacing(path, "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines) + "\n")
     return found
 

@@ -16,13 +16,14 @@ import os
 
 import numpy as np
 
+from ..core.atomic import check_target
 from ..core.errors import InputError
 from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid, used_vertices
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
-           "load_mesh", "load_triangles", "load_checked", "load_unified", "save_mesh",
-           "save_atomic", "check_file"]
+           "load_mesh", "load_triangles", "load_checked", "load_unified", "check_output", "save_mesh",
+           "check_file"]
 
 ORDER_KEEPING_SUFFIXES = (".obj", ".ply", ".off")
 CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")
@@ -96,8 +97,40 @@ def load_unified(spec, template, F, template_spec, advice="run 'dmorph correspon
     return model.V
 
 
+def check_output(path, what=None):
+    """Refuse a mesh output before the work: a format that loses the
+    template's vertex order, a missing or read-only folder, a folder in its
+    place.
+
+    Parameters
+    ----------
+    path : str
+    what : str, optional
+        How messages call it (``--out``); the path alone otherwise.
+
+    Raises
+    ------
+    MeshFileError, core.atomic.OutputError
+        Naming the path and the problem.
+    """
+    label = f"{what} {path}" if what else f"{path}"
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix == ".stl":
+        raise MeshFileError(f"{label}: STL stores no shared vertices, so it cannot keep the "
+                            "template's vertex order; write OBJ, PLY or OFF")
+    if suffix not in ORDER_KEEPING_SUFFIXES:
+        raise MeshFileError(f"{label}: cannot write {suffix or 'a file without suffix'!r} "
+                            f"(use one of {', '.join(ORDER_KEEPING_SUFFIXES)}, formats that "
+                            "keep the template's vertex order)")
+    check_target(path, what)
+
+
 def save_mesh(path, V, template):
     """Write ``V`` with the template's faces; formats that keep vertex order only.
+
+    Written beside the destination under a unique name and renamed into
+    place (:mod:`core.atomic`): a reader never sees half a file, and a
+    failed or stopped run leaves nothing.
 
     Parameters
     ----------
@@ -105,30 +138,8 @@ def save_mesh(path, V, template):
     V : (n, 3) float array
     template : core.meshfile.Polygons
     """
-    suffix = os.path.splitext(path)[1].lower()
-    if suffix == ".stl":
-        raise MeshFileError(f"{path}: STL stores no shared vertices, so it cannot keep the "
-                            "template's vertex order; write OBJ, PLY or OFF")
-    if suffix not in ORDER_KEEPING_SUFFIXES:
-        raise MeshFileError(f"{path}: cannot write {suffix or 'a file without suffix'!r} "
-                            f"(use one of {', '.join(ORDER_KEEPING_SUFFIXES)})")
-    directory = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(directory):
-        raise MeshFileError(f"{path}: folder {directory} does not exist")
+    check_output(path)
     write_mesh(path, V, template)
-
-
-def save_atomic(path, V, template):
-    """:func:`save_mesh` beside the destination, then renamed into place: a
-    reader never sees half a file, and a failure leaves nothing."""
-    root, ext = os.path.splitext(path)
-    partial = f"{root}.partial{ext}"
-    try:
-        save_mesh(partial, V, template)
-        os.replace(partial, path)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
 
 
 def check_file(spec):

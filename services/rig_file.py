@@ -20,6 +20,7 @@ from mathutils import Vector
 
 from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
+from ..core import atomic
 from ..core.errors import InputError
 from . import bake as bake_service
 from . import blendfile, meshfiles, rig
@@ -361,19 +362,22 @@ def build_blend(rig_inputs, out, spec_path=None, camera=False, light=False, bake
     if light or spec.get("light"):
         add_light(scene)
 
-    blendfile.save_blend(out)
     baked, warnings = None, list(result.warnings)
-    if bake:
-        # Saved first, so the cache's path can be relative to the .blend.
-        relative = "//" + os.path.splitext(os.path.basename(out))[0] + ".pc2"
-        try:
-            baked_result = bake_service.bake_point_cache(ob, relative, start, end)
-        except rig.RigError as error:
-            os.remove(out)  # no half-made result
-            raise InputError(f"{where}: bake: {error}") from None
-        baked = baked_result.path
-        warnings += [w for w in baked_result.warnings if w not in warnings]
-        blendfile.save_blend(out)
+    # The .blend and its cache under temporaries, replaced cache first, .blend
+    # last: a reader never finds this .blend without its cache, and a failed
+    # or stopped bake leaves neither.
+    with atomic.staged() as stage:
+        blendfile.save_blend(out, stage)
+        if bake:
+            # Saved first (beside ``out``), so the cache's path is relative to the .blend.
+            relative = "//" + os.path.splitext(os.path.basename(out))[0] + ".pc2"
+            try:
+                baked_result = bake_service.bake_point_cache(ob, relative, start, end, stage=stage)
+            except rig.RigError as error:
+                raise InputError(f"{where}: bake: {error}") from None
+            baked = baked_result.path
+            warnings += [w for w in baked_result.warnings if w not in warnings]
+            blendfile.save_blend(out, stage)
     return {"object": ob.name, "vertices": len(template.V),
             "sliders": [s["name"] for s in sliders], "keys": list(result.keys),
             "sampled": {k: v.tolist() for k, v in result.samples.items()},

@@ -94,7 +94,7 @@ def options_of(args):
 def run(args):
     import numpy as np
 
-    from ..services import analysis, meshfiles
+    from ..services import analysis, meshfiles, outputs
 
     start = time.perf_counter()
     if len(args.models) < 2:
@@ -161,8 +161,7 @@ def run(args):
     }
     paths["report.json"] = os.path.join(args.out, "report.json")
     report["files"]["report.json"] = os.path.abspath(paths["report.json"])
-    with open(paths["report.json"], "w", encoding="utf-8") as fh:
-        json.dump(report, fh, indent=2, default=float)
+    outputs.write_json(paths["report.json"], report, indent=2, default=float)
     if args.json:
         json.dump(report, sys.stdout, default=float)
         print()

@@ -156,20 +156,27 @@ def run(args):
     else:
         import concurrent.futures
 
+        from ..services.workers import stop_pool
+
         with executor(min(args.jobs, len(plans))) as pool:
-            futures = {pool.submit(_job, settings, plan): k for k, plan in enumerate(plans)}
-            for future in concurrent.futures.as_completed(futures):
-                k = futures[future]
-                try:
-                    results[k] = future.result()
-                except Exception as exc:  # noqa: BLE001 - a worker that died
-                    results[k] = {"target": plans[k]["target"], "status": 1,
-                                  "error": f"failed: {type(exc).__name__}: {exc}"}
-                progress.step(_summary(results[k]))
+            try:
+                futures = {pool.submit(_job, settings, plan): k for k, plan in enumerate(plans)}
+                for future in concurrent.futures.as_completed(futures):
+                    k = futures[future]
+                    try:
+                        results[k] = future.result()
+                    except Exception as exc:  # noqa: BLE001 - a worker that died
+                        results[k] = {"target": plans[k]["target"], "status": 1,
+                                      "error": f"failed: {type(exc).__name__}: {exc}"}
+                    progress.step(_summary(results[k]))
+            except BaseException:  # a signal or Ctrl-C: the workers go too, writing nothing
+                stop_pool(pool)
+                raise
     reports = [r.get("report") for r in results]
     if args.report and "{stem}" not in args.report:
-        with open(args.report, "w", encoding="utf-8") as fh:
-            json.dump([r for r in reports if r is not None], fh, indent=1)
+        from ..services.outputs import write_json
+
+        write_json(args.report, [r for r in reports if r is not None], indent=1)
     if args.json:
         json.dump([r["report"] if r["status"] == 0 else
                    {"target": r["target"], "error": r["error"]} for r in results], sys.stdout)
@@ -196,10 +203,14 @@ def executor(jobs, platform=None):
     import concurrent.futures
     import multiprocessing
 
+    from ..services.workers import start_worker
+
     platform = sys.platform if platform is None else platform
     if platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods():
+        # Each worker dies with this process and writes nothing after it (services.workers).
         return concurrent.futures.ProcessPoolExecutor(
-            max_workers=jobs, mp_context=multiprocessing.get_context("fork"))
+            max_workers=jobs, mp_context=multiprocessing.get_context("fork"),
+            initializer=start_worker, initargs=(os.getpid(),))
     return concurrent.futures.ThreadPoolExecutor(max_workers=jobs)
 
 
@@ -248,16 +259,14 @@ def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=
     dict
         The fit report.
     """
+    from ..services import meshfiles
     from ..services.correspond import wrap_files
-    from ..services.meshfiles import ORDER_KEEPING_SUFFIXES
+    from ..services.outputs import check_output
 
     stdout = sys.stdout if stdout is None else stdout
-    suffix = os.path.splitext(out)[1].lower()
-    if suffix not in ORDER_KEEPING_SUFFIXES:
-        raise InputError(f"--out {out}: must be {', '.join(ORDER_KEEPING_SUFFIXES)} (a format "
-                         "that keeps the template's vertex order)")
-    if not os.path.isdir(os.path.dirname(os.path.abspath(out))):
-        raise InputError(f"--out {out}: its folder does not exist")
+    meshfiles.check_output(out, "--out")
+    if report:
+        check_output(report, "--report")
     options = options_of(args)
     if not os.path.isfile(markers):
         raise InputError(f"{markers}: no such marker file")
@@ -270,8 +279,9 @@ def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=
                      advice="or give --no-align")
     warn("correspond", [f"{prefix}{w}" for w in fit["warnings"]])
     if report:
-        with open(report, "w", encoding="utf-8") as fh:
-            json.dump(fit, fh, indent=1)
+        from ..services.outputs import write_json
+
+        write_json(report, fit, indent=1)
     if args.json:
         json.dump(fit, stdout)
         print(file=stdout)

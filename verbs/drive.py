@@ -72,12 +72,14 @@ def run(args):
         raise InputError(f"{args.rig}: the rig must be a .blend file")
     if not os.path.isdir(args.depth_dir):
         raise InputError(f"{args.depth_dir}: not a folder of depth frames")
+    blendfile.check_output(args.out, "--out")
+    options = drive.DriveOptions(near=args.near, far=args.far, threshold=args.threshold,
+                                 remove_floor=args.remove_floor, frame_start=args.frame_start,
+                                 align=not args.no_align, iterations=args.iterations
+                                 ).check(lambda field: "--" + field.replace("_", "-"))
     start = time.perf_counter()
     blendfile.open_blend(args.rig)
     scene = blendfile.pick_scene(args.rig)
-    options = drive.DriveOptions(near=args.near, far=args.far, threshold=args.threshold,
-                                 remove_floor=args.remove_floor, frame_start=args.frame_start,
-                                 align=not args.no_align, iterations=args.iterations)
     try:
         arm_ob = drive.pick_armature(scene, args.armature or "")
         run = drive.start_for(arm_ob, scene, args.depth_dir, options, args.camera or "",

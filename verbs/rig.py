@@ -45,7 +45,6 @@ import json
 import os
 import sys
 
-from ..core.errors import InputError
 from . import stdout_to_stderr
 
 HELP = "build a .blend with sliders and keyframes from mesh files and a JSON/TOML description"
@@ -74,13 +73,10 @@ def needs_blender(args):
 
 
 def run(args):
-    from ..services import rig_file
+    from ..services import blendfile, rig_file
 
     out = os.path.abspath(args.out)
-    if not out.lower().endswith(".blend"):
-        raise InputError(f"--out {args.out}: must be a .blend file")
-    if not os.path.isdir(os.path.dirname(out)):
-        raise InputError(f"--out {args.out}: its folder does not exist")
+    blendfile.check_output(args.out, "--out")
     inputs = rig_file.load_inputs(args.spec, args.template, args.models)
     with stdout_to_stderr():
         report = rig_file.build_blend(inputs, out, args.spec, camera=args.camera,

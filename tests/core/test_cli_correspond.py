@@ -97,7 +97,7 @@ def test_rigidity_reaches_the_core(files, tmp_path):
 @pytest.mark.parametrize("case, message", [
     ("no-marker-file", "no such marker file"),
     ("out-of-range", "outside 0.."),
-    ("stl", "keeps the template's vertex order"),
+    ("stl", "keep the template's vertex order"),
     ("missing-mesh", "no such file"),
     ("two-markers", "at least 3"),
 ])
