@@ -42,9 +42,14 @@ def pick_scene(path, name=None):
     return scene
 
 
-def check_output(path, what="--out"):
-    """Refuse, before any work, an output that is not a .blend or cannot be written."""
-    outputs.check_output(path, what, (".blend",))
+def check_output(path, what="--out", folder_made=False):
+    """Refuse, before any work, an output that is not a .blend or cannot be
+    written; with ``folder_made`` a missing folder is fine (:func:`save_blend`
+    makes it)."""
+    if folder_made and not os.path.isdir(os.path.dirname(os.path.abspath(path))):
+        outputs.check_output(path, what, (".blend",), folder=False)
+    else:
+        outputs.check_output(path, what, (".blend",))
 
 
 def save_blend(path, stage=None):

@@ -4,13 +4,14 @@ an error naming it, exit 2, not a failure after minutes of solving), and
 JSON reports written whole or not at all (:mod:`core.atomic`)."""
 
 import json
+import os
 
 from ..core.atomic import OutputError, check_target, open_replacing
 
 __all__ = ["check_output", "write_json"]
 
 
-def check_output(path, what="--out", suffixes=None):
+def check_output(path, what="--out", suffixes=None, folder=True):
     """Refuse an output path before the work: a wrong suffix, a missing or
     read-only folder, a folder in its place.
 
@@ -21,6 +22,8 @@ def check_output(path, what="--out", suffixes=None):
         How messages call it (the option).
     suffixes : sequence of str, optional
         The suffixes allowed (lower case, with the dot).
+    folder : bool
+        Check the folder too (False: the writer makes it).
 
     Raises
     ------
@@ -29,7 +32,10 @@ def check_output(path, what="--out", suffixes=None):
     """
     if suffixes and not str(path).lower().endswith(tuple(suffixes)):
         raise OutputError(f"{what} {path}: must be a {' or '.join(suffixes)} file")
-    check_target(path, what)
+    if folder:
+        check_target(path, what)
+    elif os.path.isdir(path):
+        raise OutputError(f"{what} {path}: is a folder, not a file")
 
 
 def write_json(path, data, **dump_options):

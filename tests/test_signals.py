@@ -179,3 +179,33 @@ def test_a_stage_replaces_the_cache_before_the_blend_and_a_failure_leaves_neithe
             raise KeyboardInterrupt  # a stop during the bake
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.blend", "rig.pc2"]
     assert atomic.live_temporaries() == []
+
+
+def test_a_bake_stopped_half_way_leaves_neither_the_blend_nor_its_cache(tmp_path):
+    """``rig --bake`` saves the .blend before it bakes (the cache's path is
+    relative to it): stopped in the bake, a .blend without its cache was
+    left. Now both are temporaries until the end, so neither is."""
+    import json
+
+    V, F = creature(DOG, resolution=1)
+    V_up, _ = creature(DOG, resolution=1, ear_angle=5.0)
+    meshfile.write_mesh(tmp_path / "dog.obj", V, F)
+    meshfile.write_mesh(tmp_path / "dog_up.obj", V_up, F)
+    last = 4000  # a pose-separated solve a frame: seconds of baking
+    (tmp_path / "dog.json").write_text(json.dumps({
+        "template": str(tmp_path / "dog.obj"), "object": "Dog", "frames": [1, last],
+        "models": {"Up": str(tmp_path / "dog_up.obj")},
+        "sliders": [{"name": "Ears", "model": "Up", "mode": "triangle", "samples": 3,
+                     "keyframes": [[1, 0.0], [last, 1.0]]}]}))
+    out = tmp_path / "out"
+    out.mkdir()
+    run = _start("rig", "--spec", tmp_path / "dog.json", "--out", out / "dog.blend", "--bake")
+    # The .blend's temporary appears when the bake starts.
+    _wait_for(lambda: list(out.glob(f".dog.blend.*{atomic.TEMPORARY_MARK}.blend")) or
+              run.poll() is not None, 300, "the bake to start")
+    assert run.poll() is None, run.communicate()[1]
+    time.sleep(0.5)
+    run.send_signal(signal.SIGTERM)
+    _, stderr = run.communicate(timeout=120)
+    assert run.returncode == 128 + signal.SIGTERM, stderr
+    assert sorted(p.name for p in out.iterdir()) == []

@@ -72,7 +72,7 @@ def run(args):
         raise InputError(f"{args.rig}: the rig must be a .blend file")
     if not os.path.isdir(args.depth_dir):
         raise InputError(f"{args.depth_dir}: not a folder of depth frames")
-    blendfile.check_output(args.out, "--out")
+    blendfile.check_output(args.out, "--out", folder_made=True)
     options = drive.DriveOptions(near=args.near, far=args.far, threshold=args.threshold,
                                  remove_floor=args.remove_floor, frame_start=args.frame_start,
                                  align=not args.no_align, iterations=args.iterations
