@@ -41,9 +41,10 @@ class DMORPH_OT_correspond(BackgroundProgress, TemplateOperator, bpy.types.Opera
         from ..services import correspond_scene
 
         report = correspond_scene.write(job, result)
-        return self.done(context, f"'{job.template.name}' -> key '{job.key_name}': "
+        template = correspond_scene.template_object(job)
+        return self.done(context, f"'{template.name}' -> key '{job.key_name}': "
                                   f"{correspond_scene.summary(report)}", job.warnings,
-                         ob=bpy.data.objects[job.template.name])
+                         ob=template)
 
     def _cancelled(self, job):
         self.report({'WARNING'}, f"cancelled: nothing written on '{job.template.name}'")

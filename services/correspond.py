@@ -173,6 +173,10 @@ class WrapJob:
         The markers' names, where they have them (marker groups).
     key_name : str or None
         The shape key the result becomes, in a scene.
+    template_uid : int or None
+        In a scene, the template object's ``session_uid``: the result goes
+        to that object whatever it is called by then (a rename during a
+        modal run, another mesh taking its name).
     """
 
     template: Side
@@ -182,6 +186,7 @@ class WrapJob:
     warnings: list = field(default_factory=list)
     marker_names: list = field(default_factory=list)
     key_name: str = None
+    template_uid: int = None
 
 
 def _check_pieces(template, target, pairs):

@@ -7,7 +7,13 @@ Both meshes and their marker pairs (vertex groups ``marker.*``,
 :func:`services.correspond.prepare` as the verb's checks them again as
 arrays. The result, the unified model, becomes a shape key on the template
 named after the target, and the fit report is stored on the template's Key
-ID as ``key["dmorph_fit"][<key name>]`` (a dict custom property).
+ID as ``key["dmorph_fit"][<key name>]`` (a dict custom property), with a
+checksum of the positions written: that record is how a later run knows the
+key as its own. A key of the target's name that no wrap wrote, or that was
+changed since, is never overwritten: the result takes a free name
+(``Dog.001``) and a warning says so. The template is held by identity (its
+``session_uid``), so a rename during a modal run cannot send the result to
+another mesh that took its name.
 
 Frames: the target is read in the template's local frame (so object
 transforms, including a non-uniform scale, count as the user sees them).
@@ -17,6 +23,7 @@ size (``frame = 'TEMPLATE'``); ``'TARGET'`` keeps it where the target is.
 """
 
 import time
+import zlib
 
 import bpy
 import numpy as np
@@ -28,10 +35,12 @@ from ..core.errors import InputError
 from .correspond import CorrespondOptions, PaperWeights, Side, check_sides, unified_vertices
 from .correspond import prepare as prepare_arrays
 
-__all__ = ["FIT_PROPERTY", "CorrespondError", "options_from_settings", "prepare", "write",
-           "stored_report", "summary"]
+__all__ = ["FIT_PROPERTY", "CorrespondError", "options_from_settings", "prepare",
+           "template_object", "is_own_key", "key_name_to_write", "write", "stored_report",
+           "summary"]
 
 FIT_PROPERTY = "dmorph_fit"
+MAX_NAME = 63  # Blender's longest name, in bytes
 
 # Figures of the core's report kept on the Key ID (all plain numbers / names).
 REPORT_FIELDS = ("mean_distance_rel", "max_distance_rel", "mean_distance", "max_distance",
@@ -120,9 +129,68 @@ def prepare(template, target, options):
     if basis is not None and basis.name == target.name:
         raise CorrespondError(f"the target '{target.name}' has the name of the Basis key of "
                               f"'{template.name}': rename one of them")
-    return prepare_arrays(*sides, found.pairs, options,
-                          markers_label=f"markers '{template.name}' -> '{target.name}'",
-                          warnings=warnings, marker_names=found.names, key_name=target.name)
+    job = prepare_arrays(*sides, found.pairs, options,
+                         markers_label=f"markers '{template.name}' -> '{target.name}'",
+                         warnings=warnings, marker_names=found.names, key_name=target.name)
+    job.template_uid = template.session_uid
+    return job
+
+
+def template_object(job):
+    """The job's template object, found by identity (``session_uid``), not by
+    name: renamed meanwhile it is still found, and another mesh that took its
+    name is not.
+
+    Raises
+    ------
+    CorrespondError
+        The template was deleted.
+    """
+    if job.template_uid is None:
+        found = bpy.data.objects.get(job.template.name)
+    else:
+        found = next((ob for ob in bpy.data.objects if ob.session_uid == job.template_uid), None)
+    if found is None or found.type != 'MESH':
+        raise CorrespondError(f"the template '{job.template.name}' is gone")
+    return found
+
+
+def _fingerprint(template, name):
+    """A checksum of the key's stored positions (hex text: ID properties hold
+    32-bit signed integers only)."""
+    co = shape_keys.read_key(template, name).astype(np.float32)
+    return f"{zlib.crc32(co.tobytes()):08x}"
+
+
+def is_own_key(template, name):
+    """True when the key ``name`` of ``template`` is one a wrap wrote and
+    nobody has changed since: its fit report is stored and its positions
+    still have the checksum written then (a report from before checksums
+    were kept counts as the wrap's)."""
+    keys = template.data.shape_keys
+    if keys is None or name not in keys.key_blocks or FIT_PROPERTY not in keys.keys():
+        return False
+    fits = keys[FIT_PROPERTY]
+    if name not in fits.keys():
+        return False
+    written = fits[name].get("fingerprint")
+    return written is None or written == _fingerprint(template, name)
+
+
+def key_name_to_write(template, wanted):
+    """``wanted`` when it is free or a key of our own (:func:`is_own_key`),
+    else the first of ``wanted.001``, ``wanted.002``, ... that is: a key the
+    user made (or changed) is never overwritten, and a rerun replaces the
+    key it wrote before."""
+    blocks = shape_keys.key_names(template) if template.data.shape_keys else []
+    if wanted not in blocks or is_own_key(template, wanted):
+        return wanted
+    stem = wanted[:MAX_NAME - 4]
+    for k in range(1, 1000):
+        name = f"{stem}.{k:03d}"
+        if name not in blocks or is_own_key(template, name):  # a rerun replaces its own
+            return name
+    raise CorrespondError(f"'{template.name}' has no free key name after '{wanted}'")
 
 
 def _setting_record(options):
@@ -136,6 +204,11 @@ def write(job, result):
     """Write the unified model as the key ``job.key_name`` on the template
     and its fit report on the Key ID.
 
+    The template is found by identity (:func:`template_object`); a key of
+    that name the user made or changed is kept, and the result gets a free
+    name (:func:`key_name_to_write`; ``job.key_name`` then says which, and
+    ``job.warnings`` why).
+
     Raises
     ------
     CorrespondError
@@ -147,10 +220,7 @@ def write(job, result):
     dict
         The stored report.
     """
-    name = job.template.name
-    template = bpy.data.objects.get(name)
-    if template is None or template.type != 'MESH':
-        raise CorrespondError(f"the template '{name}' is gone")
+    template = template_object(job)
     if len(template.data.vertices) != len(job.template.V):
         raise CorrespondError(f"'{template.name}' changed its vertex count during the run "
                               f"({len(job.template.V)} -> {len(template.data.vertices)})")
@@ -160,8 +230,13 @@ def write(job, result):
     if not np.isfinite(V).all():
         raise CorrespondError(f"the fit of '{template.name}' onto '{job.target.name}' is not "
                               "finite")
+    name = key_name_to_write(template, job.key_name)
+    if name != job.key_name:
+        job.warnings.append(f"'{template.name}' has a key '{job.key_name}' that no wrap wrote "
+                            f"(or that was changed since): the result is the new key '{name}'")
+        job.key_name = name
     shape_keys.write_key(template, job.key_name, V)
-    report = {}
+    report = {"fingerprint": _fingerprint(template, job.key_name)}
     for field in REPORT_FIELDS:
         value = result.report.get(field)
         if value is not None:  # plain numbers: ID properties take no numpy scalars

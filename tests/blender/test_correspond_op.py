@@ -370,3 +370,47 @@ def test_modal_escape_cancels_and_writes_nothing(ext, scene):
     assert results[0] == {'RUNNING_MODAL'} and results[-1] == {'CANCELLED'}
     assert any("cancelled: nothing written on 'Cat'" in text for _, text in reports)
     assert snapshot(ext) == before
+
+
+def test_a_user_key_of_the_targets_name_is_never_overwritten(ext, scene):
+    """Issue 12: a key 'Dog' the user made is kept bit for bit; the result is
+    'Dog.001', and a warning says so. A key of ours the user changed since is
+    the user's too; one left as written is ours to replace."""
+    cat, dog, _ = scene
+    keys = ext.bridge.shape_keys
+    mine = keys.read_key(cat, "Smile") * 1.01
+    keys.write_key(cat, "Dog", mine)
+    assert run(cat, dog, target="Dog") == {'FINISHED'}
+    assert keys.key_names(cat) == ["Basis", "Smile", "Dog", "Dog.001"]
+    assert np.array_equal(keys.read_key(cat, "Dog"), mine.astype(np.float32))
+    scene_service = ext.services.correspond_scene
+    assert scene_service.stored_report(cat, "Dog") is None
+    assert scene_service.is_own_key(cat, "Dog.001") and not scene_service.is_own_key(cat, "Dog")
+
+    ours = keys.read_key(cat, "Dog.001")
+    sculpted = ours.copy()
+    sculpted[0] += 0.01                                  # the user edits our key
+    keys.write_key(cat, "Dog.001", sculpted)
+    assert not scene_service.is_own_key(cat, "Dog.001")
+    assert scene_service.key_name_to_write(cat, "Dog") == "Dog.002"
+    keys.write_key(cat, "Dog.001", ours)                 # as written: ours again
+    assert scene_service.key_name_to_write(cat, "Dog") == "Dog.001"
+    assert run(cat, dog, target="Dog") == {'FINISHED'}   # a rerun replaces its own key
+    assert keys.key_names(cat) == ["Basis", "Smile", "Dog", "Dog.001"]
+    assert np.array_equal(keys.read_key(cat, "Dog"), mine.astype(np.float32))
+
+
+def test_the_result_follows_the_template_through_a_rename(ext, scene):
+    """Issue 12: renamed during the run, and another mesh of the vertex count
+    given its old name, the template still gets the key; the other is untouched."""
+    cat, dog, _ = scene
+    job = prepare(ext, cat, dog)
+    cat.name = "Renamed"
+    V, F = ext.bridge.mesh.read_vertices(cat), ext.bridge.mesh.read_mesh(cat).F
+    impostor = ext.bridge.mesh.new_mesh_object("Cat", V, F)
+    assert impostor.name == "Cat"
+    results, reports = drive_modal(ext, job, [])
+    assert results[-1] == {'FINISHED'}, reports
+    assert "Dog" in ext.bridge.shape_keys.key_names(cat)
+    assert impostor.data.shape_keys is None
+    assert any("'Renamed' -> key 'Dog'" in text for _, text in reports)
