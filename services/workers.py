@@ -29,7 +29,7 @@ import time
 
 from ..core import atomic
 
-__all__ = ["start_worker", "stop_pool", "POLL_SECONDS"]
+__all__ = ["start_worker", "stop_pool", "PoolStopped", "POLL_SECONDS"]
 
 # How often a worker without PR_SET_PDEATHSIG looks for its parent.
 POLL_SECONDS = 0.2
@@ -85,10 +85,20 @@ def start_worker(parent):
     parent_still_there()  # it may have died before the request above took
 
 
+class PoolStopped(BaseException):
+    """Raised in a thread of a stopped pool that is about to move a file into
+    place (threads cannot be killed: they are refused the write)."""
+
+
+def _refuse():
+    raise PoolStopped("the run was stopped: nothing more is written")
+
+
 def stop_pool(pool, grace=5.0):
     """Stop a pool's work now: queued jobs cancelled, worker processes sent
     SIGTERM (each removes its temporaries and exits), killed after ``grace``
-    seconds if one has not.
+    seconds if one has not; a worker thread (no processes off Linux) may
+    finish its solve but is refused any write.
 
     Parameters
     ----------
@@ -98,6 +108,7 @@ def stop_pool(pool, grace=5.0):
     # The executor has no public way to stop running workers before Python
     # 3.14 (terminate_workers); its process table is the way in.
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    atomic.set_commit_guard(_refuse)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         if process.is_alive():
