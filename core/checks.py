@@ -29,12 +29,18 @@ def _show(number):
         else repr(float(number))
 
 
+def _limit(number):
+    """A bound as written: 1048574, not 1.04857e+06; 0.01 as it is."""
+    whole = float(number).is_integer() and abs(number) < 1e15
+    return str(int(number)) if whole else f"{number:g}"
+
+
 def _bound(low, high, low_open, high_open):
     parts = []
     if low is not None:
-        parts.append(f"{'>' if low_open else '>='} {low:g}")
+        parts.append(f"{'>' if low_open else '>='} {_limit(low)}")
     if high is not None:
-        parts.append(f"{'<' if high_open else '<='} {high:g}")
+        parts.append(f"{'<' if high_open else '<='} {_limit(high)}")
     return " and ".join(parts)
 
 

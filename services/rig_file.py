@@ -21,7 +21,9 @@ from mathutils import Vector
 from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
 from ..core import atomic
+from ..core.checks import require_finite
 from ..core.errors import InputError
+from ..properties.template import LIMIT
 from . import bake as bake_service
 from . import blendfile, meshfiles, rig
 from . import sliders as sliders_service
@@ -37,6 +39,10 @@ SLIDER_KEYS = {"name", "model", "kind", "field", "part", "axis", "ramp", "mode",
                "samples", "size", "merge", "keyframes"}
 SPEC_KEYS = {"template", "object", "frames", "fps", "camera", "light", "models", "groups",
              "sliders"}
+MAX_NAME = 63  # bytes of a Blender name (objects, shape keys, vertex groups, properties)
+# A slider's name becomes the keys "dmorph:<name>@<k>" (k up to 63): 53 bytes are left.
+MAX_SLIDER_NAME = MAX_NAME - len("dmorph:") - len("@63")
+MAX_FRAME = 1048574  # Blender's last frame
 
 
 def read_spec(path):
@@ -62,6 +68,7 @@ def read_spec(path):
     unknown = set(spec) - SPEC_KEYS
     if unknown:
         raise InputError(f"{path}: unknown key(s) {sorted(unknown)} (known: {sorted(SPEC_KEYS)})")
+    _check_spec_values(path, spec)
     here = os.path.dirname(os.path.abspath(path))
 
     def local(p):
@@ -76,6 +83,30 @@ def read_spec(path):
     return spec
 
 
+def _check_spec_values(path, spec):
+    """The description's own values of the right type and range (its sliders
+    are :func:`check_sliders`'): a wrong one is refused naming the key, not
+    clamped, truncated or taken for true."""
+    for key in ("camera", "light"):
+        if key in spec:
+            _flag(path, key, spec[key])
+    if "object" in spec:
+        _name(path, "object", spec["object"])
+    for key in ("models", "groups"):
+        for name in _table(path, key, spec.get(key, {})):
+            _name(path, f"{key} name", name)
+    for name, file in spec.get("models", {}).items():
+        if not isinstance(file, str):
+            raise InputError(f"{path}: model {name!r} must be a file name, got {file!r}")
+    if "template" in spec and not isinstance(spec["template"], str):
+        raise InputError(f"{path}: template must be a file name, got {spec['template']!r}")
+    _table(path, "sliders", spec.get("sliders", []), list)
+    if "frames" in spec:
+        _pair(path, "frames", spec["frames"], -MAX_FRAME, MAX_FRAME, integer=True)
+    if "fps" in spec:
+        _number(path, "fps", spec["fps"], 1, 1000, integer=True)
+
+
 def parse_models(items):
     """['Horse=horse.obj', ...] -> {'Horse': 'horse.obj'}."""
     models = {}
@@ -85,6 +116,7 @@ def parse_models(items):
             raise InputError(f"--models {item!r}: give NAME=FILE")
         if name.strip() in models:
             raise InputError(f"--models: the name {name.strip()!r} is given twice")
+        _name("--models", "name", name.strip())
         models[name.strip()] = path
     return models
 
@@ -96,19 +128,44 @@ def _choice(where, key, value, table):
     return table[text]
 
 
-def _pair(where, key, value):
-    try:
-        a, b = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: {key} must be two numbers, got {value!r}") from None
-    return a, b
+def _number(where, key, value, low=None, high=None, integer=False):
+    """A number of the description, checked (:func:`core.checks.require_finite`):
+    a bool, a string or a list is not one, nor NaN, infinity or out of range."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{where}: {key} must be a number, got {value!r}")
+    return require_finite(value, f"{where}: {key}", low, high, integer=integer)
 
 
-def _number(where, key, value, kind):
-    try:
-        return kind(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: {key} must be a number, got {value!r}") from None
+def _pair(where, key, value, low=None, high=None, integer=False):
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") \
+            or len(value) != 2:
+        raise InputError(f"{where}: {key} must be two numbers, got {value!r}")
+    return tuple(_number(where, key, v, low, high, integer) for v in value)
+
+
+def _flag(where, key, value):
+    """``true`` / ``false``: a string such as "no" is not taken for either."""
+    if not isinstance(value, bool):
+        raise InputError(f"{where}: {key} must be true or false, got {value!r}")
+    return value
+
+
+def _name(where, key, value, longest=MAX_NAME):
+    """A name Blender keeps as it is: text of at most ``longest`` bytes (UTF-8)."""
+    if not isinstance(value, str) or not value:
+        raise InputError(f"{where}: {key} must be a name (text), got {value!r}")
+    size = len(value.encode("utf-8"))
+    if size > longest:
+        raise InputError(f"{where}: {key} {value[:20]!r}... is {size} bytes long; Blender keeps "
+                         f"at most {longest} here")
+    return value
+
+
+def _table(where, key, value, kind=dict):
+    if not isinstance(value, kind):
+        raise InputError(f"{where}: {key} must be a "
+                         f"{'table / object' if kind is dict else 'list'}, got {value!r}")
+    return value
 
 
 def check_sliders(spec, models, where_spec):
@@ -133,20 +190,25 @@ def check_sliders(spec, models, where_spec):
         if unknown:
             raise InputError(f"{where}: unknown key(s) {sorted(unknown)} "
                            f"(known: {sorted(SLIDER_KEYS)})")
+        for key in ("model", "part", "name"):
+            if item.get(key) is not None:
+                _name(where, key, item[key], MAX_SLIDER_NAME if key == "name" else MAX_NAME)
+        # Bounds as the slider's settings hold them (properties/template.py).
         s = {"kind": _choice(where, "kind", item.get("kind", "morph"), KINDS),
              "field": _choice(where, "field", item.get("field", "whole"), FIELDS),
              "mode": _choice(where, "mode", item.get("mode", "linear"), MODES),
              "model": item.get("model"), "part": str(item.get("part", "")),
              "axis": str(item.get("axis", "Z")).upper(),
-             "ramp": _pair(where, "ramp", item.get("ramp", (0.0, 1.0))),
-             "range": _pair(where, "range", item.get("range", (0.0, 1.0))),
-             "samples": _number(where, "samples", item.get("samples", 8), int),
-             "size": _number(where, "size", item.get("size", 2.0), float),
-             "merge": dict(item.get("merge", {}))}
+             "ramp": _pair(where, "ramp", item.get("ramp", (0.0, 1.0)), 0.0, 1.0),
+             "range": _pair(where, "range", item.get("range", (0.0, 1.0)), -LIMIT, LIMIT),
+             "samples": _number(where, "samples", item.get("samples", 8), 2, 64, integer=True),
+             "size": _number(where, "size", item.get("size", 2.0), 0.01, 100.0),
+             "merge": dict(_table(where, "merge", item.get("merge", {})))}
         if s["kind"] == 'MORPH' and s["model"] not in models:
             raise InputError(f"{where}: model {s['model']!r} is not among the models "
                            f"({', '.join(models) or 'none given'})")
-        s["name"] = str(item.get("name") or s["model"] or f"Slider {k + 1}")
+        s["name"] = _name(where, "name", str(item.get("name") or s["model"] or f"Slider {k + 1}"),
+                          MAX_SLIDER_NAME)
         if s["name"] in names:
             raise InputError(f"{where}: a slider called {s['name']!r} is given twice")
         names.add(s["name"])
@@ -164,15 +226,13 @@ def check_sliders(spec, models, where_spec):
         if s["kind"] == 'MERGE' and not s["merge"]:
             raise InputError(f"{where}: a merge slider needs merge = {{part = model, ...}}")
         keys = []
-        for frame_value in item.get("keyframes", []):
-            try:
-                frame, value = frame_value
-                keys.append((int(frame), float(value)))
-            except (TypeError, ValueError):
+        for frame_value in _table(where, "keyframes", item.get("keyframes", []), list):
+            if not isinstance(frame_value, (list, tuple)) or len(frame_value) != 2:
                 raise InputError(f"{where}: keyframes must be [frame, value] pairs, got "
-                               f"{frame_value!r}") from None
-            if not np.isfinite(keys[-1][1]):
-                raise InputError(f"{where}: keyframe value {value!r} is not finite")
+                                 f"{frame_value!r}")
+            frame, value = frame_value
+            keys.append((_number(where, "keyframe frame", frame, -MAX_FRAME, MAX_FRAME,
+                                 integer=True), _number(where, "keyframe value", value)))
         s["keyframes"] = keys
         sliders.append(s)
     return sliders

@@ -10,6 +10,7 @@ Grow it with every verb and option: a case is the arguments after the verb
 the words the message must hold.
 """
 
+import json
 import os
 import pathlib
 import stat
@@ -89,6 +90,37 @@ BLENDER_CASES = {
                          ["--samples 0", "must be >= 1"]),
     "rig-out-txt": (("rig", "{d}/cat.obj", "--out", "{d}/x.txt"),
                     ["--out", "x.txt", "must be a .blend"]),
+    # rig descriptions: a value of the wrong type or range is refused naming the file
+    # and the key, not clamped (samples -3 became 1), truncated (names over 63
+    # bytes) or taken for true (camera = "no" added a camera)
+    "rig-keyframes-int": (("rig", "--spec", "{d}/keyframes-int.json", "--out", "{d}/x.blend"),
+                          ["keyframes-int.json: slider 'Dog'", "keyframes must be a list"]),
+    "rig-frames-huge": (("rig", "--spec", "{d}/frames-huge.json", "--out", "{d}/x.blend"),
+                        ["frames-huge.json: frames 100000000000.0", "<= 1048574"]),
+    "rig-samples-neg": (("rig", "--spec", "{d}/samples-neg.json", "--out", "{d}/x.blend"),
+                        ["samples-neg.json: slider 1: samples -3", "must be >= 2"]),
+    "rig-size-nan": (("rig", "--spec", "{d}/size-nan.toml", "--out", "{d}/x.blend"),
+                     ["size-nan.toml: slider 1: size nan", "must be a finite number"]),
+    "rig-camera-no": (("rig", "--spec", "{d}/camera-no.json", "--out", "{d}/x.blend"),
+                      ["camera-no.json: camera must be true or false", "'no'"]),
+    "rig-name-long": (("rig", "--spec", "{d}/name-long.json", "--out", "{d}/x.blend"),
+                      ["name-long.json: slider 1: name", "70 bytes long"]),
+    "rig-model-name-long": (("rig", "{d}/cat.obj", "--models", "M" * 64 + "={d}/dog.obj",
+                             "--out", "{d}/x.blend"), ["--models: name", "64 bytes long"]),
+    "rig-merge-int": (("rig", "--spec", "{d}/merge-int.json", "--out", "{d}/x.blend"),
+                      ["merge-int.json: slider 1: merge must be a table", "3"]),
+    "rig-models-list": (("rig", "--spec", "{d}/models-list.json", "--out", "{d}/x.blend"),
+                        ["models-list.json: models must be a table", "['dog.obj']"]),
+}
+
+RIG_SPECS = {
+    "keyframes-int.json": {"sliders": [{"model": "Dog", "keyframes": 5}]},
+    "frames-huge.json": {"frames": [1, 1e11]},
+    "samples-neg.json": {"sliders": [{"model": "Dog", "mode": "triangle", "samples": -3}]},
+    "camera-no.json": {"camera": "no"},
+    "name-long.json": {"sliders": [{"model": "Dog", "name": "N" * 70}]},
+    "merge-int.json": {"sliders": [{"model": "Dog", "kind": "merge", "merge": 3}]},
+    "models-list.json": {"models": ["dog.obj"]},
 }
 
 
@@ -118,6 +150,12 @@ def folder(tmp_path_factory):
     picked = np.linspace(0, len(Vc) - 1, 40).astype(int)
     (d / "pairs.txt").write_text("".join(f"{i} {i}\n" for i in picked))
     (d / "fake.blend").write_text("not a blend file\n")
+    for name, spec in RIG_SPECS.items():
+        spec = {"template": "cat.obj", "models": {"Dog": "dog.obj"}, **spec}
+        (d / name).write_text(json.dumps(spec))
+    (d / "size-nan.toml").write_text('template = "cat.obj"\n[models]\nDog = "dog.obj"\n'
+                                     '[[sliders]]\nmodel = "Dog"\nkind = "size"\n'
+                                     'part = "part.head"\nsize = nan\n')
     (d / "depth").mkdir()
     (d / "folder.obj").mkdir()
     (d / "locked").mkdir()
