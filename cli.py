@@ -52,12 +52,26 @@ def _stop(signum, frame):
 
 
 def _catch_stop_signals():
-    """SIGTERM, SIGINT, SIGHUP raise :class:`Stopped` (the main thread only can)."""
+    """SIGTERM, SIGINT, SIGHUP raise :class:`Stopped` (the main thread only can).
+
+    Returns
+    -------
+    dict
+        The handlers they had, for :func:`_restore_signals` (a caller in the
+        same process, Blender or a test, gets its own back).
+    """
+    previous = {}
     try:
         for signum in STOP_SIGNALS:
-            signal.signal(signum, _stop)
+            previous[signum] = signal.signal(signum, _stop)
     except ValueError:  # not the main thread: the embedding program handles signals
         pass
+    return previous
+
+
+def _restore_signals(previous):
+    for signum, handler in previous.items():
+        signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
 def build_parser():
@@ -83,8 +97,18 @@ def main(argv=None):
     """Run one verb; returns the process exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    _catch_stop_signals()
-    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    previous = _catch_stop_signals()
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", category=RuntimeWarning)
+            return _run(args, argv)
+    finally:
+        atomic.discard_all()
+        _restore_signals(previous)
+
+
+def _run(args, argv):
+    """The verb, with every way it can end turned into an exit code."""
     try:
         if _hand_to_blender(args._verb, args):
             # Only a verb that needs Blender pays for finding the registered copy.
@@ -99,14 +123,11 @@ def main(argv=None):
     except (Stopped, KeyboardInterrupt) as exc:
         signum = getattr(exc, "signum", int(signal.SIGINT))
         print(f"dmorph {args.verb}: stopped by {signal.Signals(signum).name} (unfinished files "
-              "removed)",
-              file=sys.stderr)
+              "removed)", file=sys.stderr)
         return 128 + signum
     except Exception as exc:  # noqa: BLE001 - the last line of defence for a CLI
         print(f"dmorph {args.verb}: failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
-    finally:
-        atomic.discard_all()
 
 
 if __name__ == "__main__":
