@@ -22,8 +22,8 @@ from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid,
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
-           "load_mesh", "load_triangles", "load_checked", "load_unified", "check_output", "save_mesh",
-           "check_file"]
+           "load_mesh", "load_triangles", "load_checked", "load_unified", "check_output",
+           "save_mesh", "save_atomic", "check_file"]
 
 ORDER_KEEPING_SUFFIXES = (".obj", ".ply", ".off")
 CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")
@@ -140,6 +140,11 @@ def save_mesh(path, V, template):
     """
     check_output(path)
     write_mesh(path, V, template)
+
+
+def save_atomic(path, V, template):
+    """:func:`save_mesh`, the name callers used before every save was atomic."""
+    save_mesh(path, V, template)
 
 
 def check_file(spec):
