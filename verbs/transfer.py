@@ -144,8 +144,9 @@ def run(args):
                 f"{report['unpaired']} target triangles without a facing source triangle")
     warn("transfer", report["warnings"])
     if args.report:
-        with open(args.report, "w", encoding="utf-8") as fh:
-            json.dump(report, fh, indent=1)
+        from ..services.outputs import write_json
+
+        write_json(args.report, report, indent=1)
     if args.json:
         json.dump(report, sys.stdout)
         print()
