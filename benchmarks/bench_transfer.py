@@ -108,17 +108,23 @@ def run_case(label, Vs, Fs, Vt, Ft, markers, poses, truth, repeats, wrap_options
     return row
 
 
+def character_markers(V_source, V_target, k=60):
+    """(k, 2) marker pairs for the made characters: farthest-point samples of
+    the source from its vertex 0, each with the target's nearest vertex."""
+    picked = [0]
+    d = np.linalg.norm(V_source - V_source[0], axis=1)
+    for _ in range(k - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V_source - V_source[picked[-1]], axis=1))
+    _, partner = cKDTree(V_target).query(V_source[picked])
+    return np.column_stack([picked, partner])
+
+
 def made_character(args):
     source = humanoid.humanoid(resolution=1.5)
     target = humanoid.humanoid(resolution=2.15)
     V = source.V_rest
-    picked = [0]
-    d = np.linalg.norm(V - V[0], axis=1)
-    for _ in range(59):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    _, partner = cKDTree(target.V_rest).query(V[picked])
-    markers = np.column_stack([picked, partner])
+    markers = character_markers(V, target.V_rest)
     frames = humanoid.walk_animation(source.skeleton, args.keys)
     poses = np.stack([source.posed(p) for p in frames])
     truth = [target.posed(p) for p in frames]

@@ -21,7 +21,8 @@ import argparse
 import time
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from bench_transfer import character_markers  # the made characters' markers, one way
 
 
 def enable_extension():
@@ -40,13 +41,7 @@ def made_scene(ext, keys):
     source_model = humanoid.humanoid(resolution=1.5)
     target_model = humanoid.humanoid(resolution=2.15)
     V = source_model.V_rest
-    picked = [0]
-    d = np.linalg.norm(V - V[0], axis=1)
-    for _ in range(59):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    _, partner = cKDTree(target_model.V_rest).query(V[picked])
-    markers = np.column_stack([picked, partner])
+    markers = character_markers(V, target_model.V_rest)
     poses = np.stack([source_model.posed(p)
                       for p in humanoid.walk_animation(source_model.skeleton, keys)])
 

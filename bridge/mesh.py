@@ -21,6 +21,7 @@ __all__ = [
     "read_vertices",
     "read_polygons",
     "read_mesh",
+    "append_object",
     "read_object_from_file",
     "evaluated_vertices",
     "write_vertices",
@@ -148,6 +149,27 @@ def read_mesh(ob):
     return MeshArrays(V, F, face_polygon, loop_vertices, loop_starts, loop_totals)
 
 
+def append_object(path, object_name):
+    """Append object ``object_name`` of the .blend file ``path`` into this one
+    (with what it uses: its data, the objects its drivers read).
+
+    Returns
+    -------
+    bpy.types.Object
+
+    Raises
+    ------
+    core.meshfile.MeshFileError
+        The file has no such object; names the file and the objects it has.
+    """
+    with bpy.data.libraries.load(path, link=False) as (data_from, data_to):
+        if object_name not in data_from.objects:
+            raise MeshFileError(f"{path}: has no object named {object_name!r} "
+                                f"(objects: {', '.join(sorted(data_from.objects)) or 'none'})")
+        data_to.objects = [object_name]
+    return data_to.objects[0]
+
+
 def read_object_from_file(path, object_name):
     """The mesh of object ``object_name`` in the .blend file ``path`` (its base
     mesh, local frame), appended for the read and removed again.
@@ -162,12 +184,7 @@ def read_object_from_file(path, object_name):
         The file has no such object, or it is not a mesh; names both.
     """
     spec = f"{path}:{object_name}"
-    with bpy.data.libraries.load(path, link=False) as (data_from, data_to):
-        if object_name not in data_from.objects:
-            raise MeshFileError(f"{path}: has no object named {object_name!r} "
-                                f"(objects: {', '.join(sorted(data_from.objects)) or 'none'})")
-        data_to.objects = [object_name]
-    ob = data_to.objects[0]
+    ob = append_object(path, object_name)
     try:
         if ob.type != 'MESH':
             raise MeshFileError(f"{spec}: is a {ob.type.lower()} object, not a mesh")

@@ -51,7 +51,6 @@ class LiveWrap:
 
 
 _WRAPS = {}
-_busy = False
 
 
 def _key(template, target):
@@ -128,33 +127,28 @@ def after_depsgraph_update(scene, depsgraph):
     template or target was updated. Errors go to the template's status line
     (a handler must not raise); a template in Edit Mode waits for Object
     Mode, where its vertex groups are written."""
-    global _busy
-    if _busy:  # our own key write updates the depsgraph again
-        return
     templates = live_templates(scene)
     if not templates:
         return
     updated = {u.id.original.session_uid for u in depsgraph.updates
                if hasattr(u.id, "original") and u.id.original is not None}
-    _busy = True
-    try:
-        for template in templates:
-            settings = template.dmorph_correspond
-            target = settings.target
-            if target is None:
-                _set_status(settings, "Live: set a target")
-                continue
-            # Turning Live on updates the template too: its first wrap.
-            watched = {template.session_uid, target.session_uid,
-                       template.data.session_uid, target.data.session_uid}
-            if not watched & updated or template.mode == 'EDIT' or target.mode == 'EDIT':
-                continue
-            try:
-                report = refresh(template, target)
-            except InputError as exc:
-                _set_status(settings, f"Error: {exc}")
-                continue
-            if report is not None:
-                _set_status(settings, _status(report))
-    finally:
-        _busy = False
+    for template in templates:
+        settings = template.dmorph_correspond
+        target = settings.target
+        if target is None:
+            _set_status(settings, "Live: set a target")
+            continue
+        # Turning Live on updates the template too: its first wrap. Our own
+        # key write updates it again, after this handler: that refresh
+        # finds the pairs unchanged and writes nothing.
+        watched = {template.session_uid, target.session_uid,
+                   template.data.session_uid, target.data.session_uid}
+        if not watched & updated or template.mode == 'EDIT' or target.mode == 'EDIT':
+            continue
+        try:
+            report = refresh(template, target)
+        except InputError as exc:
+            _set_status(settings, f"Error: {exc}")
+            continue
+        if report is not None:
+            _set_status(settings, _status(report))

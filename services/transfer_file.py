@@ -18,6 +18,7 @@ import time
 
 import bpy
 
+from ..bridge.mesh import append_object
 from ..core.errors import InputError
 from . import blendfile, transfer_scene
 from .meshfiles import split_blend_spec
@@ -41,12 +42,7 @@ def _append(path, name):
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such file")
     before = set(bpy.data.objects)
-    with bpy.data.libraries.load(path, link=False) as (data_from, data_to):
-        if name not in data_from.objects:
-            raise InputError(f"{path}: has no object named {name!r} (objects: "
-                             f"{', '.join(sorted(data_from.objects)) or 'none'})")
-        data_to.objects = [name]
-    source = data_to.objects[0]
+    source = append_object(path, name)
     if source.type != 'MESH':
         raise InputError(f"{path}:{name}: the source is a {source.type.lower()} object, not a mesh")
     return source, [o for o in bpy.data.objects if o not in before and o != source]
