@@ -146,9 +146,10 @@ def model_name(mesh_spec):
     return os.path.splitext(os.path.basename(path))[0] or path
 
 
-def wrap_model(template, F, mesh_spec, pairs_path, log=None):
+def wrap_model(template, F, mesh_spec, pairs_path, log=None, axes=None):
     """The template wrapped onto ``mesh_spec`` through the marker pairs (the
-    default :class:`services.correspond.CorrespondOptions`).
+    default :class:`services.correspond.CorrespondOptions`); a mesh file is
+    read in the frame ``axes`` (:class:`core.axes.FileAxes`) gives.
 
     Returns
     -------
@@ -161,7 +162,7 @@ def wrap_model(template, F, mesh_spec, pairs_path, log=None):
     """
     if not os.path.isfile(pairs_path):
         raise InputError(f"{pairs_path}: no such marker-pair file (for model {mesh_spec})")
-    target, F_target = meshfiles.load_triangles(mesh_spec)
+    target, F_target = meshfiles.load_triangles(mesh_spec, axes)
     job = correspond.prepare(correspond.Side("template", "template", template.V, F),
                              correspond.Side(mesh_spec, mesh_spec, target.V, F_target),
                              core_correspond.read_markers(pairs_path),

@@ -326,7 +326,8 @@ class BackgroundRun:
             self.error = exc
 
 
-def wrap_files(template_spec, target_spec, markers_path, out, options, progress=None, advice=""):
+def wrap_files(template_spec, target_spec, markers_path, out, options, progress=None, advice="",
+               axes=None):
     """Wrap a template mesh file onto a target mesh file and write the unified model.
 
     The output is written beside its destination and renamed into place,
@@ -345,6 +346,9 @@ def wrap_files(template_spec, target_spec, markers_path, out, options, progress=
         ``progress(fraction, message)``.
     advice : str
         What the message of too few markers to align by suggests.
+    axes : core.axes.FileAxes, optional
+        The mesh files' frame (``--up``/``--forward``), read into Blender's
+        and the result written back into it.
 
     Returns
     -------
@@ -354,14 +358,14 @@ def wrap_files(template_spec, target_spec, markers_path, out, options, progress=
         ``seconds_total``).
     """
     start = time.perf_counter()
-    template, F = meshfiles.load_triangles(template_spec)
-    target, F_target = meshfiles.load_triangles(target_spec)
+    template, F = meshfiles.load_triangles(template_spec, axes)
+    target, F_target = meshfiles.load_triangles(target_spec, axes)
     job = prepare(Side(template_spec, template_spec, template.V, F),
                   Side(target_spec, target_spec, target.V, F_target),
                   core.read_markers(markers_path), options, markers_label=markers_path,
                   advice=advice)
     result = run(job, progress=progress)
-    meshfiles.save_mesh(out, unified_vertices(result, options.frame), template)
+    meshfiles.save_mesh(out, unified_vertices(result, options.frame), template, axes)
     report = dict(result.report)
     scale, rotation, translation = result.similarity
     report.update({"out": out, "frame": options.frame, "schedule": options.schedule,

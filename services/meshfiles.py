@@ -17,8 +17,10 @@ import os
 import numpy as np
 
 from ..core.atomic import check_target
+from ..core.axes import axis_name, axis_vector, guess_up
 from ..core.errors import InputError
-from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid, used_vertices
+from ..core.mesh import (bounding_box_diagonal, check_mesh, edges, face_components, require_valid,
+                         used_vertices)
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
@@ -42,7 +44,7 @@ def is_blend_spec(spec):
     return split_blend_spec(spec)[1] is not None
 
 
-def load_mesh(spec):
+def load_mesh(spec, axes=None):
     """Read a mesh argument.
 
     Parameters
@@ -50,6 +52,10 @@ def load_mesh(spec):
     spec : str
         A mesh file path, or ``path.blend:ObjectName`` for a mesh object in a
         .blend file (its base mesh, in the object's local frame).
+    axes : core.axes.FileAxes, optional
+        The frame of mesh files (``--up``/``--forward``): a file's
+        coordinates are turned into Blender's frame. An object of a .blend
+        is in Blender's frame already and is left as it is.
 
     Returns
     -------
@@ -57,7 +63,11 @@ def load_mesh(spec):
     """
     path, object_name = split_blend_spec(spec)
     if object_name is None:
-        return read_mesh(path)
+        mesh = read_mesh(path)
+        if axes is not None and not axes.is_identity:
+            mesh = Polygons(axes.to_blender(mesh.V), mesh.loop_vertices, mesh.loop_starts,
+                            mesh.loop_totals)
+        return mesh
     if not os.path.isfile(path):
         raise MeshFileError(f"{path}: no such file")
     from ..bridge.mesh import read_object_from_file
@@ -66,29 +76,30 @@ def load_mesh(spec):
     return Polygons(arrays.V, arrays.loop_vertices, arrays.loop_starts, arrays.loop_totals)
 
 
-def load_triangles(spec):
+def load_triangles(spec, axes=None):
     """A mesh argument and its triangles: (Polygons, (m, 3) int64 array)."""
-    mesh = load_mesh(spec)
+    mesh = load_mesh(spec, axes)
     F, _ = mesh.triangles()
     return mesh, F
 
 
-def load_checked(spec):
+def load_checked(spec, axes=None):
     """:func:`load_triangles`, refusing a mesh that cannot be used (no
     vertices or faces, NaN coordinates) with a message naming the file."""
-    mesh, F = load_triangles(spec)
+    mesh, F = load_triangles(spec, axes)
     require_valid(mesh.V, F, spec)
     return mesh, F
 
 
-def load_unified(spec, template, F, template_spec, advice="run 'dmorph correspond' first"):
+def load_unified(spec, template, F, template_spec, advice="run 'dmorph correspond' first",
+                 axes=None):
     """A unified model of the template: same vertex count (and order), checked.
 
     Returns
     -------
     (n, 3) float64 array
     """
-    model = load_mesh(spec)
+    model = load_mesh(spec, axes)
     if len(model.V) != len(template.V):
         raise InputError(f"{spec}: has {len(model.V)} vertices, the template {template_spec} "
                          f"has {len(template.V)}; models must be unified models of the template "
@@ -125,7 +136,7 @@ def check_output(path, what=None):
     check_target(path, what)
 
 
-def save_mesh(path, V, template):
+def save_mesh(path, V, template, axes=None):
     """Write ``V`` with the template's faces; formats that keep vertex order only.
 
     Written beside the destination under a unique name and renamed into
@@ -136,31 +147,45 @@ def save_mesh(path, V, template):
     ----------
     path : str
     V : (n, 3) float array
+        In Blender's frame.
     template : core.meshfile.Polygons
+    axes : core.axes.FileAxes, optional
+        The mesh files' frame: ``V`` is written turned back into it, so a
+        result lies where the user's own files do.
     """
     check_output(path)
-    write_mesh(path, V, template)
+    write_mesh(path, V if axes is None else axes.from_blender(V), template)
 
 
-def save_atomic(path, V, template):
+def save_atomic(path, V, template, axes=None):
     """:func:`save_mesh`, the name callers used before every save was atomic."""
-    save_mesh(path, V, template)
+    save_mesh(path, V, template, axes)
 
 
-def check_file(spec):
+def check_file(spec, axes=None):
     """The check report of one mesh argument.
+
+    Parameters
+    ----------
+    spec : str
+    axes : core.axes.FileAxes, optional
+        The frame the mesh file is in (``--up``/``--forward``); the up
+        guess is made after turning it into Blender's.
 
     Returns
     -------
     dict
         ``mesh``, ``ok`` (no error), ``vertices``, ``triangles``, ``polygons``,
-        ``counts`` (kind -> count, 0 when clean), ``scale`` (``diagonal``,
-        ``mean_edge``), ``errors`` and ``warnings`` (messages naming the mesh).
+        ``counts`` (kind -> count: problems, 0 when clean; ``components`` is
+        the number of pieces, 1 for a mesh in one piece), ``scale``
+        (``diagonal``, ``mean_edge``), ``up`` (the axis that looks up in
+        Blender's frame, :func:`core.axes.guess_up`, or None when none stands
+        out), ``errors`` and ``warnings`` (messages naming the mesh).
     """
     report = {"mesh": spec, "ok": False, "vertices": None, "triangles": None, "polygons": None,
-              "counts": {}, "scale": None, "errors": [], "warnings": []}
+              "counts": {}, "scale": None, "up": None, "errors": [], "warnings": []}
     try:
-        mesh = load_mesh(spec)
+        mesh = load_mesh(spec, axes)
         F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
     except InputError as error:  # this mesh's problem: the batch goes on
         report["errors"].append(str(error) if spec in str(error) else f"{spec}: {error}")
@@ -170,6 +195,8 @@ def check_file(spec):
                   polygons=int(len(mesh.loop_totals)))
     problems = check_mesh(V, F, name=spec)
     report["counts"] = {kind: 0 for kind in CHECK_KINDS}
+    if len(F):
+        report["counts"]["components"] = int(face_components(F, len(V))[0])
     for p in problems:
         report["counts"][p.kind] = p.count
         (report["errors"] if p.severity == "error" else report["warnings"]).append(p.message)
@@ -179,4 +206,20 @@ def check_file(spec):
         lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
         report["scale"] = {"diagonal": float(bounding_box_diagonal(V[used_vertices(F, len(V))])),
                            "mean_edge": float(lengths.mean())}
+        up = guess_up(V, F).axis
+        report["up"] = up
+        if up is not None and up != "Z":
+            given = ("" if axes is None or axes.is_identity
+                     else f" after --up {axes.up} --forward {axes.forward}")
+            report["warnings"].append(
+                f"{spec}: looks {up} up{given} (its lowest points spread like feet along "
+                f"{up}), not Z up as Blender's frame is; give {_axes_advice(up, axes)} so it "
+                "stands upright")
     return report
+
+
+def _axes_advice(up, axes):
+    """The ``--up`` that stands a mesh upright that looks ``up`` up in
+    Blender's frame after ``axes``: the file's axis that lands on ``up``."""
+    file_up = axis_name((np.eye(3) if axes is None else axes.matrix).T @ axis_vector(up))
+    return f"--up {file_up}"

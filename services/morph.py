@@ -63,8 +63,12 @@ def parse_weights(text, count):
     return weights
 
 
-def morph_files(template_spec, model_specs, weights, out, options=MorphOptions()):
+def morph_files(template_spec, model_specs, weights, out, options=MorphOptions(), axes=None):
     """Morph the unified models of a template file with ``weights`` into ``out``.
+
+    ``axes`` (:class:`core.axes.FileAxes`) is the mesh files' frame: they are
+    read into Blender's (Z up, where ``options.up`` points after it) and the
+    result written back into it.
 
     Returns
     -------
@@ -75,13 +79,13 @@ def morph_files(template_spec, model_specs, weights, out, options=MorphOptions()
     start = time.perf_counter()
     options = options.check()
     meshfiles.check_output(out)
-    template, F = meshfiles.load_checked(template_spec)
-    models = np.stack([meshfiles.load_unified(spec, template, F, template_spec)
+    template, F = meshfiles.load_checked(template_spec, axes)
+    models = np.stack([meshfiles.load_unified(spec, template, F, template_spec, axes=axes)
                        for spec in model_specs])
     method_options = {"w_s": options.smoothness} if options.method == "smooth" else {}
     X = morph(template.V, F, models, np.asarray(weights, dtype=np.float64), method=options.method,
               normalize=options.normalize, up=options.up, **method_options)
-    meshfiles.save_mesh(out, X, template)
+    meshfiles.save_mesh(out, X, template, axes)
     return {"out": out, "vertices": len(X), "triangles": len(F),
             "weights": np.asarray(weights, dtype=float).tolist(), "method": options.method,
             "normalize": options.normalize, "seconds": round(time.perf_counter() - start, 4)}

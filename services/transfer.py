@@ -315,7 +315,7 @@ def plan_outputs(pose_specs, out_dir, suffix=".obj"):
 
 
 def transfer_files(source_spec, target_spec, markers_path, pose_specs, outs, options,
-                   progress=None):
+                   progress=None, axes=None):
     """Carry pose files of a source mesh onto a target mesh and write each.
 
     Every pose is read and checked before the wrap, and the outputs are
@@ -335,6 +335,9 @@ def transfer_files(source_spec, target_spec, markers_path, pose_specs, outs, opt
         Where each pose's target goes (OBJ, PLY or OFF: the target's vertex order).
     options : TransferOptions
     progress : callable, optional
+    axes : core.axes.FileAxes, optional
+        The mesh files' frame (``--up``/``--forward``): read into Blender's,
+        the results written back into it.
 
     Returns
     -------
@@ -344,11 +347,11 @@ def transfer_files(source_spec, target_spec, markers_path, pose_specs, outs, opt
         ``seconds_total``.
     """
     start = time.perf_counter()
-    source, F_source = meshfiles.load_triangles(source_spec)
-    target, F_target = meshfiles.load_triangles(target_spec)
+    source, F_source = meshfiles.load_triangles(source_spec, axes)
+    target, F_target = meshfiles.load_triangles(target_spec, axes)
     poses = []
     for spec in pose_specs:
-        pose = meshfiles.load_mesh(spec)
+        pose = meshfiles.load_mesh(spec, axes)
         if len(pose.V) != len(source.V):
             raise InputError(f"{spec}: has {len(pose.V)} vertices, the source {source_spec} has "
                              f"{len(source.V)}; a pose must have the source's vertices, in its "
@@ -362,7 +365,7 @@ def transfer_files(source_spec, target_spec, markers_path, pose_specs, outs, opt
     written = []
     try:
         for out, V in zip(outs, result.vertices):
-            meshfiles.save_atomic(out, V, target)
+            meshfiles.save_atomic(out, V, target, axes)
             written.append(out)
     except BaseException:
         for out in written:

@@ -3,8 +3,67 @@
 that imports its service when it runs, so ``dmorph --help`` stays light;
 a problem the user can fix is a :class:`core.errors.InputError` (exit 2)."""
 
+import contextlib
 import os
 import sys
+
+
+AXIS_CHOICES = ("X", "Y", "Z", "-X", "-Y", "-Z")
+
+
+def _axis(text):
+    """An axis argument: X, -Y, ... or Blender's own NEGATIVE_Y / POSITIVE_Z."""
+    value = str(text).strip().upper().replace("NEGATIVE_", "-").replace("POSITIVE_", "")
+    return value.lstrip("+")
+
+
+def add_axes_arguments(parser):
+    """``--up`` and ``--forward``: the frame of the mesh files a verb reads and writes."""
+    parser.add_argument("--up", type=_axis, choices=AXIS_CHOICES, default=None, metavar="AXIS",
+                        help="the mesh files' up axis, as Blender's OBJ importer takes it: X, Y, "
+                             "Z, -X, -Y or -Z (write --up=-Y for a negative one; default Z). "
+                             "Files are turned so it points up in Blender's frame, results "
+                             "written back in the files' own frame")
+    parser.add_argument("--forward", type=_axis, choices=AXIS_CHOICES, default=None,
+                        metavar="AXIS",
+                        help="the mesh files' forward axis, the one that becomes Blender's +Y "
+                             "(default Y, or -Z with --up Y as Blender's OBJ importer has it)")
+
+
+def axes_of(args):
+    """The :class:`core.axes.FileAxes` of a verb's ``--up`` and ``--forward``."""
+    from ..core.axes import file_axes
+
+    return file_axes(getattr(args, "forward", None), getattr(args, "up", None))
+
+
+@contextlib.contextmanager
+def output_folder(path, option="--out-dir"):
+    """Make the folder ``path`` for a verb's outputs (and its parents) when
+    it is missing; a run that fails leaves no folder it made that is still
+    empty. A file in its place is refused, naming ``option``."""
+    from ..core.errors import InputError
+
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise InputError(f"{option} {path}: is a file, not a folder")
+    made = []
+    head = os.path.abspath(path)
+    while not os.path.exists(head):
+        made.append(head)
+        head = os.path.dirname(head)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as error:
+        raise InputError(f"{option} {path}: cannot be made: {error.strerror or error}") from None
+    try:
+        yield path
+    except BaseException:
+        for folder in made:  # deepest first
+            try:
+                os.rmdir(folder)
+            except OSError:
+                break
+        raise
 
 
 class Progress:

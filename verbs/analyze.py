@@ -33,6 +33,7 @@ import sys
 import time
 
 from ..core.errors import InputError
+from . import add_axes_arguments, axes_of
 
 HELP = "compare models by PCA over their deformation matrices (distances, β, groups, charts)"
 
@@ -70,6 +71,7 @@ def add_arguments(parser):
                         help="weight triangles by template area (resolution-independent) instead "
                              "of the paper's uniform stacking")
     parser.add_argument("--json", action="store_true", help="print the JSON report on stdout")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -107,7 +109,8 @@ def run(args):
         if not args.json:
             print(message, file=sys.stderr)
 
-    template, F = meshfiles.load_checked(args.template)
+    axes = axes_of(args)
+    template, F = meshfiles.load_checked(args.template, axes)
     specs = [analysis.split_model_spec(s) for s in args.models]
     names = analysis.unique_names([analysis.model_name(mesh) for mesh, _ in specs])
     reference = args.reference if args.reference is not None else names[0]
@@ -122,9 +125,9 @@ def run(args):
     for (mesh, pairs), name in zip(specs, names):
         if pairs is None:
             models.append(meshfiles.load_unified(mesh, template, F, args.template,
-                                                 advice="give MESH:PAIRS to wrap it"))
+                                                 advice="give MESH:PAIRS to wrap it", axes=axes))
         else:
-            V, report = analysis.wrap_model(template, F, mesh, pairs, log)
+            V, report = analysis.wrap_model(template, F, mesh, pairs, log, axes)
             models.append(V)
             wrapped[name] = report
     os.makedirs(args.out, exist_ok=True)
@@ -132,7 +135,8 @@ def run(args):
         os.makedirs(os.path.join(args.out, "unified"), exist_ok=True)
         for name, V in zip(names, models):
             if name in wrapped:
-                meshfiles.save_mesh(os.path.join(args.out, "unified", f"{name}.ply"), V, template)
+                meshfiles.save_mesh(os.path.join(args.out, "unified", f"{name}.ply"), V, template,
+                                    axes)
 
     result = analysis.analyze(template.V, F, np.stack(models), names, options)
     for note in result.pca.notes:

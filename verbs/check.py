@@ -7,6 +7,10 @@ non-manifold edges, boundary edges, several disconnected pieces, vertices
 in no triangle), with the mesh's scale: its bounding-box diagonal and mean
 edge length. Polygons are fan-triangulated as the other verbs do.
 
+It also says which axis looks up (where the mesh's lowest points spread
+like feet) and warns when that is not Z, the up of Blender's frame: give
+--up (and --forward) for a file from a Y-up package, here and to every verb.
+
 Exit code 0 when no mesh has an error (warnings are allowed), 2 when one
 has an error or cannot be read.
 
@@ -14,10 +18,13 @@ examples:
   dmorph check cat.obj horse.ply
   dmorph check scan.stl --json
   dmorph check scene.blend:Template
+  dmorph check yup_horse.obj --up Y
 """
 
 import json
 import sys
+
+from . import add_axes_arguments, axes_of
 
 HELP = "report degenerate, non-manifold, boundary, pieces and scale of meshes"
 
@@ -27,6 +34,7 @@ def add_arguments(parser):
                         help="mesh files (OBJ, PLY, OFF, STL) or file.blend:Object")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON report (a list, one entry per mesh) on stdout")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -38,7 +46,8 @@ def needs_blender(args):
 def run(args):
     from ..services.meshfiles import check_file
 
-    reports = [check_file(spec) for spec in args.meshes]
+    axes = axes_of(args)
+    reports = [check_file(spec, axes) for spec in args.meshes]
     if args.json:
         json.dump(reports, sys.stdout, indent=1)
         print()
@@ -52,8 +61,11 @@ def run(args):
                 state = "ok" if r["ok"] and not r["warnings"] else (
                     f"{len(r['warnings'])} warning(s)" if r["ok"] else
                     f"{len(r['errors'])} error(s)")
+                pieces = r["counts"].get("components", 0)
+                up = f"; looks {r['up']} up" if r["up"] else ""
                 print(f"{r['mesh']}: {state}: {r['vertices']} vertices, {r['triangles']} "
-                      f"triangles from {r['polygons']} polygons{scale}")
+                      f"triangles from {r['polygons']} polygons in {pieces} "
+                      f"piece{'s' * (pieces != 1)}{scale}{up}")
             for message in r["warnings"]:
                 print(f"  warning: {message}")
     for r in reports:

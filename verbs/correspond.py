@@ -29,7 +29,7 @@ import os
 import sys
 
 from ..core.errors import InputError
-from . import Progress, warn
+from . import Progress, add_axes_arguments, axes_of, output_folder, warn
 
 HELP = "wrap a template onto a target mesh (marker-guided non-rigid ICP)"
 
@@ -83,6 +83,7 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true",
                         help="print the report as JSON on stdout (a list for several targets)")
     parser.add_argument("--verbose", action="store_true", help="progress lines on stderr")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -139,10 +140,16 @@ def options_of(args):
 
 
 def run(args):
-    if args.out_dir is not None and not os.path.isdir(args.out_dir):
-        raise InputError(f"--out-dir {args.out_dir}: no such folder")
     plans = plan_targets(args)
     options_of(args)
+    axes_of(args)
+    if args.out_dir is None:
+        return _run(args, plans)
+    with output_folder(args.out_dir):
+        return _run(args, plans)
+
+
+def _run(args, plans):
     if len(plans) == 1:
         correspond_one(args, **plans[0])
         return 0
@@ -276,7 +283,7 @@ def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=
             print(f"{prefix}[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
 
     fit = wrap_files(args.template, target, markers, out, options, progress=progress,
-                     advice="or give --no-align")
+                     advice="or give --no-align", axes=axes_of(args))
     warn("correspond", [f"{prefix}{w}" for w in fit["warnings"]])
     if report:
         from ..services.outputs import write_json

@@ -15,6 +15,8 @@ examples:
 import json
 import sys
 
+from . import add_axes_arguments, axes_of
+
 HELP = "blend unified models with weights and write the reconstructed mesh"
 
 
@@ -33,9 +35,8 @@ def add_arguments(parser):
     parser.add_argument("--normalize", action="store_true",
                         help="compare shapes in the unit-cube frame: size and placement "
                              "of the models do not enter")
-    parser.add_argument("--up", choices=("X", "Y", "Z"), default="Z",
-                        help="up axis for --normalize (default Z)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -48,9 +49,10 @@ def run(args):
     from ..services.morph import MorphOptions, morph_files, parse_weights
 
     weights = parse_weights(args.weights, len(args.models))
+    # The files are read into Blender's frame (--up/--forward), where up is Z.
     options = MorphOptions(method=args.method, smoothness=args.smoothness,
-                           normalize=args.normalize, up=args.up).check(lambda field: "--" + field)
-    report = morph_files(args.template, args.models, weights, args.out, options)
+                           normalize=args.normalize).check(lambda field: "--" + field)
+    report = morph_files(args.template, args.models, weights, args.out, options, axes_of(args))
     if args.json:
         json.dump(report, sys.stdout)
         print()

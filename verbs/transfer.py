@@ -37,7 +37,7 @@ import os
 import sys
 
 from ..core.errors import InputError
-from . import warn
+from . import add_axes_arguments, axes_of, output_folder, warn
 
 HELP = "carry a source's poses or shape keys onto a mesh of another topology"
 
@@ -78,6 +78,7 @@ def add_arguments(parser):
                         help="vertex group of the target whose weight goes to .L")
     parser.add_argument("--report", metavar="FILE", help="also write the report as JSON")
     parser.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
+    add_axes_arguments(parser)
     parser.add_argument("--verbose", action="store_true", help="progress lines on stderr")
 
 
@@ -107,8 +108,6 @@ def _check_files_mode(args):
         raise InputError("--markers: mesh files need a marker pair file")
     if args.keys or args.mirror != "none":
         raise InputError("--keys and --mirror are for shape keys of .blend objects")
-    if not os.path.isdir(args.out_dir):
-        raise InputError(f"--out-dir {args.out_dir}: no such folder")
 
 
 def run(args):
@@ -135,8 +134,10 @@ def run(args):
         from ..services.transfer import plan_outputs, transfer_files
 
         outs = plan_outputs(args.poses, args.out_dir, args.suffix)
-        report = transfer_files(args.source, args.target, args.markers, args.poses, outs,
-                                options, progress=progress)
+        axes = axes_of(args)
+        with output_folder(args.out_dir):
+            report = transfer_files(args.source, args.target, args.markers, args.poses, outs,
+                                    options, progress=progress, axes=axes)
         line = (f"wrote {len(outs)} poses of {args.target} to {args.out_dir} in "
                 f"{report['seconds_total']:.2f} s (correspondence {report['seconds']:.2f} s, "
                 f"set-up {report['setup_seconds']:.2f} s, "

@@ -31,3 +31,20 @@ def test_blend_object_specs(ext, tmp_path):
     # the loads leave nothing behind in the current file
     assert len(bpy.data.objects) == 0 and len(bpy.data.meshes) == 0
     assert len(bpy.data.cameras) == 0
+
+
+def test_file_axes_turn_a_file_as_blenders_own_importers_do():
+    """core.axes' rotation is bpy_extras' axis_conversion(from_forward, from_up)
+    to Blender's (Y forward, Z up), for all 24 pairs."""
+    import itertools
+
+    from bpy_extras.io_utils import axis_conversion
+
+    from deformation_morph.core.axes import AXIS_NAMES, file_axes
+
+    for forward, up in itertools.product(AXIS_NAMES, AXIS_NAMES):
+        if forward[-1] == up[-1]:
+            continue
+        expected = np.array(axis_conversion(from_forward=forward, from_up=up,
+                                            to_forward='Y', to_up='Z'))
+        assert np.array_equal(file_axes(forward, up).matrix, expected), (forward, up)

@@ -82,7 +82,7 @@ def test_a_bad_target_does_not_stop_the_others(files, tmp_path):
 
 @pytest.mark.parametrize("extra, message", [
     (("--out", "x.obj"), "need '{stem}'"),
-    (("--out-dir", "/no/such/folder"), "no such folder"),
+    (("--out-dir", __file__), "is a file, not a folder"),
     (("--out-dir", ".", "--jobs", "0"), "--jobs must be at least 1"),
 ])
 def test_batch_options_checked(files, extra, message):
