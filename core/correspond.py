@@ -881,7 +881,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         ``mean_distance_rel``, ``max_distance_rel`` (shares of the target's
         bounding-box diagonal), ``matched`` (share of template vertices within
         ``match_tolerance`` with a valid closest point), ``marker_mean``,
-        ``marker_max`` (marker residuals, target units), ``coverage_mean_rel``,
+        ``marker_max`` (marker residuals, target units; ``marker_mean_rel``,
+        ``marker_max_rel`` as shares of the diagonal), ``coverage_mean_rel``,
         ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
         the diagonal), ``flipped`` (share of triangles whose normal points
         more than 90° away from the target surface normal at the closest
@@ -1115,6 +1116,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         "max_distance_rel": float(d_used.max() * rel),
         "matched": float(np.mean((valid & (dist * rel <= match_tolerance))[on_surface])),
         "marker_mean": float(marker_err.mean() * unit), "marker_max": float(marker_err.max() * unit),
+        "marker_mean_rel": float(marker_err.mean() * rel),
+        "marker_max_rel": float(marker_err.max() * rel),
         "coverage_mean_rel": float(coverage.mean() * rel),
         "coverage_max_rel": float(coverage.max() * rel),
         "flipped": flipped, "thin_triangles": int(problem.thin.sum()),

@@ -45,6 +45,7 @@ MAX_NAME = 63  # Blender's longest name, in bytes
 # Figures of the core's report kept on the Key ID (all plain numbers / names).
 REPORT_FIELDS = ("mean_distance_rel", "max_distance_rel", "mean_distance", "max_distance",
                  "matched", "flipped", "seconds", "markers", "marker_mean", "marker_max",
+                 "marker_mean_rel", "marker_max_rel",
                  "coverage_mean_rel", "coverage_max_rel", "vertices", "triangles",
                  "target_vertices", "target_diagonal", "solves")
 
@@ -268,7 +269,10 @@ def stored_report(ob, key_name):
 
 
 def summary(report):
-    """One line for a user."""
+    """One line for a user, every distance in percent of the target's diagonal."""
+    markers = (f"; markers off by {100 * report['marker_mean_rel']:.3f}%"
+               if "marker_mean_rel" in report else "")  # fits stored before it was kept
     return (f"mean distance {100 * report['mean_distance_rel']:.3f}% of the target's diagonal, "
-            f"max {100 * report['max_distance_rel']:.2f}%; {100 * report['matched']:.1f}% "
-            f"matched; {100 * report['flipped']:.2f}% flipped; {report['seconds']:.1f} s")
+            f"max {100 * report['max_distance_rel']:.2f}%{markers}; "
+            f"{100 * report['matched']:.1f}% matched; {100 * report['flipped']:.2f}% flipped; "
+            f"{report['seconds']:.1f} s")

@@ -4,9 +4,10 @@
 The output is a unified model: the template's vertices, faces and vertex
 order, shaped like the target. Markers are pairs of 0-based vertex indices,
 template first, one pair a line ('12 345', '12, 345' or '12:345'; '#'
-comments; a first line with only the pair count is checked). The fit report
-gives the mean and largest distance to the target, the share of vertices
-matched and the marker residuals. The output file is written only when the
+comments; a first line with only the pair count is checked). The summary
+line gives the mean and largest distance to the target and the marker
+residuals, all in percent of the target's bounding-box diagonal, and the
+shares of vertices matched and of triangles flipped. The output file is written only when the
 whole fit has finished, so an interrupted run leaves nothing behind.
 
 examples:
@@ -245,6 +246,19 @@ def _job(settings, plan):
             "line": line.getvalue().rstrip("\n")}
 
 
+def summary_line(out, target, fit):
+    """The one line a wrap prints: every distance in one unit (percent of the
+    target's bounding-box diagonal), with the shares matched and flipped."""
+    return (f"wrote {out}: {fit['vertices']} vertices wrapped onto {target} in "
+            f"{fit['seconds']:.2f} s; in % of the target's diagonal "
+            f"({fit['target_diagonal']:.4g}): distance to the target mean "
+            f"{100 * fit['mean_distance_rel']:.3f}, max {100 * fit['max_distance_rel']:.3f}; "
+            f"markers off by {100 * fit['marker_mean_rel']:.3f} mean, "
+            f"{100 * fit['marker_max_rel']:.3f} max ({fit['markers']} pairs); "
+            f"{100 * fit['matched']:.1f}% of vertices matched, "
+            f"{100 * fit['flipped']:.2f}% of triangles flipped")
+
+
 def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=""):
     """Wrap the template onto one target and write ``out`` (and ``report``).
 
@@ -293,10 +307,5 @@ def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=
         json.dump(fit, stdout)
         print(file=stdout)
     else:
-        print(f"wrote {out}: {fit['vertices']} vertices wrapped onto {target} in "
-              f"{fit['seconds']:.2f} s; distance to the target mean "
-              f"{fit['mean_distance_rel']:.2e}, max {fit['max_distance_rel']:.2e} of its "
-              f"diagonal; {100 * fit['matched']:.1f}% of vertices matched; markers off by "
-              f"{fit['marker_mean']:.3g} on average ({fit['markers']} pairs)",
-              file=stdout)
+        print(summary_line(out, target, fit), file=stdout)
     return fit

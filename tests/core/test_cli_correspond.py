@@ -57,6 +57,17 @@ def test_template_frame_and_plain_summary(files):
                "--out", d / "back.obj", "--frame", "template", "--verbose", "--iterations", "2")
     assert r.returncode == 0, r.stderr
     assert "wrote" in r.stdout and "matched" in r.stdout
+    # Every distance in one unit (the dog is doubled: absolute residuals
+    # would be twice the shares), and the flipped share.
+    report = json.loads(dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers",
+                               d / "pairs.cons", "--out", d / "again.obj", "--json",
+                               "--frame", "template", "--iterations", "2").stdout)
+    line = r.stdout.strip()
+    assert "in % of the target's diagonal" in line and "of triangles flipped" in line
+    assert f"markers off by {100 * report['marker_mean_rel']:.3f} mean" in line
+    assert f"{100 * report['flipped']:.2f}% of triangles flipped" in line
+    assert np.isclose(report["marker_mean_rel"] * report["target_diagonal"],
+                      report["marker_mean"])
     assert "[100.0%]" in r.stderr                          # progress lines went to stderr
     assert r.stderr.count("iteration") == 1 + 3 * 2        # markers, then 3 levels of 2
     back = meshfile.read_mesh(d / "back.obj").V
