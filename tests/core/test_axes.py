@@ -143,3 +143,23 @@ def test_a_negative_axis_and_blenders_own_names_are_taken(pair, tmp_path):
         assert json.loads(r.stdout)[0]["up"] == "-Z"
     r = dmorph("check", d / "cat.obj", "--up", "Y", "--forward", "Y")
     assert r.returncode == 2 and "lie on one axis" in r.stderr
+
+
+REST_POSES = [(("sumner_deftransfer", "horse", "horse-reference.obj"), "Y"),
+              (("sumner_deftransfer", "camel", "camel-reference.obj"), "Y"),
+              (("sumner_deftransfer", "cat", "cat-reference.obj"), "Y"),
+              (("sumner_deftransfer", "lion", "lion-reference.obj"), "Y"),
+              (("lowpoly_cat_dog", "cat", "cat_reference.obj"), "Y"),
+              (("lowpoly_cat_dog", "dog", "dog_reference.obj"), "Y"),
+              (("tosca", "horse0.off"), "Z"), (("tosca", "dog0.off"), "Z"),
+              (("tosca", "cat0.off"), "Z"), (("tosca", "centaur0.off"), "Z"),
+              (("faust", "tr_reg_000.off"), "Y")]
+
+
+@pytest.mark.parametrize("parts, up", REST_POSES, ids=[p[-1] for p, _ in REST_POSES])
+def test_the_up_guess_on_research_meshes_at_rest(parts, up):
+    from dmtest import shared_data
+
+    path = shared_data(*parts)
+    mesh = meshfile.read_mesh(path)
+    assert guess_up(mesh.V, mesh.triangles()[0]).axis == up
