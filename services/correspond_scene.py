@@ -34,6 +34,7 @@ from ..bridge.mesh import read_mesh, vertices_in_space_of
 from ..core.errors import InputError
 from .correspond import CorrespondOptions, PaperWeights, Side, check_sides, unified_vertices
 from .correspond import prepare as prepare_arrays
+from .mesh_pair import check_mesh_pair
 
 __all__ = ["FIT_PROPERTY", "CorrespondError", "options_from_settings", "prepare",
            "template_object", "is_own_key", "key_name_to_write", "write", "stored_report",
@@ -95,17 +96,8 @@ def prepare(template, target, options):
         of the template with no marker and no overlap, a key name that is the
         template's Basis.
     """
-    for ob, role in ((template, "template"), (target, "target")):
-        if ob is None:
-            raise CorrespondError(f"no {role} object")
-        if ob.type != 'MESH':
-            raise CorrespondError(f"the {role} '{ob.name}' is a {ob.type.lower()} object, "
-                                  "not a mesh")
-    if target == template or target.data == template.data:
-        raise CorrespondError(f"the target '{target.name}' is the template itself")
-    if template.mode == 'EDIT':
-        raise CorrespondError(f"'{template.name}' is in Edit Mode: leave it, the result is "
-                              "written as a shape key")
+    check_mesh_pair(template, target, ("template", "target"), CorrespondError,
+                    {"template": "the result is written as a shape key"})
     tmesh = read_mesh(template)
     sides = (Side(template.name, f"'{template.name}'", tmesh.V, tmesh.F),
              Side(target.name, f"'{target.name}'", vertices_in_space_of(target, template),

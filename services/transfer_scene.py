@@ -54,6 +54,7 @@ from ..core.correspond import read_markers
 from ..core.errors import InputError
 from ..core.mirror import split_displacement
 from .correspond import BackgroundRun, CorrespondenceCancelled, Side
+from .mesh_pair import check_mesh_pair
 from .transfer import TransferOptions, choose_keys, mirror_weights
 from .transfer import prepare as prepare_arrays
 from .transfer import run as run_arrays
@@ -189,16 +190,8 @@ def made_keys(target, unchanged=False):
 
 def check_objects(source, target):
     """Two different mesh objects, neither in Edit Mode, or TransferSceneError."""
-    for ob, role in ((source, "source"), (target, "target")):
-        if ob is None:
-            raise TransferSceneError(f"no {role} object")
-        if ob.type != 'MESH':
-            raise TransferSceneError(f"the {role} '{ob.name}' is a {ob.type.lower()} object, "
-                                     "not a mesh")
-        if ob.mode == 'EDIT':
-            raise TransferSceneError(f"'{ob.name}' is in Edit Mode: leave it to transfer keys")
-    if source == target or source.data == target.data:
-        raise TransferSceneError(f"the source '{source.name}' is the target itself")
+    check_mesh_pair(source, target, ("source", "target"), TransferSceneError,
+                    {role: "to transfer keys" for role in ("source", "target")})
 
 
 def _chosen_with_relatives(source, chosen, warnings):

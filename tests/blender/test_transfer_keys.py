@@ -345,3 +345,32 @@ def test_an_animation_is_transferred_frame_by_frame_to_a_point_cache(ext, scene,
     for k, f in enumerate(frames):
         assert np.array_equal(here[f].astype(np.float32), samples[k]), f
     assert_plays_without_extension(tmp_path, dog, frames, here)
+
+
+def test_the_objects_are_checked_as_the_wrap_checks_them(ext, scene):
+    """services.mesh_pair: the one check of two objects the wrap and the
+    transfers share, with the transfer's roles in its messages."""
+    from deformation_morph.services.mesh_pair import check_mesh_pair
+    from deformation_morph.services.transfer_scene import TransferSceneError, check_objects
+
+    cat, dog = bpy.data.objects["Cat"], bpy.data.objects["Dog"]
+    with pytest.raises(TransferSceneError, match="the target 'Cat' is the source itself"):
+        check_objects(cat, cat)
+    with pytest.raises(TransferSceneError, match="no source object"):
+        check_objects(None, dog)
+    lamp = bpy.data.objects.new("Lamp", bpy.data.lights.new("Lamp", 'POINT'))
+    with pytest.raises(TransferSceneError, match="the target 'Lamp' is a light object"):
+        check_objects(cat, lamp)
+    bpy.context.view_layer.objects.active = dog
+    for ob in bpy.context.view_layer.objects:
+        ob.select_set(ob == dog)
+    bpy.ops.object.mode_set(mode='EDIT')
+    try:
+        with pytest.raises(TransferSceneError, match="'Dog' is in Edit Mode: leave it, to "
+                                                     "transfer keys"):
+            check_objects(cat, dog)
+        # The wrap writes to its template only: a target in Edit Mode is read as saved.
+        check_mesh_pair(cat, dog, ("template", "target"), TransferSceneError,
+                        {"template": "the result is written as a shape key"})
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')

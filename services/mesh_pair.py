@@ -1,0 +1,33 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The check every two-object workflow starts with: two different mesh
+objects, the ones it writes to not in Edit Mode (the wrap, Transfer Shape
+Keys, Transfer Animation)."""
+
+__all__ = ["check_mesh_pair"]
+
+
+def check_mesh_pair(first, second, roles, error, not_in_edit_mode):
+    """Refuse a missing object, one that is not a mesh, the same mesh twice,
+    or an object in Edit Mode that the workflow reads or writes.
+
+    Parameters
+    ----------
+    first, second : bpy.types.Object or None
+    roles : (str, str)
+        What messages call them ("template", "target").
+    error : type
+        The :class:`core.errors.InputError` subclass raised.
+    not_in_edit_mode : dict str -> str
+        Role -> why it must leave Edit Mode (the end of the message).
+    """
+    pair = ((first, roles[0]), (second, roles[1]))
+    for ob, role in pair:
+        if ob is None:
+            raise error(f"no {role} object")
+        if ob.type != 'MESH':
+            raise error(f"the {role} '{ob.name}' is a {ob.type.lower()} object, not a mesh")
+    if first == second or first.data == second.data:
+        raise error(f"the {roles[1]} '{second.name}' is the {roles[0]} itself")
+    for ob, role in pair:
+        if role in not_in_edit_mode and ob.mode == 'EDIT':
+            raise error(f"'{ob.name}' is in Edit Mode: leave it, {not_in_edit_mode[role]}")
