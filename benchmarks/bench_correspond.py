@@ -117,18 +117,10 @@ import tracemalloc
 
 import numpy as np
 
+from deformation_morph.core.mesh import farthest_points
+
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
-
-
-def farthest_points(V, k):
-    """k well-spread vertex indices (farthest-point sampling from the +x extreme)."""
-    picked = [int(np.argmax(V[:, 0]))]
-    d = np.linalg.norm(V - V[picked[0]], axis=1)
-    for _ in range(k - 1):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    return np.array(picked)
 
 
 def load(*parts):

@@ -80,7 +80,7 @@ def main(argv=None):
     t_normal, _ = best_of(lambda: morph(Vc, Fc, Vd[None], [0.5]), 1)
     print(f"reference: morph by the normal method, one model at ω = 0.5: {t_normal:.1f} s")
 
-    from bench_correspond import farthest_points
+    from deformation_morph.core.mesh import farthest_points
 
     picked = farthest_points(Vc, 30)
     markers = np.c_[picked, picked]

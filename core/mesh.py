@@ -30,6 +30,7 @@ __all__ = [
     "vertex_normals",
     "bounding_box_diagonal",
     "used_vertices",
+    "farthest_points",
     "check_mesh",
     "require_valid",
 ]
@@ -307,6 +308,32 @@ def bounding_box_diagonal(V):
     if len(V) == 0:
         return 0.0
     return float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+
+
+def farthest_points(V, k):
+    """k well-spread vertex indices: farthest-point sampling from the +x extreme.
+
+    Each next vertex is the one farthest (straight-line) from those picked,
+    so the picks cover the shape evenly; the start makes it deterministic.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    k : int
+        At most n.
+
+    Returns
+    -------
+    (k,) int64 array
+        Distinct indices into V while k <= the number of distinct points.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    picked = [int(np.argmax(V[:, 0]))]
+    d = np.linalg.norm(V - V[picked[0]], axis=1)
+    for _ in range(int(k) - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
+    return np.array(picked, dtype=np.int64)
 
 
 def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):

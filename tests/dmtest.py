@@ -52,16 +52,10 @@ def uv_sphere(n_u=24, n_v=16, radius=1.0):
 
 
 def farthest_points(V, k):
-    """k well-spread vertex indices of V (n, 3): farthest-point sampling from
-    the +x extreme. Markers for the correspondence tests."""
-    import numpy as np
+    """Markers for the correspondence tests: :func:`core.mesh.farthest_points`."""
+    from deformation_morph.core.mesh import farthest_points as sample
 
-    picked = [int(np.argmax(V[:, 0]))]
-    d = np.linalg.norm(V - V[picked[0]], axis=1)
-    for _ in range(k - 1):
-        picked.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(V - V[picked[-1]], axis=1))
-    return np.array(picked)
+    return sample(V, k)
 
 
 def bumpy(V, amount=0.3, seed=0):

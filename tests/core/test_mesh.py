@@ -94,3 +94,16 @@ def test_check_warns_on_degenerate_and_nonmanifold():
     assert {w.kind for w in warnings} >= {"degenerate", "non-manifold"}
     with pytest.raises(mesh.MeshError, match="non-manifold"):
         mesh.require_valid(V, F, "Cat", forbid=("non-manifold",))
+
+
+def test_farthest_points_spread_and_start_at_the_x_extreme():
+    from deformation_morph.core.mesh import farthest_points
+
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(500, 3))
+    picked = farthest_points(V, 12)
+    assert picked[0] == np.argmax(V[:, 0]) and len(set(picked.tolist())) == 12
+    # Each pick is the farthest from the ones before it.
+    for j in range(1, 12):
+        d = np.min(np.linalg.norm(V[:, None] - V[picked[:j]][None], axis=2), axis=1)
+        assert np.isclose(d[picked[j]], d.max())
