@@ -17,7 +17,7 @@ import os
 import numpy as np
 
 from ..core.atomic import check_target
-from ..core.axes import axis_name, axis_vector, guess_up
+from ..core.axes import axis_name, axis_vector, file_axes, guess_up
 from ..core.errors import InputError
 from ..core.mesh import (bounding_box_diagonal, check_mesh, edges, face_components, require_valid,
                          used_vertices)
@@ -25,7 +25,7 @@ from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
            "load_mesh", "load_triangles", "load_checked", "load_unified", "check_output",
-           "save_mesh", "save_atomic", "check_file"]
+           "save_mesh", "save_atomic", "check_file", "file_axes"]
 
 ORDER_KEEPING_SUFFIXES = (".obj", ".ply", ".off")
 CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")

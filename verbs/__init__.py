@@ -32,7 +32,7 @@ def add_axes_arguments(parser):
 
 def axes_of(args):
     """The :class:`core.axes.FileAxes` of a verb's ``--up`` and ``--forward``."""
-    from ..core.axes import file_axes
+    from ..services.meshfiles import file_axes
 
     return file_axes(getattr(args, "forward", None), getattr(args, "up", None))
 
