@@ -35,7 +35,8 @@ def _engine_id(engine):
     raise ValueError(f"unknown render engine {engine!r}; use one of {sorted(ENGINES)}")
 
 
-def configure_engine(scene, engine="WORKBENCH", samples=16, resolution=(480, 270)):
+def configure_engine(scene, engine="WORKBENCH", samples=16, resolution=(480, 270),
+                     transparent=False):
     """Set the engine, its quality and the output size of ``scene``.
 
     Parameters
@@ -47,12 +48,14 @@ def configure_engine(scene, engine="WORKBENCH", samples=16, resolution=(480, 270
         Cycles samples per pixel (denoising off: the OIDN build is slow on 2 cores).
     resolution : (int, int)
         Width and height in pixels.
+    transparent : bool
+        A transparent film (the world not drawn; alpha where nothing is).
     """
     r = scene.render
     r.engine = _engine_id(engine)
     r.resolution_x, r.resolution_y = int(resolution[0]), int(resolution[1])
     r.resolution_percentage = 100
-    r.film_transparent = False
+    r.film_transparent = bool(transparent)
     if r.engine == "CYCLES":
         scene.cycles.device = 'CPU'
         scene.cycles.samples = int(samples)
@@ -101,7 +104,7 @@ def _frame_range(scene, frame_start, frame_end):
 
 
 def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_end=None,
-                  prefix="frame_", **engine_options):
+                  prefix="frame_", transparent=False, **engine_options):
     """Render every frame of a range to ``out_dir/<prefix>####.png``.
 
     Parameters
@@ -114,6 +117,8 @@ def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_en
     frame_start, frame_end : int, optional
         Default: the scene's range.
     prefix : str
+    transparent : bool
+        RGBA PNGs of a transparent film; else RGB.
     **engine_options
         ``samples`` and ``resolution`` for :func:`configure_engine`.
 
@@ -126,9 +131,9 @@ def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_en
         raise InputError(f"scene '{scene.name}' has no camera to render from")
     start, end = _frame_range(scene, frame_start, frame_end)
     os.makedirs(out_dir, exist_ok=True)
-    configure_engine(scene, engine, **engine_options)
+    configure_engine(scene, engine, transparent=transparent, **engine_options)
     _use_image_output(scene.render.image_settings, 'PNG')
-    scene.render.image_settings.color_mode = 'RGB'
+    scene.render.image_settings.color_mode = 'RGBA' if transparent else 'RGB'
     kept = (scene.frame_start, scene.frame_end, scene.render.filepath)
     scene.frame_start, scene.frame_end = start, end
     scene.render.filepath = os.path.join(os.path.abspath(out_dir), prefix + "####")

@@ -7,15 +7,31 @@ are written as DIR/frame_####.png, the video as DIR/<blend name>.mp4 with
 Blender's own FFmpeg (H.264). Workbench is fast; Cycles renders on the CPU
 with --samples samples and no denoising.
 
+--view places a camera for this render (the file's camera, if any, lends its
+lens): front, side, back, top or three-quarter, in Blender's conventions (a
+model faces -Y: front looks along +Y, side from +X, top down with +Y up).
+--fill F makes the subject's silhouette, over every frame of the range,
+take share F of the frame's width or height, whichever binds (default 0.8);
+with --fill or --focus alone the file's camera keeps its direction. The
+subject is the rigged mesh object (else every mesh); --focus GROUP (or
+OBJECT:GROUP) frames one vertex group. --ground adds a floor with a shadow
+under the lowest point; --transparent writes RGBA frames. The file is not
+changed. Blender's own console lines (Saved:, Fra:, EGL warnings) are
+hidden unless --verbose; its errors are shown.
+
 examples:
   dmorph render cat.blend --out frames/
   dmorph render cat.blend --out shots --frames 1-24 --size 640x360 --video
   dmorph render cat.blend --out hq --engine CYCLES --samples 32 --frames 12-12
+  dmorph render cat.blend --out side --view side --fill 0.9 --ground
+  dmorph render cat.blend --out head --view three-quarter --focus head --transparent
 """
 
 import json
 import os
+import re
 import sys
+import tempfile
 import time
 
 from ..core.errors import InputError
@@ -38,8 +54,21 @@ def add_arguments(parser):
     parser.add_argument("--video", action="store_true", help="also write an MP4")
     parser.add_argument("--fps", type=int, default=None, help="video frame rate (default: the "
                                                                "file's)")
+    parser.add_argument("--view", choices=("front", "side", "back", "top", "three-quarter"),
+                        help="place a camera for this render (Blender's views: models face -Y)")
+    parser.add_argument("--fill", type=float, default=None, metavar="F",
+                        help="the subject's share of the frame, 0 < F <= 1 (default 0.8 with "
+                             "--view)")
+    parser.add_argument("--focus", metavar="GROUP", default=None,
+                        help="frame one vertex group (GROUP or OBJECT:GROUP) of the rigged mesh")
+    parser.add_argument("--ground", action="store_true",
+                        help="a ground plane with a shadow under the subject")
+    parser.add_argument("--transparent", action="store_true",
+                        help="transparent film: RGBA PNG frames")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
     parser.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+    parser.add_argument("--verbose", action="store_true",
+                        help="show Blender's own console lines while it renders")
 
 
 def needs_blender(args):
@@ -72,6 +101,63 @@ def parse_size(text):
     return width, height
 
 
+# Lines Blender writes while rendering that say nothing a user needs: the
+# EGL probe of a headless GPU context, per-frame progress and timings, the
+# files written (the report lists them), FFmpeg's frame appends. Blender 5.0
+# prefixes its log lines with a clock and a category ("00:02.5  render  | ").
+_LOG_PREFIX = re.compile(r"^\s*\d+:\d+\.\d+\s+[\w.]+\s+\|\s?")
+_NOISE = re.compile(r"^(EGL Error|Fra:\s*\d|Saved: |Time: \d|Append frame \d|Output file: |"
+                    r"Info: (Saved|Rendering)|Read blend: |Render: |Warning: Unable to open a "
+                    r"display|WARNING CUEW initialization|Remaining:|Finished$)")
+
+
+def is_noise(line):
+    """Whether ``line`` (one line Blender wrote) is render chatter to hide."""
+    text = _LOG_PREFIX.sub("", line.strip())
+    return not text or bool(_NOISE.match(text))
+
+
+class quiet_blender:
+    """Collect what is written to file descriptors 1 and 2 (Blender writes
+    from C, past ``sys.stdout``) while the block runs, then write it to
+    stderr: every line with ``verbose``, else only those :func:`is_noise`
+    does not hide; also when the block fails, so errors are still seen.
+
+    ``stream`` is a Python file on the real stderr for the block's own
+    messages (the progress line), which are not collected.
+    """
+
+    def __init__(self, verbose=False):
+        self.verbose = verbose
+
+    def __enter__(self):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        self._saved = os.dup(2), os.dup(1)
+        self.stream = os.fdopen(os.dup(self._saved[0]), "w", buffering=1)
+        self._log = tempfile.TemporaryFile(prefix="dmorph-render-")
+        os.dup2(self._log.fileno(), 1)
+        os.dup2(self._log.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(self._saved[0], 2)
+        os.dup2(self._saved[1], 1)
+        for fd in self._saved:
+            os.close(fd)
+        self.stream.close()
+        self._log.seek(0)
+        lines = self._log.read().decode("utf-8", "replace").splitlines()
+        self._log.close()
+        shown = [line for line in lines if self.verbose or not is_noise(line)]
+        if shown:
+            sys.stderr.write("\n".join(shown) + "\n")
+            sys.stderr.flush()
+        return False
+
+
 def run(args):
     with stdout_to_stderr():
         report = render_blend(args)
@@ -94,26 +180,38 @@ def render_blend(args):
     start_time = time.perf_counter()
     frame_start, frame_end = parse_frames(args.frames)
     size = parse_size(args.size) if args.size else None
+    def name(field):
+        return "--" + field
+
     options = render.RenderOptions(engine=args.engine, samples=args.samples, video=args.video,
                                    frame_start=frame_start, frame_end=frame_end, size=size,
-                                   fps=args.fps).check(lambda field: "--" + field)
+                                   fps=args.fps, view=args.view, fill=args.fill,
+                                   focus=args.focus, ground=args.ground,
+                                   transparent=args.transparent).check(name)
     out = os.path.abspath(args.out)
     if os.path.exists(out) and not os.path.isdir(out):
         raise InputError(f"--out {args.out}: is a file, not a folder")
-    blendfile.open_blend(args.blend)
-    scene = blendfile.pick_scene(args.blend, args.scene)
-    if scene.camera is None:
-        raise InputError(f"{args.blend}: scene '{scene.name}' has no camera to render from "
-                         "(build it with 'dmorph rig ... --camera')")
-    first = scene.frame_start if frame_start is None else frame_start
-    last = scene.frame_end if frame_end is None else frame_end
-    if last < first:
-        raise InputError(f"{args.blend}: frame range {first}..{last} is empty")
-    r = scene.render
-    size = size or (r.resolution_x * r.resolution_percentage // 100,
-                    r.resolution_y * r.resolution_percentage // 100)
-    progress = Progress("render", last - first + 1 + bool(args.video), quiet=args.quiet)
-    frames, video = render.render_animation(scene, out, options, progress=progress.step)
+    with quiet_blender(args.verbose) as console:
+        blendfile.open_blend(args.blend)
+        scene = blendfile.pick_scene(args.blend, args.scene)
+        if scene.camera is None and args.view is None:
+            raise InputError(f"{args.blend}: scene '{scene.name}' has no camera to render from "
+                             "(give --view to place one, or build the file with 'dmorph rig "
+                             "... --camera')")
+        first = scene.frame_start if frame_start is None else frame_start
+        last = scene.frame_end if frame_end is None else frame_end
+        if last < first:
+            raise InputError(f"{args.blend}: frame range {first}..{last} is empty")
+        r = scene.render
+        size = size or (r.resolution_x * r.resolution_percentage // 100,
+                        r.resolution_y * r.resolution_percentage // 100)
+        progress = Progress("render", last - first + 1 + bool(args.video), quiet=args.quiet,
+                            stream=console.stream)
+        try:
+            frames, video = render.render_animation(scene, out, options, progress=progress.step,
+                                                    name=name)
+        except InputError as error:
+            raise InputError(f"{args.blend}: {error}") from None
     return {"blend": args.blend, "scene": scene.name, "engine": args.engine,
             "frames": frames, "video": video, "size": list(size), "range": [first, last],
-            "seconds": round(time.perf_counter() - start_time, 3)}
+            "view": args.view, "seconds": round(time.perf_counter() - start_time, 3)}
