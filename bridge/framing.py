@@ -13,7 +13,7 @@ from mathutils import Matrix
 from ..core import framing
 from .mesh import new_mesh_object
 
-__all__ = ["camera_tangents", "subject_points", "add_camera", "fit_clipping", "add_ground"]
+__all__ = ["camera_tangents", "subject_points", "add_camera", "add_ground"]
 
 
 def camera_tangents(scene, camera_data):
@@ -76,33 +76,45 @@ def subject_points(scene, objects, frames, masks=None):
     return framing.hull_points(P)
 
 
-def add_camera(scene, location, rotation, like=None, name="Camera"):
-    """A perspective camera at ``location`` (3,) turned by ``rotation`` (3, 3),
-    made the scene's camera.
+def add_camera(scene, P, rotation, fill=0.8, like=None, lens=None, name="Camera",
+               what="the subject"):
+    """A perspective camera turned by ``rotation`` (3, 3) and placed so the
+    points P (k, 3) fill share ``fill`` of its frame
+    (:func:`core.framing.place_camera`); made the scene's camera.
 
-    ``like`` (a camera data-block) lends its lens, sensor and clipping; shift
-    is zero, as :func:`core.framing.frame_tangents` assumes. The new camera has
-    no parent or constraints that would move it.
+    ``like`` (a camera data-block) lends its lens, sensor and clipping, else
+    ``lens`` (mm) or Blender's default; shift is zero, as
+    :func:`core.framing.frame_tangents` assumes. The clip distances are
+    widened to hold P. The new camera has no parent or constraints that
+    would move it.
+
+    Raises
+    ------
+    core.framing.FramingError
+        P cannot be framed (``what`` names it).
     """
+    P = framing.hull_points(P)
     data = like.copy() if like is not None else bpy.data.cameras.new(name)
     data.type = 'PERSP'
     data.shift_x = data.shift_y = 0.0
+    if lens is not None:
+        data.lens = lens
+    try:
+        location = framing.place_camera(P, rotation, *camera_tangents(scene, data), fill,
+                                        what=what)
+    except framing.FramingError:
+        bpy.data.cameras.remove(data)
+        raise
     cam = bpy.data.objects.new(name, data)
     scene.collection.objects.link(cam)
     M = np.eye(4)
     M[:3, :3], M[:3, 3] = rotation, location
     cam.matrix_world = Matrix(M.tolist())
-    scene.camera = cam
-    return cam
-
-
-def fit_clipping(camera, P):
-    """Clip distances of ``camera`` widened to hold the points P (k, 3)."""
-    M = np.array(camera.matrix_world, dtype=np.float64)
-    depth = -(P - M[:3, 3]) @ M[:3, 2]
-    data = camera.data
+    depth = -(P - location) @ np.asarray(rotation)[:, 2]
     data.clip_start = min(data.clip_start, 0.5 * float(depth.min()))
     data.clip_end = max(data.clip_end, 2.0 * float(depth.max()))
+    scene.camera = cam
+    return cam
 
 
 def add_ground(scene, P, shadow_catcher=False, name="Ground"):

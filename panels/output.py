@@ -20,6 +20,13 @@ class VIEW3D_PT_dmorph_output(TemplateSubPanel, bpy.types.Panel):
         op = col.operator("dmorph.render_animation", text="Render Animation (Cycles CPU)",
                           icon='RENDER_ANIMATION')
         op.engine = 'CYCLES'
+        # The framed views with their defaults; F9 (Adjust Last Operation) sets
+        # fill, focus, ground and transparency.
+        row = layout.row(align=True)
+        for view, label in (('front', "Front"), ('side', "Side"), ('top', "Top"),
+                            ('three-quarter', "3/4")):
+            op = row.operator("dmorph.render_animation", text=label)
+            op.engine, op.view = 'WORKBENCH', view
         layout.label(text="Several non-linear sliders at once:")
         row = layout.row(align=True)
         row.operator("dmorph.bake_point_cache", icon='FILE_CACHE')

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import bpy
 import numpy as np
-from mathutils import Matrix
 
 from ..bridge import framing as framing_io
 from ..bridge import render, scene_state, vertex_groups
@@ -217,16 +216,11 @@ def _frame_subject(scene, options, frames, name):
     except ValueError as error:
         raise RenderError(f"{name('focus')}: {error}") from None
     fill = DEFAULT_FILL if options.fill is None else options.fill
-    cam = framing_io.add_camera(scene, np.zeros(3), rotation, like=like, name="dmorph camera")
-    tan_x, tan_y = framing_io.camera_tangents(scene, cam.data)
     try:
-        location = framing.place_camera(P, rotation, tan_x, tan_y, fill, what=what)
+        framing_io.add_camera(scene, P, rotation, fill, like=like, name="dmorph camera",
+                              what=what)
     except framing.FramingError as error:
         raise RenderError(str(error)) from None
-    M = np.array(cam.matrix_world, dtype=np.float64)
-    M[:3, 3] = location
-    cam.matrix_world = Matrix(M.tolist())
-    framing_io.fit_clipping(cam, P)
     if options.ground:
         whole = P if masks is None else framing_io.subject_points(scene, objects, frames)
         framing_io.add_ground(scene, whole, shadow_catcher=options.transparent)

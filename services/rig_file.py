@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import bpy
 import numpy as np
-from mathutils import Vector
 
+from ..bridge import framing as framing_io
 from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
-from ..core import atomic
+from ..core import atomic, framing
 from ..core.checks import require_finite
 from ..core.errors import InputError
 from ..properties.template import LIMIT
@@ -446,25 +446,10 @@ def build_blend(rig_inputs, out, spec_path=None, camera=False, light=False, bake
             "seconds": round(result.seconds, 4)}
 
 
-def add_camera(scene, P, direction=(0.5, -1.0, 0.25), lens=40.0):
-    """A camera looking along ``-direction`` at the points P (k, 3), far enough
-    back that their bounding sphere fits the narrower side of the frame."""
-    lo, hi = P.min(axis=0), P.max(axis=0)
-    centre, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
-    data = bpy.data.cameras.new("Camera")
-    data.lens = lens
-    cam = bpy.data.objects.new("Camera", data)
-    scene.collection.objects.link(cam)
-    d = Vector(direction).normalized()
-    r = scene.render
-    aspect = min(1.0, r.resolution_y / r.resolution_x)
-    half = 0.5 * 36.0 / lens * aspect  # tan of half the narrower field of view
-    distance = radius / np.sin(np.arctan(half)) * 1.05
-    cam.location = Vector(centre) + d * distance
-    cam.rotation_euler = (-d).to_track_quat('-Z', 'Y').to_euler()
-    data.clip_end = max(100.0, 4.0 * distance)
-    scene.camera = cam
-    return cam
+def add_camera(scene, P, direction=(0.5, -1.0, 0.25), lens=40.0, fill=0.8):
+    """A camera looking along ``-direction`` at the points P (k, 3), placed so
+    their silhouette takes share ``fill`` of the frame (:mod:`core.framing`)."""
+    return framing_io.add_camera(scene, P, framing.view_rotation(direction), fill, lens=lens)
 
 
 def add_light(scene):

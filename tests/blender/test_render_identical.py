@@ -126,9 +126,10 @@ def test_render_operator_cycles_cpu_and_errors(ext, tmp_path):
     with pytest.raises(RuntimeError, match="not saved yet"):
         rig_file.add_camera(scene, np.array(ob.bound_box))
         bpy.ops.dmorph.render_animation(directory="//render/", video=False)
+    engine = scene.render.engine
     assert bpy.ops.dmorph.render_animation(directory=str(tmp_path / "c"), engine='CYCLES',
                                            samples=1, video=False) == {'FINISHED'}
-    assert scene.render.engine == 'CYCLES' and scene.cycles.device == 'CPU'
+    assert scene.render.engine == engine          # the scene's own engine given back
     assert os.listdir(tmp_path / "c") == ["frame_0005.png"]
     assert _pixels(tmp_path / "c" / "frame_0005.png").shape[:2] == (24, 32)
 
