@@ -11,7 +11,7 @@ import bpy
 from mathutils import Matrix
 
 from ..core import framing
-from .mesh import new_mesh_object
+from .mesh import evaluated_vertices, matrix_world, new_mesh_object
 
 __all__ = ["camera_tangents", "subject_points", "add_camera", "add_ground"]
 
@@ -26,16 +26,11 @@ def camera_tangents(scene, camera_data):
                                   (r.pixel_aspect_x, r.pixel_aspect_y))
 
 
-def _world_vertices(ob, depsgraph):
-    evaluated = ob.evaluated_get(depsgraph)
-    me = evaluated.to_mesh()
-    try:
-        co = np.empty(3 * len(me.vertices), dtype=np.float32)
-        me.vertices.foreach_get("co", co)
-    finally:
-        evaluated.to_mesh_clear()
-    M = np.array(evaluated.matrix_world, dtype=np.float64)
-    return co.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+def _world_vertices(ob):
+    """Evaluated vertices of ``ob`` in world space, at the scene's current frame."""
+    V = evaluated_vertices(ob)
+    M = matrix_world(ob)   # written back by the evaluation just run
+    return V @ M[:3, :3].T + M[:3, 3]
 
 
 def subject_points(scene, objects, frames, masks=None):
@@ -61,9 +56,8 @@ def subject_points(scene, objects, frames, masks=None):
     kept = []
     for frame in frames:
         scene.frame_set(int(frame))
-        depsgraph = bpy.context.evaluated_depsgraph_get()
         for ob in objects:
-            P = _world_vertices(ob, depsgraph)
+            P = _world_vertices(ob)
             mask = None if masks is None else masks.get(ob.name)
             if mask is not None:
                 if len(mask) != len(P):

@@ -236,3 +236,21 @@ def test_noise_filter_keeps_errors(ext):
                  "00:01.0  render | ERROR Unable to allocate",
                  "Traceback (most recent call last):"):
         assert not is_noise(line), line
+
+
+def test_subject_points_hold_every_frame_of_a_moving_object(ext):
+    """An object keyframed to travel: the union over the range, in world space,
+    reaches both ends of the path (each frame's hull, not the first frame's)."""
+    prims = ext.core.primitives
+    V, Q = prims.creature_quads(prims.CAT, resolution=1)
+    ob = ext.bridge.mesh.new_mesh_object("Cat", V, Q)
+    scene = bpy.context.scene
+    ob.location = (-5.0, 0.0, 0.0)
+    ob.keyframe_insert("location", frame=1)
+    ob.location = (5.0, 0.0, 1.0)
+    ob.keyframe_insert("location", frame=3)
+    P = ext.bridge.framing.subject_points(scene, [ob], [1, 2, 3])
+    assert P[:, 0].min() == pytest.approx(V[:, 0].min() - 5.0, abs=1e-5)
+    assert P[:, 0].max() == pytest.approx(V[:, 0].max() + 5.0, abs=1e-5)
+    assert P[:, 2].max() == pytest.approx(V[:, 2].max() + 1.0, abs=1e-5)
+    assert len(P) < 3 * len(V)                           # hull vertices only
