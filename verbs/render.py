@@ -106,9 +106,10 @@ def parse_size(text):
 # files written (the report lists them), FFmpeg's frame appends. Blender 5.0
 # prefixes its log lines with a clock and a category ("00:02.5  render  | ").
 _LOG_PREFIX = re.compile(r"^\s*\d+:\d+\.\d+\s+[\w.]+\s+\|\s?")
-_NOISE = re.compile(r"^(EGL Error|Fra:\s*\d|Saved: |Time: \d|Append frame \d|Output file: |"
-                    r"Info: (Saved|Rendering)|Read blend: |Render: |Warning: Unable to open a "
-                    r"display|WARNING CUEW initialization|Remaining:|Finished$)")
+_NOISE = re.compile(r"^(EGL Error|Fra:\s*\d|Saved: |Time: \d|(Video a|A)ppend frame \d|"
+                    r"Output file: |Info: Saved|Read blend: |"
+                    r"Warning: Unable to open a display|WARNING CUEW initialization|"
+                    r"Remaining:|Finished$)")
 
 
 def is_noise(line):

@@ -230,7 +230,8 @@ def test_noise_filter_keeps_errors(ext):
                  "00:02.500  render           | Saved: '/tmp/f_0001.png'",
                  "Saved: '/tmp/f_0001.png'", "Time: 00:01.89 (Saving: 00:00.09)", "",
                  "Fra:1 Mem:12.00M (Peak 12.00M) | Time:00:00.01 | Rendering 1 / 1 samples",
-                 "00:01.207  cycles           | WARNING CUEW initialization failed: x"):
+                 "00:01.207  cycles           | WARNING CUEW initialization failed: x",
+                 "00:01.430  render           | Video append frame 1"):
         assert is_noise(line), line
     for line in ("Error: Cannot write to '/read-only/f.png'",
                  "00:01.0  render | ERROR Unable to allocate",
