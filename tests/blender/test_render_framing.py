@@ -255,3 +255,26 @@ def test_subject_points_hold_every_frame_of_a_moving_object(ext):
     assert P[:, 0].max() == pytest.approx(V[:, 0].max() + 5.0, abs=1e-5)
     assert P[:, 2].max() == pytest.approx(V[:, 2].max() + 1.0, abs=1e-5)
     assert len(P) < 3 * len(V)                           # hull vertices only
+
+
+def test_fill_alone_keeps_the_scene_cameras_direction(ext, tmp_path):
+    """No view: the scene camera's direction, moved for the share, and put back."""
+    from mathutils import Vector
+
+    _rigged_dog(ext)
+    scene = bpy.context.scene
+    cam = bpy.data.objects.new("Mine", bpy.data.cameras.new("Mine"))
+    scene.collection.objects.link(cam)
+    direction = Vector((1.0, -0.2, 0.1)).normalized()           # mostly from the side
+    cam.location = 30.0 * direction                             # far: the dog is small
+    cam.rotation_euler = (-direction).to_track_quat('-Z', 'Y').to_euler()
+    scene.camera = cam
+    render = ext.services.render
+    far, _ = render.render_animation(scene, str(tmp_path / "far"), render.RenderOptions(
+        video=False, transparent=True))
+    assert max(_silhouette_shares(str(tmp_path / "far"))) < 0.3
+    framed, _ = render.render_animation(scene, str(tmp_path / "framed"), render.RenderOptions(
+        video=False, transparent=True, fill=0.6))
+    sx, sy = _silhouette_shares(str(tmp_path / "framed"))
+    assert max(sx, sy) == pytest.approx(0.6, abs=0.03) and sx > sy    # still its flank
+    assert scene.camera == cam and tuple(cam.location) == pytest.approx(tuple(30 * direction))
