@@ -10,8 +10,9 @@ any Python without Blender.
 import atexit
 import sys
 
-# Registration order: the settings before the operators and panels that use them.
-_MODULE_NAMES = ("properties", "operators", "panels", "handlers", "commands")
+# Registration order: the settings before the operators and panels that use them,
+# the menus (appended to Blender's own) after the operators they list.
+_MODULE_NAMES = ("properties", "operators", "panels", "panels.menus", "handlers", "commands")
 _registered = []
 
 
