@@ -42,7 +42,8 @@ class DMORPH_OT_analysis_export(_AnalysisOperator, bpy.types.Operator):
     bl_options = {'REGISTER'}
     status_owner = None
 
-    directory: StringProperty(name="Folder", subtype='DIR_PATH')
+    directory: StringProperty(name="Folder", subtype='DIR_PATH',
+                              description="Folder the CSV tables and PNG charts are written to")
 
     @classmethod
     def poll(cls, context):

@@ -20,8 +20,10 @@ class DMORPH_OT_bake_point_cache(SliderOperator, bpy.types.Operator):
                              description="The .pc2 to write (default: //<object>.pc2)")
     use_scene_range: BoolProperty(name="Scene Range", default=True,
                                   description="Bake the scene's frame range")
-    frame_start: IntProperty(name="Start", default=1)
-    frame_end: IntProperty(name="End", default=250)
+    frame_start: IntProperty(name="Start", default=1,
+                             description="First frame baked when Scene Range is off")
+    frame_end: IntProperty(name="End", default=250,
+                           description="Last frame baked when Scene Range is off")
 
     def run(self, context):
         from ..services import bake

@@ -40,6 +40,15 @@ class DmorphOperator:
     bl_options = {'REGISTER', 'UNDO'}
     status_owner = None
 
+    def __init_subclass__(cls, **kwargs):
+        # Blender's tooltip is the class docstring as written: its line breaks
+        # and indentation would show. One clean line instead, for each operator
+        # (not the mixins) that gives no bl_description of its own.
+        super().__init_subclass__(**kwargs)
+        doc = vars(cls).get("__doc__")
+        if doc and issubclass(cls, bpy.types.Operator) and "bl_description" not in vars(cls):
+            cls.bl_description = " ".join(doc.split())
+
     def execute(self, context):
         return self.guarded(context, self.run, context)
 

@@ -62,7 +62,8 @@ class DMORPH_OT_marker_rename(_PairOperator, bpy.types.Operator):
 
     name: StringProperty(name="Marker", options={'SKIP_SAVE'},
                          description="Marker to rename (empty: the template's active marker)")
-    new_name: StringProperty(name="New Name", options={'SKIP_SAVE'})
+    new_name: StringProperty(name="New Name", options={'SKIP_SAVE'},
+                             description="New marker name (without the marker. prefix)")
 
     def invoke(self, context, event):
         from ..services import markers
@@ -130,7 +131,8 @@ class DMORPH_OT_markers_export(_PairOperator, bpy.types.Operator):
     bl_label = "Export Marker Pairs"
     bl_options = {'REGISTER'}
 
-    filepath: StringProperty(subtype='FILE_PATH', options={'SKIP_SAVE'})
+    filepath: StringProperty(subtype='FILE_PATH', options={'SKIP_SAVE'},
+                             description="Text file the marker pairs are written to")
     filter_glob: StringProperty(default="*.txt;*.cons;*.corr", options={'HIDDEN'})
 
     def invoke(self, context, event):
@@ -158,7 +160,8 @@ class DMORPH_OT_markers_import(_PairOperator, bpy.types.Operator):
     bl_idname = "dmorph.markers_import"
     bl_label = "Import Marker Pairs"
 
-    filepath: StringProperty(subtype='FILE_PATH', options={'SKIP_SAVE'})
+    filepath: StringProperty(subtype='FILE_PATH', options={'SKIP_SAVE'},
+                             description="Text file of marker pairs to read")
     filter_glob: StringProperty(default="*.txt;*.cons;*.corr;*.yml;*.yaml", options={'HIDDEN'})
     replace: BoolProperty(name="Replace", default=False,
                           description="Remove the objects' marker groups first")

@@ -21,14 +21,16 @@ class DMORPH_OT_group_from_selection(TemplateOperator, bpy.types.Operator):
         name="Kind",
         items=[('PART', "Part", "A rigid part: part.<name>"),
                ('BLEND', "Conjunction", "Where two parts fade into each other: blend.<name>")],
-        default='PART')
+        default='PART',
+        description="Make a rigid part (part.<name>) or a conjunction (blend.<name>)")
     name: StringProperty(name="Name", default="",
                          description="Part or conjunction name (the panel's Name when empty)")
     action: EnumProperty(
         name="Action",
         items=[('ASSIGN', "Assign", "Selected vertices get weight 1"),
                ('REMOVE', "Remove", "Selected vertices leave the group")],
-        default='ASSIGN')
+        default='ASSIGN',
+        description="Add the selected vertices to the group or take them out")
 
     def run(self, context):
         from ..services import parts

@@ -28,7 +28,8 @@ class DMORPH_OT_render_animation(DmorphOperator, bpy.types.Operator):
         name="Engine",
         items=[('WORKBENCH', "Workbench", "Fast solid shading"),
                ('CYCLES', "Cycles (CPU)", "Path tracing on the CPU, no denoising")],
-        default='WORKBENCH')
+        default='WORKBENCH',
+        description="Render engine: Workbench is fast, Cycles path traces on the CPU")
     samples: IntProperty(name="Samples", min=1, max=4096, default=16,
                          description="Cycles samples per pixel")
     frames: BoolProperty(name="PNG Frames", default=True, description="Write frame_####.png")

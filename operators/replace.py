@@ -90,7 +90,8 @@ class DMORPH_OT_bind_mesh(DmorphOperator, bpy.types.Operator):
 
     method: EnumProperty(name="Weights", default='AUTO',
                          items=[('AUTO', "Automatic", "Blender's bone heat, with a fallback"),
-                                ('DISTANCE', "Distance", "Nearest bone segments, blended")])
+                                ('DISTANCE', "Distance", "Nearest bone segments, blended")],
+                                description="How the bone weights are computed")
 
     @classmethod
     def poll(cls, context):

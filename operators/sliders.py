@@ -18,8 +18,11 @@ class DMORPH_OT_slider_add(TemplateOperator, bpy.types.Operator):
     bl_idname = "dmorph.slider_add"
     bl_label = "Add Slider"
 
-    name: StringProperty(name="Name", default="")
-    model_key: StringProperty(name="Shape Key", default="")
+    name: StringProperty(name="Name", default="",
+                         description="Name of the new slider (empty: a default name)")
+    model_key: StringProperty(name="Shape Key", default="",
+                              description="Shape key the slider morphs towards (empty: the "
+                                          "active shape key)")
 
     def run(self, context):
         from ..services import sliders

@@ -43,7 +43,8 @@ class DMORPH_PG_correspond(PropertyGroup):
                ('PAPER', "Paper", "The paper's weights (editable below): w_S = 1, w_M = 10 "
                                   "first, then w_C 1 to 50 in four steps with w_M = 1; "
                                   "90° cut-off, no reverse pull")],
-        default='DEFAULT', update=_schedule_changed)
+        default='DEFAULT', update=_schedule_changed,
+        description="Weights of the wrap: the measured defaults or the paper's, editable")
     iterations: IntProperty(
         name="Iterations", default=4, min=1, soft_max=10,
         description="ICP iterations per weight level (closest points found afresh each): "
@@ -88,10 +89,12 @@ class DMORPH_PG_correspond(PropertyGroup):
         items=[('TEMPLATE', "At Template", "Map the result back by the inverse of the markers' "
                                            "similarity: the key sits where the template is"),
                ('TARGET', "At Target", "Keep the result where the target is in the scene")],
-        default='TEMPLATE')
+        default='TEMPLATE',
+        description="Where the wrapped shape key is placed: at the template or at the target")
     live: BoolProperty(
         name="Live", default=False, update=_tag_for_live,
         description="Wrap again, from the last result, whenever the marker pairs change (a "
                     "marker added, moved or removed; Edit Mode left), and update the key: the "
                     "fit follows the markers while you place them. Needs the Target set")
-    status: StringProperty(name="Status")
+    status: StringProperty(name="Status",
+                           description="Outcome of the last Wrap onto Target")

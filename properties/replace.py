@@ -36,8 +36,10 @@ class DMORPH_PG_replace(PropertyGroup):
                            description="PNG the character over the photograph is written to")
     engine: EnumProperty(name="Engine", default='WORKBENCH',
                          items=[('WORKBENCH', "Workbench", "Fast preview shading"),
-                                ('CYCLES', "Cycles", "Path traced on the CPU")])
-    status: StringProperty(name="Status")
+                                ('CYCLES', "Cycles", "Path traced on the CPU")],
+                                description="Render engine of Replace in Image")
+    status: StringProperty(name="Status",
+                           description="Outcome of the last Replace in Image operation")
 
     @classmethod
     def register(cls):

@@ -170,7 +170,9 @@ class DMORPH_PG_merge_part(PropertyGroup):
         items=[('TEMPLATE', "Template", "The template's own shape (the Basis)"),
                ('SHAPE_KEY', "Shape Key", "A shape key of the template"),
                ('OBJECT', "Object", "Another mesh object with the same vertex count and order")],
-        default='SHAPE_KEY')
+        default='SHAPE_KEY',
+        description="Where this part's shape comes from: the template, one of its shape keys or "
+                    "another mesh")
     model_key: StringProperty(name="Shape Key", description="Shape key the part comes from")
     model_object: PointerProperty(
         name="Object", type=bpy.types.Object, poll=_poll_mesh_object,
@@ -180,7 +182,9 @@ class DMORPH_PG_merge_part(PropertyGroup):
 class DMORPH_PG_slider(PropertyGroup):
     """One ω-slider: a unified model blended into the template over a field."""
 
-    name: StringProperty(name="Name", default="Slider", update=_rename_slider)
+    name: StringProperty(name="Name", default="Slider", update=_rename_slider,
+                         description="Slider name: its value is the template's custom property "
+                                     "dm_<name>, its rig key dmorph:<name>")
     prop_name: StringProperty(
         name="Value Property", options={'HIDDEN'},
         description="Custom property of the template that holds this slider's value")
@@ -188,7 +192,8 @@ class DMORPH_PG_slider(PropertyGroup):
         name="Model",
         items=[('SHAPE_KEY', "Shape Key", "A shape key of the template"),
                ('OBJECT', "Object", "Another mesh object with the same vertex count and order")],
-        default='SHAPE_KEY')
+        default='SHAPE_KEY',
+        description="Whether the model is a shape key of the template or another mesh object")
     model_key: StringProperty(name="Shape Key", description="Shape key of the template used as model")
     model_object: PointerProperty(
         name="Object", type=bpy.types.Object, poll=_poll_model_object,
@@ -198,10 +203,13 @@ class DMORPH_PG_slider(PropertyGroup):
         items=[('WHOLE', "Whole Mesh", "The same ω everywhere"),
                ('PART', "Part", "ω painted as a vertex group (part.*) of the template"),
                ('AXIS', "Axis Ramp", "ω rising with height along an axis")],
-        default='WHOLE')
+        default='WHOLE',
+        description="Where on the mesh the slider acts: everywhere, a painted part, or a ramp "
+                    "along an axis")
     part: StringProperty(name="Part", description="Vertex group of the template, e.g. part.head")
     axis: EnumProperty(
-        name="Axis", items=[('X', "X", ""), ('Y', "Y", ""), ('Z', "Z", "")], default='Z')
+        name="Axis", items=[('X', "X", ""), ('Y', "Y", ""), ('Z', "Z", "")], default='Z',
+        description="Axis along which the ramp rises")
     ramp_low: FloatProperty(
         name="Ramp Start", min=0.0, max=1.0, default=0.0, subtype='FACTOR',
         description="Height (share of the extent along the axis) where ω starts to rise")
@@ -216,7 +224,9 @@ class DMORPH_PG_slider(PropertyGroup):
                ('MERGE', "Merge", "Each part from its chosen model, blended across the "
                                   "conjunctions (core.parts.merge); ω goes from the template "
                                   "to the merged creature")],
-        default='MORPH')
+        default='MORPH',
+        description="What the slider does: blend a model in, resize a part, or merge parts of "
+                    "several models")
     mode: EnumProperty(
         name="Mode",
         items=[('LINEAR', "Linear", "Eq. 2: one exact shape key (a turning part collapses "
@@ -226,7 +236,9 @@ class DMORPH_PG_slider(PropertyGroup):
                                          "as in-between keys"),
                ('TRIANGLE', "Per-Triangle", "Polar Q = RS per triangle, R slerped, S linear; "
                                             "needs no parts; sampled as in-between keys")],
-        default='LINEAR')
+        default='LINEAR',
+        description="How ω blends the deformation matrices: linearly, or rotations apart from "
+                    "shape")
     samples: IntProperty(
         name="Samples", min=2, max=64, default=8,
         description="Values of ω a non-linear slider is solved at, ends included; each "
@@ -234,14 +246,18 @@ class DMORPH_PG_slider(PropertyGroup):
     size_factor: FloatProperty(
         name="Size at 1", min=0.01, max=100.0, soft_min=0.1, soft_max=10.0, default=2.0,
         description="Scale of the part at ω = 1 (ω = -1 gives its inverse, 0 the template)")
-    merge_parts: CollectionProperty(type=DMORPH_PG_merge_part)
-    active_merge_part: IntProperty(name="Active Merge Part", default=0, min=0)
+    merge_parts: CollectionProperty(type=DMORPH_PG_merge_part,
+                                    description="Rows of a merge slider: each part and the model "
+                                                "it comes from")
+    active_merge_part: IntProperty(name="Active Merge Part", default=0, min=0,
+                                   description="Row selected in the merge parts list")
     merge_mode: EnumProperty(
         name="Merge Blend",
         items=[('LINEAR', "Linear", "Eq. 2: matrices blended linearly in the conjunctions"),
                ('POLAR', "Polar", "Rotations and stretches blended apart in the conjunctions "
                                   "(models whose parts differ in pose)")],
-        default='LINEAR')
+        default='LINEAR',
+        description="How the parts' deformations blend in the conjunctions")
     merge_stiffness: FloatProperty(
         name="Part Stiffness", min=0.01, soft_max=20.0, default=5.0,
         description="Weight of the parts' edges against the conjunction's in the solve: "
@@ -276,14 +292,17 @@ class DMORPH_PG_slider(PropertyGroup):
 class DMORPH_PG_template(PropertyGroup):
     """Deformation Morph settings of a template mesh object."""
 
-    sliders: CollectionProperty(type=DMORPH_PG_slider)
-    active_slider: IntProperty(name="Active Slider", default=0, min=0)
+    sliders: CollectionProperty(type=DMORPH_PG_slider,
+                                description="The template's ω-sliders, one rig shape key each")
+    active_slider: IntProperty(name="Active Slider", default=0, min=0,
+                               description="Slider selected in the sliders list")
     method: EnumProperty(
         name="Method",
         items=[('NORMAL', "Normal Frames", "Sumner's closed form: each model at ω = 1 is "
                                            "reproduced exactly"),
                ('SMOOTH', "Smooth", "Regularised least squares (eq. 1) with smoothness w_s")],
-        default='NORMAL')
+        default='NORMAL',
+        description="How a slider's morph is solved from the blended deformation matrices")
     w_s: FloatProperty(
         name="Smoothness", min=1e-6, default=1.0, soft_max=100.0,
         description="Weight w_s of the smoothness term of eq. 1")
@@ -297,4 +316,5 @@ class DMORPH_PG_template(PropertyGroup):
         name="Name", default="head",
         description="Name of the part or conjunction the selection buttons make "
                     "(part.<name> / blend.<name>)")
-    status: StringProperty(name="Status", default="")
+    status: StringProperty(name="Status", default="",
+                           description="Outcome of the last Build Rig, Bake or slider operation")

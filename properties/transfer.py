@@ -34,13 +34,16 @@ class DMORPH_PG_transfer(PropertyGroup):
                                         "proportions between the markers (closer to Sumner's "
                                         "own transfers)"),
                ('FAST', "Fast", "One iteration per level, no rigidity: 4-5 times less time")],
-        default='ACCURATE')
+        default='ACCURATE',
+        description="How carefully the source is wrapped onto the target before the keys are "
+                    "transferred")
     frame: EnumProperty(
         name="Frame",
         items=[('WORLD', "World", "Source and target stand in one frame (same up and forward)"),
                ('MARKERS', "Markers", "Turn the deformations by the markers' rotation, for "
                                       "meshes posed in different frames")],
-        default='WORLD')
+        default='WORLD',
+        description="The frame the source's deformations are applied in on the target")
     mirror: EnumProperty(
         name="Mirror Split",
         items=[('NONE', "None", "One key per source key"),
@@ -48,7 +51,8 @@ class DMORPH_PG_transfer(PropertyGroup):
                                   "plane normal to the axis, through its origin (+ side: .L)"),
                ('GROUP', "Vertex Group", "Each key becomes .L (the group's weight) and .R "
                                          "(the rest) halves")],
-        default='NONE')
+        default='NONE',
+        description="Split each transferred key into .L and .R halves")
     mirror_axis: EnumProperty(
         name="Axis", items=[('X', "X", ""), ('Y', "Y", ""), ('Z', "Z", "")], default='X',
         description="Normal of the splitting plane in the target's local frame")
@@ -64,4 +68,6 @@ class DMORPH_PG_transfer(PropertyGroup):
         options=set(BLEND_RELATIVE_PATH),
         description="PC2 file Transfer Animation writes (the scene's frame range, one sample a "
                     "frame), played by a Mesh Cache modifier on the target")
-    status: StringProperty(name="Status")
+    status: StringProperty(name="Status",
+                           description="Outcome of the last Transfer Shape Keys or Transfer "
+                                       "Animation")
