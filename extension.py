@@ -10,76 +10,16 @@ the registered package's ``cli.main`` (``cli.py``), the Blender tests reach
 every module through one fixture, the registered package with all its
 modules imported (:func:`import_all`), and the scripts do as the tests do.
 
-The bpy wheel from PyPI has no ``blender`` binary and no installed
-extensions, so :func:`enable_checkout` enables the checkout the way Blender
-does it from a local extensions repository: a repository folder holding a
-link named after the extension id, then ``addon_utils.enable``; the module
-is then ``bl_ext.dev.deformation_morph``. bpy is imported only inside it,
-after ``BLENDER_USER_RESOURCES`` is set, so a run stays off the user's own
-Blender configuration.
+A checkout (not installed, not registered) is enabled by the development
+helper :mod:`develop`, which is not shipped: it adds a repository to
+Blender's preferences and links the checkout into it.
 """
 
-import atexit
 import importlib
-import os
-import pathlib
-import shutil
-import sys
-import tempfile
 
-__all__ = ["EXTENSION_ID", "REPO_MODULE", "MODULE", "CHECKOUT", "enable_checkout",
-           "extension_module", "is_registered", "import_all"]
+__all__ = ["EXTENSION_ID", "extension_module", "is_registered", "import_all"]
 
 EXTENSION_ID = "deformation_morph"
-REPO_MODULE = "dev"
-MODULE = f"bl_ext.{REPO_MODULE}.{EXTENSION_ID}"
-# The folder holding blender_manifest.toml (this file is extension.py in it).
-CHECKOUT = pathlib.Path(__file__).resolve().parent
-
-
-def enable_checkout(prefix="dmorph-", cleanup=False):
-    """Enable the checkout as ``bl_ext.dev.deformation_morph`` in a throwaway
-    user folder, as Blender would from a local extensions repository.
-
-    Parameters
-    ----------
-    prefix : str
-        Start of the names of the temporary user and repository folders.
-    cleanup : bool
-        Remove both folders when the process exits.
-
-    Returns
-    -------
-    module
-        The enabled extension's top-level module. When it is already enabled
-        in this process, that module, and nothing is changed.
-
-    Raises
-    ------
-    RuntimeError
-        The extension could not be enabled.
-    """
-    if MODULE in sys.modules:
-        return sys.modules[MODULE]
-    # Must be set before bpy is imported: keeps the run off the user's config.
-    if "bpy" not in sys.modules:
-        user_dir = tempfile.mkdtemp(prefix=f"{prefix}user-")
-        os.environ["BLENDER_USER_RESOURCES"] = user_dir
-        if cleanup:
-            atexit.register(shutil.rmtree, user_dir, ignore_errors=True)
-    import bpy
-    import addon_utils
-
-    repo_dir = tempfile.mkdtemp(prefix=f"{prefix}repo-")
-    if cleanup:
-        atexit.register(shutil.rmtree, repo_dir, ignore_errors=True)
-    os.symlink(CHECKOUT, os.path.join(repo_dir, EXTENSION_ID))
-    bpy.context.preferences.extensions.repos.new(name=REPO_MODULE, module=REPO_MODULE,
-                                                 custom_directory=repo_dir)
-    addon_utils.enable(MODULE, default_set=True, handle_error=None)
-    if MODULE not in sys.modules:
-        raise RuntimeError(f"could not enable the extension {MODULE} from {CHECKOUT}")
-    return importlib.import_module(MODULE)
 
 
 def extension_module(package, prefix="dmorph-"):
@@ -90,19 +30,33 @@ def extension_module(package, prefix="dmorph-"):
     package : str
         The caller's ``__package__`` (e.g. ``deformation_morph`` in the venv,
         ``bl_ext.user_default.deformation_morph`` in Blender).
+    prefix : str
+        Start of the temporary folders when a checkout is enabled.
 
     Returns
     -------
     module
         The caller's own top-level package when it is a registered extension
         (inside Blender, where ``--command dmorph`` runs it), else the
-        checkout enabled by :func:`enable_checkout`.
+        checkout enabled by :func:`develop.enable_checkout`.
+
+    Raises
+    ------
+    RuntimeError
+        ``package`` is an installed extension that is not enabled.
     """
     if is_registered(package):
         import bpy
 
-        if hasattr(bpy.types.Object, "dmorph"):
-            return importlib.import_module(".".join(package.split(".")[:3]))
+        top = ".".join(package.split(".")[:3])
+        if not hasattr(bpy.types.Object, "dmorph"):
+            raise RuntimeError(f"the extension {top} is installed but not enabled: enable "
+                               "Deformation Morph in Preferences > Add-ons")
+        return importlib.import_module(top)
+    # Only a checkout gets here (an installed copy is always bl_ext.*), and
+    # only a checkout has the development helper.
+    from .develop import enable_checkout
+
     return enable_checkout(prefix=prefix, cleanup=True)
 
 

@@ -89,7 +89,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    from deformation_morph.extension import enable_checkout, import_all
+    from deformation_morph.develop import enable_checkout
+    from deformation_morph.extension import import_all
 
     ext = import_all(enable_checkout(prefix="dmorph-bench-", cleanup=True))
     print(f"vertex-group weights, {SIDE * SIDE:,} vertices (best of {args.repeats})")

@@ -72,7 +72,7 @@ def load_modules(use_blender):
     """The extension's modules: through Blender's loader when bpy is wanted
     (so the Blender rig can be timed), otherwise the plain package."""
     if use_blender:
-        from deformation_morph.extension import enable_checkout
+        from deformation_morph.develop import enable_checkout
 
         enable_checkout(prefix="dmorph-bench-", cleanup=True)
         root = MODULE

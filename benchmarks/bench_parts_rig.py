@@ -43,7 +43,8 @@ SCAPE = DATA / "scape"
 
 def enable_extension():
     """The checkout enabled in bpy, every module imported (``ext.services.rig``)."""
-    from deformation_morph.extension import enable_checkout, import_all
+    from deformation_morph.develop import enable_checkout
+    from deformation_morph.extension import import_all
 
     return import_all(enable_checkout(prefix="dmorph-bench-", cleanup=True))
 

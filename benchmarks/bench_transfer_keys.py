@@ -27,7 +27,8 @@ from bench_transfer import character_markers  # the made characters' markers, on
 
 def enable_extension():
     """The checkout enabled in bpy, every module imported (``ext.services.transfer_scene``)."""
-    from deformation_morph.extension import enable_checkout, import_all
+    from deformation_morph.develop import enable_checkout
+    from deformation_morph.extension import import_all
 
     return import_all(enable_checkout(prefix="dmorph-bench-", cleanup=True))
 

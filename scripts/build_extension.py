@@ -81,8 +81,12 @@ FORBIDDEN_PREFIXES = (
     "tests/", "benchmarks/", "scripts/", "docs/", "requirements/", ".venv", "dist/",
     "out/", ".git", ".pytest_cache/", ".ci/",
 )
-FORBIDDEN_NAMES = ("Makefile", "dmorph", "pytest.ini", "WORKING-TOGETHER.md", ".gitignore")
-REQUIRED_FILES = ("__init__.py", MANIFEST, "cli.py", "commands.py", "core/__init__.py")
+# develop.py enables a checkout (a repository in the preferences, a link to it):
+# development only, and nothing shipped needs it.
+FORBIDDEN_NAMES = ("Makefile", "dmorph", "pytest.ini", "WORKING-TOGETHER.md", ".gitignore",
+                   "develop.py")
+# The GPL asks for its text to go with every copy.
+REQUIRED_FILES = ("__init__.py", MANIFEST, "LICENSE", "cli.py", "commands.py", "core/__init__.py")
 # Everything else in a zip must be one of these: the exclude list is a deny
 # list, so a new stray folder (benchmark output, a test mesh) would otherwise
 # ship without anyone noticing.
@@ -109,8 +113,14 @@ def find_blender_ext():
     """
     if os.environ.get("BLENDER_EXT_CLI"):
         return os.environ["BLENDER_EXT_CLI"]
+    # Where this interpreter imports bpy from, too: a venv may see another's
+    # site-packages through a .pth (site.addsitedir), which the rest do not list.
+    spec = importlib.util.find_spec("bpy")
+    bpy_root = ([os.path.dirname(os.path.dirname(spec.origin))]
+                if spec is not None and spec.origin else [])
     roots = list(dict.fromkeys(
-        [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"], *site.getsitepackages()]))
+        [sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"], *site.getsitepackages(),
+         *bpy_root]))
     found = []
     for root in roots:
         found += glob.glob(os.path.join(root, "bpy", "*", "scripts", "addons_core", "bl_pkg", "cli",

@@ -62,7 +62,8 @@ def enable_extension():
     user folder, as Blender would from a local extensions repository, with
     every module imported (``ext.services.sliders``, ...); the one already
     enabled when there is one (the tests)."""
-    from deformation_morph.extension import enable_checkout, import_all
+    from deformation_morph.develop import enable_checkout
+    from deformation_morph.extension import import_all
 
     try:
         return import_all(enable_checkout(prefix="dmorph-demo-"))

@@ -19,7 +19,8 @@ os.environ.setdefault("BLENDER_USER_RESOURCES", _user_dir)
 
 import bpy  # noqa: E402
 
-from deformation_morph.extension import enable_checkout, import_all  # noqa: E402
+from deformation_morph.develop import enable_checkout  # noqa: E402
+from deformation_morph.extension import import_all  # noqa: E402
 
 
 @pytest.fixture(scope="session")

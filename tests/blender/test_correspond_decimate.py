@@ -40,7 +40,8 @@ import numpy as np
 import pytest
 
 from dmtest import shared_data
-from deformation_morph.extension import enable_checkout, import_all
+from deformation_morph.develop import enable_checkout
+from deformation_morph.extension import import_all
 
 def registered():
     """The registered extension, every module imported (the ``ext`` fixture,

@@ -24,7 +24,8 @@ ALLOWED = {
     "cli": {"core", "extension", "verbs"},
     "commands": {"cli"},
     "handlers": {"services"},
-    "extension": set(),
+    "extension": {"develop"},
+    "develop": set(),
     "__init__": set(),
 }
 FRONT_DOORS = ("operators", "panels", "verbs", "commands", "handlers")
@@ -119,6 +120,8 @@ def test_front_doors_import_their_services_where_they_run():
 LATE_IMPORTS = {
     # A file.blend:Object argument is the one way a mesh-file verb reaches Blender.
     ("services.meshfiles", "bridge.mesh"),
+    # Only a checkout is enabled by the development helper, which is not shipped.
+    ("extension", "develop"),
 }
 
 

@@ -164,6 +164,22 @@ def command(tmp):
                                                                           atol=1e-5))}
 
 
+def shipped():
+    """What the user sees of the installed copy: its menus, its LICENSE, and
+    no development helper (develop.py is not shipped, and nothing needs it)."""
+    import bpy
+
+    ext = installed()
+    draws = bpy.types.VIEW3D_MT_object._dyn_ui_initialize()
+    return {
+        "object_menu": any(getattr(f, "__module__", "").startswith(MODULE + ".") for f in draws),
+        "submenu": hasattr(bpy.types, "DMORPH_MT_object"),
+        "license": os.path.isfile(os.path.join(os.path.dirname(ext.__file__), "LICENSE")),
+        "develop_file": os.path.exists(os.path.join(os.path.dirname(ext.__file__), "develop.py")),
+        "develop_loaded": sorted(m for m in sys.modules if m.endswith(".develop")),
+    }
+
+
 def main():
     zip_path, report_path = sys.argv[1], sys.argv[2]
     report = {"python": sys.version.split()[0], "executable": sys.executable,
@@ -176,6 +192,7 @@ def main():
     step(report, "correspondence", correspondence)
     with tempfile.TemporaryDirectory() as tmp:
         step(report, "command", lambda: command(tmp))
+    step(report, "shipped", shipped)
     report["seconds_total"] = round(time.perf_counter() - t0, 3)
     with open(report_path, "w", encoding="utf-8") as fh:
         json.dump(report, fh, indent=2, default=str)

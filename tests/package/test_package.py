@@ -14,6 +14,7 @@ import importlib.util
 import json
 import os
 import pathlib
+import re
 import subprocess
 import sys
 import time
@@ -160,6 +161,35 @@ def test_offline_build_without_wheels_fails_loudly(be, tmp_path):
         be.build([PLATFORM], out=tmp_path / "dist", offline=True, repo=str(tmp_path))
 
 
+def test_manifest_validates_and_names_licence_and_contact(be):
+    """Blender's own validator accepts the source manifest; it gives the
+    licence the SPDX headers give and a maintainer with a contact."""
+    cli = be.find_blender_ext()
+    tags = be.find_valid_tags(cli)
+    out = be.run_cli(cli, "validate", *([f"--valid-tags={tags}"] if tags else []), str(REPO))
+    assert "Success" in out, out
+    manifest = be.read_manifest()
+    assert manifest["license"] == ["SPDX:GPL-3.0-or-later"]
+    assert re.fullmatch(r"Deformation Morph developers <\S+>", manifest["maintainer"]), manifest
+    header = "# SPDX-License-Identifier: GPL-3.0-or-later"
+    for sub in ("", "core", "bridge", "properties", "services", "operators", "panels", "verbs"):
+        for py in (REPO / sub).glob("*.py"):
+            assert py.read_text(encoding="utf-8").startswith(header), py
+
+
+def test_license_is_the_gpl_3_text():
+    """LICENSE is the GPL v3 as the FSF publishes it (copied from Debian's
+    /usr/share/common-licenses/GPL-3, not retyped)."""
+    text = (REPO / "LICENSE").read_text(encoding="utf-8")
+    lines = text.splitlines()
+    assert lines[0].strip() == "GNU GENERAL PUBLIC LICENSE"
+    assert lines[1].strip() == "Version 3, 29 June 2007"
+    assert "END OF TERMS AND CONDITIONS" in text
+    assert len(lines) == 674 and lines[-1].strip() == "<https://www.gnu.org/licenses/why-not-lgpl.html>."
+    for section in range(18):
+        assert re.search(rf"^  {section}\. ", text, re.M), section
+
+
 # ---------------------------------------------------------------------------
 # The linux zip
 
@@ -205,6 +235,10 @@ def test_zip_holds_the_add_on_and_only_its_wheels(linux_zips):
     assert not tops & {"tests", "benchmarks", "scripts", "docs", "requirements", "dist", "out", "Makefile",
                        "dmorph", "pytest.ini", ".venv", ".git", ".gitignore", "WORKING-TOGETHER.md"}
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+    # The licence goes with every copy; the development helper stays home.
+    with zipfile.ZipFile(path) as zf:
+        assert zf.read("LICENSE") == (REPO / "LICENSE").read_bytes()
+    assert "develop.py" not in names and (REPO / "develop.py").exists()
     wheels = sorted(n.split("/", 1)[1] for n in names if n.startswith("wheels/"))
     assert wheels == sorted(summary["zips"][path.name]["wheels"])
     assert all("manylinux" in w for w in wheels)
@@ -245,11 +279,12 @@ def test_zip_check_rejects_stray_and_development_files(be, linux_zip, tmp_path):
         dst.writestr("core/cache.npy", b"\0")
         dst.writestr("bench_out/fig.png", b"\0")
         dst.writestr("tests/test_x.py", "")
+        dst.writestr("develop.py", "")
     with pytest.raises(be.BuildError) as err:
         be.check_zip(str(bad), PLATFORM, entry["wheels"], vmin, vmax or None)
     message = str(err.value)
     for name in ("notes.txt", "core/cache.npy", "bench_out/fig.png", "development file in the zip: tests/test_x.py",
-                 "wheels in the zip []"):
+                 "development file in the zip: develop.py", "wheels in the zip []"):
         assert name in message, message
     with pytest.raises(be.BuildError, match="Blender range"):
         be.check_zip(str(path), PLATFORM, entry["wheels"], "1.0.0", None)
@@ -323,7 +358,7 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
     print(f"\ninstall test: child {wall:.1f} s (install {r['seconds']['install']:.1f} s, rig "
           f"{r['seconds']['rig']:.1f} s, correspondence {r['seconds']['correspondence']:.1f} s); "
           f"zip build {build_summary['wall_seconds']:.1f} s; {path.name}")
-    for stage in ("before", "import_bpy", "install", "rig", "correspondence", "command"):
+    for stage in ("before", "import_bpy", "install", "rig", "correspondence", "command", "shipped"):
         assert "error" not in (r[stage] if isinstance(r[stage], dict) else {}), f"{stage}:\n{r[stage]['error']}"
 
     # The clean interpreter really had none of it.
@@ -361,6 +396,9 @@ def test_install_from_zip_into_a_clean_bpy(linux_zip, minenv, tmp_path):
 
     cmd = r["command"]
     assert cmd == {"exit": 0, "help_exit": 0, "bad_exit": 2, "out_matches": True}, cmd
+
+    assert r["shipped"] == {"object_menu": True, "submenu": True, "license": True,
+                            "develop_file": False, "develop_loaded": []}, r["shipped"]
 
 
 def test_dev_enable_with_wheels_missing(tmp_path):
