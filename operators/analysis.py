@@ -27,7 +27,8 @@ class DMORPH_OT_analysis_run(_AnalysisOperator, bpy.types.Operator):
 
         ob = active_template(context)
         selected = list(getattr(context, "selected_objects", None) or [])
-        analysis, paths = analysis_scene.run_analysis(ob, context.scene, selected)
+        with self.reporting(context, f"Analysing the models of '{ob.name}'") as progress:
+            analysis, paths = analysis_scene.run_analysis(ob, context.scene, selected, progress)
         message = ob.dmorph_analysis.status
         if paths:
             message += f"; files in {os.path.dirname(paths['distances.csv'])}"

@@ -33,7 +33,8 @@ class DMORPH_OT_bake_point_cache(SliderOperator, bpy.types.Operator):
         path = self.filepath or f"//{bpy.path.clean_name(ob.name)}.pc2"
         first, last = ((scene.frame_start, scene.frame_end) if self.use_scene_range
                        else (self.frame_start, self.frame_end))
-        result = bake.bake_point_cache(ob, path, first, last)
+        with self.reporting(context, f"Baking '{ob.name}' to {path}") as progress:
+            result = bake.bake_point_cache(ob, path, first, last, progress=progress)
         return self.done(context, f"Baked {len(result.frames)} frame(s) to {result.path} in "
                                   f"{result.seconds:.2f} s; {len(result.muted)} rig key(s) muted",
                          result.warnings)

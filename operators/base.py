@@ -10,6 +10,8 @@ An operator subclasses :class:`DmorphOperator` and writes ``run(context)``
 ``execute`` is the base's.
 """
 
+import contextlib
+
 import bpy
 from bpy.props import IntProperty
 
@@ -18,6 +20,12 @@ from ..core.errors import InputError
 
 __all__ = ["DmorphOperator", "TemplateOperator", "SliderOperator", "ModalProgress",
            "BackgroundProgress", "cancel_after_property"]
+
+
+def _window_manager(context):
+    """Where the progress bar goes: the context's window manager (a test
+    wraps it to see the calls; Blender's own methods cannot be patched)."""
+    return context.window_manager
 
 
 def cancel_after_property():
@@ -77,6 +85,32 @@ class DmorphOperator:
         self._set_status(context.object if ob is None else ob, text)
         self.report({'INFO'}, text)
         return {'FINISHED'}
+
+    @contextlib.contextmanager
+    def reporting(self, context, doing):
+        """Blender's progress bar and the status-bar text over a run that
+        blocks (not modal): yields the ``progress(fraction, message)`` a
+        service takes; both are taken down however the run ends.
+
+        Blender does not redraw during a blocking run, so what moves is the
+        progress shown on the mouse cursor; the status text says what is
+        being done when the window is drawn.
+        """
+        wm = _window_manager(context)
+        workspace = getattr(context, "workspace", None)
+
+        def progress(fraction, message):
+            wm.progress_update(round(100 * fraction))
+            if workspace is not None:
+                workspace.status_text_set(f"{doing}: {100 * fraction:.0f}%, {message}")
+
+        wm.progress_begin(0, 100)
+        try:
+            yield progress
+        finally:
+            wm.progress_end()
+            if workspace is not None:
+                workspace.status_text_set(None)
 
     def refuse(self, context, error):
         """Report ``error`` (nothing was written) and keep it as the status; ``{'CANCELLED'}``."""

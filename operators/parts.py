@@ -52,7 +52,8 @@ class DMORPH_OT_ramps_compute(TemplateOperator, bpy.types.Operator):
         from ..services import parts
 
         ob = active_template(context)
-        written = parts.write_ramps(ob)
+        with self.reporting(context, f"Computing the ramps of '{ob.name}'") as progress:
+            written = parts.write_ramps(ob, progress=progress)
         ob.vertex_groups.active_index = ob.vertex_groups[written[0]].index
         return self.done(context, f"Ramps: {', '.join(written)}")
 

@@ -75,9 +75,10 @@ class DMORPH_OT_replace_render(_MarkedImageOperator, bpy.types.Operator):
         path = bpy.path.abspath(settings.output)
         if not path.lower().endswith(".png"):
             path += ".png"
-        result = replace.replace_in_image(context.scene, ob, settings.image, path,
-                                          scale=self._scale(settings), engine=settings.engine,
-                                          tolerance_px=settings.tolerance)
+        with self.reporting(context, f"Replacing in '{settings.image.name}'") as progress:
+            result = replace.replace_in_image(context.scene, ob, settings.image, path,
+                                              scale=self._scale(settings), engine=settings.engine,
+                                              tolerance_px=settings.tolerance, progress=progress)
         return self.done(context, f"written {path} (scale {result.scale:.4g})")
 
 

@@ -24,7 +24,8 @@ class DMORPH_OT_rig_build(TemplateOperator, bpy.types.Operator):
             # Keys written under Edit Mode would be overwritten on leaving it.
             bpy.ops.object.mode_set(mode='OBJECT')
         try:
-            result = rig.build_rig(ob)
+            with self.reporting(context, f"Building the rig of '{ob.name}'") as progress:
+                result = rig.build_rig(ob, progress=progress)
         finally:
             if was_editing:
                 bpy.ops.object.mode_set(mode='EDIT')

@@ -25,6 +25,7 @@ from ..core.errors import InputError
 from ..properties.analysis import BETA, DISTANCES, apply_reference
 from . import analysis as files
 from .analysis import AnalysisOptions, unique_names
+from .progress import reporter
 from .template import is_rig_key
 
 __all__ = ["AnalysisInputError", "options_from_settings", "gather_models", "run_analysis",
@@ -169,8 +170,12 @@ def options_from_settings(settings):
                            scale=settings.scale.lower(), groups=settings.groups or None)
 
 
-def run_analysis(ob, scene, selected=()):
+def run_analysis(ob, scene, selected=(), progress=None):
     """Analyze the template's models with its settings; store, draw and write.
+
+    ``progress(fraction, message)``, when given, is called after each stage:
+    the models read, the analysis (descriptors, PCA, groups), the scatter,
+    the files.
 
     Returns
     -------
@@ -180,22 +185,29 @@ def run_analysis(ob, scene, selected=()):
     """
     if ob is not None and ob.mode == 'EDIT':
         raise AnalysisInputError(f"'{ob.name}' is in Edit Mode: leave it to analyze")
+    progress = reporter(progress)
     settings = ob.dmorph_analysis
+    progress(0.0, "reading the models")
     V, F, names, sources, models = gather_models(ob, settings, selected)
+    progress(0.1, f"analysing {len(names)} models")
     try:
         analysis = files.analyze(V, F, models, names, options_from_settings(settings))
     except core_analysis.AnalysisError as exc:
         raise AnalysisInputError(f"'{ob.name}': {exc}") from None
     _store(settings, analysis, sources)
     settings["explained_ratio"] = [float(r) for r in analysis.pca.explained_ratio]
+    progress(0.7, f"{analysis.pca.n_components} components, "
+                  f"{len(analysis.group_lists())} group(s)")
     if settings.make_scatter:
         analysis_scene.build_scatter(scene, analysis.names, analysis.beta, analysis.groups,
                                      analysis.pca.explained_ratio)
+        progress(0.8, "3D scatter made")
     paths = {}
     if settings.write_files:
         directory = output_directory(settings)
         paths = write_files(analysis, directory, settings.reference)
         settings.last_directory = directory
+        progress(1.0, f"{len(paths)} files written")
     notes = "; ".join(analysis.pca.notes)
     groups = " | ".join(", ".join(g) for g in analysis.group_lists())
     settings.status = (f"{len(names)} models, {analysis.pca.n_components} components "

@@ -40,7 +40,8 @@ import numpy as np
 
 from ..bridge import compat, pointcache
 from ..properties.template import ensure_slider_prop
-from .rig import RigError, SliderSolver, is_rig_key, is_sampled, solving
+from .progress import part_of, reporter
+from .rig import SOLVE_SHARE, RigError, SliderSolver, is_rig_key, is_sampled, solving
 
 __all__ = ["BakeResult", "slider_values", "exact_positions", "bake_point_cache", "clear_bake"]
 
@@ -100,7 +101,7 @@ def slider_values(ob, frames):
     return values
 
 
-def exact_positions(ob, frames, backend=None):
+def exact_positions(ob, frames, backend=None, progress=None):
     """The exact morph of the rig at each frame (see the module docstring).
 
     Parameters
@@ -110,6 +111,9 @@ def exact_positions(ob, frames, backend=None):
     frames : (k,) int array
     backend : str, optional
         Sparse solver back-end.
+    progress : callable, optional
+        ``progress(fraction, message)``: after the linear sliders' solve and
+        after each sampled slider's.
 
     Returns
     -------
@@ -125,10 +129,17 @@ def exact_positions(ob, frames, backend=None):
     V = solver.V
     omegas = slider_values(ob, frames)
     X = np.repeat(V[None], len(frames), axis=0)
+    progress = reporter(progress)
     with solving(ob):
         # A slider at rest over the whole range adds nothing.
         moving = [slider for slider in solver.sliders if np.any(omegas[slider.name] != 0.0)]
-        for item in solver.inputs(moving):
+        progress(0.0, f"solving {len(moving)} moving slider(s) over {len(frames)} frame(s)")
+        items = solver.inputs(moving)
+        sampled_count = sum(is_sampled(item.slider) for item in items)
+        done = 0
+        progress(1 / (1 + sampled_count), f"{len(moving) - sampled_count} linear slider(s) "
+                                          "solved")
+        for item in items:
             omega = omegas[item.slider.name]
             if not is_sampled(item.slider):
                 X += omega[:, None, None] * item.delta[None]
@@ -139,6 +150,9 @@ def exact_positions(ob, frames, backend=None):
             offsets = np.zeros((len(values), len(V), 3))
             offsets[~at_rest] = solver.shapes(item, values[~at_rest]) - V
             X += offsets[inverse]
+            done += 1
+            progress((1 + done) / (1 + sampled_count),
+                     f"slider '{item.slider.name}' solved at {int((~at_rest).sum())} value(s)")
     if not np.isfinite(X).all():
         raise RigError(f"'{ob.name}': the bake gave non-finite positions")
     return X, omegas, solver.warnings
@@ -151,7 +165,7 @@ def _absolute(path):
     return os.path.abspath(bpy.path.abspath(path))
 
 
-def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None):
+def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None, progress=None):
     """Bake the exact morph of ``ob`` over a frame range to a PC2 file and play it.
 
     Parameters
@@ -165,6 +179,9 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None)
         Write the cache to its temporary for ``path``, moved into place when
         the stage is committed (with the .blend that plays it); without one
         the file is in place on return (written whole, :mod:`core.atomic`).
+    progress : callable, optional
+        ``progress(fraction, message)``, fraction 0 to 1: the solves take
+        ``rig.SOLVE_SHARE`` of it, then the cache is written.
 
     Returns
     -------
@@ -183,7 +200,9 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None)
     if not os.path.isdir(os.path.dirname(target)):
         raise RigError(f"'{path}': folder {os.path.dirname(target)} does not exist")
     frames = np.arange(frame_start, frame_end + 1)
-    X, omegas, warnings = exact_positions(ob, frames, backend)
+    progress = reporter(progress)
+    X, omegas, warnings = exact_positions(ob, frames, backend, part_of(progress, 0.0, SOLVE_SHARE))
+    progress(SOLVE_SHARE, f"writing {len(frames)} frame(s) to {os.path.basename(target)}")
     pointcache.write_pc2(target if stage is None else stage.path(target), X,
                          start_frame=frame_start, sample_rate=1.0)
     pointcache.add_mesh_cache(ob, path, frame_start)
@@ -195,6 +214,7 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None)
                 block.mute = True
                 muted.append(block.name)
     ob.data.update()
+    progress(1.0, f"baked {len(frames)} frame(s)")
     return BakeResult(target, frames, X, omegas, muted, time.perf_counter() - start, warnings)
 
 

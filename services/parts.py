@@ -23,6 +23,7 @@ from ..bridge import vertex_groups
 from ..core import regions
 from ..core.errors import InputError
 from ..properties.template import BLEND_PREFIX, PART_PREFIX, RAMP_PREFIX
+from .progress import reporter
 from .template import RigError, read_template
 
 __all__ = ["PartsError", "PartSetup", "part_group_names", "read_parts", "group_name",
@@ -176,8 +177,11 @@ def group_from_selection(ob, kind, name, remove=False):
     return group, len(selected)
 
 
-def write_ramps(ob, method=None):
+def write_ramps(ob, method=None, progress=None):
     """Compute the parts' ramps and write them to ``ramp.<part>`` groups.
+
+    ``progress(fraction, message)``, when given, is called once the ramps are
+    computed (the geodesics, most of the time) and after each group written.
 
     Returns
     -------
@@ -190,10 +194,14 @@ def write_ramps(ob, method=None):
         V, F, _ = read_template(ob)
     except RigError as error:
         raise PartsError(str(error)) from None
+    progress = reporter(progress)
+    progress(0.0, "geodesic ramps across the conjunctions")
     setup = read_parts(ob, V, F, method)
+    progress(0.8, f"ramps of {len(setup.names)} part(s) computed")
     written = []
     for name, w in zip(setup.names, setup.vertex_weights):
         group = RAMP_PREFIX + name
         vertex_groups.write_weights(ob, group, w)
         written.append(group)
+        progress(0.8 + 0.2 * len(written) / len(setup.names), f"'{group}' written")
     return written

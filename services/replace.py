@@ -45,6 +45,7 @@ for segments near the image plane whatever the method
 Everything runs headless from the functions; the operators only call them.
 """
 
+import os
 from dataclasses import dataclass
 
 import bpy
@@ -57,6 +58,7 @@ from ..bridge.images import image_pixels, save_png
 from ..core import pose as core_pose
 from ..core.errors import InputError
 from ..core.skeleton import pose_rotations
+from .progress import reporter
 
 __all__ = ["JOINT_PREFIX", "CAMERA_NAME", "ReplaceError", "ImageFrame", "image_frame",
            "joint_tree_of", "joint_marks", "missing_marks", "add_missing_marks", "PoseResult",
@@ -517,17 +519,24 @@ def render_over_image(scene, image_ob, path, engine="WORKBENCH", samples=16):
 
 
 def replace_in_image(scene, arm_ob, image_ob, path, scale=None, engine="WORKBENCH", samples=16,
-                     tolerance_px=0.0):
+                     tolerance_px=0.0, progress=None):
     """Pose from the marks, place the camera, render over the photograph to ``path``.
+
+    ``progress(fraction, message)``, when given, is called before the pose,
+    before the render (most of the time) and when the PNG is written.
 
     Returns
     -------
     PoseResult
     """
+    progress = reporter(progress)
+    progress(0.0, "posing from the marks")
     result = pose_from_marks(arm_ob, image_ob, scale=scale, objects=scene.objects,
                              tolerance_px=tolerance_px)
     place_camera(scene, result)
+    progress(0.2, f"rendering with {engine.title()}")
     render_over_image(scene, image_ob, path, engine=engine, samples=samples)
+    progress(1.0, f"{os.path.basename(path)} written")
     return result
 
 

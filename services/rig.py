@@ -48,10 +48,14 @@ from ..core.deformation import matrices_to_models
 from ..core.mesh import bounding_box_diagonal
 from ..properties.template import ensure_slider_prop, rig_key_name, sample_key_name
 from .parts import PartsError, part_group_names, read_parts
+from .progress import reporter
 from .template import RigError, is_rig_key, read_template
 
 __all__ = ["RigError", "RigResult", "SliderInput", "SliderSolver", "read_template",
-           "is_sampled", "is_rig_key", "build_rig", "clear_rig"]
+           "is_sampled", "is_rig_key", "build_rig", "clear_rig", "SOLVE_SHARE"]
+
+# The share of a build's progress its solves take (the key writes the rest).
+SOLVE_SHARE = 0.8
 
 
 @dataclass
@@ -409,14 +413,22 @@ def _driven_by(block, ob, prop, points=None):
     return fcurve
 
 
-def _planned_keys(solver):
+def _planned_keys(solver, progress):
     """Every slider's keys as (name, absolute positions, driver breakpoints or None),
-    and the sample values of the sampled sliders."""
+    and the sample values of the sampled sliders. ``progress(fraction, message)``
+    runs 0 to :data:`SOLVE_SHARE`: after the one batched solve of the linear
+    sliders, then after each sampled slider."""
     V = solver.V
     diag = bounding_box_diagonal(V)
     planned = {slider.name: [] for slider in solver.sliders}
     samples = {}
-    for item in solver.inputs(solver.sliders):
+    progress(0.0, f"solving {len(solver.sliders)} slider(s)")
+    items = solver.inputs(solver.sliders)
+    sampled_count = sum(item.delta is None for item in items)
+    done = 0
+    progress(SOLVE_SHARE / (1 + sampled_count), f"{len(items) - sampled_count} linear slider(s) "
+                                                "solved")
+    for item in items:
         name = item.slider.name
         if item.delta is not None:
             planned[name].append((rig_key_name(name), V + item.delta, None))
@@ -430,10 +442,13 @@ def _planned_keys(solver):
             # to the mix: no key for it.
             if np.abs(shape - V).max() > 1e-9 * diag:
                 planned[name].append((sample_key_name(name, k), shape, points))
+        done += 1
+        progress(SOLVE_SHARE * (1 + done) / (1 + sampled_count),
+                 f"slider '{name}' sampled at {len(sampled.omegas)} values")
     return planned, samples
 
 
-def build_rig(ob, backend=None):
+def build_rig(ob, backend=None, progress=None):
     """Compute and write the rig of a template object.
 
     Parameters
@@ -443,6 +458,10 @@ def build_rig(ob, backend=None):
         Must not be in Edit Mode (leaving Edit Mode would overwrite the keys).
     backend : str, optional
         Sparse solver back-end.
+    progress : callable, optional
+        ``progress(fraction, message)``, fraction 0 to 1: after the linear
+        sliders' solve, after each sampled slider, after each slider's keys
+        are written.
 
     Returns
     -------
@@ -456,9 +475,10 @@ def build_rig(ob, backend=None):
     start = time.perf_counter()
     if ob is not None and ob.mode == 'EDIT':
         raise RigError(f"'{ob.name}' is in Edit Mode: leave it before building the rig")
+    progress = reporter(progress)
     solver = SliderSolver(ob, backend)
     with solving(ob):
-        planned, samples = _planned_keys(solver)
+        planned, samples = _planned_keys(solver, progress)
     for name, keys in planned.items():
         for key, X, _ in keys:
             if not np.isfinite(X).all():
@@ -469,7 +489,7 @@ def build_rig(ob, backend=None):
     wanted = [key for keys in planned.values() for key, _, _ in keys]
     removed = shape_keys.remove_keys(ob, lambda name: is_rig_key(name) and name not in wanted)
     basis = shape_keys.ensure_basis(ob)
-    for slider in solver.sliders:
+    for index, slider in enumerate(solver.sliders):
         prop = ensure_slider_prop(ob, slider)
         for key, X, points in planned[slider.name]:
             block = shape_keys.write_key(ob, key, X, relative_key=basis)
@@ -479,6 +499,8 @@ def build_rig(ob, backend=None):
             else:
                 block.slider_min, block.slider_max = 0.0, 1.0
             _driven_by(block, ob, prop, points)
+        progress(SOLVE_SHARE + (1 - SOLVE_SHARE) * (index + 1) / len(solver.sliders),
+                 f"keys of slider '{slider.name}' written")
     ob.data.update()
     return RigResult(keys=wanted, removed=removed, warnings=solver.warnings,
                      seconds=time.perf_counter() - start, samples=samples)

@@ -85,6 +85,12 @@ class RecordingLayout:
     def label(self, text="", **kwargs):
         self.log.append(("label", text))
 
+    def menu(self, idname, **kwargs):
+        import bpy
+
+        assert hasattr(bpy.types, idname), idname
+        self.log.append(("menu", idname))
+
     def prop(self, data, name, **kwargs):
         if not name.startswith('["'):
             assert name in data.bl_rna.properties, (type(data).__name__, name)
@@ -118,6 +124,36 @@ class RecordingLayout:
                 object.__setattr__(self, key, value)
 
         return Props()
+
+
+class RecordingWindowManager:
+    """Forwards the progress calls to Blender's window manager, recording them."""
+
+    def __init__(self, wm):
+        self.wm = wm
+        self.calls = []
+
+    def progress_begin(self, low, high):
+        self.calls.append(("begin", low, high))
+        self.wm.progress_begin(low, high)
+
+    def progress_update(self, value):
+        self.calls.append(("update", value))
+        self.wm.progress_update(value)
+
+    def progress_end(self):
+        self.calls.append(("end",))
+        self.wm.progress_end()
+
+
+def assert_progress_shown(calls, at_least=2):
+    """begin(0, 100), updates rising within it, end; returns the updates."""
+    assert calls[0] == ("begin", 0, 100) and calls[-1] == ("end",), calls
+    assert [c for c in calls if c[0] in ("begin", "end")] == [calls[0], calls[-1]], calls
+    values = [c[1] for c in calls[1:-1]]
+    assert len(values) >= at_least, calls
+    assert values == sorted(values) and 0 <= values[0] and values[-1] <= 100, values
+    return values
 
 
 _PLAY_CHILD = '''

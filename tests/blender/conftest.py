@@ -35,3 +35,14 @@ def empty_scene(ext):
     """Every Blender test starts from an empty scene with the extension on."""
     bpy.ops.wm.read_homefile(use_empty=True)
     yield
+
+
+@pytest.fixture
+def window_manager(ext, monkeypatch):
+    """The progress calls of the operators, recorded on their way to Blender's
+    window manager (whose methods cannot be patched): ``.calls``."""
+    from dmtest import RecordingWindowManager
+
+    recording = RecordingWindowManager(bpy.context.window_manager)
+    monkeypatch.setattr(ext.operators.base, "_window_manager", lambda context: recording)
+    return recording

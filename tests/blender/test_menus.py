@@ -6,41 +6,19 @@ INTERNAL; and unregistering takes the menus away again.
 The menus are drawn for real: each draw function appended to Blender's
 menus (found in the menu's ``_dyn_ui_initialize()``, the list Blender
 itself draws) is called with a layout that records its ``operator`` and
-``menu`` calls, and every submenu it names is drawn the same way."""
+``menu`` calls (and refuses an operator property that does not exist), and
+every submenu it names is drawn the same way."""
 
 import types
 
 import bpy
 import pytest
 
-# Blender's menus the extension appends to, and where each is.
+from dmtest import RecordingLayout
+
+# Blender's menus the extension appends to.
 BLENDER_MENUS = ("VIEW3D_MT_object", "VIEW3D_MT_edit_mesh", "MESH_MT_vertex_group_context_menu",
                  "MESH_MT_shape_key_context_menu")
-
-
-class RecordingLayout:
-    """A stand-in ``UILayout``: records ``operator(idname)`` and
-    ``menu(idname)``, lets every other call through (rows and columns are
-    recorded into the same lists)."""
-
-    def __init__(self, operators=None, menus=None):
-        self.operators = [] if operators is None else operators
-        self.menus = [] if menus is None else menus
-
-    def operator(self, idname, **kwargs):
-        self.operators.append(idname)
-        return types.SimpleNamespace()  # the operator's properties, set by the draw
-
-    def menu(self, idname, **kwargs):
-        self.menus.append(idname)
-
-    def _sub(self, *args, **kwargs):
-        return RecordingLayout(self.operators, self.menus)
-
-    row = column = box = split = column_flow = grid_flow = _sub
-
-    def __getattr__(self, name):  # separator, label, prop, ...
-        return lambda *args, **kwargs: None
 
 
 def ours(ext, menu):
@@ -50,26 +28,28 @@ def ours(ext, menu):
 
 
 def reachable(draws):
-    """The operators reachable by drawing ``draws``, following submenus."""
-    layout = RecordingLayout()
+    """(operators, submenus) reachable by drawing ``draws``, following submenus."""
+    log = []
     for draw in draws:
-        draw(types.SimpleNamespace(layout=layout), bpy.context)
+        draw(types.SimpleNamespace(layout=RecordingLayout(log)), bpy.context)
     seen = set()
-    while set(layout.menus) - seen:
-        idname = sorted(set(layout.menus) - seen)[0]
-        seen.add(idname)
-        menu = getattr(bpy.types, idname)
-        menu.draw(types.SimpleNamespace(layout=layout), bpy.context)
-    return set(layout.operators), seen
+    while True:
+        todo = sorted({name for kind, name in log if kind == "menu"} - seen)
+        if not todo:
+            break
+        seen.add(todo[0])
+        getattr(bpy.types, todo[0]).draw(types.SimpleNamespace(layout=RecordingLayout(log)),
+                                         bpy.context)
+    return {name for kind, name in log if kind == "operator"}, seen
 
 
 def registered_operators():
-    """``dmorph.<name>`` of every operator Blender has registered, INTERNAL ones apart."""
+    """``dmorph.<name>`` of every operator Blender has registered: (public, INTERNAL)."""
     public, internal = set(), set()
     for name in dir(bpy.ops.dmorph):
-        idname = f"dmorph.{name}"
         cls = getattr(bpy.types, f"DMORPH_OT_{name}")
-        (internal if 'INTERNAL' in getattr(cls, "bl_options", set()) else public).add(idname)
+        (internal if 'INTERNAL' in getattr(cls, "bl_options", set()) else public).add(
+            f"dmorph.{name}")
     return public, internal
 
 
@@ -79,7 +59,6 @@ def test_every_operator_is_in_the_object_menu(ext):
     draws = ours(ext, "VIEW3D_MT_object")
     assert draws, "nothing appended to Object"
     found, submenus = reachable(draws)
-    assert found <= public | internal, found - public - internal  # no stale idnames
     assert public - found == set(), f"not in any menu: {sorted(public - found)}"
     # Grouped: the Object submenu holds submenus, each with some operators.
     assert {"DMORPH_MT_object", "DMORPH_MT_wrap", "DMORPH_MT_rig", "DMORPH_MT_parts",
@@ -99,23 +78,19 @@ def test_edit_mode_and_specials_menus(ext):
     assert {"dmorph.transfer_shape_keys", "dmorph.transfer_animation"} <= found
 
 
-def test_menu_entries_set_real_operator_properties(ext):
-    """The parts entries set kind/action: the values must be the operator's own."""
-    layout = RecordingLayout()
-    settings = []
-    layout.operator = lambda idname, **kw: settings.append(types.SimpleNamespace(idname=idname)) \
-        or settings[-1]
+def test_parts_entries_set_the_operators_own_values(ext):
+    """Part / conjunction, assign / remove: four entries of one operator."""
+    entries = []
+    layout = types.SimpleNamespace(
+        operator=lambda idname, **kw: entries.append(types.SimpleNamespace()) or entries[-1],
+        separator=lambda **kw: None, label=lambda **kw: None)
     bpy.types.DMORPH_MT_parts.draw(types.SimpleNamespace(layout=layout), bpy.context)
     props = bpy.ops.dmorph.group_from_selection.get_rna_type().properties
-    pairs = set()
-    for entry in settings:
-        if entry.idname != "dmorph.group_from_selection":
-            continue
-        assert entry.kind in props["kind"].enum_items.keys()
-        assert entry.action in props["action"].enum_items.keys()
-        pairs.add((entry.kind, entry.action))
+    pairs = {(e.kind, e.action) for e in entries if hasattr(e, "kind")}
     assert pairs == {('PART', 'ASSIGN'), ('PART', 'REMOVE'), ('BLEND', 'ASSIGN'),
                      ('BLEND', 'REMOVE')}
+    assert {k for k, _ in pairs} <= set(props["kind"].enum_items.keys())
+    assert {a for _, a in pairs} <= set(props["action"].enum_items.keys())
 
 
 @pytest.fixture

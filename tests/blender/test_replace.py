@@ -22,7 +22,7 @@ import math
 import os
 
 import bpy
-from dmtest import RecordingLayout
+from dmtest import RecordingLayout, assert_progress_shown
 import numpy as np
 import pytest
 from mathutils import Euler
@@ -269,11 +269,13 @@ def test_distance_weights_fallback_binds_and_deforms(ext):
 
 @pytest.mark.parametrize("arm_transform", [None, ((0.1, 0.2, -0.05), (0, 0, 30), 0.9)],
                          ids=["at-origin", "moved-turned-scaled"])
-def test_exact_marks_recover_joints_and_silhouette(case, tmp_path, arm_transform):
+def test_exact_marks_recover_joints_and_silhouette(case, tmp_path, arm_transform, window_manager):
     _place_marks(case, case["truth_px"])
     _set_true_signs(case)
     out = tmp_path / "replaced.png"
     _run_operator(case, out)
+    # Pose, render, written: Blender's progress over the run, taken down after.
+    assert assert_progress_shown(window_manager.calls, at_least=3)[-1] == 100
     err = _joint_error(case)
     where = 'moved' if arm_transform else 'origin'
     print(f"exact marks ({where}): joint error mean {100 * err.mean():.3f}% "
