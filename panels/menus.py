@@ -6,110 +6,113 @@ and the operators that act on vertex groups or shape keys in those lists'
 specials menus. Blender's menu search (F3) finds an operator only through a
 menu, so every ``dmorph.*`` operator is in one (tests/blender/test_menus.py).
 
-:func:`register` appends the draw functions of :data:`APPENDS` to Blender's
-menus and :func:`unregister` takes them out again.
+A menu is a tuple of entries (:func:`_op`, :data:`_SEPARATOR`, a label
+string), drawn by :func:`_draw_entries`; the specials menus reuse the
+groups' entries. :func:`register` appends the draw functions of
+:data:`APPENDS` to Blender's menus and :func:`unregister` takes them out.
 """
 
 import bpy
 
 __all__ = ["classes", "APPENDS", "register", "unregister"]
 
+_SEPARATOR = None
 
-class DMORPH_MT_wrap(bpy.types.Menu):
-    """Wrap the template onto a target by marker pairs"""
 
-    bl_idname = "DMORPH_MT_wrap"
-    bl_label = "Wrap"
+def _op(idname, text="", icon='NONE', **properties):
+    """An operator entry: its button text (empty: the operator's label), icon,
+    and the operator properties the entry sets."""
+    return idname, text, icon, properties
 
+
+_MARKER_PAIRS = (
+    _op("dmorph.marker_add", icon='ADD'),
+    _op("dmorph.marker_rename", "Rename Marker Pair..."),
+    _op("dmorph.marker_remove", icon='REMOVE'),
+    _op("dmorph.marker_select", icon='RESTRICT_SELECT_OFF'),
+)
+_WRAP = (
+    _op("dmorph.correspond", icon='MOD_SHRINKWRAP'),
+    _SEPARATOR, *_MARKER_PAIRS, _SEPARATOR,
+    _op("dmorph.markers_import", "Import Marker Pairs...", 'IMPORT'),
+    _op("dmorph.markers_export", "Export Marker Pairs...", 'EXPORT'),
+)
+_RIG = (
+    _op("dmorph.slider_add", icon='ADD'),
+    _op("dmorph.slider_remove", icon='REMOVE'),
+    _op("dmorph.merge_part_add"),
+    _op("dmorph.merge_part_remove"),
+    _SEPARATOR,
+    _op("dmorph.rig_build", icon='SHAPEKEY_DATA'),
+    _op("dmorph.rig_clear"),
+    _SEPARATOR,
+    _op("dmorph.bake_point_cache", icon='FILE_CACHE'),
+    _op("dmorph.bake_clear"),
+)
+_PARTS = (
+    *(_op("dmorph.group_from_selection", f"{verb} {text}", kind=kind, action=action)
+      for kind, text in (('PART', "Part"), ('BLEND', "Conjunction"))
+      for action, verb in (('ASSIGN', "Assign Selection to"), ('REMOVE', "Remove Selection from"))),
+    _op("dmorph.ramps_compute", icon='MOD_VERTEX_WEIGHT'),
+)
+_TRANSFER = (
+    _op("dmorph.transfer_shape_keys", icon='SHAPEKEY_DATA'),
+    _op("dmorph.transfer_animation", icon='FILE_CACHE'),
+)
+_ANALYSIS = (
+    _op("dmorph.analysis_run", icon='GRAPH'),
+    _op("dmorph.analysis_export", "Export Analysis...", 'EXPORT'),
+    _op("dmorph.analysis_clear"),
+)
+_DEPTH = (
+    _op("dmorph.bind_mesh", icon='ARMATURE_DATA'),
+    _op("dmorph.drive_depth", "Drive by Depth...", 'CAMERA_DATA'),
+)
+_RENDER = (
+    _op("dmorph.render_animation", icon='RENDER_ANIMATION'),
+    _SEPARATOR, "Replace in Image",
+    _op("dmorph.replace_add_marks"),
+    _op("dmorph.replace_pose"),
+    _op("dmorph.replace_render", icon='IMAGE_DATA'),
+)
+
+
+def _draw_entries(layout, entries):
+    for entry in entries:
+        if entry is _SEPARATOR:
+            layout.separator()
+        elif isinstance(entry, str):
+            layout.label(text=entry)
+        else:
+            idname, text, icon, properties = entry
+            button = layout.operator(idname, icon=icon, **({"text": text} if text else {}))
+            for name, value in properties.items():
+                setattr(button, name, value)
+
+
+def _menu(idname, label, description, entries):
+    """A ``bpy.types.Menu`` class drawing ``entries``."""
     def draw(self, context):
-        layout = self.layout
-        layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
-        layout.separator()
-        _draw_marker_pairs(layout)
-        layout.separator()
-        layout.operator("dmorph.markers_import", text="Import Marker Pairs...", icon='IMPORT')
-        layout.operator("dmorph.markers_export", text="Export Marker Pairs...", icon='EXPORT')
+        _draw_entries(self.layout, entries)
+
+    return type(idname, (bpy.types.Menu,), {
+        "__doc__": description, "bl_idname": idname, "bl_label": label, "draw": draw})
 
 
-class DMORPH_MT_rig(bpy.types.Menu):
-    """The template's sliders, its rig of shape keys and the baked point cache"""
-
-    bl_idname = "DMORPH_MT_rig"
-    bl_label = "Morph & Rig"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.operator("dmorph.slider_add", icon='ADD')
-        layout.operator("dmorph.slider_remove", icon='REMOVE')
-        layout.operator("dmorph.merge_part_add")
-        layout.operator("dmorph.merge_part_remove")
-        layout.separator()
-        layout.operator("dmorph.rig_build", icon='SHAPEKEY_DATA')
-        layout.operator("dmorph.rig_clear")
-        layout.separator()
-        layout.operator("dmorph.bake_point_cache", icon='FILE_CACHE')
-        layout.operator("dmorph.bake_clear")
-
-
-class DMORPH_MT_parts(bpy.types.Menu):
-    """Parts and conjunctions of the template, and their ramps"""
-
-    bl_idname = "DMORPH_MT_parts"
-    bl_label = "Parts"
-
-    def draw(self, context):
-        _draw_parts(self.layout)
-
-
-class DMORPH_MT_transfer(bpy.types.Menu):
-    """Shape keys and animation carried onto a mesh of another topology"""
-
-    bl_idname = "DMORPH_MT_transfer"
-    bl_label = "Transfer"
-
-    def draw(self, context):
-        _draw_transfer(self.layout)
-
-
-class DMORPH_MT_analysis(bpy.types.Menu):
-    """Comparing the template's unified models"""
-
-    bl_idname = "DMORPH_MT_analysis"
-    bl_label = "Analysis"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.operator("dmorph.analysis_run", icon='GRAPH')
-        layout.operator("dmorph.analysis_export", text="Export Analysis...", icon='EXPORT')
-        layout.operator("dmorph.analysis_clear")
-
-
-class DMORPH_MT_depth(bpy.types.Menu):
-    """An armature posed from depth images"""
-
-    bl_idname = "DMORPH_MT_depth"
-    bl_label = "Depth"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.operator("dmorph.bind_mesh", icon='ARMATURE_DATA')
-        layout.operator("dmorph.drive_depth", text="Drive by Depth...", icon='CAMERA_DATA')
-
-
-class DMORPH_MT_render(bpy.types.Menu):
-    """Rendering the animation, and the character rendered over a photograph"""
-
-    bl_idname = "DMORPH_MT_render"
-    bl_label = "Render"
-
-    def draw(self, context):
-        layout = self.layout
-        layout.operator("dmorph.render_animation", icon='RENDER_ANIMATION')
-        layout.separator()
-        layout.label(text="Replace in Image")
-        layout.operator("dmorph.replace_add_marks")
-        layout.operator("dmorph.replace_pose")
-        layout.operator("dmorph.replace_render", icon='IMAGE_DATA')
+_GROUPS = (
+    _menu("DMORPH_MT_wrap", "Wrap", "Wrap the template onto a target by marker pairs", _WRAP),
+    _menu("DMORPH_MT_rig", "Morph & Rig",
+          "The template's sliders, its rig of shape keys and the baked point cache", _RIG),
+    _menu("DMORPH_MT_parts", "Parts", "Parts and conjunctions of the template, and their ramps",
+          _PARTS),
+    _menu("DMORPH_MT_transfer", "Transfer",
+          "Shape keys and animation carried onto a mesh of another topology", _TRANSFER),
+    _menu("DMORPH_MT_analysis", "Analysis", "Comparing the template's unified models",
+          _ANALYSIS),
+    _menu("DMORPH_MT_depth", "Depth", "An armature posed from depth images", _DEPTH),
+    _menu("DMORPH_MT_render", "Render",
+          "Rendering the animation, and the character rendered over a photograph", _RENDER),
+)
 
 
 class DMORPH_MT_object(bpy.types.Menu):
@@ -119,35 +122,11 @@ class DMORPH_MT_object(bpy.types.Menu):
     bl_label = "Deformation Morph"
 
     def draw(self, context):
-        layout = self.layout
-        for menu in _SUBMENUS:
-            layout.menu(menu.bl_idname)
+        for menu in _GROUPS:
+            self.layout.menu(menu.bl_idname)
 
 
-_SUBMENUS = (DMORPH_MT_wrap, DMORPH_MT_rig, DMORPH_MT_parts, DMORPH_MT_transfer,
-             DMORPH_MT_analysis, DMORPH_MT_depth, DMORPH_MT_render)
-classes = (*_SUBMENUS, DMORPH_MT_object)
-
-
-def _draw_marker_pairs(layout):
-    layout.operator("dmorph.marker_add", icon='ADD')
-    layout.operator("dmorph.marker_rename", text="Rename Marker Pair...")
-    layout.operator("dmorph.marker_remove", icon='REMOVE')
-    layout.operator("dmorph.marker_select", icon='RESTRICT_SELECT_OFF')
-
-
-def _draw_parts(layout):
-    for kind, text in (('PART', "Part"), ('BLEND', "Conjunction")):
-        for action, verb in (('ASSIGN', "Assign Selection to"), ('REMOVE', "Remove Selection from")):
-            op = layout.operator("dmorph.group_from_selection", text=f"{verb} {text}")
-            op.kind = kind
-            op.action = action
-    layout.operator("dmorph.ramps_compute", icon='MOD_VERTEX_WEIGHT')
-
-
-def _draw_transfer(layout):
-    layout.operator("dmorph.transfer_shape_keys", icon='SHAPEKEY_DATA')
-    layout.operator("dmorph.transfer_animation", icon='FILE_CACHE')
+classes = (*_GROUPS, DMORPH_MT_object)
 
 
 def _draw_object_menu(self, context):
@@ -156,20 +135,13 @@ def _draw_object_menu(self, context):
 
 
 def _draw_vertex_group_specials(self, context):
-    layout = self.layout
-    layout.separator()
-    layout.label(text="Deformation Morph")
-    _draw_marker_pairs(layout)
-    _draw_parts(layout)
+    _draw_entries(self.layout, (_SEPARATOR, "Deformation Morph", *_MARKER_PAIRS, *_PARTS))
 
 
 def _draw_shape_key_specials(self, context):
-    layout = self.layout
-    layout.separator()
-    layout.label(text="Deformation Morph")
-    _draw_transfer(layout)
-    layout.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
-    layout.operator("dmorph.rig_build")
+    _draw_entries(self.layout, (_SEPARATOR, "Deformation Morph", *_TRANSFER,
+                                _op("dmorph.correspond", icon='MOD_SHRINKWRAP'),
+                                _op("dmorph.rig_build")))
 
 
 # Blender's menu -> the draw function appended to it. The submenu sits in
