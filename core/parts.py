@@ -20,7 +20,9 @@ vertices: ``X = solve(Q @ E_template, reference)``.
   other than the template): relative rotations slerped, shapes linear.
 * Size: a part's matrices scaled through its ramp, ``Q ↦ s^w Q``, solved
   with the rest of the body held (:class:`core.reconstruct.PinnedReconstructor`).
-* Merge: each face's matrix from the models by its part weights, one solve.
+* Merge: each face's matrix from the models by its part weights, one solve;
+  the models first brought to one size (the paper's §3.1 normalisation, so a
+  horse's head on a cat comes cat-sized) unless asked to keep their sizes.
 
 The rotation-aware modes are not linear in ω, so a rig samples them
 (:func:`sample_slider`) and plays the samples as in-between shape keys
@@ -64,6 +66,7 @@ __all__ = [
     "merge_matrices",
     "Morpher",
     "merge",
+    "normalise_sizes",
     "resize_part",
     "hold_translation",
     "hat_weights",
@@ -543,8 +546,44 @@ class Morpher:
         return f
 
 
+def normalise_sizes(models, F, weights):
+    """The models scaled to one size before a merge (the paper's §3.1).
+
+    The paper brings every model to the unit cube before blending, so a part
+    keeps its size *relative to its own creature*: a horse's head merged on
+    a cat comes cat-sized. The size here is the square root of the surface
+    area rather than the bounding box, so that a model in another pose (legs
+    raised, neck bent) is not rescaled: bending keeps area, it changes boxes.
+    The common size is the body's: the model with the largest total weight
+    keeps its size, every other model is scaled uniformly about its centroid
+    to the body's area, and put on the body's centroid.
+
+    Parameters
+    ----------
+    models : (k, n, 3) float array
+    F : (m, 3) int array
+    weights : (k, n) float array
+        Per-vertex share of each model in the merge.
+
+    Returns
+    -------
+    scaled : (k, n, 3) float64 array
+    factors : (k,) float64 array
+        The uniform scale of each model (its matrices scale by the same).
+    """
+    models = np.asarray(models, dtype=np.float64)
+    area = np.array([face_areas(M, F).sum() for M in models])
+    if not np.all(area > 0):
+        raise ValueError("a model of the merge has no area: its size cannot be normalised")
+    body = int(np.argmax(np.asarray(weights, dtype=np.float64).sum(axis=1)))
+    factors = np.sqrt(area[body] / area)
+    centre = models.mean(axis=1)
+    scaled = centre[body] + factors[:, None, None] * (models - centre[:, None, :])
+    return scaled, factors
+
+
 def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="normal",
-          hold_weights=None, part_stiffness=1.0, backend=None):
+          hold_weights=None, part_stiffness=1.0, backend=None, sizes="normalise"):
     """Merge any number of models: each part from its model, ramps between.
 
     Parameters
@@ -572,7 +611,14 @@ def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="
         paper's plain solve, where the mismatch of two models' parts (a
         horse's head on a cat's neck) spreads into both parts; larger keeps
         each part's own shape and lets the conjunction take the difference
-        (horse head on cat body: within 1.1% of the diagonal at 1, 0.8% at 5).
+        (horse head on cat body, sizes normalised: within 1.3% of the diagonal
+        at 1, 0.9% at 5).
+    sizes : {"normalise", "keep"}
+        ``"normalise"`` (the paper's way): every model first scaled to the
+        body's size (:func:`normalise_sizes`: the model of the largest
+        total weight, sizes by surface area), so each part keeps its size
+        relative to its own creature. ``"keep"``: the models as they are,
+        so a part twice the body's scale stays so.
 
     Returns
     -------
@@ -589,8 +635,14 @@ def merge(V_template, F, models, weights, mode="linear", Q_models=None, method="
                          f"{models.shape[1]} vertices")
     if part_stiffness <= 0:
         raise ValueError("part stiffness must be positive")
+    if sizes not in ("normalise", "keep"):
+        raise ValueError(f"unknown merge sizes {sizes!r}: use 'normalise' or 'keep'")
     if Q_models is None:
         Q_models = np.stack([deformation_matrices(V, M, F, method) for M in models])
+    if sizes == "normalise" and len(models) > 1:
+        # A uniform scale of a model scales its deformation matrices by the same factor.
+        models, factors = normalise_sizes(models, F, W)
+        Q_models = np.asarray(Q_models, dtype=np.float64) * factors[:, None, None, None]
     Wf = W[:, F].mean(axis=2)
     Qb = merge_matrices(Q_models, Wf, mode)
     reference = np.einsum("kn,kni->ni", W, models)

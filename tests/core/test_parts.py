@@ -297,6 +297,8 @@ def test_merge_takes_each_part_from_its_model(mode):
     A, B = creature_models(V)
     _, Wv, Wf = regions.conjunction_weights(V, F, {"body": body * 1.0, "head": head * 1.0}, [neck])
     X = parts.merge(V, F, np.stack([B, A]), Wv, mode=mode)
+    # Each part is its model's after the models are brought to the body's size.
+    (B, A), _ = parts.normalise_sizes(np.stack([B, A]), F, Wv)
     print()
     for name, sel, M in (("head", head, A), ("body", body, B)):
         R, t = rotation.kabsch(X[sel], M[sel])
@@ -356,6 +358,7 @@ def test_merge_three_models_by_parts():
         V, F, {k: np.where(seam | neck, 0, w) for k, w in parts_w.items()}, [seam, neck])
     assert np.allclose(Wv.sum(axis=0), 1)
     X = parts.merge(V, F, np.stack([B, C, A]), Wv)
+    (B, C, A), _ = parts.normalise_sizes(np.stack([B, C, A]), F, Wv)
     for sel, M in ((head, A), (lower & (V[:, 2] < 0.7), B)):
         R, t = rotation.kabsch(X[sel], M[sel])
         err = np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
@@ -575,8 +578,10 @@ def test_merge_horse_head_on_cat_body_after_correspondence():
     print()
     for stiffness in (1.0, 5.0):
         X = parts.merge(V, F, np.stack([cat, V]), Wv, part_stiffness=stiffness)
+        # The horse brought to the cat's size first (a cat-sized horse head).
+        (cat_n, horse_n), factors = parts.normalise_sizes(np.stack([cat, V]), F, Wv)
         errors, turns = {}, {}
-        for name, sel, M in (("head", head, V), ("body", body, cat)):
+        for name, sel, M in (("head", head, horse_n), ("body", body, cat_n)):
             R, t = rotation.kabsch(X[sel], M[sel])
             turns[name] = R
             errors[name] = (np.linalg.norm(X[sel] @ R.T + t - M[sel], axis=1).max()
@@ -595,3 +600,27 @@ def test_merge_horse_head_on_cat_body_after_correspondence():
         assert flips == 0 and bend <= own
         if stiffness > 1:
             assert errors["head"] < 0.01 and errors["body"] < 0.01
+
+
+@pytest.mark.parametrize("sizes", ["normalise", "keep"])
+def test_merge_brings_a_donor_twice_the_size_to_the_body_scale_unless_kept(sizes):
+    # §3.1: every model normalised before blending, so a head from a creature
+    # twice the size comes at the body's scale; "keep" keeps the donor's.
+    from deformation_morph.core import part_spec, primitives
+    V, F = primitives.creature(primitives.CAT, resolution=1)
+    found = part_spec.evaluate_groups(
+        {"head": {"around": ["marker.nose"], "radius": 0.12},
+         "neck": {"difference": [{"around": ["marker.nose"], "radius": 0.22}, "head"]}},
+        V, F, {"marker.nose": int(np.argmax(V[:, 0]))})
+    head, neck = found["head"] > 0, found["neck"] > 0
+    _, Wv, _ = regions.conjunction_weights(
+        V, F, {"body": (~head & ~neck) * 1.0, "head": head * 1.0}, [neck])
+    donor = 2.0 * V + [0.3, -0.2, 0.5]
+    X = parts.merge(V, F, np.stack([V, donor]), Wv, sizes=sizes)
+    ratio = mesh.bounding_box_diagonal(X[head]) / mesh.bounding_box_diagonal(V[head])
+    print(f"\nmerged head / body model's head extent, sizes {sizes}: {ratio:.3f}")
+    if sizes == "normalise":
+        assert abs(ratio - 1.0) < 0.1
+        assert np.abs(X - X.mean(0) - (V - V.mean(0))).max() < 1e-6 * mesh.bounding_box_diagonal(V)
+    else:
+        assert abs(ratio - 2.0) < 0.2
