@@ -101,6 +101,7 @@ class VIEW3D_PT_dmorph(MorphTabPanel, bpy.types.Panel):
             row = box.row(align=True)
             row.prop(slider, "merge_mode", text="")
             row.prop(slider, "merge_stiffness")
+            box.prop(slider, "merge_keep_sizes")
         if slider.kind == 'SIZE':
             box.prop_search(slider, "part", ob, "vertex_groups")
             box.prop(slider, "size_factor")

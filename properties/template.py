@@ -247,6 +247,11 @@ class DMORPH_PG_slider(PropertyGroup):
         description="Weight of the parts' edges against the conjunction's in the solve: "
                     "above 1 each part keeps its own shape and the conjunction takes the "
                     "mismatch (1 is the paper's plain solve)")
+    merge_keep_sizes: BoolProperty(
+        name="Keep Sizes", default=False,
+        description="Merge the models at their own sizes (a part from a creature twice the "
+                    "size stays twice the size); off, every model is first brought to the "
+                    "body's size, as the paper does (core.parts.normalise_sizes)")
     refine: BoolProperty(
         name="Refine Interpenetration", default=False,
         description="Push the moving part out of the obstacle in every sample (eq. 4-7); "

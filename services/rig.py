@@ -21,7 +21,8 @@ sample and piecewise linear between, still with no Python. The sample at
 ω = 0 is the Basis and gets no key.
 
 Merge sliders take their model from :func:`core.parts.merge` (each painted
-part from its chosen model); size sliders scale a part through its ramp
+part from its chosen model, the models first brought to the body's size
+unless the slider keeps their sizes); size sliders scale a part through its ramp
 (:func:`core.parts.resize_part`). Parts come from ``part.*`` / ``blend.*``
 vertex groups (:mod:`services.parts`).
 
@@ -329,7 +330,8 @@ class SliderSolver:
         W = np.stack([np.broadcast_to(weights[k], (len(V),)) for k in keys])
         return core_parts.merge(V, F, models, W, mode=slider.merge_mode.lower(),
                                 Q_models=self.matrices(models),
-                                part_stiffness=slider.merge_stiffness, backend=self.backend)
+                                part_stiffness=slider.merge_stiffness, backend=self.backend,
+                                sizes="keep" if slider.merge_keep_sizes else "normalise")
 
     def _sized(self, slider, where, omegas):
         """(N, n, 3) a size slider's shapes: the part scaled by ``s**ω`` through its ramp."""

@@ -21,6 +21,8 @@ from mathutils import Vector
 from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
 from ..core import atomic
+from ..bridge import compat
+from ..core import part_spec
 from ..core.checks import require_finite
 from ..core.errors import InputError
 from ..properties.template import LIMIT
@@ -28,17 +30,27 @@ from . import bake as bake_service
 from . import blendfile, meshfiles, rig
 from . import sliders as sliders_service
 
-__all__ = ["KINDS", "FIELDS", "MODES", "SLIDER_KEYS", "SPEC_KEYS", "read_spec", "parse_models",
-           "check_sliders", "group_weights", "RigInputs", "load_inputs", "build_blend",
-           "add_camera", "add_light"]
+__all__ = ["KINDS", "FIELDS", "MODES", "SLIDER_KEYS", "SPEC_KEYS", "REFINE_KEYS", "read_spec",
+           "parse_models", "check_sliders", "template_markers", "RigInputs", "load_inputs",
+           "build_blend", "add_camera", "add_light"]
 
 KINDS = {"morph": 'MORPH', "size": 'SIZE', "merge": 'MERGE'}
 FIELDS = {"whole": 'WHOLE', "part": 'PART', "axis": 'AXIS'}
 MODES = {"linear": 'LINEAR', "pose": 'POSE', "triangle": 'TRIANGLE'}
+METHODS = {"normal": 'NORMAL', "smooth": 'SMOOTH'}
+GEODESICS = {"dijkstra": 'DIJKSTRA', "heat": 'HEAT'}
+MERGE_BLENDS = {"linear": 'LINEAR', "polar": 'POLAR'}
+# Keyframes of the sliders' values: Bezier eases in and out of every key
+# (Blender's own default), linear moves at a constant rate between keys.
+INTERPOLATIONS = {"bezier": 'BEZIER', "linear": 'LINEAR'}
 SLIDER_KEYS = {"name", "model", "kind", "field", "part", "axis", "ramp", "mode", "range",
-               "samples", "size", "merge", "keyframes"}
-SPEC_KEYS = {"template", "object", "frames", "fps", "camera", "light", "models", "groups",
-             "sliders"}
+               "samples", "size", "merge", "merge_blend", "part_stiffness", "keep_sizes",
+               "refine", "interpolation", "keyframes"}
+# A slider's refine = {...}: the Refine Interpenetration settings, by their panel labels.
+REFINE_KEYS = {"moving", "obstacle", "epsilon", "smooth_warp", "damping", "iterations"}
+MERGE_ONLY = ("merge_blend", "part_stiffness", "keep_sizes")
+SPEC_KEYS = {"template", "object", "frames", "fps", "camera", "light", "markers", "method",
+             "smoothness", "geodesics", "interpolation", "models", "groups", "sliders"}
 MAX_NAME = 63  # bytes of a Blender name (objects, shape keys, vertex groups, properties)
 # A slider's name becomes the keys "dmorph:<name>@<k>" (k up to 63): 53 bytes are left.
 MAX_SLIDER_NAME = MAX_NAME - len("dmorph:") - len("@63")
@@ -77,9 +89,10 @@ def read_spec(path):
     if "template" in spec:
         spec["template"] = local(str(spec["template"]))
     spec["models"] = {str(k): local(str(v)) for k, v in dict(spec.get("models", {})).items()}
-    for name, group in dict(spec.get("groups", {})).items():
-        if isinstance(group, dict) and "file" in group:
-            group["file"] = local(str(group["file"]))
+    if isinstance(spec.get("markers"), str):
+        spec["markers"] = local(spec["markers"])
+    # Group files (at any depth of a description) are found from here.
+    spec["folder"] = here
     return spec
 
 
@@ -105,6 +118,17 @@ def _check_spec_values(path, spec):
         _pair(path, "frames", spec["frames"], -MAX_FRAME, MAX_FRAME, integer=True)
     if "fps" in spec:
         _number(path, "fps", spec["fps"], 1, 1000, integer=True)
+    for key, table in (("method", METHODS), ("geodesics", GEODESICS),
+                       ("interpolation", INTERPOLATIONS)):
+        if key in spec:
+            _choice(path, key, spec[key], table)
+    if "smoothness" in spec:
+        _number(path, "smoothness", spec["smoothness"], 1e-6, 1e6)
+    markers = spec.get("markers")
+    if markers is not None and not isinstance(markers, str):
+        for name, vertex in _table(path, "markers", markers).items():
+            _name(path, "markers name", name)
+            _number(path, f"marker {name!r}", vertex, 0, None, integer=True)
 
 
 def parse_models(items):
@@ -203,7 +227,15 @@ def check_sliders(spec, models, where_spec):
              "range": _pair(where, "range", item.get("range", (0.0, 1.0)), -LIMIT, LIMIT),
              "samples": _number(where, "samples", item.get("samples", 8), 2, 64, integer=True),
              "size": _number(where, "size", item.get("size", 2.0), 0.01, 100.0),
-             "merge": dict(_table(where, "merge", item.get("merge", {})))}
+             "merge": dict(_table(where, "merge", item.get("merge", {}))),
+             "merge_blend": _choice(where, "merge_blend", item.get("merge_blend", "linear"),
+                                    MERGE_BLENDS),
+             "part_stiffness": _number(where, "part_stiffness", item.get("part_stiffness", 5.0),
+                                       0.01, 1000.0),
+             "keep_sizes": _flag(where, "keep_sizes", item.get("keep_sizes", False)),
+             "refine": _refine(where, item.get("refine")),
+             "interpolation": _choice(where, "interpolation", item.get(
+                 "interpolation", spec.get("interpolation", "bezier")), INTERPOLATIONS)}
         if s["kind"] == 'MORPH' and s["model"] not in models:
             raise InputError(f"{where}: model {s['model']!r} is not among the models "
                            f"({', '.join(models) or 'none given'})")
@@ -225,6 +257,10 @@ def check_sliders(spec, models, where_spec):
                                "neither 'template' nor a model")
         if s["kind"] == 'MERGE' and not s["merge"]:
             raise InputError(f"{where}: a merge slider needs merge = {{part = model, ...}}")
+        misplaced = [key for key in MERGE_ONLY if key in item]
+        if s["kind"] != 'MERGE' and misplaced:
+            raise InputError(f"{where}: {', '.join(misplaced)} only apply to a merge slider "
+                             "(kind = \"merge\")")
         keys = []
         for frame_value in _table(where, "keyframes", item.get("keyframes", []), list):
             if not isinstance(frame_value, (list, tuple)) or len(frame_value) != 2:
@@ -238,41 +274,52 @@ def check_sliders(spec, models, where_spec):
     return sliders
 
 
-def group_weights(name, group, V, where):
-    """(n,) weights of a vertex group from its description."""
-    n = len(V)
-    if isinstance(group, list):
-        group = {"indices": group}
-    if not isinstance(group, dict):
-        raise InputError(f"{where}: group {name!r} must be a list of indices or a table")
-    if "indices" in group or "file" in group:
-        if "file" in group:
-            if not os.path.isfile(group["file"]):
-                raise InputError(f"{where}: group {name!r}: {group['file']}: no such file")
-            try:
-                indices = np.loadtxt(group["file"], dtype=np.int64, comments="#", ndmin=1)
-            except ValueError as error:
-                raise InputError(f"{where}: group {name!r}: {group['file']}: not a list of "
-                               f"vertex indices ({error})") from None
-        else:
-            try:
-                indices = np.asarray(group["indices"], dtype=np.int64).ravel()
-            except (TypeError, ValueError):
-                raise InputError(f"{where}: group {name!r}: indices must be whole numbers") from None
-        if len(indices) and (indices.min() < 0 or indices.max() >= n):
-            raise InputError(f"{where}: group {name!r} has vertex indices outside 0..{n - 1}")
-        w = np.zeros(n)
-        w[indices] = 1.0
-        return w
-    if "axis" in group:
-        axis = str(group["axis"]).upper()
-        if axis not in ("X", "Y", "Z"):
-            raise InputError(f"{where}: group {name!r}: axis must be X, Y or Z")
-        x = V[:, "XYZ".index(axis)]
-        share = (x - x.min()) / max(x.max() - x.min(), 1e-300)
-        lo, hi = float(group.get("from", 0.0)), float(group.get("to", 1.0))
-        return ((share >= lo) & (share <= hi)).astype(float)
-    raise InputError(f"{where}: group {name!r} needs indices, file, or axis with from/to")
+def _refine(where, value):
+    """A slider's ``refine = {moving, obstacle, ...}`` checked, with the
+    defaults of the Refine Interpenetration settings; None without one."""
+    if value is None:
+        return None
+    _table(where, "refine", value)
+    unknown = set(value) - REFINE_KEYS
+    if unknown:
+        raise InputError(f"{where}: refine: unknown key(s) {sorted(unknown)} "
+                         f"(known: {sorted(REFINE_KEYS)})")
+    for key in ("moving", "obstacle"):
+        if key not in value:
+            raise InputError(f"{where}: refine needs {key} = a vertex group (e.g. part.ear)")
+        _name(where, f"refine {key}", value[key])
+    return {"moving": value["moving"], "obstacle": value["obstacle"],
+            "epsilon": _number(where, "refine epsilon", value.get("epsilon", 0.003), 0.0, 1.0),
+            "smooth_warp": _number(where, "refine smooth_warp", value.get("smooth_warp", 1.0),
+                                   0.0, 1e6),
+            "damping": _number(where, "refine damping", value.get("damping", 0.1), 1e-6, 1e6),
+            "iterations": _number(where, "refine iterations", value.get("iterations", 20), 1,
+                                  200, integer=True)}
+
+
+def template_markers(spec, n, where):
+    """The description's ``markers``: a marker-pair file (the template's
+    column, :func:`core.part_spec.read_template_markers`) or a table of
+    marker names to vertex indices; {} without one.
+
+    Returns
+    -------
+    dict str -> int
+    """
+    markers = spec.get("markers")
+    if markers is None:
+        return {}
+    if isinstance(markers, str):
+        if not os.path.isfile(markers):
+            raise InputError(f"{where}: markers: {markers}: no such marker file")
+        found = part_spec.read_template_markers(markers)
+    else:
+        found = {str(name): int(vertex) for name, vertex in markers.items()}
+    for name, vertex in found.items():
+        if not 0 <= vertex < n:
+            raise InputError(f"{where}: marker {name!r} is vertex {vertex}, outside the "
+                             f"template's 0..{n - 1}")
+    return found
 
 
 @dataclass
@@ -327,10 +374,14 @@ def load_inputs(spec_path=None, template=None, model_items=()):
     mesh, F = meshfiles.load_checked(template_path)
     shapes = {name: meshfiles.load_unified(path, mesh, F, template_path)
               for name, path in models.items()}
-    groups = {name: group_weights(name, g, mesh.V, where_spec)
-              for name, g in dict(spec.get("groups", {})).items()}
+    markers = template_markers(spec, len(mesh.V), where_spec)
+    groups = part_spec.evaluate_groups(dict(spec.get("groups", {})), mesh.V, F, markers,
+                                       where_spec, spec.get("folder"))
     for s in sliders:
-        for group in [s["part"]] * bool(s["part"]) + list(s["merge"]):
+        used = [s["part"]] * bool(s["part"]) + [g for g in s["merge"] if g != part_spec.REST]
+        if s["refine"]:
+            used += [s["refine"]["moving"], s["refine"]["obstacle"]]
+        for group in used:
             if group not in groups:
                 raise InputError(f"{where_spec}: slider {s['name']!r} uses the vertex group "
                                  f"{group!r}, which [groups] does not define")
@@ -363,6 +414,10 @@ def build_blend(rig_inputs, out, spec_path=None, camera=False, light=False, bake
     name = str(spec.get("object") or os.path.splitext(os.path.basename(
         template_path.rpartition(":")[2] if ".blend:" in template_path else template_path))[0])
     ob = mesh_io.new_mesh_object(name, template.V, template.polygon_list())
+    settings = ob.dmorph
+    settings.method = _choice(where, "method", spec.get("method", "normal"), METHODS)
+    settings.w_s = spec.get("smoothness", 1.0)
+    settings.geodesic = _choice(where, "geodesics", spec.get("geodesics", "dijkstra"), GEODESICS)
     bpy.context.view_layer.objects.active = ob
     ob.select_set(True)
     shape_keys.ensure_basis(ob)
@@ -377,6 +432,14 @@ def build_blend(rig_inputs, out, spec_path=None, camera=False, light=False, bake
         slider.ramp_low, slider.ramp_high = s["ramp"]
         slider.minimum, slider.maximum = s["range"]
         slider.samples, slider.size_factor = s["samples"], s["size"]
+        slider.merge_mode, slider.merge_stiffness = s["merge_blend"], s["part_stiffness"]
+        slider.merge_keep_sizes = s["keep_sizes"]
+        if s["refine"]:
+            r = s["refine"]
+            slider.refine = True
+            slider.refine_moving, slider.refine_obstacle = r["moving"], r["obstacle"]
+            slider.refine_epsilon, slider.refine_iterations = r["epsilon"], r["iterations"]
+            slider.refine_w_s, slider.refine_w_d = r["smooth_warp"], r["damping"]
         for part, source in s["merge"].items():
             if source == "template":
                 sliders_service.add_merge_part(slider, part, 'TEMPLATE')
@@ -400,6 +463,12 @@ def build_blend(rig_inputs, out, spec_path=None, camera=False, light=False, bake
             frames_seen.append(frame)
         if s["keyframes"]:
             ob[prop] = s["keyframes"][0][1]
+            # Set on the keys themselves, so the file does not depend on the
+            # preferences of the Blender that made it.
+            for fcurve in compat.action_fcurves(ob):
+                if fcurve.data_path == f'["{prop}"]':
+                    for point in fcurve.keyframe_points:
+                        point.interpolation = s["interpolation"]
     if "frames" in spec:
         start, end = (int(v) for v in _pair(spec_path, "frames", spec["frames"]))
     elif frames_seen:
