@@ -31,7 +31,8 @@ import warnings
 from .core import atomic
 from .core.errors import InputError
 
-VERBS = ("morph", "analyze", "correspond", "transfer", "check", "rig", "render", "drive")
+VERBS = ("morph", "analyze", "correspond", "transfer", "check", "rig", "parts", "render",
+         "drive")
 
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGINT", "SIGHUP")

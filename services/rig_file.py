@@ -31,8 +31,8 @@ from . import blendfile, meshfiles, rig
 from . import sliders as sliders_service
 
 __all__ = ["KINDS", "FIELDS", "MODES", "SLIDER_KEYS", "SPEC_KEYS", "REFINE_KEYS", "read_spec",
-           "parse_models", "check_sliders", "template_markers", "RigInputs", "load_inputs",
-           "build_blend", "add_camera", "add_light"]
+           "parse_models", "check_sliders", "template_markers", "template_groups", "RigInputs",
+           "load_inputs", "build_blend", "add_camera", "add_light"]
 
 KINDS = {"morph": 'MORPH', "size": 'SIZE', "merge": 'MERGE'}
 FIELDS = {"whole": 'WHOLE', "part": 'PART', "axis": 'AXIS'}
@@ -322,6 +322,14 @@ def template_markers(spec, n, where):
     return found
 
 
+def template_groups(spec, V, F, where):
+    """The description's ``[groups]`` on the template, (n,) weights each
+    (:func:`core.part_spec.evaluate_groups`, markers from :func:`template_markers`)."""
+    return part_spec.evaluate_groups(dict(spec.get("groups", {})), V, F,
+                                     template_markers(spec, len(V), where), where,
+                                     spec.get("folder"))
+
+
 @dataclass
 class RigInputs:
     """A rig's description with every mesh read and checked, before any scene is made.
@@ -374,9 +382,7 @@ def load_inputs(spec_path=None, template=None, model_items=()):
     mesh, F = meshfiles.load_checked(template_path)
     shapes = {name: meshfiles.load_unified(path, mesh, F, template_path)
               for name, path in models.items()}
-    markers = template_markers(spec, len(mesh.V), where_spec)
-    groups = part_spec.evaluate_groups(dict(spec.get("groups", {})), mesh.V, F, markers,
-                                       where_spec, spec.get("folder"))
+    groups = template_groups(spec, mesh.V, F, where_spec)
     for s in sliders:
         used = [s["part"]] * bool(s["part"]) + [g for g in s["merge"] if g != part_spec.REST]
         if s["refine"]:

@@ -1,0 +1,56 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Preview a rig description's parts: the template coloured by part.
+
+Renders the template (Workbench) with one colour per part.* group of the
+description's [groups] (and 'rest' for the vertices in none), the colours
+mixed across each conjunction (blend.*) by its ramp, from a camera that
+frames the mesh; prints each part with its vertex count. The description is
+the rig verb's (see 'dmorph rig --help' for the [groups] kinds).
+
+examples:
+  dmorph parts rig.toml --out parts.png
+  dmorph parts rig.toml --template cat.obj --out parts.png --size 800x600 --json
+"""
+
+import json
+import sys
+
+from . import stdout_to_stderr
+
+HELP = "render a rig description's template coloured by part, and list the parts"
+
+
+def add_arguments(parser):
+    parser.add_argument("spec", help="the rig's JSON or TOML description")
+    parser.add_argument("--template", help="template mesh (else the description's 'template')")
+    parser.add_argument("--out", required=True, help="the PNG to write")
+    parser.add_argument("--size", default="640x480", metavar="WxH",
+                        help="picture size in pixels (default 640x480)")
+    parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+
+
+def needs_blender(args):
+    return True
+
+
+def run(args):
+    from ..services import outputs, parts_preview
+    from .render import parse_size
+
+    outputs.check_output(args.out, "--out", suffixes=(".png",))
+    size = parse_size(args.size)
+    with stdout_to_stderr():
+        report = parts_preview.render_parts(args.spec, args.out, args.template, size)
+    report["out"] = args.out
+    if args.json:
+        json.dump(report, sys.stdout)
+        print()
+    else:
+        print(f"wrote {args.out} ({size[0]}x{size[1]}): {len(report['parts'])} part(s)")
+        for part in report["parts"]:
+            print(f"  {part['group'] or part['name']:<24} {part['vertices']:>8} vertices  "
+                  f"{part['colour']}")
+        for conjunction in report["conjunctions"]:
+            print(f"  {conjunction['group']:<24} {conjunction['vertices']:>8} vertices  "
+                  "(conjunction: the colours mixed by its ramp)")
+    return 0
