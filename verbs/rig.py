@@ -9,7 +9,9 @@ each model gets a linear whole-mesh slider named after it. The rig is built
 by the extension's own Build Rig (services/rig.py), so the file plays and
 renders in any Blender, with the extension installed or not.
 
-Description (TOML; the same keys in JSON). Paths are relative to the file:
+Description (TOML; the same keys in JSON). Paths are relative to the file;
+every key is checked (a wrong value is exit 2 naming it). Keys are named
+after the panels' labels:
 
   template = "cat.obj"              # or the TEMPLATE argument
   object = "Cat"                    # object name (default: the file's stem)
@@ -17,11 +19,29 @@ Description (TOML; the same keys in JSON). Paths are relative to the file:
   fps = 24
   camera = true                     # a camera framing every shape, and a sun
   light = true
+  method = "normal"                 # Method: normal | smooth
+  smoothness = 1.0                  # Smoothness w_s of the smooth method
+  geodesics = "dijkstra"            # Geodesics of the conjunction ramps: dijkstra | heat
+  interpolation = "bezier"          # keyframes: bezier (ease in and out) | linear
+  markers = "cat_horse.txt"         # the template's markers: a marker-pair file
+                                    # ('a b  # marker.nose'; the template's column) or
+                                    # a table {"marker.nose" = 812, ...}; a
+                                    # file.blend:Object template's marker.* groups too
   [models]                          # or --models NAME=FILE
   Horse = "horse.obj"
-  [groups]                          # vertex groups: indices, a file of indices,
-  "part.head" = {axis = "X", from = 0.7, to = 1.0}   # or a share of an axis
-  "part.body" = {file = "body.txt"}
+  [groups]                          # vertex groups (part.* parts, blend.* conjunctions)
+  "part.body" = {file = "body.txt"}                  # a file of vertex indices
+  "part.ear" = [12, 13, 14]                          # indices
+  "part.top" = {axis = "Z", from = 0.7, to = 1.0}    # a share of an axis' extent
+  "part.head" = {axis = "X", from = 0.7, holding = "marker.nose"}
+                                    # ... only its piece connected to a point
+  "part.snout" = {around = ["marker.nose"], radius = 0.1}
+                                    # geodesic ball(s), radius a share of the diagonal
+  "part.front" = {plane = ["marker.a", "marker.b", 17], keep = "marker.nose"}
+                                    # the side of the plane through 3 points holding one
+  "blend.neck" = {difference = [{around = ["marker.nose"], radius = 0.3}, "part.head"]}
+  "part.ends" = {union = ["part.snout", {around = [5], radius = 0.1}]}
+                                    # a point is a vertex index or a marker name
   [[sliders]]
   name = "Horse"                    # default: the model's name
   model = "Horse"                   # a [models] name
@@ -31,10 +51,21 @@ Description (TOML; the same keys in JSON). Paths are relative to the file:
   axis = "Z"                        # field axis, with ramp = [low, high]
   mode = "linear"                   # linear | pose | triangle
   range = [0, 1]
-  samples = 8                       # sampled (pose, triangle, size) sliders
+  samples = 8                       # sampled (pose, triangle, size, refined) sliders
   size = 2.0                        # size sliders: the scale at ω = 1
-  merge = {"part.head" = "Horse", "part.body" = "template"}
+  merge = {"part.head" = "Horse", rest = "template"}
+                                    # rest: the vertices in no other part
+  merge_blend = "linear"            # Merge Blend: linear | polar
+  part_stiffness = 5.0              # Part Stiffness
+  keep_sizes = false                # Keep Sizes: else every model is first brought to
+                                    # the body's size (a horse head on a cat, cat-sized)
+  refine = {moving = "part.ear", obstacle = "part.head", epsilon = 0.003,
+            smooth_warp = 1.0, damping = 0.1, iterations = 20}
+                                    # Refine Interpenetration
+  interpolation = "bezier"          # this slider's keys (default: the file's)
   keyframes = [[1, 0.0], [48, 1.0]] # [frame, value]
+
+'dmorph parts SPEC --out parts.png' shows the parts the [groups] make.
 
 examples:
   dmorph rig cat.obj --models Horse=horse.obj --out cat.blend

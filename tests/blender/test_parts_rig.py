@@ -307,11 +307,14 @@ def test_merge_slider_evaluates_to_core_merge(ext):
     diag = diagonal(V)
     X = play(ob, slider.prop_name, 1.0)
     assert np.abs(X - expected).max() < 1e-6 * diag
-    # Away from the joint each part is its model's (up to where the merge puts it).
+    # Away from the joint each part is its model's (up to where the merge puts
+    # it), once the models are brought to the body's size.
+    (A_n, B_n), factors = parts.normalise_sizes(models, F, Wv)
+    assert abs(factors[0] * factors[1] - 1.0) > 0.1      # the two tubes' sizes do differ
     basef = (V[:, 2] < 1.0)[F].all(axis=1)
     endf = (V[:, 2] > 2.6)[F].all(axis=1)
-    assert np.allclose(mesh.face_areas(X, F)[basef], mesh.face_areas(A, F)[basef], rtol=0.02)
-    assert np.allclose(mesh.face_areas(X, F)[endf], mesh.face_areas(B, F)[endf], rtol=0.02)
+    assert np.allclose(mesh.face_areas(X, F)[basef], mesh.face_areas(A_n, F)[basef], rtol=0.02)
+    assert np.allclose(mesh.face_areas(X, F)[endf], mesh.face_areas(B_n, F)[endf], rtol=0.02)
     half = play(ob, slider.prop_name, 0.5)
     assert np.abs(half - 0.5 * (V + expected)).max() < 1e-6 * diag
     # A part left out of the list stays the template's; the same merge in
@@ -555,6 +558,8 @@ def test_demo_dog_ears_and_chimera(ext):
     assert np.abs(X - merged).max() < 1e-6 * diagonal(V_cat)
     head = ext.bridge.vertex_groups.read_weights(chimera, "part.head") > 0
     body = ext.bridge.vertex_groups.read_weights(chimera, "part.body") > 0
+    # The horse's head comes cat-sized: the horse brought to the cat's area first.
+    V_horse = V_horse * np.sqrt(mesh.face_areas(V_cat, F).sum() / mesh.face_areas(V_horse, F).sum())
     errors = []
     for part, source in ((head, V_horse), (body, V_cat)):
         R, t = kabsch(source[part], X[part])
