@@ -8,6 +8,7 @@ command line triangulate one mesh the same way. This module is also the one
 place where object transforms are handled (:func:`vertices_in_space_of`).
 """
 
+import contextlib
 from dataclasses import dataclass
 
 import bpy
@@ -22,6 +23,7 @@ __all__ = [
     "read_polygons",
     "read_mesh",
     "append_object",
+    "appended_object",
     "read_object_from_file",
     "evaluated_vertices",
     "write_vertices",
@@ -170,6 +172,21 @@ def append_object(path, object_name):
     return data_to.objects[0]
 
 
+@contextlib.contextmanager
+def appended_object(path, object_name):
+    """Object ``object_name`` of the .blend file ``path``, appended for the
+    block (:func:`append_object`) and removed, with its data, after it."""
+    ob = append_object(path, object_name)
+    try:
+        yield ob
+    finally:
+        data = ob.data
+        bpy.data.objects.remove(ob)
+        # The appended data (a mesh, or a camera's data) is ours to drop too.
+        if data is not None and data.users == 0:
+            bpy.data.batch_remove([data])
+
+
 def read_object_from_file(path, object_name):
     """The mesh of object ``object_name`` in the .blend file ``path`` (its base
     mesh, local frame), appended for the read and removed again.
@@ -184,17 +201,10 @@ def read_object_from_file(path, object_name):
         The file has no such object, or it is not a mesh; names both.
     """
     spec = f"{path}:{object_name}"
-    ob = append_object(path, object_name)
-    try:
+    with appended_object(path, object_name) as ob:
         if ob.type != 'MESH':
             raise MeshFileError(f"{spec}: is a {ob.type.lower()} object, not a mesh")
         return read_mesh(ob)
-    finally:
-        data = ob.data
-        bpy.data.objects.remove(ob)
-        # The appended data (a mesh, or a camera's data) is ours to drop too.
-        if data is not None and data.users == 0:
-            bpy.data.batch_remove([data])
 
 
 def evaluated_vertices(ob, frame=None):

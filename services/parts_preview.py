@@ -61,7 +61,7 @@ def render_parts(spec_path, out, template=None, size=(640, 480)):
     if not template_path:
         raise InputError("no template: give --template or 'template' in the description")
     mesh, F = meshfiles.load_checked(template_path)
-    groups = rig_file.template_groups(spec, mesh.V, F, spec_path)
+    groups = rig_file.template_groups(spec, mesh.V, F, spec_path, template_path)
     if not any(name.startswith(PART_PREFIX) for name in groups):
         raise InputError(f"{spec_path}: [groups] has no part.* group: nothing to colour "
                          "(name the parts part.<name>, the conjunctions blend.<name>)")

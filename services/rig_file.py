@@ -22,6 +22,7 @@ from ..bridge import mesh as mesh_io
 from ..bridge import shape_keys, vertex_groups
 from ..core import atomic
 from ..bridge import compat
+from ..bridge import markers as bm_markers
 from ..core import part_spec
 from ..core.checks import require_finite
 from ..core.errors import InputError
@@ -297,24 +298,27 @@ def _refine(where, value):
                                   200, integer=True)}
 
 
-def template_markers(spec, n, where):
-    """The description's ``markers``: a marker-pair file (the template's
-    column, :func:`core.part_spec.read_template_markers`) or a table of
-    marker names to vertex indices; {} without one.
+def template_markers(spec, V, where, template_path=None):
+    """The template's named markers: the ``marker.*`` vertex groups of a
+    ``file.blend:Object`` template, then the description's ``markers`` (a
+    marker-pair file, :func:`core.part_spec.read_template_markers`, or a
+    table of marker names to vertex indices), which win on a shared name.
 
     Returns
     -------
     dict str -> int
     """
+    n = len(V)
+    found = {}
+    if template_path and meshfiles.is_blend_spec(template_path):
+        found.update(_blend_markers(template_path, V))
     markers = spec.get("markers")
-    if markers is None:
-        return {}
     if isinstance(markers, str):
         if not os.path.isfile(markers):
             raise InputError(f"{where}: markers: {markers}: no such marker file")
-        found = part_spec.read_template_markers(markers)
-    else:
-        found = {str(name): int(vertex) for name, vertex in markers.items()}
+        found.update(part_spec.read_template_markers(markers))
+    elif markers is not None:
+        found.update({str(name): int(vertex) for name, vertex in markers.items()})
     for name, vertex in found.items():
         if not 0 <= vertex < n:
             raise InputError(f"{where}: marker {name!r} is vertex {vertex}, outside the "
@@ -322,11 +326,21 @@ def template_markers(spec, n, where):
     return found
 
 
-def template_groups(spec, V, F, where):
+def _blend_markers(template_path, V):
+    """{marker group: vertex} of a .blend template's ``marker.*`` groups (a
+    group of several vertices stands for the vertex nearest their centroid)."""
+    path, name = meshfiles.split_blend_spec(template_path)
+    with mesh_io.appended_object(path, name) as ob:
+        members = bm_markers.marker_vertices(ob)
+    return {group: int(bm_markers.marker_positions_index(V, indices, weights))
+            for group, (indices, weights) in members.items() if len(indices)}
+
+
+def template_groups(spec, V, F, where, template_path=None):
     """The description's ``[groups]`` on the template, (n,) weights each
     (:func:`core.part_spec.evaluate_groups`, markers from :func:`template_markers`)."""
     return part_spec.evaluate_groups(dict(spec.get("groups", {})), V, F,
-                                     template_markers(spec, len(V), where), where,
+                                     template_markers(spec, V, where, template_path), where,
                                      spec.get("folder"))
 
 
@@ -382,7 +396,7 @@ def load_inputs(spec_path=None, template=None, model_items=()):
     mesh, F = meshfiles.load_checked(template_path)
     shapes = {name: meshfiles.load_unified(path, mesh, F, template_path)
               for name, path in models.items()}
-    groups = template_groups(spec, mesh.V, F, where_spec)
+    groups = template_groups(spec, mesh.V, F, where_spec, template_path)
     for s in sliders:
         used = [s["part"]] * bool(s["part"]) + [g for g in s["merge"] if g != part_spec.REST]
         if s["refine"]:

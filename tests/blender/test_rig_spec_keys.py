@@ -142,3 +142,24 @@ def test_a_merged_head_from_a_creature_twice_the_size_is_the_body_size_unless_ke
     X = evaluated_vertices(ob, 10)
     ratio = bounding_box_diagonal(X[head]) / bounding_box_diagonal(V[head])
     assert abs(ratio - (2.0 if keep else 1.0)) < (0.2 if keep else 0.1), ratio
+
+
+def test_a_blend_templates_marker_groups_name_its_points(made, tmp_path):
+    d, V, F, markers = made
+    from deformation_morph.bridge import markers as bm_markers
+    from deformation_morph.bridge.mesh import new_mesh_object
+    ob = new_mesh_object("Cat", V, F.tolist())
+    bm_markers.add_marker(ob, "marker.snout", markers["marker.nose"])
+    blend = tmp_path / "cat.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    path = tmp_path / "rig.json"
+    path.write_text(json.dumps({
+        "template": f"{blend}:Cat", "models": {"Big": str(d / "big.obj")},
+        "groups": {"part.head": {"around": ["marker.snout"], "radius": 0.12}},
+        "sliders": [{"name": "Head", "kind": "merge", "merge": {"part.head": "Big"}}]}))
+    out = tmp_path / "rig.blend"
+    r = dmorph("rig", "--spec", path, "--out", out)
+    assert r.returncode == 0, r.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    expected = part_spec.evaluate_groups(GROUPS, V, F, markers)["part.head"] > 0
+    assert np.array_equal(read_weights(bpy.data.objects["Cat"], "part.head") > 0, expected)
