@@ -218,9 +218,11 @@ def add_chimera(bpy, args, location):
     nose = int(np.argmax(V[:, 0]))
     d = regions.geodesic_distance(V, F, [nose]) / prims.CAT.head_size
     # A long conjunction (the whole neck) lets each part keep its model's
-    # shape: on a resolution-2 chimera the head is within 0.7% and the body
-    # within 0.5% of the cat's diagonal of the horse's head and the cat's
-    # body after rigid alignment (1.6% and 1.0% with the neck ending at 2.4).
+    # shape: on a resolution-2 chimera the head is within 0.09% and the body
+    # within 0.08% of the cat's diagonal of the horse's head (brought to the
+    # cat's size, as every merge does) and the cat's body after rigid
+    # alignment (0.7% and 0.4% with sizes kept; with sizes kept and the neck
+    # ending at 2.4, 1.6% and 1.0%).
     _group_from(bpy, ob, d < 1.75, 'PART', "head")
     _group_from(bpy, ob, (d >= 1.75) & (d < 3.0), 'BLEND', "neck")
     _group_from(bpy, ob, d >= 3.0, 'PART', "body")

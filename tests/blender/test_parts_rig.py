@@ -568,7 +568,8 @@ def test_demo_dog_ears_and_chimera(ext):
     print(f"\ndemo chimera (resolution 1): horse head within {errors[0]:.2%}, cat body within "
           f"{errors[1]:.2%} of the cat's diagonal after rigid alignment; dog ears at "
           f"ω = 0.5: area {ratio:.3f} of the ends' mean")
-    # The coarse resolution-1 mesh; 0.7% and 0.5% at the demo's resolution 2.
+    # The coarse resolution-1 mesh (0.11% and 0.27%); 0.09% and 0.08% at the
+    # demo's resolution 2.
     assert errors[0] < 0.01 and errors[1] < 0.015
 
 
