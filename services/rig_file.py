@@ -7,7 +7,10 @@ template: same vertex count and order) becomes one of its shape keys; the
 sliders, vertex groups and keyframes of the description are made and the
 rig is built by Build Rig (:mod:`services.rig`), so the file plays and
 renders in any Blender, with the extension installed or not. The
-description's keys are the ``rig`` verb's help.
+description's keys are the ``rig`` verb's help; its ``[groups]`` are
+evaluated on the template by :mod:`core.part_spec`, with the markers it
+names. Every setting of the panels has a key, checked here as the panels'
+properties bound it.
 """
 
 import json
@@ -18,12 +21,10 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
-from ..bridge import mesh as mesh_io
-from ..bridge import shape_keys, vertex_groups
-from ..core import atomic
-from ..bridge import compat
+from ..bridge import compat, shape_keys, vertex_groups
 from ..bridge import markers as bm_markers
-from ..core import part_spec
+from ..bridge import mesh as mesh_io
+from ..core import atomic, part_spec
 from ..core.checks import require_finite
 from ..core.errors import InputError
 from ..properties.template import LIMIT
