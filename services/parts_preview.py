@@ -16,9 +16,11 @@ import os
 import bpy
 import numpy as np
 
+from ..bridge import framing as framing_io
 from ..bridge import mesh as mesh_io
 from ..bridge import render, vertex_groups
-from ..core import atomic
+from ..core import atomic, framing
+from ..core.checks import require_finite
 from ..core.errors import InputError
 from ..properties.template import BLEND_PREFIX, PART_PREFIX
 from . import meshfiles, rig_file
@@ -36,7 +38,8 @@ def part_colours(count):
     return np.array([colorsys.hsv_to_rgb(h, 0.8, 0.9) for h in hues])
 
 
-def render_parts(spec_path, out, template=None, size=(640, 480)):
+def render_parts(spec_path, out, template=None, size=(640, 480), view="three-quarter", fill=0.8,
+                 axes=None):
     """Render the template of a description coloured by part to the PNG ``out``.
 
     Parameters
@@ -49,6 +52,13 @@ def render_parts(spec_path, out, template=None, size=(640, 480)):
         The template mesh (else the description's ``template``).
     size : (int, int)
         Width and height in pixels.
+    view : str
+        A view of :data:`core.framing.VIEWS`, in Blender's frame (models face -Y).
+    fill : float
+        The share of the frame the template takes (:func:`core.framing.place_camera`).
+    axes : core.axes.FileAxes, optional
+        The mesh files' frame from the command line; else the description's
+        ``up``/``forward`` (:func:`services.rig_file.spec_axes`).
 
     Returns
     -------
@@ -60,7 +70,11 @@ def render_parts(spec_path, out, template=None, size=(640, 480)):
     template_path = template or spec.get("template")
     if not template_path:
         raise InputError("no template: give --template or 'template' in the description")
-    mesh, F = meshfiles.load_checked(template_path)
+    require_finite(fill, "--fill", low=0.0, high=1.0, low_open=True)
+    if view not in framing.VIEWS:
+        raise InputError(f"view {view!r} is not one of {', '.join(framing.VIEWS)}")
+    axes = rig_file.spec_axes(spec_path, spec, axes)
+    mesh, F = meshfiles.load_checked(template_path, axes)
     groups = rig_file.template_groups(spec, mesh.V, F, spec_path, template_path)
     if not any(name.startswith(PART_PREFIX) for name in groups):
         raise InputError(f"{spec_path}: [groups] has no part.* group: nothing to colour "
@@ -85,7 +99,11 @@ def render_parts(spec_path, out, template=None, size=(640, 480)):
     ob.data.color_attributes.render_color_index = ob.data.color_attributes.active_color_index
 
     scene.render.resolution_x, scene.render.resolution_y = size
-    rig_file.add_camera(scene, mesh.V)
+    try:
+        framing_io.add_camera(scene, mesh.V, framing.view_rotation(*framing.VIEWS[view]), fill,
+                              lens=40.0, what=f"the template {template_path}")
+    except framing.FramingError as error:
+        raise InputError(str(error)) from None
     render.configure_engine(scene, "WORKBENCH", resolution=size)
     shading = scene.display.shading
     shading.color_type = 'VERTEX'

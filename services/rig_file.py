@@ -53,7 +53,8 @@ SLIDER_KEYS = {"name", "model", "kind", "field", "part", "axis", "ramp", "mode",
 REFINE_KEYS = {"moving", "obstacle", "epsilon", "smooth_warp", "damping", "iterations"}
 MERGE_ONLY = ("merge_blend", "part_stiffness", "keep_sizes")
 SPEC_KEYS = {"template", "object", "frames", "fps", "camera", "light", "markers", "method",
-             "smoothness", "geodesics", "interpolation", "models", "groups", "sliders"}
+             "smoothness", "geodesics", "interpolation", "models", "groups", "sliders",
+             "up", "forward"}
 MAX_NAME = 63  # bytes of a Blender name (objects, shape keys, vertex groups, properties)
 # A slider's name becomes the keys "dmorph:<name>@<k>" (k up to 63): 53 bytes are left.
 MAX_SLIDER_NAME = MAX_NAME - len("dmorph:") - len("@63")
@@ -127,11 +128,25 @@ def _check_spec_values(path, spec):
             _choice(path, key, spec[key], table)
     if "smoothness" in spec:
         _number(path, "smoothness", spec["smoothness"], 1e-6, 1e6)
+    spec_axes(path, spec)
     markers = spec.get("markers")
     if markers is not None and not isinstance(markers, str):
         for name, vertex in _table(path, "markers", markers).items():
             _name(path, "markers name", name)
             _number(path, f"marker {name!r}", vertex, 0, None, integer=True)
+
+
+def spec_axes(where, spec, axes=None):
+    """The frame of the description's mesh files: ``axes`` (the command
+    line's ``--up``/``--forward``) when given, else its ``up`` and
+    ``forward`` keys (:func:`core.axes.file_axes`; default Z up, Y forward)."""
+    if axes is not None:
+        return axes
+    for key in ("up", "forward"):
+        if key in spec and not isinstance(spec[key], str):
+            raise InputError(f"{where}: {key} must be an axis name (X, Y, Z, -X, -Y, -Z), "
+                             f"got {spec[key]!r}")
+    return meshfiles.file_axes(spec.get("forward"), spec.get("up"), where=f"{where}: up/forward")
 
 
 def parse_models(items):
@@ -371,7 +386,7 @@ class RigInputs:
     sliders: list
 
 
-def load_inputs(spec_path=None, template=None, model_items=()):
+def load_inputs(spec_path=None, template=None, model_items=(), axes=None):
     """Read the description and every mesh it names, and check them all.
 
     Parameters
@@ -382,6 +397,10 @@ def load_inputs(spec_path=None, template=None, model_items=()):
         The template mesh (else the description's ``template``).
     model_items : sequence of str
         More models, ``NAME=FILE``.
+    axes : core.axes.FileAxes, optional
+        The mesh files' frame from the command line; else the description's
+        ``up``/``forward`` (:func:`spec_axes`). The rig is built in
+        Blender's frame, Z up.
 
     Returns
     -------
@@ -395,8 +414,9 @@ def load_inputs(spec_path=None, template=None, model_items=()):
     if not template_path:
         raise InputError("no template: give TEMPLATE or 'template' in --spec")
     sliders = check_sliders(spec, models, where_spec)
-    mesh, F = meshfiles.load_checked(template_path)
-    shapes = {name: meshfiles.load_unified(path, mesh, F, template_path)
+    axes = spec_axes(where_spec, spec, axes)
+    mesh, F = meshfiles.load_checked(template_path, axes)
+    shapes = {name: meshfiles.load_unified(path, mesh, F, template_path, axes=axes)
               for name, path in models.items()}
     groups = template_groups(spec, mesh.V, F, where_spec, template_path)
     for s in sliders:

@@ -10,12 +10,15 @@ the rig verb's (see 'dmorph rig --help' for the [groups] kinds).
 examples:
   dmorph parts rig.toml --out parts.png
   dmorph parts rig.toml --template cat.obj --out parts.png --size 800x600 --json
+  dmorph parts rig.toml --out side.png --view side --fill 0.9 --up Y
 """
 
 import json
 import sys
 
 from . import stdout_to_stderr
+
+from . import add_axes_arguments, axes_of
 
 HELP = "render a rig description's template coloured by part, and list the parts"
 
@@ -26,7 +29,14 @@ def add_arguments(parser):
     parser.add_argument("--out", required=True, help="the PNG to write")
     parser.add_argument("--size", default="640x480", metavar="WxH",
                         help="picture size in pixels (default 640x480)")
+    parser.add_argument("--view", default="three-quarter",
+                        choices=("front", "side", "back", "top", "three-quarter"),
+                        help="where the camera looks from, in Blender's frame (models face -Y; "
+                             "default three-quarter)")
+    parser.add_argument("--fill", type=float, default=0.8,
+                        help="share of the picture the template takes (default 0.8)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -40,7 +50,9 @@ def run(args):
     outputs.check_output(args.out, "--out", suffixes=(".png",))
     size = parse_size(args.size)
     with stdout_to_stderr():
-        report = parts_preview.render_parts(args.spec, args.out, args.template, size)
+        report = parts_preview.render_parts(
+            args.spec, args.out, args.template, size, view=args.view, fill=args.fill,
+            axes=axes_of(args) if args.up or args.forward else None)
     report["out"] = args.out
     if args.json:
         json.dump(report, sys.stdout)

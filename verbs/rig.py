@@ -23,6 +23,8 @@ after the panels' labels:
   smoothness = 1.0                  # Smoothness w_s of the smooth method
   geodesics = "dijkstra"            # Geodesics of the conjunction ramps: dijkstra | heat
   interpolation = "bezier"          # keyframes: bezier (ease in and out) | linear
+  up = "Y"                          # the mesh files' up and forward axes (as --up/--forward;
+  forward = "-Z"                    # default Z and Y): the rig is built Z up in Blender
   markers = "cat_horse.txt"         # the template's markers: a marker-pair file
                                     # ('a b  # marker.nose'; the template's column) or
                                     # a table {"marker.nose" = 812, ...}; a
@@ -76,7 +78,7 @@ import json
 import os
 import sys
 
-from . import stdout_to_stderr
+from . import add_axes_arguments, axes_of, stdout_to_stderr
 
 HELP = "build a .blend with sliders and keyframes from mesh files and a JSON/TOML description"
 
@@ -97,6 +99,7 @@ def add_arguments(parser):
                              "the .blend, played by a Mesh Cache modifier (for non-linear "
                              "sliders moving at once; see services/bake.py)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+    add_axes_arguments(parser)
 
 
 def needs_blender(args):
@@ -108,7 +111,8 @@ def run(args):
 
     out = os.path.abspath(args.out)
     blendfile.check_output(args.out, "--out")
-    inputs = rig_file.load_inputs(args.spec, args.template, args.models)
+    axes = axes_of(args) if args.up or args.forward else None  # else the description's
+    inputs = rig_file.load_inputs(args.spec, args.template, args.models, axes)
     with stdout_to_stderr():
         report = rig_file.build_blend(inputs, out, args.spec, camera=args.camera,
                                       light=args.light, bake=args.bake)
