@@ -138,3 +138,14 @@ def test_the_parts_preview_of_the_description(files, tmp_path):
     assert [c["group"] for c in report["conjunctions"]] == ["blend.neck"]
     image = read_png(tmp_path / "parts.png")
     assert image.shape[:2] == (200, 320)
+
+
+@pytest.mark.parametrize("line, message", [('up = "W"', "up/forward: axis 'W'"),
+                                           ("up = 3", "up must be an axis name"),
+                                           ('up = "Y"\nforward = "-Y"', "lie on one axis")])
+def test_a_wrong_up_in_the_description_is_refused_naming_it(files, tmp_path, line, message):
+    spec = (files / "rig.toml").read_text().replace('up = "Y"', line)
+    (files / "bad_up.toml").write_text(spec)
+    r = dmorph("rig", "--spec", files / "bad_up.toml", "--out", tmp_path / "x.blend")
+    assert r.returncode == 2 and message in r.stderr and "bad_up.toml" in r.stderr, r.stderr
+    assert not (tmp_path / "x.blend").exists()
