@@ -95,7 +95,15 @@ class DMORPH_OT_render_animation(DmorphOperator, bpy.types.Operator):
             # With the scene camera, a focus still frames (keeping its direction).
             fill=self.fill if placed or self.focus else None, focus=self.focus or None,
             ground=self.ground, transparent=self.transparent)
-        pngs, mp4 = render.render_animation(context.scene, self.directory, options)
+        scene = context.scene
+        steps = (scene.frame_end - scene.frame_start + 1) * self.frames + self.video
+        done = [0]
+        with self.reporting(context, f"Rendering '{scene.name}'") as progress:
+            def step(message):
+                done[0] += 1
+                progress(done[0] / max(steps, 1), message)
+
+            pngs, mp4 = render.render_animation(scene, self.directory, options, progress=step)
         written = ([f"{len(pngs)} frame(s) in {os.path.dirname(pngs[0])}"] if pngs else []) + \
             ([mp4] if mp4 else [])
         return self.done(context, "Rendered " + ", ".join(written))

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The operators that can take a while (Build Rig, Bake, Analyze, Compute
-Ramps; Replace in Image in test_replace.py) show Blender's progress and a
+Ramps, Render Animation; Replace in Image in test_replace.py) show Blender's progress and a
 status-bar line: ``progress_begin``, several ``progress_update`` in order,
 ``progress_end``, seen through a wrapper of the real window manager; and
 their services report more than one step through ``progress(fraction,
@@ -92,3 +92,15 @@ def test_a_refused_run_still_ends_the_progress(ext, dog, window_manager):
         bpy.ops.dmorph.rig_build()
     assert window_manager.calls[0] == ("begin", 0, 100) and window_manager.calls[-1] == ("end",), window_manager.calls
     assert dog.dmorph.status.startswith("Error:")
+
+
+def test_render_operator_shows_progress(ext, dog, window_manager, tmp_path):
+    """Render Animation: one step a frame, and the video."""
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, 3
+    scene.render.resolution_x, scene.render.resolution_y = 32, 24
+    result = bpy.ops.dmorph.render_animation(directory=str(tmp_path / "frames"), view='side',
+                                             video=False)
+    assert result == {'FINISHED'}
+    values = assert_progress_shown(window_manager.calls, at_least=3)
+    assert values[-1] == 100
