@@ -26,7 +26,8 @@ import tempfile
 from .errors import InputError
 
 __all__ = ["OutputError", "Stage", "staged", "replacing", "open_replacing", "check_target",
-           "discard_all", "forget_all", "set_commit_guard", "live_temporaries", "TEMPORARY_MARK"]
+           "discard_all", "forget_all", "set_commit_guard", "live_temporaries", "remove_leftovers",
+           "TEMPORARY_MARK"]
 
 # In every temporary's name, so a test (or a person) can tell one.
 TEMPORARY_MARK = ".partial"
@@ -106,6 +107,31 @@ def forget_all():
     """Forget the registered temporaries without removing them: a forked
     worker starts with its parent's registry, whose files are not its own."""
     _live.clear()
+
+
+def remove_leftovers(final):
+    """Remove the temporaries of ``final`` that a process left in its folder
+    when it was killed before its clean-up could run (SIGKILL, a lost batch
+    worker): the files :meth:`Stage.path` names for it. Call it only when no
+    process is writing ``final`` any more.
+
+    Returns
+    -------
+    list of str
+        The files removed.
+    """
+    folder, name = os.path.split(os.path.abspath(os.fspath(final)))
+    suffix = f"{TEMPORARY_MARK}{os.path.splitext(name)[1]}"
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    removed = []
+    for other in names:
+        if other.startswith(f".{name}.") and other.endswith(suffix):
+            _remove(os.path.join(folder, other))
+            removed.append(os.path.join(folder, other))
+    return removed
 
 
 def _remove(temporary):

@@ -15,6 +15,8 @@ examples:
   dmorph correspond cat.off lion.off --markers cat_lion.cons --out lion.ply --json
   dmorph correspond a.obj b.obj --markers m.txt --out b.obj --frame template
   dmorph correspond cat.obj dog.obj lion.obj --markers {stem}.txt --out-dir unified --jobs 2
+  dmorph correspond cat.obj scans/*.ply --markers {stem}.txt --out-dir /shared/unified \
+      --scheduler tcp://head:8786 --resume --batch-report /shared/batch.json
 
 Many targets: give --out-dir DIR (DIR/<target stem><suffix>) or an --out with
 '{stem}' in it; --markers and --report may hold '{stem}' too (one marker file
@@ -22,11 +24,21 @@ per target). --jobs N runs N targets at once (in separate processes on Linux,
 threads elsewhere). A target that fails does not stop the others; the exit
 code is the worst of them.
 
+On a Dask cluster (pip install "dask[distributed]"): --scheduler tcp://HOST:PORT
+sends one task per target to a running scheduler, --scheduler local:N starts N
+worker processes here. Workers need this package, numpy and scipy, never
+Blender, and read the inputs and write the outputs (whole or not at all) at the
+same absolute paths: a shared folder. --gather brings each result back to be
+written here instead. A task whose worker dies runs again on another; --retries
+K (default 2) reruns a task that failed other than by bad input. --resume skips
+targets whose output is complete and newer than its inputs; --batch-report
+FILE.json (and FILE.csv) lists every target: done, skipped or failed and why,
+seconds, worker, fit figures.
+
 The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 """
 
 import json
-import os
 import sys
 
 from ..core.errors import InputError
@@ -53,6 +65,24 @@ def add_arguments(parser):
     parser.add_argument("--jobs", type=int, default=1, metavar="N",
                         help="targets solved at once, each in its own process on Linux, in "
                              "threads elsewhere (default 1)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="send one task per target to a Dask distributed scheduler "
+                             "(tcp://HOST:PORT), or local:N for a cluster of N processes here; "
+                             "workers write --out-dir, a shared folder (needs "
+                             "'pip install \"dask[distributed]\"')")
+    parser.add_argument("--retries", type=int, default=None, metavar="K",
+                        help="with --scheduler: runs again of a task that failed other than "
+                             "by bad input, and for local:N of a task whose worker died "
+                             "(default 2)")
+    parser.add_argument("--gather", action="store_true",
+                        help="with --scheduler: workers send each result back and it is "
+                             "written here (the inputs must still be readable on them)")
+    parser.add_argument("--resume", action="store_true",
+                        help="skip targets whose output is complete (the template's vertex "
+                             "count) and newer than the template, the target and its markers")
+    parser.add_argument("--batch-report", metavar="FILE.json",
+                        help="write every target's status (done, skipped, failed and why), "
+                             "seconds, worker and fit figures to FILE.json and FILE.csv")
     parser.add_argument("--frame", choices=("target", "template"), default="target",
                         help="put the result where the target is (default) or map it back by the "
                              "inverse of the markers' similarity, to where the template is")
@@ -90,43 +120,32 @@ def add_arguments(parser):
 def needs_blender(args):
     from ..services.meshfiles import is_blend_spec
 
-    return any(is_blend_spec(spec) for spec in [args.template, *args.targets])
-
-
-def _stem(path):
-    """File stem of a mesh argument ('a/dog.off' -> 'dog'; 'x.blend:Dog' -> 'Dog')."""
-    from ..services.meshfiles import split_blend_spec
-
-    path, name = split_blend_spec(path)
-    return name if name is not None else os.path.splitext(os.path.basename(path))[0]
+    # Cluster workers read mesh files only: the run refuses a .blend there itself.
+    return args.scheduler is None and any(is_blend_spec(spec) for spec in [args.template, *args.targets])
 
 
 def plan_targets(args):
-    """(target, out, markers, report) per target, checked for clashes.
+    """The :class:`services.batch.Target` of each target, checked for clashes.
 
     Returns
     -------
-    list of dict
+    list of services.batch.Target
     """
+    from ..services.batch import parse_scheduler, plan_targets
+
     if args.jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    many = len(args.targets) > 1
-    if args.out is not None and many and "{stem}" not in args.out:
-        raise InputError(f"--out {args.out}: several targets need '{{stem}}' in --out, "
-                         "or --out-dir")
-    stems = [_stem(t) for t in args.targets]
-    clash = sorted({s for s in stems if stems.count(s) > 1})
-    if clash:
-        raise InputError(f"several targets have the stem {clash}: their outputs would collide")
-    plans = []
-    for target, stem in zip(args.targets, stems):
-        out = (os.path.join(args.out_dir, stem + args.suffix) if args.out is None
-               else args.out.replace("{stem}", stem))
-        report = args.report.replace("{stem}", stem) if args.report and "{stem}" in args.report \
-            else (args.report if not many else None)
-        plans.append({"target": target, "out": out,
-                      "markers": args.markers.replace("{stem}", stem), "report": report})
-    return plans
+    if args.scheduler is not None:
+        parse_scheduler(args.scheduler)
+        if args.jobs != 1:
+            raise InputError("--jobs and --scheduler: give one of them (--scheduler local:N "
+                             "runs N processes here)")
+    elif args.gather or args.retries is not None:
+        raise InputError(f"{'--gather' if args.gather else '--retries'} needs --scheduler")
+    if args.retries is not None and args.retries < 0:
+        raise InputError(f"--retries must be at least 0, got {args.retries}")
+    return plan_targets(args.targets, args.markers, args.out, args.out_dir, args.suffix,
+                        args.report)
 
 
 def options_of(args):
@@ -150,100 +169,79 @@ def run(args):
         return _run(args, plans)
 
 
+def _batch(args):
+    """Whether the run goes through the batch service (any target count)."""
+    return bool(args.scheduler or args.resume or args.batch_report)
+
+
 def _run(args, plans):
-    if len(plans) == 1:
-        correspond_one(args, **plans[0])
+    if len(plans) == 1 and not _batch(args):
+        correspond_one(args, plans[0])
         return 0
-    settings = {k: v for k, v in vars(args).items() if not k.startswith("_")}
-    progress = Progress("correspond", len(plans))
-    results = [None] * len(plans)
-    if args.jobs == 1:
-        for k, plan in enumerate(plans):
-            results[k] = _job(settings, plan)
-            progress.step(_summary(results[k]))
+    import time
+
+    from ..services import batch
+    from ..services.meshfiles import is_blend_spec
+
+    if args.scheduler is not None:
+        blend = [spec for spec in [args.template, *args.targets] if is_blend_spec(spec)]
+        if blend:
+            raise InputError(f"{blend[0]}: --scheduler workers read mesh files only (OBJ, PLY, "
+                             "OFF, STL), not .blend objects: export it, or use --jobs")
+        runner = batch.DaskRunner(args.scheduler, 2 if args.retries is None else args.retries)
     else:
-        import concurrent.futures
+        runner = batch.LocalRunner(args.jobs)
+    if args.batch_report:
+        batch.check_batch_report(args.batch_report)
+    spec = batch.WrapSpec(args.template, options_of(args), axes_of(args), gather=args.gather,
+                          verbose=args.verbose, advice="or give --no-align")
+    progress = Progress("correspond", len(plans))
 
-        from ..services.workers import stop_pool
+    def on_result(result):
+        if result.status == batch.DONE:
+            warn("correspond", [f"{result.target}: {w}" for w in result.fit["warnings"]])
+        progress.step(_summary(result))
 
-        with executor(min(args.jobs, len(plans))) as pool:
-            try:
-                futures = {pool.submit(_job, settings, plan): k for k, plan in enumerate(plans)}
-                for future in concurrent.futures.as_completed(futures):
-                    k = futures[future]
-                    try:
-                        results[k] = future.result()
-                    except Exception as exc:  # noqa: BLE001 - a worker that died
-                        results[k] = {"target": plans[k]["target"], "status": 1,
-                                      "error": f"failed: {type(exc).__name__}: {exc}"}
-                    progress.step(_summary(results[k]))
-            except BaseException:  # a signal or Ctrl-C: the workers go too, writing nothing
-                stop_pool(pool)
-                raise
-    reports = [r.get("report") for r in results]
-    if args.report and "{stem}" not in args.report:
+    start = time.perf_counter()
+    results = batch.run_batch(spec, plans, runner, resume=args.resume, on_result=on_result)
+    wall = time.perf_counter() - start
+    if args.batch_report:
+        batch.write_batch_report(args.batch_report, results, template=args.template,
+                                 scheduler=runner.scheduler, workers=runner.workers,
+                                 wall_seconds=round(wall, 4))
+    reports = [r.fit for r in results if r.status == batch.DONE]
+    if args.report and "{stem}" not in args.report and len(plans) > 1:
         from ..services.outputs import write_json
 
-        write_json(args.report, [r for r in reports if r is not None], indent=1)
+        write_json(args.report, reports, indent=1)
     if args.json:
-        json.dump([r["report"] if r["status"] == 0 else
-                   {"target": r["target"], "error": r["error"]} for r in results], sys.stdout)
+        json.dump([_json_entry(r) for r in results], sys.stdout)
         print()
     for r in results:
-        if r["status"] == 0:
-            if not args.json:
-                print(r["line"])
-        else:
-            print(f"dmorph correspond: {r['target']}: {r['error']}", file=sys.stderr)
-    return max(r["status"] for r in results)
+        if r.status == batch.FAILED:
+            print(f"dmorph correspond: {r.target}: {r.error}", file=sys.stderr)
+        elif not args.json:
+            print(summary_line(r.out, r.target, r.fit) if r.status == batch.DONE else
+                  f"skipped {r.out}: complete and newer than {r.target}, its markers and the "
+                  "template (--resume)")
+    return max(r.code for r in results)
 
 
-def executor(jobs, platform=None):
-    """The pool ``--jobs`` runs targets on.
-
-    Processes where they can be forked (Linux): each target in its own
-    interpreter, no GIL shared. Threads elsewhere: a spawned worker (macOS,
-    Windows) starts a fresh interpreter that must import this module again,
-    by a path (``bl_ext.<repo>.deformation_morph``) that only Blender's own
-    start-up puts on ``sys.path``; the core's heavy parts (numpy, scipy's
-    k-d trees, the factorisations) run in C, so threads still overlap.
-    """
-    import concurrent.futures
-    import multiprocessing
-
-    from ..services.workers import start_worker
-
-    platform = sys.platform if platform is None else platform
-    if platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods():
-        # Each worker dies with this process and writes nothing after it (services.workers).
-        return concurrent.futures.ProcessPoolExecutor(
-            max_workers=jobs, mp_context=multiprocessing.get_context("fork"),
-            initializer=start_worker, initargs=(os.getpid(),))
-    return concurrent.futures.ThreadPoolExecutor(max_workers=jobs)
+def _json_entry(result):
+    """A target's entry in the ``--json`` list: its fit report, or what became of it."""
+    if result.status == "done":
+        return result.fit
+    entry = {"target": result.target, "out": result.out, "status": result.status}
+    return dict(entry, error=result.error) if result.error else entry
 
 
 def _summary(result):
-    return (f"{result['target']} -> {result['report']['out']}" if result["status"] == 0
-            else f"{result['target']}: {result['error']}")
-
-
-def _job(settings, plan):
-    """One target in a worker: the report and summary line, or the error and exit code."""
-    import argparse
-    import io
-
-    args = argparse.Namespace(**settings)
-    args.json = False
-    line = io.StringIO()
-    try:
-        report = correspond_one(args, **plan, stdout=line, prefix=f"{plan['target']}: ")
-    except InputError as exc:
-        return {"target": plan["target"], "status": 2, "error": f"error: {exc}"}
-    except Exception as exc:  # noqa: BLE001 - reported with the others
-        return {"target": plan["target"], "status": 1,
-                "error": f"failed: {type(exc).__name__}: {exc}"}
-    return {"target": plan["target"], "status": 0, "report": report,
-            "line": line.getvalue().rstrip("\n")}
+    where = f" on {result.worker}" if result.worker else ""
+    if result.status == "done":
+        return f"{result.target} -> {result.out}{where}"
+    if result.status == "skipped":
+        return f"{result.target}: skipped, {result.out} is complete"
+    return f"{result.target}: {result.error}"
 
 
 def summary_line(out, target, fit):
@@ -259,53 +257,36 @@ def summary_line(out, target, fit):
             f"{100 * fit['flipped']:.2f}% of triangles flipped")
 
 
-def correspond_one(args, target, out, markers, report=None, stdout=None, prefix=""):
-    """Wrap the template onto one target and write ``out`` (and ``report``).
+def correspond_one(args, plan):
+    """Wrap the template onto one target, write its output (and report) and
+    print its summary line or, ``--json``, its report.
 
     Parameters
     ----------
     args : argparse.Namespace
         The verb's options (template, schedule, weights, ...).
-    target, out, markers : str
-        Target mesh, output mesh and marker file of this run.
-    report : str, optional
-        Where to write the fit report as JSON.
-    stdout : file, optional
-        Where the summary line (or ``--json`` report) goes.
-    prefix : str
-        Put before the ``--verbose`` progress lines (the target, in batches).
+    plan : services.batch.Target
+        The target, its output, marker file and report.
 
     Returns
     -------
     dict
         The fit report.
     """
-    from ..services import meshfiles
-    from ..services.correspond import wrap_files
-    from ..services.outputs import check_output
+    from ..services.batch import WrapSpec, wrap_one
+    from ..services.outputs import check_output, write_json
 
-    stdout = sys.stdout if stdout is None else stdout
-    meshfiles.check_output(out, "--out")
-    if report:
-        check_output(report, "--report")
-    options = options_of(args)
-    if not os.path.isfile(markers):
-        raise InputError(f"{markers}: no such marker file")
-
-    def progress(fraction, message):
-        if args.verbose:
-            print(f"{prefix}[{100 * fraction:5.1f}%] {message}", file=sys.stderr, flush=True)
-
-    fit = wrap_files(args.template, target, markers, out, options, progress=progress,
-                     advice="or give --no-align", axes=axes_of(args))
-    warn("correspond", [f"{prefix}{w}" for w in fit["warnings"]])
-    if report:
-        from ..services.outputs import write_json
-
-        write_json(report, fit, indent=1)
+    if plan.report:
+        check_output(plan.report, "--report")
+    spec = WrapSpec(args.template, options_of(args), axes_of(args), verbose=args.verbose,
+                    advice="or give --no-align")
+    fit, _ = wrap_one(spec, plan)
+    warn("correspond", fit["warnings"])
+    if plan.report:
+        write_json(plan.report, fit, indent=1)
     if args.json:
-        json.dump(fit, stdout)
-        print(file=stdout)
+        json.dump(fit, sys.stdout)
+        print()
     else:
-        print(summary_line(out, target, fit), file=stdout)
+        print(summary_line(plan.out, plan.target, fit))
     return fit

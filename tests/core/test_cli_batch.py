@@ -106,13 +106,13 @@ def test_jobs_use_threads_where_processes_cannot_be_forked(files, tmp_path, monk
     import concurrent.futures
 
     from deformation_morph import cli
-    from deformation_morph.verbs import correspond as verb
+    from deformation_morph.services import batch
 
-    assert isinstance(verb.executor(2, platform="darwin"), concurrent.futures.ThreadPoolExecutor)
-    assert isinstance(verb.executor(2, platform="win32"), concurrent.futures.ThreadPoolExecutor)
-    assert isinstance(verb.executor(2, platform="linux"), concurrent.futures.ProcessPoolExecutor)
-    real = verb.executor
-    monkeypatch.setattr(verb, "executor", lambda jobs: real(jobs, platform="darwin"))
+    assert isinstance(batch.executor(2, platform="darwin"), concurrent.futures.ThreadPoolExecutor)
+    assert isinstance(batch.executor(2, platform="win32"), concurrent.futures.ThreadPoolExecutor)
+    assert isinstance(batch.executor(2, platform="linux"), concurrent.futures.ProcessPoolExecutor)
+    real = batch.executor
+    monkeypatch.setattr(batch, "executor", lambda jobs: real(jobs, platform="darwin"))
     d, Vc, Fc, truth = files
     out = tmp_path / "threads"
     out.mkdir()
