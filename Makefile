@@ -18,11 +18,11 @@ venv: $(STAMP)
 # The venv is made when missing or when its requirements change. A .pth file
 # puts a link named after the extension id on sys.path, so `deformation_morph`
 # imports from this checkout whatever the checkout's folder is called.
-$(STAMP): $(REQ) requirements/bench.txt
+$(STAMP): $(REQ) requirements/bench.txt requirements/cluster.txt
 	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) on PATH"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -r $(REQ) -r requirements/bench.txt
+	$(PY) -m pip install -q -r $(REQ) -r requirements/bench.txt -r requirements/cluster.txt
 	mkdir -p $(VENV)/src
 	ln -sfn $(CURDIR) $(VENV)/src/deformation_morph
 	$(PY) -c "import site,sys; open(site.getsitepackages()[0]+'/deformation_morph_src.pth','w').write(sys.argv[1]+'\n')" $(abspath $(VENV))/src
@@ -34,7 +34,7 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) scripts/demo.py --out out
 
-BENCHMARKS := bench_morph bench_correspond bench_live_wrap bench_scale bench_parts bench_parts_rig bench_drive bench_transfer bench_transfer_keys bench_meshfile bench_bridge
+BENCHMARKS := bench_morph bench_correspond bench_live_wrap bench_scale bench_parts bench_parts_rig bench_drive bench_transfer bench_transfer_keys bench_meshfile bench_bridge bench_batch
 
 bench: $(STAMP)
 	@for b in $(BENCHMARKS); do echo "### benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done

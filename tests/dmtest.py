@@ -511,3 +511,47 @@ def made_cat_and_dog_keys(ext):
     bpy.context.view_layer.objects.active = dog
     dog.dmorph_transfer.quality = 'FAST'
     return cat, dog
+
+
+def made_batch(folder, n, resolution=1, levels=1, k_markers=40):
+    """A batch of wraps the project makes itself: the cat as template and
+    ``n`` creatures between the dog and the horse as targets, each
+    re-tessellated by ``levels`` midpoint subdivisions (its first vertices
+    are the coarse ones, so markers ``i -> i`` are true pairs), with its
+    marker file ``<stem>.txt`` beside it.
+
+    Returns
+    -------
+    template : pathlib.Path
+    targets : list of pathlib.Path
+        ``t00.off``, ``t01.off``, ...
+    truth : dict
+        stem -> (n, 3) array: where each template vertex truly lands.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from deformation_morph.core import meshfile
+    from deformation_morph.core.primitives import (CAT, DOG, HORSE, CreatureParams, creature,
+                                                   subdivide)
+
+    folder = pathlib.Path(folder)
+    Vc, Fc = creature(CAT, resolution=resolution)
+    template = folder / "cat.obj"
+    meshfile.write_mesh(template, Vc, Fc)
+    picked = np.linspace(0, len(Vc) - 1, k_markers).astype(int)
+    markers = "".join(f"{i} {i}\n" for i in picked)
+    targets, truth = [], {}
+    for j in range(n):
+        t = j / max(n - 1, 1)
+        mix = {f.name: (1 - t) * getattr(DOG, f.name) + t * getattr(HORSE, f.name)
+               for f in dataclasses.fields(CreatureParams) if f.name != "resolution"}
+        V, F = creature(dataclasses.replace(CAT, resolution=resolution, **mix))
+        Vt, Ft = subdivide(V, F, levels, method="midpoint")
+        path = folder / f"t{j:02d}.off"
+        meshfile.write_mesh(path, Vt, Ft)
+        (folder / f"t{j:02d}.txt").write_text(markers)
+        targets.append(path)
+        truth[path.stem] = V
+    return template, targets, truth
