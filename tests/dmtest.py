@@ -20,6 +20,20 @@ def dmorph(*args, timeout=600):
                           capture_output=True, text=True, cwd=REPO, timeout=timeout)
 
 
+def wait_for(condition, timeout, what):
+    """Poll ``condition()`` until it gives a true value, and return that; an
+    AssertionError naming ``what`` after ``timeout`` seconds."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = condition()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
 def shared_data(*parts):
     """Path inside ../shared/data, or skip the test saying why it cannot run."""
     path = SHARED_DATA.joinpath(*parts)

@@ -17,6 +17,7 @@ import pytest
 from deformation_morph.core import atomic, meshfile
 from deformation_morph.core.primitives import CAT, DOG, HORSE, creature, subdivide
 from dmtest import REPO
+from dmtest import wait_for as _wait_for
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="reads /proc for the worker processes")
@@ -48,16 +49,6 @@ def _alive(pid):
     except OSError:
         return False
     return state != "Z"
-
-
-def _wait_for(condition, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _written(d, names=("*.obj", "*.json", "*.blend", "*.pc2", f"*{atomic.TEMPORARY_MARK}*")):

@@ -10,14 +10,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 
 from deformation_morph.core import meshfile
 from deformation_morph.core.atomic import TEMPORARY_MARK
-from dmtest import REPO, dmorph, made_batch
+from dmtest import REPO, dmorph, made_batch, wait_for
 
 N_TARGETS = 6
 # Slow enough (about 0.5 s a target here) that a worker killed after the first
@@ -32,16 +31,6 @@ def _start(args, cwd, log):
                             start_new_session=True)
 
 
-def _wait_for(check, what, timeout=60.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        value = check()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 class Cluster:
     """A ``dask scheduler`` and ``dask worker`` processes on this machine."""
 
@@ -52,8 +41,8 @@ class Cluster:
         self.scheduler = _start(["-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
                                  "--port", "0", "--no-dashboard", "--scheduler-file", str(file)],
                                 folder, self.log)
-        self.address = _wait_for(lambda: file.exists() and file.stat().st_size and
-                                 json.loads(file.read_text()).get("address"), "the scheduler")
+        self.address = wait_for(lambda: file.exists() and file.stat().st_size and
+                                json.loads(file.read_text()).get("address"), 60, "the scheduler")
         self.workers = {name: self._worker(name) for name in ("w1", "w2")}
         import distributed
 
