@@ -55,9 +55,9 @@ from .outputs import check_output, write_json
 from .workers import start_worker, stop_pool
 
 __all__ = ["DONE", "SKIPPED", "FAILED", "Target", "WrapSpec", "TargetResult", "plan_targets",
-           "stem_of", "is_complete", "wrap_one", "wrap_target", "executor", "LocalRunner", "DaskRunner",
-           "run_batch", "check_batch_report", "write_batch_report", "INSTALL_DASK",
-           "WORKER_WAIT_SECONDS"]
+           "stem_of", "is_complete", "wrap_one", "wrap_target", "executor", "LocalRunner",
+           "parse_scheduler", "DaskRunner", "run_batch", "check_batch_report",
+           "write_batch_report", "INSTALL_DASK", "WORKER_WAIT_SECONDS", "CONNECT_SECONDS"]
 
 DONE, SKIPPED, FAILED = "done", "skipped", "failed"
 
@@ -584,9 +584,21 @@ def run_batch(spec, targets, runner, resume=False, on_result=None):
     Returns
     -------
     list of TargetResult
+
+    Raises
+    ------
+    InputError
+        A ``file.blend:Object`` input for a Dask cluster (its workers have
+        no Blender); the cluster cannot be reached or has no worker that can
+        run the tasks.
     """
     on_result = on_result or (lambda result: None)
     if isinstance(runner, DaskRunner):
+        blend = [t for t in [spec.template, *(t.target for t in targets)]
+                 if meshfiles.is_blend_spec(t)]
+        if blend:
+            raise InputError(f"{blend[0]}: --scheduler workers read mesh files only (OBJ, PLY, "
+                             "OFF, STL), not .blend objects: export it, or use --jobs")
         spec = dataclasses.replace(spec, template=_absolute(spec.template))
         targets = [t.absolute() for t in targets]
     results = [None] * len(targets)

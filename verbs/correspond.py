@@ -120,8 +120,9 @@ def add_arguments(parser):
 def needs_blender(args):
     from ..services.meshfiles import is_blend_spec
 
-    # Cluster workers read mesh files only: the run refuses a .blend there itself.
-    return args.scheduler is None and any(is_blend_spec(spec) for spec in [args.template, *args.targets])
+    # Cluster workers read mesh files only: the batch refuses a .blend there itself.
+    return args.scheduler is None and any(is_blend_spec(spec)
+                                          for spec in [args.template, *args.targets])
 
 
 def plan_targets(args):
@@ -181,13 +182,8 @@ def _run(args, plans):
     import time
 
     from ..services import batch
-    from ..services.meshfiles import is_blend_spec
 
     if args.scheduler is not None:
-        blend = [spec for spec in [args.template, *args.targets] if is_blend_spec(spec)]
-        if blend:
-            raise InputError(f"{blend[0]}: --scheduler workers read mesh files only (OBJ, PLY, "
-                             "OFF, STL), not .blend objects: export it, or use --jobs")
         runner = batch.DaskRunner(args.scheduler, 2 if args.retries is None else args.retries)
     else:
         runner = batch.LocalRunner(args.jobs)

@@ -275,3 +275,13 @@ def test_cluster_options_checked(batch, tmp_path, extra, message):
                "--out-dir", tmp_path / "out", *extra)
     assert r.returncode == 2, r.stderr
     assert message in r.stderr, r.stderr
+
+
+def test_blend_objects_are_refused_on_a_cluster(batch, tmp_path):
+    """Workers have no Blender: a file.blend:Object input is exit 2 before any work."""
+    d, template, targets, _ = batch
+    r = dmorph("correspond", template, "scene.blend:Dog", targets[0], "--markers",
+               d / "{stem}.txt", "--out-dir", tmp_path / "out", "--scheduler", "local:1")
+    assert r.returncode == 2, r.stderr
+    assert "scene.blend:Dog" in r.stderr and "mesh files only" in r.stderr
+    assert not (tmp_path / "out").exists()
