@@ -285,3 +285,24 @@ def test_blend_objects_are_refused_on_a_cluster(batch, tmp_path):
     assert r.returncode == 2, r.stderr
     assert "scene.blend:Dog" in r.stderr and "mesh files only" in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_dead_writers_temporaries_are_cleared(batch, tmp_path):
+    """A worker killed while it wrote leaves its temporary beside the output
+    (SIGKILL runs no clean-up): the batch removes those of its own outputs at
+    the end, and nobody else's."""
+    from deformation_morph.core import atomic
+
+    d, template, targets, _ = batch
+    out = tmp_path / "out"
+    out.mkdir()
+    left = atomic.Stage().path(out / f"{targets[0].stem}.obj")   # as the dead writer made it
+    atomic.forget_all()
+    other = out / f".notes.txt.abc{TEMPORARY_MARK}.txt"
+    other.write_text("someone else's")
+    assert os.path.exists(left)
+    r = dmorph("correspond", template, targets[0], "--markers", d / "{stem}.txt",
+               "--out-dir", out, "--batch-report", tmp_path / "b.json")
+    assert r.returncode == 0, r.stderr
+    assert not os.path.exists(left) and other.exists()
+    assert (out / f"{targets[0].stem}.obj").exists()
