@@ -19,8 +19,8 @@ import bpy
 from ..core.errors import InputError
 from .images import image_pixels
 
-__all__ = ["ENGINES", "configure_engine", "render_frames", "render_video", "render_still",
-           "render_rgba"]
+__all__ = ["ENGINES", "configure_engine", "configure_frames", "render_frames", "render_video",
+           "render_still", "render_rgba"]
 
 # Short names accepted for the engines; values are Blender's ids.
 ENGINES = {"WORKBENCH": "BLENDER_WORKBENCH", "CYCLES": "CYCLES"}
@@ -103,6 +103,17 @@ def _frame_range(scene, frame_start, frame_end):
     return start, end
 
 
+def configure_frames(scene, engine="WORKBENCH", transparent=False, **engine_options):
+    """Set ``scene`` to render as :func:`render_frames` does: the engine and
+    size (:func:`configure_engine`), RGB (RGBA when ``transparent``) PNG
+    files. A farm's ``blender -b`` then renders the saved file the same
+    (``services.farm_job``)."""
+    configure_engine(scene, engine, transparent=transparent, **engine_options)
+    _use_image_output(scene.render.image_settings, 'PNG')
+    scene.render.image_settings.color_mode = 'RGBA' if transparent else 'RGB'
+    scene.render.use_file_extension = True
+
+
 def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_end=None,
                   prefix="frame_", transparent=False, **engine_options):
     """Render every frame of a range to ``out_dir/<prefix>####.png``.
@@ -131,13 +142,10 @@ def render_frames(scene, out_dir, engine="WORKBENCH", frame_start=None, frame_en
         raise InputError(f"scene '{scene.name}' has no camera to render from")
     start, end = _frame_range(scene, frame_start, frame_end)
     os.makedirs(out_dir, exist_ok=True)
-    configure_engine(scene, engine, transparent=transparent, **engine_options)
-    _use_image_output(scene.render.image_settings, 'PNG')
-    scene.render.image_settings.color_mode = 'RGBA' if transparent else 'RGB'
+    configure_frames(scene, engine, transparent=transparent, **engine_options)
     kept = (scene.frame_start, scene.frame_end, scene.render.filepath)
     scene.frame_start, scene.frame_end = start, end
     scene.render.filepath = os.path.join(os.path.abspath(out_dir), prefix + "####")
-    scene.render.use_file_extension = True
     try:
         bpy.ops.render.render(animation=True, scene=scene.name)
     finally:

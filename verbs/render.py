@@ -42,7 +42,8 @@ HELP = "render frames (PNG) and a video (MP4) of a .blend"
 
 def add_arguments(parser):
     parser.add_argument("blend", help="the .blend file to render")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (made if missing)")
+    parser.add_argument("--out", metavar="DIR", help="output folder (made if missing; with "
+                        "--farm-job the job's default output folder)")
     parser.add_argument("--engine", type=str.upper, choices=("WORKBENCH", "CYCLES"),
                         default="WORKBENCH", help="render engine (default WORKBENCH)")
     parser.add_argument("--frames", metavar="A-B",
@@ -69,6 +70,9 @@ def add_arguments(parser):
     parser.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     parser.add_argument("--verbose", action="store_true",
                         help="show Blender's own console lines while it renders")
+    parser.add_argument("--farm-job", metavar="DIR", help="render nothing: write a render-farm "
+                        "job into DIR (Open Job Description template, Flamenco job type, a copy "
+                        "of the .blend with its external files; services/farm_job.py)")
 
 
 def needs_blender(args):
@@ -160,6 +164,10 @@ class quiet_blender:
 
 
 def run(args):
+    if args.farm_job:
+        return write_farm_job(args)
+    if args.out is None:
+        raise InputError("--out DIR is required (or --farm-job DIR)")
     with stdout_to_stderr():
         report = render_blend(args)
     if args.json:
@@ -171,6 +179,29 @@ def run(args):
               f"({args.engine.lower()}, {size[0]}x{size[1]}) to {os.path.abspath(args.out)} in "
               f"{report['seconds']:.1f} s" + (f"; video {report['video']}" if report["video"]
                                               else ""))
+    return 0
+
+
+def write_farm_job(args):
+    """Write the farm job (``--farm-job``) and say what was written."""
+    from ..services import farm_job, render
+
+    frame_start, frame_end = parse_frames(args.frames)
+    options = farm_job.FarmJobOptions(
+        render.RenderOptions(engine=args.engine, samples=args.samples, frame_start=frame_start,
+                             frame_end=frame_end, fps=args.fps,
+                             size=parse_size(args.size) if args.size else None),
+        output=os.path.abspath(args.out) if args.out else None, scene=args.scene)
+    with stdout_to_stderr():
+        report = farm_job.write_farm_job(args.blend, args.farm_job, options)
+    if args.json:
+        json.dump(report, sys.stdout)
+        print()
+    else:
+        print(f"wrote a farm job for {args.blend} (frames {report['frames'][0]}-"
+              f"{report['frames'][1]}, {len(report['files'])} external file(s)) to "
+              f"{report['directory']}: {farm_job.TEMPLATE} (Open Job Description), "
+              f"{farm_job.FLAMENCO} (Flamenco)")
     return 0
 
 
