@@ -19,9 +19,12 @@ Runs the subset of Blender's command line the farm jobs use
   --                    the rest is the scripts'
 
 Anything else is refused (exit 2), so a template using a flag this file does
-not know fails its test instead of passing untried.
+not know fails its test instead of passing untried. With DMORPH_STANDIN_LOG
+set, each render and script run appends a JSON line to that file (what a
+test checks the chunks by).
 """
 
+import json
 import os
 import sys
 
@@ -46,7 +49,21 @@ def _image_output(scene, file_format):
     settings.file_format = file_format
 
 
+def _log(**entry):
+    path = os.environ.get("DMORPH_STANDIN_LOG")
+    if path:
+        with open(path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(entry) + "\n")
+
+
+def _render(scene):
+    _log(render=[scene.frame_start, scene.frame_end], scene=scene.name,
+         output=scene.render.filepath, blend=bpy.data.filepath)
+    bpy.ops.render.render(animation=True, scene=scene.name)
+
+
 def _run_python(code, filename, argv):
+    _log(python=filename, args=argv[argv.index("--") + 1:] if "--" in argv else [])
     sys.argv = argv
     exec(compile(code, filename, "exec"), {"__name__": "__main__", "__file__": filename})
 
@@ -86,12 +103,12 @@ def main(argv):
         elif arg in ("-e", "--frame-end"):
             state.scene.frame_end = int(value())
         elif arg in ("-a", "--render-anim"):
-            bpy.ops.render.render(animation=True, scene=state.scene.name)
+            _render(state.scene)
         elif arg in ("-f", "--render-frame"):
             frame = int(value())
             scene = state.scene
             scene.frame_start = scene.frame_end = frame
-            bpy.ops.render.render(animation=True, scene=scene.name)
+            _render(scene)
         elif arg in ("-P", "--python"):
             path = value()
             with open(path, encoding="utf-8") as fh:
