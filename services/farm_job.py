@@ -10,7 +10,7 @@ Writes into DIR everything a farm needs and nothing it must find elsewhere:
 - ``files/``: those external files (the PC2 caches of Mesh Cache
   modifiers, images, ...), copied;
 - ``template.json``: an Open Job Description job template
-  (``core.farm_job.openjd_template``), ``flamenco_dmorph_render.js``: a
+  (``services.farm_templates.openjd_template``), ``flamenco_dmorph_render.js``: a
   Flamenco 3 job type, ``assemble_video.py``: the Blender script that makes
   the MP4;
 - ``manifest.json``: what was copied from where, with sizes and SHA-256.
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import bpy
 
 from ..bridge import render as bridge_render
-from ..core import farm_job
+from . import farm_templates
 from ..core.atomic import staged
 from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
@@ -235,12 +235,12 @@ def write_farm_job(blend_path, directory, options):
                                    resolution=size)
     scene.frame_start, scene.frame_end = first, last
     # Opening the copy in Blender and rendering lands beside it too.
-    r.filepath = "//frames/" + farm_job.FRAME_PATTERN
-    template = farm_job.openjd_template(f"dmorph render {stem}", scene.name,
-                                        os.path.basename(copy), video, (first, last),
-                                        options.chunk_size, fps, output)
-    flamenco = farm_job.flamenco_job_type(scene.name, video, (first, last), options.chunk_size,
-                                          fps)
+    r.filepath = "//frames/" + farm_templates.FRAME_PATTERN
+    template = farm_templates.openjd_template(f"dmorph render {stem}", scene.name,
+                                              os.path.basename(copy), video, (first, last),
+                                              options.chunk_size, fps, output)
+    flamenco = farm_templates.flamenco_job_type(scene.name, video, (first, last),
+                                                options.chunk_size, fps)
     files = []
     with staged() as stage:
         for entry in externals.values():
@@ -264,14 +264,14 @@ def write_farm_job(blend_path, directory, options):
         manifest = {"format": "dmorph farm job 1", "source": os.path.abspath(blend_path),
                     "blend": os.path.basename(copy), "scene": scene.name,
                     "engine": render.engine, "size": list(size), "frames": [first, last],
-                    "chunk_size": options.chunk_size, "chunks": farm_job.chunks(
+                    "chunk_size": options.chunk_size, "chunks": farm_templates.chunks(
                         first, last, options.chunk_size),
                     "fps": fps, "output": output, "video": video,
                     "openjd_template": TEMPLATE, "flamenco_job_type": FLAMENCO,
                     "assemble_script": ASSEMBLE, "files": files}
         _write_text(stage, os.path.join(out, TEMPLATE), _json(template))
         _write_text(stage, os.path.join(out, FLAMENCO), flamenco)
-        _write_text(stage, os.path.join(out, ASSEMBLE), farm_job.ASSEMBLE_VIDEO)
+        _write_text(stage, os.path.join(out, ASSEMBLE), farm_templates.ASSEMBLE_VIDEO)
         _write_text(stage, os.path.join(out, MANIFEST), _json(manifest))
     return dict(manifest, directory=out)
 

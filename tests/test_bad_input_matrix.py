@@ -88,6 +88,13 @@ BLENDER_CASES = {
                      ["--fps 0", "must be >= 1"]),
     "render-samples-0": (RENDER + ("--out", "{d}/frames", "--samples", "0"),
                          ["--samples 0", "must be >= 1"]),
+    "render-no-out": (RENDER, ["--out DIR is required"]),
+    "render-farm-job-is-file": (RENDER + ("--farm-job", "{d}/pairs.txt"),
+                                ["--farm-job", "pairs.txt", "is a file"]),
+    "render-farm-job-not-a-blend": (RENDER + ("--farm-job", "{d}/job"),
+                                    ["fake.blend", "not a .blend file"]),
+    "render-farm-job-samples-0": (RENDER + ("--farm-job", "{d}/job", "--samples", "0"),
+                                  ["--samples 0", "must be >= 1"]),
     "rig-out-txt": (("rig", "{d}/cat.obj", "--out", "{d}/x.txt"),
                     ["--out", "x.txt", "must be a .blend"]),
     # rig descriptions: a value of the wrong type or range is refused naming the file

@@ -11,6 +11,7 @@ be pixel-identical."""
 import hashlib
 import json
 import os
+import pathlib
 import shutil
 import subprocess
 import sys
@@ -19,7 +20,8 @@ import bpy
 import numpy as np
 import pytest
 
-from deformation_morph.core import farm_job, meshfile
+from deformation_morph.core import meshfile, png
+from deformation_morph.services import farm_templates
 from deformation_morph.core.primitives import CAT, HORSE, creature
 from dmtest import REPO, dmorph
 
@@ -119,7 +121,7 @@ def test_openjd_template_renders_the_frames_dmorph_render_does(rig, tmp_path, bl
     assert hashlib.sha256((job / "files" / "cat.pc2").read_bytes()).hexdigest() == pc2["sha256"]
     manifest = json.loads((job / "manifest.json").read_text())
     assert manifest["files"] == report["files"] and manifest["frames"] == [1, 4]
-    assert (job / "assemble_video.py").read_text() == farm_job.ASSEMBLE_VIDEO
+    assert (job / "assemble_video.py").read_text() == farm_templates.ASSEMBLE_VIDEO
     bpy.ops.wm.open_mainfile(filepath=str(job / "cat.blend"))
     assert bpy.data.objects["Cat"].modifiers["dmorph bake"].filepath == "//files/cat.pc2"
 
@@ -215,7 +217,7 @@ def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blend
     assert video["dependencies"] == ["render-1-2", "render-3-4", "render-5-5"]
     [command] = video["commands"]
     args = command["parameters"]["args"]
-    assert args[args.index("--python-expr") + 1] == farm_job.ASSEMBLE_VIDEO
+    assert args[args.index("--python-expr") + 1] == farm_templates.ASSEMBLE_VIDEO
     assert args[args.index("--") + 1:] == [str(out), "1", "5", "24", str(out / "cat.mp4")]
 
     # The rig has frames 1-4: compile those in two chunks and run them as a Worker would.
@@ -260,3 +262,34 @@ def test_farm_job_bad_input_exits_2_and_writes_nothing(rig, tmp_path, case, mess
     assert not (tmp_path / "job").exists() or not any((tmp_path / "job").iterdir())
     assert sorted(p.name for p in private.iterdir()) == sorted(
         ["cat.blend"] + (["cat.pc2"] if case != "missing cache" else []))
+
+
+def test_images_are_copied_relative_and_listed_apart_from_packed_ones(rig, tmp_path):
+    private = tmp_path / "mine"
+    shutil.copytree(rig[1].parent, private)
+    for k, folder in enumerate(("a", "b", "c")):
+        (tmp_path / folder).mkdir()
+        png.write_png(tmp_path / folder / "skin.png", np.full((4, 4, 3), 60 * k, np.uint8))
+    bpy.ops.wm.open_mainfile(filepath=str(private / "cat.blend"))
+    for k, folder in enumerate(("a", "b", "c")):
+        image = bpy.data.images.load(str(tmp_path / folder / "skin.png"))
+        image.name, image.use_fake_user = f"skin {folder}", True
+        if folder == "c":
+            image.pack()
+    bpy.data.images["skin b"].filepath = bpy.path.relpath(str(tmp_path / "b" / "skin.png"))
+    bpy.context.preferences.filepaths.save_version = 0
+    bpy.ops.wm.save_mainfile()
+    r = dmorph("render", private / "cat.blend", "--farm-job", tmp_path / "job", "--json")
+    assert r.returncode == 0, r.stderr
+    files = {f["file"]: f for f in json.loads(r.stdout)["files"]}
+    assert sorted(files) == ["files/cat.pc2", "files/skin-2.png", "files/skin.png"]
+    sources = {f["source"]: name for name, f in files.items()}
+    assert sources[str(tmp_path / "a" / "skin.png")] == "files/skin.png"
+    assert sources[str(tmp_path / "b" / "skin.png")] == "files/skin-2.png"
+    for name, f in files.items():
+        assert (tmp_path / "job" / name).read_bytes() == pathlib.Path(f["source"]).read_bytes()
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "job" / "cat.blend"))
+    images = bpy.data.images
+    assert images["skin a"].filepath == "//files/skin.png"
+    assert images["skin b"].filepath == "//files/skin-2.png"
+    assert images["skin c"].packed_file is not None

@@ -3,8 +3,9 @@
 Description job template, a Flamenco job type, and the Blender script that
 assembles the frames into an MP4.
 
-Plain text and JSON, no Blender: :mod:`services.farm_job` writes them beside
-the .blend copy it makes. Both jobs render frame chunks with ``blender -b``
+Plain text and JSON; this module imports no Blender (the templates can be
+made and checked anywhere): :mod:`services.farm_job` writes them beside the
+.blend copy it makes. Both jobs render frame chunks with ``blender -b``
 and then, after every chunk is done, assemble ``frame_####.png`` into an
 H.264 MP4 with Blender's own FFmpeg (:data:`ASSEMBLE_VIDEO`), so a farm
 needs Blender and nothing else: not the extension, not an ``ffmpeg``.
