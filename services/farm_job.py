@@ -4,9 +4,10 @@
 Writes into DIR everything a farm needs and nothing it must find elsewhere:
 
 - ``<name>.blend``: a copy of the file (the user's file is not touched) set
-  to render as ``dmorph render`` does (engine, size, RGB PNG;
-  ``bridge.render.configure_frames``), its external files made relative
-  (``//files/...``);
+  to render as ``dmorph render`` with the same options does (engine, size,
+  PNG: ``bridge.render.configure_frames``; the camera and ground of a framed
+  render: ``services.render.prepare_scene``), its external files made
+  relative (``//files/...``);
 - ``files/``: those external files (the PC2 caches of Mesh Cache
   modifiers, images, ...), copied;
 - ``template.json``: an Open Job Description job template
@@ -34,12 +35,11 @@ from dataclasses import dataclass
 import bpy
 
 from ..bridge import render as bridge_render
-from . import farm_templates
 from ..core.atomic import staged
 from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
-from . import blendfile
-from .render import RenderOptions
+from . import blendfile, farm_templates
+from . import render as render_service
 
 __all__ = ["FarmJobError", "FarmJobOptions", "write_farm_job", "TEMPLATE", "FLAMENCO",
            "ASSEMBLE", "MANIFEST", "FILES"]
@@ -74,7 +74,7 @@ class FarmJobOptions:
         The scene to render; None: the file's active one.
     """
 
-    render: RenderOptions = RenderOptions()
+    render: render_service.RenderOptions = render_service.RenderOptions()
     chunk_size: int = 8
     output: str = None
     scene: str = None
@@ -188,7 +188,7 @@ def _check_directory(directory, blend_path):
     return out
 
 
-def write_farm_job(blend_path, directory, options):
+def write_farm_job(blend_path, directory, options, name=str):
     """Write a farm job for ``blend_path`` into ``directory``.
 
     Parameters
@@ -198,6 +198,8 @@ def write_farm_job(blend_path, directory, options):
     directory : str
         The job's folder; made if missing.
     options : FarmJobOptions
+    name : callable
+        ``name(field)`` is what messages call an option (``--view``).
 
     Returns
     -------
@@ -208,31 +210,27 @@ def write_farm_job(blend_path, directory, options):
     ------
     FarmJobError, services.render.RenderError, core.atomic.OutputError
     """
-    options = options.check(lambda field: "--" + field.replace("_", "-"))
+    options = options.check(name)
     out = _check_directory(directory, blend_path)
     blendfile.open_blend(blend_path)
     scene = blendfile.pick_scene(blend_path, options.scene)
-    if scene.camera is None:
-        raise FarmJobError(f"{blend_path}: scene '{scene.name}' has no camera to render from "
-                           "(build it with 'dmorph rig ... --camera')")
-    r = scene.render
-    render = options.render
-    first = scene.frame_start if render.frame_start is None else render.frame_start
-    last = scene.frame_end if render.frame_end is None else render.frame_end
-    if last < first:
-        raise FarmJobError(f"{blend_path}: frame range {first}..{last} is empty")
-    size = render.size or (r.resolution_x * r.resolution_percentage // 100,
-                           r.resolution_y * r.resolution_percentage // 100)
-    fps = render.fps if render.fps is not None else max(1, round(r.fps / r.fps_base))
     externals = _collect(blend_path)
+    render = options.render
+    try:
+        # The camera and ground of a framed render stay in the copy.
+        size, first, last = render_service.prepare_scene(scene, render, name)
+    except InputError as error:
+        raise FarmJobError(f"{blend_path}: {error}") from None
+    r = scene.render
+    fps = render.fps if render.fps is not None else max(1, round(r.fps / r.fps_base))
     os.makedirs(os.path.join(out, FILES) if externals else out, exist_ok=True)
 
     stem = os.path.splitext(os.path.basename(blend_path))[0]
     copy = os.path.join(out, stem + ".blend")
     video = stem + ".mp4"
     output = options.output or "frames"
-    bridge_render.configure_frames(scene, render.engine, samples=render.samples,
-                                   resolution=size)
+    bridge_render.configure_frames(scene, render.engine, transparent=render.transparent,
+                                   samples=render.samples, resolution=size)
     scene.frame_start, scene.frame_end = first, last
     # Opening the copy in Blender and rendering lands beside it too.
     r.filepath = "//frames/" + farm_templates.FRAME_PATTERN

@@ -29,7 +29,7 @@ from ..core.checks import Number, check_numbers, require_finite
 from ..core.errors import InputError
 
 __all__ = ["RenderError", "RenderOptions", "VIEWS", "DEFAULT_FILL", "blend_relative_path",
-           "subject_objects", "render_animation"]
+           "subject_objects", "render_animation", "prepare_scene"]
 
 VIEWS = tuple(framing.VIEWS)
 # The share of the frame the subject takes when a view is asked without a fill.
@@ -250,6 +250,28 @@ def render_animation(scene, directory, options, progress=None, name=str):
     """
     options = options.check(name)
     out = blend_relative_path(directory, "folder")
+    with scene_state.kept(scene):
+        size, first, last = prepare_scene(scene, options, name)
+        return _render(scene, out, options, size, first, last, progress)
+
+
+def prepare_scene(scene, options, name=str):
+    """Set ``scene`` up to render ``options``: the output size, the frame
+    range's checks, and the camera and ground a framed render places (left
+    in the scene: :func:`render_animation` gives it back afterwards, a farm
+    job saves it, ``services.farm_job``).
+
+    Returns
+    -------
+    size : (int, int)
+    first, last : int
+        The frame range.
+
+    Raises
+    ------
+    RenderError
+        An empty range, no camera and no view, a framing that cannot be made.
+    """
     r = scene.render
     size = options.size or (r.resolution_x * r.resolution_percentage // 100,
                             r.resolution_y * r.resolution_percentage // 100)
@@ -260,16 +282,15 @@ def render_animation(scene, directory, options, progress=None, name=str):
     if scene.camera is None and options.view is None:
         raise RenderError(f"scene '{scene.name}' has no camera to render from (or give a view "
                           "to place one)")
-    with scene_state.kept(scene):
-        # The output size first: the framing depends on the frame's proportions.
-        r.resolution_x, r.resolution_y, r.resolution_percentage = size[0], size[1], 100
-        if options.frames_subject:
-            _frame_subject(scene, options, range(first, last + 1), name)
-        elif options.ground:
-            framing_io.add_ground(scene, framing_io.subject_points(
-                scene, subject_objects(scene), range(first, last + 1)),
-                shadow_catcher=options.transparent)
-        return _render(scene, out, options, size, first, last, progress)
+    # The output size first: the framing depends on the frame's proportions.
+    r.resolution_x, r.resolution_y, r.resolution_percentage = size[0], size[1], 100
+    if options.frames_subject:
+        _frame_subject(scene, options, range(first, last + 1), name)
+    elif options.ground:
+        framing_io.add_ground(scene, framing_io.subject_points(
+            scene, subject_objects(scene), range(first, last + 1)),
+            shadow_catcher=options.transparent)
+    return size, first, last
 
 
 def _render(scene, out, options, size, first, last, progress):

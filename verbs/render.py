@@ -19,12 +19,21 @@ under the lowest point; --transparent writes RGBA frames. The file is not
 changed. Blender's own console lines (Saved:, Fra:, EGL warnings) are
 hidden unless --verbose; its errors are shown.
 
+--farm-job DIR renders nothing: it writes a render-farm job into DIR, a copy
+of the .blend set up as these options would render it (camera and ground
+included) with its external files (PC2 caches, images) copied beside it and
+made relative, an Open Job Description template (template.json: frame
+chunks with blender -b, then the MP4 with Blender's FFmpeg), a Flamenco job
+type and a manifest.json of the files; --out is then the job's default
+output folder (services/farm_job.py).
+
 examples:
   dmorph render cat.blend --out frames/
   dmorph render cat.blend --out shots --frames 1-24 --size 640x360 --video
   dmorph render cat.blend --out hq --engine CYCLES --samples 32 --frames 12-12
   dmorph render cat.blend --out side --view side --fill 0.9 --ground
   dmorph render cat.blend --out head --view three-quarter --focus head --transparent
+  dmorph render cat.blend --farm-job job --size 1280x720 --view side --ground
 """
 
 import json
@@ -72,7 +81,7 @@ def add_arguments(parser):
                         help="show Blender's own console lines while it renders")
     parser.add_argument("--farm-job", metavar="DIR", help="render nothing: write a render-farm "
                         "job into DIR (Open Job Description template, Flamenco job type, a copy "
-                        "of the .blend with its external files; services/farm_job.py)")
+                        "of the .blend with its external files)")
 
 
 def needs_blender(args):
@@ -184,16 +193,12 @@ def run(args):
 
 def write_farm_job(args):
     """Write the farm job (``--farm-job``) and say what was written."""
-    from ..services import farm_job, render
+    from ..services import farm_job
 
-    frame_start, frame_end = parse_frames(args.frames)
-    options = farm_job.FarmJobOptions(
-        render.RenderOptions(engine=args.engine, samples=args.samples, frame_start=frame_start,
-                             frame_end=frame_end, fps=args.fps,
-                             size=parse_size(args.size) if args.size else None),
-        output=os.path.abspath(args.out) if args.out else None, scene=args.scene)
-    with stdout_to_stderr():
-        report = farm_job.write_farm_job(args.blend, args.farm_job, options)
+    options = farm_job.FarmJobOptions(render_options(args), scene=args.scene,
+                                      output=os.path.abspath(args.out) if args.out else None)
+    with stdout_to_stderr(), quiet_blender(args.verbose):
+        report = farm_job.write_farm_job(args.blend, args.farm_job, options, name=option_name)
     if args.json:
         json.dump(report, sys.stdout)
         print()
@@ -205,21 +210,31 @@ def write_farm_job(args):
     return 0
 
 
+def option_name(field):
+    """What messages call an option field: ``--view``."""
+    return "--" + field
+
+
+def render_options(args):
+    """The ``RenderOptions`` of the arguments, checked."""
+    from ..services import render
+
+    frame_start, frame_end = parse_frames(args.frames)
+    size = parse_size(args.size) if args.size else None
+    return render.RenderOptions(engine=args.engine, samples=args.samples, video=args.video,
+                                frame_start=frame_start, frame_end=frame_end, size=size,
+                                fps=args.fps, view=args.view, fill=args.fill,
+                                focus=args.focus, ground=args.ground,
+                                transparent=args.transparent).check(option_name)
+
+
 def render_blend(args):
     """Open, render, and return the report dict."""
     from ..services import blendfile, render
 
     start_time = time.perf_counter()
-    frame_start, frame_end = parse_frames(args.frames)
-    size = parse_size(args.size) if args.size else None
-    def name(field):
-        return "--" + field
-
-    options = render.RenderOptions(engine=args.engine, samples=args.samples, video=args.video,
-                                   frame_start=frame_start, frame_end=frame_end, size=size,
-                                   fps=args.fps, view=args.view, fill=args.fill,
-                                   focus=args.focus, ground=args.ground,
-                                   transparent=args.transparent).check(name)
+    options = render_options(args)
+    frame_start, frame_end, size = options.frame_start, options.frame_end, options.size
     out = os.path.abspath(args.out)
     if os.path.exists(out) and not os.path.isdir(out):
         raise InputError(f"--out {args.out}: is a file, not a folder")
@@ -241,7 +256,7 @@ def render_blend(args):
                             stream=console.stream)
         try:
             frames, video = render.render_animation(scene, out, options, progress=progress.step,
-                                                    name=name)
+                                                    name=option_name)
         except InputError as error:
             raise InputError(f"{args.blend}: {error}") from None
     return {"blend": args.blend, "scene": scene.name, "engine": args.engine,

@@ -45,9 +45,21 @@ def rig(tmp_path_factory):
                "--out", blend, "--camera", "--light", "--bake")
     assert r.returncode == 0, r.stderr
     assert (d / "rig" / "cat.pc2").is_file()
-    r = dmorph("render", blend, "--out", d / "local", "--size", SIZE, "--quiet")
-    assert r.returncode == 0, r.stderr
     return d, blend
+
+
+# The file's own camera; a camera and ground placed by the render (kept in the copy).
+PLAIN, FRAMED = (), ("--view", "three-quarter", "--fill", "0.9", "--ground")
+
+
+def local_frames(rig, options):
+    """``dmorph render``'s frames 1-4 of the rig with ``options`` (made once)."""
+    d, blend = rig
+    local = d / ("local" + "".join(options).replace("-", "_").replace(".", ""))
+    if not local.exists():
+        r = dmorph("render", blend, "--out", local, "--size", SIZE, "--quiet", *options)
+        assert r.returncode == 0, r.stderr
+    return local
 
 
 @pytest.fixture
@@ -76,13 +88,14 @@ def pixels(path):
         bpy.data.images.remove(image)
 
 
-def assert_frames_match_local(d, out):
+def assert_frames_match_local(local, out):
     for frame in range(1, 5):
         name = f"frame_{frame:04d}.png"
         size, farm = pixels(out / name)
-        local_size, local = pixels(d / "local" / name)
+        local_size, local_pixels = pixels(local / name)
         assert size == local_size == (48, 32)
-        assert np.array_equal(farm, local), f"{name}: max difference {np.abs(farm - local).max()}"
+        assert np.array_equal(farm, local_pixels), \
+            f"{name}: max difference {np.abs(farm - local_pixels).max()}"
     # The cache played: the creature morphs (an unplayed bake would be four rest poses).
     first, last = pixels(out / "frame_0001.png")[1], pixels(out / "frame_0004.png")[1]
     assert np.abs(first - last).mean() > 1e-3
@@ -94,7 +107,7 @@ def assert_video(path):
     assert clip.frame_duration == 4 and tuple(clip.size) == (48, 32)
 
 
-def write_job(rig, tmp_path):
+def write_job(rig, tmp_path, options=PLAIN):
     """The job of a private copy of the rig, then the copy deleted and the job
     folder moved: what the farm runs can only come from the job folder."""
     d, blend = rig
@@ -102,7 +115,7 @@ def write_job(rig, tmp_path):
     shutil.copytree(blend.parent, private)
     before = hashlib.sha256((private / "cat.blend").read_bytes()).hexdigest()
     r = dmorph("render", private / "cat.blend", "--farm-job", tmp_path / "written",
-               "--size", SIZE, "--json")
+               "--size", SIZE, "--json", *options)
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert hashlib.sha256((private / "cat.blend").read_bytes()).hexdigest() == before
@@ -112,9 +125,9 @@ def write_job(rig, tmp_path):
     return job, report
 
 
-def test_openjd_template_renders_the_frames_dmorph_render_does(rig, tmp_path, blender):
-    d = rig[0]
-    job, report = write_job(rig, tmp_path)
+@pytest.mark.parametrize("options", [PLAIN, FRAMED], ids=["file camera", "framed"])
+def test_openjd_template_renders_the_frames_dmorph_render_does(rig, tmp_path, blender, options):
+    job, report = write_job(rig, tmp_path, options)
     [pc2] = report["files"]
     assert pc2["file"] == "files/cat.pc2" and pc2["users"] == [
         "object 'Cat' modifier 'dmorph bake' (Mesh Cache)"]
@@ -124,6 +137,9 @@ def test_openjd_template_renders_the_frames_dmorph_render_does(rig, tmp_path, bl
     assert (job / "assemble_video.py").read_text() == farm_templates.ASSEMBLE_VIDEO
     bpy.ops.wm.open_mainfile(filepath=str(job / "cat.blend"))
     assert bpy.data.objects["Cat"].modifiers["dmorph bake"].filepath == "//files/cat.pc2"
+    # A framed render's camera and ground are in the copy (the user's file has neither).
+    assert (bpy.context.scene.camera.name == "dmorph camera") == (options == FRAMED)
+    assert ("Ground" in bpy.data.objects) == (options == FRAMED)
 
     openjd = [sys.executable, "-m", "openjd"]
     r = subprocess.run(openjd + ["check", job / "template.json"], capture_output=True, text=True)
@@ -143,7 +159,7 @@ def test_openjd_template_renders_the_frames_dmorph_render_does(rig, tmp_path, bl
     assert runs[-1]["args"] == [str(out), "1", "4", "24", str(out / "cat.mp4")]
     assert sorted(p.name for p in out.iterdir()) == [
         "cat.mp4", "frame_0001.png", "frame_0002.png", "frame_0003.png", "frame_0004.png"]
-    assert_frames_match_local(d, out)
+    assert_frames_match_local(local_frames(rig, options), out)
     assert_video(out / "cat.mp4")
 
 
@@ -193,7 +209,6 @@ def run_flamenco_command(command, exe):
 
 
 def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blender):
-    d = rig[0]
     job, _ = write_job(rig, tmp_path)
     script = job / "flamenco_dmorph_render.js"
     out = tmp_path / "flamenco out"
@@ -227,7 +242,7 @@ def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blend
     for task in json.loads(r.stdout)["tasks"]:
         run_flamenco_command(task["commands"][0], exe)
     assert [run["render"] for run in logged(log) if "render" in run] == [[1, 2], [3, 4]]
-    assert_frames_match_local(d, out)
+    assert_frames_match_local(local_frames(rig, PLAIN), out)
     assert_video(out / "cat.mp4")
 
     r = compile_flamenco(script, tmp_path, **dict(settings, chunk_size=0))
