@@ -91,29 +91,30 @@ class _External:
 
     source: str                 # absolute path on this machine
     target: str = None          # relative to DIR (files/<name>)
-    users: list = None          # (description, setter)
+    users: list = None          # (description, datablock, attribute holding the path)
 
 
-def _image_users(found):
+def _image_users(path, found):
     for image in bpy.data.images:
         if image.packed_file is not None or image.source in {'GENERATED', 'VIEWER'}:
             continue
         if image.source in {'SEQUENCE', 'TILED'}:
-            raise FarmJobError(f"image '{image.name}' is an image {image.source.lower()} "
+            raise FarmJobError(f"{path}: image '{image.name}' is an image {image.source.lower()} "
                                f"({image.filepath}): --farm-job copies single files; pack it "
                                "or make it a single image")
         found.append((f"image '{image.name}'", image, "filepath"))
 
 
-def _users():
-    """Every datablock field holding an external file path: (description, owner, attribute)."""
+def _users(path):
+    """Every datablock field of the open file ``path`` holding an external
+    file's path: (description, datablock, attribute)."""
     found = []
     for ob in bpy.data.objects:
         for mod in ob.modifiers:
             if mod.type == 'MESH_CACHE':
                 found.append((f"object '{ob.name}' modifier '{mod.name}' (Mesh Cache)", mod,
                               "filepath"))
-    _image_users(found)
+    _image_users(path, found)
     for kind, collection in (("cache file", bpy.data.cache_files), ("sound", bpy.data.sounds),
                              ("movie clip", bpy.data.movieclips), ("font", bpy.data.fonts),
                              ("volume", bpy.data.volumes)):
@@ -121,7 +122,7 @@ def _users():
             if getattr(block, "packed_file", None) is not None or block.filepath == "<builtin>":
                 continue
             if getattr(block, "is_sequence", False):
-                raise FarmJobError(f"{kind} '{block.name}' is a file sequence "
+                raise FarmJobError(f"{path}: {kind} '{block.name}' is a file sequence "
                                    f"({block.filepath}): --farm-job copies single files")
             found.append((f"{kind} '{block.name}'", block, "filepath"))
     return found
@@ -140,7 +141,7 @@ def _collect(path):
         raise FarmJobError(f"{path}: links other .blend files ({names}); --farm-job does not "
                            "carry linked libraries: make the data local first")
     externals = {}
-    for description, owner, attribute in _users():
+    for description, owner, attribute in _users(path):
         raw = getattr(owner, attribute)
         if not raw:
             continue
@@ -208,7 +209,11 @@ def write_farm_job(blend_path, directory, options, name=str):
 
     Raises
     ------
-    FarmJobError, services.render.RenderError, core.atomic.OutputError
+    FarmJobError, services.render.RenderError
+        Naming the file or option and the problem (no camera, an external
+        file that cannot be carried, a bad option); nothing is written then.
+    core.atomic.OutputError
+        DIR cannot be written.
     """
     options = options.check(name)
     out = _check_directory(directory, blend_path)

@@ -218,7 +218,8 @@ def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blend
     assert r.returncode == 0, r.stderr
     compiled = json.loads(r.stdout)
     keys = [s["key"] for s in compiled["jobType"]["settings"]]
-    assert {"frame_start", "frame_end", "chunk_size", "render_output_root", "blendfile"} <= set(keys)
+    assert {"frame_start", "frame_end", "chunk_size", "render_output_root",
+            "blendfile"} <= set(keys)
     tasks = compiled["tasks"]
     assert [t["name"] for t in tasks] == ["render-1-2", "render-3-4", "render-5-5",
                                           "assemble-video"]
