@@ -16,9 +16,11 @@ Writes into DIR everything a farm needs and nothing it must find elsewhere:
   the MP4;
 - ``manifest.json``: what was copied from where, with sizes and SHA-256.
 
-Nothing is rendered here. Every file is written to a temporary and moved
-into place at the end (:mod:`core.atomic`), the .blend last, so a failed run
-leaves DIR as it was.
+Nothing is rendered here. Every file is written whole under a temporary
+name and moved into place (:mod:`core.atomic`): the external files first
+(so Blender finds them when it evaluates the copy to save it), then the
+.blend, the templates and the manifest together; a run that fails removes
+the files it had added.
 
 External files are found through ``bpy.utils.blend_paths``, Blender's own
 list; a kind this module cannot rewrite (linked libraries, image sequences
@@ -26,6 +28,7 @@ and UDIM tiles, simulation caches on disk) is refused with its name rather
 than left pointing off the farm.
 """
 
+import contextlib
 import hashlib
 import json
 import os
@@ -35,7 +38,7 @@ from dataclasses import dataclass
 import bpy
 
 from ..bridge import render as bridge_render
-from ..core.atomic import staged
+from ..core.atomic import OutputError, staged
 from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
 from . import blendfile, farm_templates
@@ -244,16 +247,39 @@ def write_farm_job(blend_path, directory, options, name=str):
                                               options.chunk_size, fps, output)
     flamenco = farm_templates.flamenco_job_type(scene.name, video, (first, last),
                                                 options.chunk_size, fps)
-    files = []
+    files, made = [], []
+    # The external files go into place first: Blender then finds them when it
+    # evaluates the copy to save it, and no .blend is ever there without them.
+    # If the rest fails, the ones this run added are removed again.
     with staged() as stage:
         for entry in externals.values():
             target = os.path.join(out, *entry.target.split("/"))
             if not (os.path.exists(target) and os.path.samefile(target, entry.source)):
-                shutil.copyfile(entry.source, stage.path(target))
+                if not os.path.exists(target):
+                    made.append(target)
+                _copy(entry.source, stage.path(target), target)
             files.append({"file": entry.target, "blend_path": "//" + entry.target,
                           "source": entry.source, "bytes": os.path.getsize(entry.source),
                           "sha256": _sha256(entry.source),
                           "users": [description for description, _, _ in entry.users]})
+    try:
+        return _write_job(out, copy, externals, template, flamenco, dict(
+            format="dmorph farm job 1", source=os.path.abspath(blend_path),
+            blend=os.path.basename(copy), scene=scene.name, engine=render.engine,
+            size=list(size), frames=[first, last], chunk_size=options.chunk_size,
+            chunks=farm_templates.chunks(first, last, options.chunk_size), fps=fps,
+            output=output, video=video, view=render.view, openjd_template=TEMPLATE,
+            flamenco_job_type=FLAMENCO, assemble_script=ASSEMBLE, files=files))
+    except BaseException:
+        for path in made:
+            with contextlib.suppress(OSError):
+                os.remove(path)
+        raise
+
+
+def _write_job(out, copy, externals, template, flamenco, manifest):
+    """The .blend copy (its paths made relative), the templates and the manifest."""
+    with staged() as stage:
         # Saved once to put the open file in DIR, then again with the paths
         # relative to it: no relative path has to be rebased across folders.
         for entry in externals.values():
@@ -264,19 +290,19 @@ def write_farm_job(blend_path, directory, options, name=str):
             for _, owner, attribute in entry.users:
                 setattr(owner, attribute, "//" + entry.target)
         blendfile.save_blend(copy, stage)
-        manifest = {"format": "dmorph farm job 1", "source": os.path.abspath(blend_path),
-                    "blend": os.path.basename(copy), "scene": scene.name,
-                    "engine": render.engine, "size": list(size), "frames": [first, last],
-                    "chunk_size": options.chunk_size, "chunks": farm_templates.chunks(
-                        first, last, options.chunk_size),
-                    "fps": fps, "output": output, "video": video,
-                    "openjd_template": TEMPLATE, "flamenco_job_type": FLAMENCO,
-                    "assemble_script": ASSEMBLE, "files": files}
         _write_text(stage, os.path.join(out, TEMPLATE), _json(template))
         _write_text(stage, os.path.join(out, FLAMENCO), flamenco)
         _write_text(stage, os.path.join(out, ASSEMBLE), farm_templates.ASSEMBLE_VIDEO)
         _write_text(stage, os.path.join(out, MANIFEST), _json(manifest))
     return dict(manifest, directory=out)
+
+
+def _copy(source, temporary, target):
+    try:
+        shutil.copyfile(source, temporary)
+    except OSError as error:
+        raise OutputError(f"{target}: cannot copy {source} there: "
+                          f"{error.strerror or type(error).__name__}") from None
 
 
 def _json(data):

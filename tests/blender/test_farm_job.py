@@ -255,6 +255,7 @@ def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blend
     ("own folder", "whose copy would replace it"),
     ("no camera", "has no camera"),
     ("bad frames", "the range is empty"),
+    ("copy is a folder", "is a folder, not a file"),
 ])
 def test_farm_job_bad_input_exits_2_and_writes_nothing(rig, tmp_path, case, message):
     private = tmp_path / "mine"
@@ -272,10 +273,14 @@ def test_farm_job_bad_input_exits_2_and_writes_nothing(rig, tmp_path, case, mess
         bpy.ops.wm.save_mainfile()
     elif case == "bad frames":
         extra = ["--frames", "4-2"]
+    elif case == "copy is a folder":
+        (out / "cat.blend").mkdir(parents=True)   # found only when the copy is saved
     r = dmorph("render", blend, "--farm-job", out, *extra)
     assert r.returncode == 2, r.stdout + r.stderr
     assert message in r.stderr
-    assert not (tmp_path / "job").exists() or not any((tmp_path / "job").iterdir())
+    left = [p for p in (tmp_path / "job").rglob("*") if not p.is_dir()] \
+        if (tmp_path / "job").exists() else []
+    assert left == []             # the PC2 copied before the failed save is gone again
     assert sorted(p.name for p in private.iterdir()) == sorted(
         ["cat.blend"] + (["cat.pc2"] if case != "missing cache" else []))
 
