@@ -231,7 +231,11 @@ def write_farm_job(blend_path, directory, options, name=str):
         raise FarmJobError(f"{blend_path}: {error}") from None
     r = scene.render
     fps = render.fps if render.fps is not None else max(1, round(r.fps / r.fps_base))
-    os.makedirs(os.path.join(out, FILES) if externals else out, exist_ok=True)
+    try:
+        os.makedirs(os.path.join(out, FILES) if externals else out, exist_ok=True)
+    except OSError as error:
+        raise OutputError(f"--farm-job {directory}: cannot make the folder: "
+                          f"{error.strerror or type(error).__name__}") from None
 
     stem = os.path.splitext(os.path.basename(blend_path))[0]
     copy = os.path.join(out, stem + ".blend")

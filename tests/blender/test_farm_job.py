@@ -256,6 +256,7 @@ def test_flamenco_job_type_compiles_chunks_and_renders_them(rig, tmp_path, blend
     ("no camera", "has no camera"),
     ("bad frames", "the range is empty"),
     ("copy is a folder", "is a folder, not a file"),
+    ("folder cannot be made", "cannot make the folder"),
 ])
 def test_farm_job_bad_input_exits_2_and_writes_nothing(rig, tmp_path, case, message):
     private = tmp_path / "mine"
@@ -273,6 +274,8 @@ def test_farm_job_bad_input_exits_2_and_writes_nothing(rig, tmp_path, case, mess
         bpy.ops.wm.save_mainfile()
     elif case == "bad frames":
         extra = ["--frames", "4-2"]
+    elif case == "folder cannot be made":
+        out = "/proc/dmorph-farm-job"
     elif case == "copy is a folder":
         (out / "cat.blend").mkdir(parents=True)   # found only when the copy is saved
     r = dmorph("render", blend, "--farm-job", out, *extra)
