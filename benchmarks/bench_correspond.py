@@ -272,6 +272,7 @@ def errors(X, case):
     """The same accuracy measures for any wrapped template ``X`` (n, 3)."""
     from deformation_morph.core.closest import SurfaceQuery
     from deformation_morph.core.correspond import pleated_triangles
+    from deformation_morph.core.mesh import bounding_box_diagonal
 
     (Vs, Fs), (Vt, Ft) = case["template"], case["target"]
     diag = bounding_box_diagonal(Vt)

@@ -52,7 +52,11 @@ dog 0 -> decimated 1 1402 -> 713 of 50,528, cat 1777 -> 1526 of 55,712,
 horse -> camel 407 -> 353 of 16,843; true error and distance to the target
 unchanged or slightly lower. What stays are parts on the wrong sheet of the
 target (a cat's unmarked tail lying on its back), which smoothing does not
-mend.
+mend. The same step smooths out pleats that still face the target's way
+but fold against their neighbours (``untangle_pleats``, a crease in a
+render); a region that projecting back would pleat again (vertices pressed
+into a crease of the target) may stay where the smoothing put it, a hair
+off the surface.
 
 Frames and units: the template is first brought onto the target by the
 similarity that best maps its markers onto theirs, then lengths are measured
@@ -506,19 +510,28 @@ def _facing_away(X, F, surface):
     return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
 
 
-def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None):
-    """Smooth out folds, keeping only the moves that mend them.
+def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None):
+    """Smooth out folds and pleats, keeping only the moves that mend them.
 
     Most folds the solve leaves are pleats on the surface: a vertex pushed
     across its neighbours along the target. Around every triangle facing
-    away from the target, vertices (``rings`` rings wide, markers excepted)
-    go to the mean of their neighbours ``smooth`` times, then onto the
-    target's closest point. Each connected region of moved vertices keeps
-    its move only if fewer of the triangles touching it face away after it;
-    repeated ``rounds`` times or until no region gains. Parts on the wrong
-    sheet of the target (a tail lying on the back) are not mended this way:
-    their regions gain nothing and stay as the solve left them. Triangles
-    in ``ignore`` (thin ones, whose direction is noise) are never counted.
+    away from the target, and (with ``template_pleats``) every pleat the fit
+    made (:func:`pleated_triangles` of the fit and not of the template),
+    vertices (``rings`` rings wide, markers excepted) go to the mean of
+    their neighbours ``smooth`` times, then onto the target's closest
+    point; with ``template_pleats``, a region that gains nothing so may keep
+    the smoothed positions instead, a hair off the surface: projected back,
+    vertices pressed into a crease of the target pleat again (measured on
+    horse -> camel: 26 new pleats as the solve leaves them; 24 with every
+    region projected, 10 with none, 9 with this choice, which keeps the
+    distance to the target). Each connected
+    region of moved vertices keeps its move only if fewer of the triangles
+    it touches (and their edge neighbours, whose pleat test reads them) are
+    folded or pleated after it; repeated ``rounds`` times or until no region
+    gains. Parts on the wrong sheet of the target (a tail lying on the back)
+    are not mended this way: their regions gain nothing and stay as the
+    solve left them. Triangles in ``ignore`` (thin ones, whose direction is
+    noise) are never counted.
 
     Returns
     -------
@@ -528,49 +541,80 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None):
     """
     from scipy.sparse.csgraph import connected_components
 
-    n = len(X)
+    n, m = len(X), len(F)
     E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     W = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
     W = ((W + W.T) > 0).astype(np.float64)
     degree = np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
     X = X.copy()
-    counted = np.ones(len(F), dtype=bool) if ignore is None else ~ignore
-    folded = _facing_away(X, F, surface) & counted
-    for _ in range(rounds):
-        if not folded.any():
-            break
-        moving = np.zeros(n, dtype=bool)
-        moving[F[folded].ravel()] = True
+    counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
+    pairs = face_adjacency(F) if template_pleats is not None else None
+
+    def pleats_of(Y):
+        if template_pleats is None:
+            return np.zeros(m, dtype=bool)
+        return pleated_triangles(Y, F, pairs) & ~template_pleats & counted
+
+    def grown(faces):
+        """The vertices of ``faces`` (m,) bool and ``rings`` rings around, but markers."""
+        vertices = np.zeros(n, dtype=bool)
+        vertices[F[faces].ravel()] = True
         for _ in range(rings):
-            moving |= (W @ moving.astype(np.float64)) > 0
-        moving &= ~fixed
+            vertices |= (W @ vertices.astype(np.float64)) > 0
+        return vertices & ~fixed
+
+    away = _facing_away(X, F, surface) & counted
+    pleat = pleats_of(X)
+    for _ in range(rounds):
+        moving = grown(away | pleat)
         if not moving.any():
             break
-        trial = X.copy()
+        smoothed = X.copy()
         for _ in range(smooth):
-            trial[moving] = (W @ trial)[moving] / degree[moving, None]
-        trial[moving] = surface.query(trial[moving])[0]
-        # Only triangles touching a moved vertex change.
+            smoothed[moving] = (W @ smoothed)[moving] / degree[moving, None]
+        projected = smoothed.copy()
+        projected[moving] = surface.query(smoothed[moving])[0]
+        # Only triangles touching a moved vertex change shape; a pleat test
+        # also reads the edge neighbours, so they count for the region too.
         inside = W[moving][:, moving]
         _, region = connected_components(inside, directed=False)
         vertex_region = np.full(n, -1)
         vertex_region[moving] = region
         face_region = vertex_region[F].max(axis=1)
+        shape_changed = np.flatnonzero(face_region >= 0)
+        if pairs is not None:
+            for a, b in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
+                lone = (face_region[a] >= 0) & (face_region[b] < 0)
+                face_region[b[lone]] = face_region[a[lone]]
         touched = np.flatnonzero(face_region >= 0)
-        trial_folded = _facing_away(trial, F[touched], surface) & counted[touched]
-        # Keep the moves of each connected moving region that lowers the
-        # count of folded triangles touching it.
+        where = face_region[touched]
         count = region.max() + 1
-        before = np.bincount(face_region[touched], weights=folded[touched], minlength=count)
-        after = np.bincount(face_region[touched], weights=trial_folded, minlength=count)
-        better = after < before
-        if not better.any():
+        before = np.bincount(where, weights=(away | pleat)[touched], minlength=count)
+        # Each region keeps the first trial that lowers the count of folded
+        # and pleated triangles around it: back onto the target, or (for
+        # pleats) left where the smoothing put it.
+        trials = [projected] + ([smoothed] if template_pleats is not None else [])
+        chosen = np.full(count, -1)
+        outcomes = []
+        for k, trial in enumerate(trials):
+            trial_away = away.copy()
+            trial_away[shape_changed] = _facing_away(trial, F[shape_changed], surface) \
+                & counted[shape_changed]
+            after = np.bincount(where, weights=(trial_away | pleats_of(trial))[touched],
+                                minlength=count)
+            chosen[(chosen < 0) & (after < before)] = k
+            outcomes.append(trial_away)
+        if not (chosen >= 0).any():
             break
-        take = moving & better[np.maximum(vertex_region, 0)]
-        X[take] = trial[take]
-        accepted = better[face_region[touched]]
-        folded[touched[accepted]] = trial_folded[accepted]
-    return X, folded
+        for k, (trial, trial_away) in enumerate(zip(trials, outcomes)):
+            take = moving & (chosen[np.maximum(vertex_region, 0)] == k)
+            X[take] = trial[take]
+            accepted = touched[chosen[where] == k]
+            away[accepted] = trial_away[accepted]
+        # Regions next to each other read each other's normals: the pleats
+        # of the new X are counted afresh.
+        pleat = pleats_of(X)
+    return X, away
 
 
 class _Problem:
@@ -765,6 +809,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                cg_sweeps=5, refactor_ratio=None, reverse_reach=1.0, units="edge",
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
+               untangle_pleats=True,
                w_rotation=0.0, start=None, warm_levels=1):
     """Wrap the template onto the target (eq. 9).
 
@@ -849,6 +894,15 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     untangle_smooth : int
         Neighbour-mean steps per round before the moved vertices go back
         onto the target.
+    untangle_pleats : bool
+        Also smooth out the pleats the fit made (:func:`pleated_triangles`
+        of the fit and not of the template), a region left where the
+        smoothing puts it when going back onto the target would pleat it
+        again: new pleats horse -> camel 26 -> 9, SCAPE 0 -> decimated 3
+        2 -> 0, TOSCA dog 0 -> decimated 1 121 -> 67; the mean distance to
+        the target 0.047 -> 0.048, 0.014 -> 0.014, 0.016 -> 0.017 % of the
+        diagonal, fewer triangles facing away, the true and held-out errors
+        unchanged (``benchmarks/bench_correspond.py``).
     progress : callable(fraction, message), optional
         Told how far the run is, 0..1, after each solve.
     cancel : callable() -> bool, optional
@@ -1089,7 +1143,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     X = Y[:n]
     if untangle > 0:
         X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
-                              untangle_smooth, problem.thin)
+                              untangle_smooth, problem.thin,
+                              pleated_triangles(V_template, F) if untangle_pleats else None)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
     closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True)

@@ -330,6 +330,11 @@ def triangle_correspondence(V_source, F_source, V_target, F_target, markers, *,
     V_source, F_source = _check_mesh(V_source, F_source, source_name)
     V_target, F_target = _check_mesh(V_target, F_target, target_name)
     options = dict(transfer_wrap_options() if wrap_options is None else wrap_options)
+    # Triangles are paired where the wrapped surface lies on the target: the
+    # wrap's pleat repair, which may leave a region a hair off it, would
+    # cost pairs (4 of the made dog's triangles lost theirs) and mends
+    # nothing the transfer shows.
+    options.setdefault("untangle_pleats", False)
     try:
         wrap = correspond(V_source, F_source, V_target, F_target, markers, progress=progress,
                           cancel=cancel, backend=backend, name=source_name,

@@ -28,6 +28,26 @@ def _start(*args):
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _solving(run, timeout=60):
+    """Wait until the run's stderr shows a solve under way (a ``--verbose``
+    iteration line): a fixed sleep lets an idle machine finish the wrap
+    before the signal comes."""
+    import select
+
+    end = time.monotonic() + timeout
+    seen = []
+    while time.monotonic() < end:
+        ready, _, _ = select.select([run.stderr], [], [], 0.1)
+        if ready:
+            line = run.stderr.readline()
+            seen.append(line)
+            if "iteration" in line:
+                return
+            if not line and run.poll() is not None:
+                break
+    raise AssertionError(f"no solve seen on stderr: {''.join(seen)[-2000:]}")
+
+
 def _children(pid):
     """Live (not zombie) processes whose parent is ``pid``."""
     found = []
@@ -73,7 +93,7 @@ def _batch_run(d, out):
     out.mkdir()
     return _start("correspond", d / "cat.obj", d / "dog.off", d / "horse.off", "--markers",
                   d / "{stem}.txt", "--out-dir", out, "--jobs", "2", "--report",
-                  out / "{stem}.json", "--iterations", "8")
+                  out / "{stem}.json", "--iterations", "8", "--verbose")
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
@@ -82,7 +102,7 @@ def test_stopping_a_batch_stops_its_workers_and_writes_nothing(batch, tmp_path, 
     run = _batch_run(batch, out)
     workers = _wait_for(lambda: len(_children(run.pid)) >= 2 and _children(run.pid), 60,
                         "two workers")
-    time.sleep(1.0)  # the workers are solving
+    _solving(run)
     run.send_signal(signum)
     stdout, stderr = run.communicate(timeout=60)
     assert run.returncode == 128 + signum, stderr
@@ -99,7 +119,7 @@ def test_a_killed_parent_takes_its_workers_with_it(batch, tmp_path):
     run = _batch_run(batch, out)
     workers = _wait_for(lambda: len(_children(run.pid)) >= 2 and _children(run.pid), 60,
                         "two workers")
-    time.sleep(1.0)
+    _solving(run)
     run.kill()
     run.communicate(timeout=60)
     _wait_for(lambda: not any(_alive(w) for w in workers), 10, "the orphaned workers to end")
@@ -110,8 +130,8 @@ def test_a_killed_parent_takes_its_workers_with_it(batch, tmp_path):
 def test_stopping_a_single_wrap_leaves_nothing(batch, tmp_path):
     run = _start("correspond", batch / "cat.obj", batch / "dog.off", "--markers",
                  batch / "dog.txt", "--out", tmp_path / "o.obj", "--report", tmp_path / "r.json",
-                 "--iterations", "8")
-    time.sleep(2.5)  # numpy, scipy loaded and the solve started
+                 "--iterations", "8", "--verbose")
+    _solving(run)
     run.send_signal(signal.SIGTERM)
     _, stderr = run.communicate(timeout=60)
     assert run.returncode == 128 + signal.SIGTERM, stderr

@@ -142,8 +142,12 @@ def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
     other = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1000.0 if per_level else 1.0)
     assert [e["solver"] for e in other.log].count("factor") == (2 if per_level else levels)
     diag = bounding_box_diagonal(Vt)
-    assert np.abs(other.vertices - wrapped.vertices).max() / diag < 0.01
     assert abs(truth_error(other, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
+    # The solves' fits, before untangling: its region-by-region choices can
+    # tip either way on a hair's difference and move a region by an edge.
+    solved = [cc.correspond(Vc, Fc, Vt, Ft, markers, untangle=0, refactor_ratio=ratio)
+              for ratio in (None, 1000.0 if per_level else 1.0)]
+    assert np.abs(solved[0].vertices - solved[1].vertices).max() / diag < 0.01
 
 
 @pytest.mark.parametrize("backend", [b for b in ("cholespy", "scipy")
@@ -155,8 +159,11 @@ def test_every_back_end_wraps_alike(cat_dog, wrapped, backend):
     other = cc.correspond(Vc, Fc, Vt, Ft, markers, backend=backend)
     assert [e["solver"] for e in other.log].count("factor") == 2
     diag = bounding_box_diagonal(Vt)
-    assert np.abs(other.vertices - wrapped.vertices).max() / diag < 0.01
     assert abs(truth_error(other, truth, Vt).mean() - truth_error(wrapped, truth, Vt).mean()) < 3e-4
+    # The solves' fits before untangling (its choices tip on a hair's difference).
+    solved = [cc.correspond(Vc, Fc, Vt, Ft, markers, untangle=0, backend=b)
+              for b in (None, backend)]
+    assert np.abs(solved[0].vertices - solved[1].vertices).max() / diag < 0.01
 
 
 def test_pcg_solves_an_spd_system():

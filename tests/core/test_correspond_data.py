@@ -106,12 +106,13 @@ def new_pleats(X, V_template, F):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 16 aim not met: the default wrap leaves 25 new pleats on horse -> camel, trimesh's "
-    "nricp_sumner 1 (ours lies 6x closer to the surface, 0.047% against 0.27% of the diagonal; "
+    "issue 16 aim not met: the default wrap leaves 9 new pleats on horse -> camel, trimesh's "
+    "nricp_sumner 1 (ours lies 5x closer to the surface, 0.048% against 0.27% of the diagonal; "
     "the pleats are where the fit is pressed onto the camel's creases: ears, elbows, the "
-    "hind legs' join). Smoothing and projecting them (the fold repair judged by pleats) took "
-    "25 to 27; measured on the other pairs: SCAPE 0 -> decimated 3 0 against 4, TOSCA cat "
-    "0 -> decimated 1 336 against 118"))
+    "hind legs' join). The solve leaves 26; the untangle step's pleat repair (a region "
+    "smoothed, back onto the target or, where that pleats it again, left off it) takes "
+    "them to 9; measured on the other pairs: SCAPE 0 -> decimated 3 0 against 4, TOSCA dog "
+    "0 -> decimated 1 67 against 24"))
 def test_horse_onto_camel_makes_no_more_pleats_than_trimesh():
     trimesh_registration = pytest.importorskip("trimesh.registration")
     import trimesh
