@@ -46,7 +46,9 @@ def test_clean_meshes_report_scale_and_exit_0(meshes):
     cat, dog = json.loads(r.stdout)
     assert cat["ok"] and cat["errors"] == [] and cat["warnings"] == []
     assert (cat["vertices"], cat["triangles"]) == (len(V), len(F))
-    assert all(count == 0 for count in cat["counts"].values())
+    # Problems none; pieces one (a mesh in one piece is one component, not 0).
+    assert cat["counts"]["components"] == 1
+    assert all(count == 0 for kind, count in cat["counts"].items() if kind != "components")
     E = edges(F)
     assert cat["scale"]["diagonal"] == pytest.approx(bounding_box_diagonal(V))
     assert cat["scale"]["mean_edge"] == pytest.approx(
