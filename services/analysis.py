@@ -12,14 +12,17 @@ template's shape keys and objects (:mod:`services.analysis_scene`).
 """
 
 import os
+import tempfile
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..core import analysis as core_analysis
 from ..core import chart
 from ..core import correspond as core_correspond
 from ..core.checks import Number, check_numbers
 from ..core.errors import InputError
-from . import correspond, meshfiles
+from . import batch, correspond, meshfiles
 
 __all__ = ["AnalysisOptions", "analyze", "write_files", "unique_names", "split_model_spec",
            "model_name", "wrap_model"]
@@ -136,6 +139,63 @@ def split_model_spec(spec):
     if len(head) == 1 and head.isalpha() and tail[:1] in ("\\", "/"):
         return spec, None          # C:\models\cat.obj
     return head, tail
+
+
+def wrap_models(template_spec, template, F, wraps, axes=None, runner=None, log=None):
+    """The template wrapped onto each model of ``wraps``, as :func:`wrap_model`
+    gives it: one after another here, or as the tasks of a batch
+    (:mod:`services.batch`: ``--jobs`` processes or a Dask cluster), whose
+    results come back to this process. The same wraps either way (the
+    unified models travel as binary PLY, bit for bit).
+
+    Parameters
+    ----------
+    template_spec : str
+        The template argument (the batch's workers read it themselves).
+    template : core.meshfile.Polygons
+        The template, read in the frame ``axes`` gives.
+    F : (m, 3) int array
+    wraps : list of (str, str)
+        ``(mesh_spec, pairs_path)`` of each model to wrap.
+    axes : core.axes.FileAxes, optional
+    runner : services.batch.LocalRunner or DaskRunner, optional
+        None: in this process.
+    log : callable, optional
+
+    Returns
+    -------
+    list of (V, report)
+        :func:`wrap_model`'s, in the order of ``wraps``.
+
+    Raises
+    ------
+    InputError
+        The first model (in order) whose wrap failed, naming it.
+    """
+    for mesh_spec, pairs_path in wraps:
+        if not os.path.isfile(pairs_path):
+            raise InputError(f"{pairs_path}: no such marker-pair file (for model {mesh_spec})")
+    if runner is None:
+        return [wrap_model(template, F, mesh_spec, pairs_path, log, axes)
+                for mesh_spec, pairs_path in wraps]
+    if log:
+        log(f"wrapping the template onto {len(wraps)} model(s) on {runner.scheduler}…")
+    with tempfile.TemporaryDirectory(prefix="dmorph-analyze-") as folder:
+        targets = [batch.Target(mesh_spec, os.path.join(folder, f"{k}.ply"), pairs_path)
+                   for k, (mesh_spec, pairs_path) in enumerate(wraps)]
+        spec = batch.WrapSpec(template_spec, correspond.CorrespondOptions(), axes, gather=True)
+        results = batch.run_batch(spec, targets, runner)
+        wrapped = []
+        for (mesh_spec, _), result in zip(wraps, results):
+            if result.status != batch.DONE:
+                error = result.error.removeprefix("error: ")
+                raise InputError(error if mesh_spec in error else f"{mesh_spec}: {error}")
+            V = meshfiles.load_mesh(result.out, axes).V
+            similarity = result.fit["similarity"]
+            R, t = np.array(similarity["rotation"]), np.array(similarity["translation"])
+            report = {k: v for k, v in result.fit.items() if k != "out"}  # a temporary file
+            wrapped.append(((V - t) @ R, report))
+    return wrapped
 
 
 def model_name(mesh_spec):

@@ -453,6 +453,35 @@ def parse_scheduler(address):
     return int(count)
 
 
+def make_runner(jobs=1, scheduler=None, retries=None):
+    """The runner of ``--jobs N`` or ``--scheduler ADDRESS [--retries K]``,
+    the options checked before any work (the verbs that batch wraps share it).
+
+    Returns
+    -------
+    LocalRunner or DaskRunner
+
+    Raises
+    ------
+    InputError
+        ``--jobs`` below 1, both ``--jobs`` and ``--scheduler``, ``--retries``
+        without ``--scheduler`` or below 0, a bad address, no dask installed.
+    """
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    if scheduler is None:
+        if retries is not None:
+            raise InputError("--retries needs --scheduler")
+        return LocalRunner(jobs)
+    parse_scheduler(scheduler)
+    if jobs != 1:
+        raise InputError("--jobs and --scheduler: give one of them (--scheduler local:N runs N "
+                         "processes here)")
+    if retries is not None and retries < 0:
+        raise InputError(f"--retries must be at least 0, got {retries}")
+    return DaskRunner(scheduler, 2 if retries is None else retries)
+
+
 class DaskRunner:
     """Targets as tasks of a Dask distributed cluster, one task per target.
 

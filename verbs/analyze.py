@@ -22,8 +22,13 @@ distance_bars.png (distances to --reference, Fig. 3a), beta_scatter.png
 (Fig. 3b), report.json; with correspondence also unified/NAME.ply (the
 wrapped template, placed like the template, at the target's size).
 
+The wraps of MESH:PAIRS models run one after another, or --jobs N at once
+here, or as tasks of a Dask cluster (--scheduler tcp://HOST:PORT or local:N,
+as 'dmorph correspond' does); the same wraps whichever way.
+
 examples:
   dmorph analyze --template horse.off --out result cat.off:cat.pairs dog.off:dog.pairs
+  dmorph analyze --template cat.obj --out result scans/*.ply:pairs.txt --scheduler tcp://head:8786
   dmorph analyze --template base.obj --out result a.obj b.obj c.obj --descriptor matrix --groups 2
 """
 
@@ -71,6 +76,14 @@ def add_arguments(parser):
                         help="weight triangles by template area (resolution-independent) instead "
                              "of the paper's uniform stacking")
     parser.add_argument("--json", action="store_true", help="print the JSON report on stdout")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="MESH:PAIRS wraps run at once, each in its own process (default 1)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run the MESH:PAIRS wraps as tasks of a Dask distributed cluster "
+                             "(tcp://HOST:PORT, or local:N for N processes here; pip install "
+                             "\"dask[distributed]\"), the results sent back here")
+    parser.add_argument("--retries", type=int, default=None, metavar="K",
+                        help="with --scheduler: runs again of a task that failed (default 2)")
     add_axes_arguments(parser)
 
 
@@ -96,7 +109,7 @@ def options_of(args):
 def run(args):
     import numpy as np
 
-    from ..services import analysis, meshfiles, outputs
+    from ..services import analysis, batch, meshfiles, outputs
 
     start = time.perf_counter()
     if len(args.models) < 2:
@@ -110,6 +123,10 @@ def run(args):
             print(message, file=sys.stderr)
 
     axes = axes_of(args)
+    # Checked whether or not there is a wrap to run; one after another needs no runner.
+    runner = batch.make_runner(args.jobs, args.scheduler, args.retries)
+    if args.jobs == 1 and args.scheduler is None:
+        runner = None
     template, F = meshfiles.load_checked(args.template, axes)
     specs = [analysis.split_model_spec(s) for s in args.models]
     names = analysis.unique_names([analysis.model_name(mesh) for mesh, _ in specs])
@@ -121,13 +138,15 @@ def run(args):
         if pairs is not None and not os.path.isfile(pairs):
             raise InputError(f"{pairs}: no such marker-pair file (for model {mesh})")
 
+    to_wrap = [(mesh, pairs) for mesh, pairs in specs if pairs is not None]
+    done = iter(analysis.wrap_models(args.template, template, F, to_wrap, axes, runner, log))
     models, wrapped = [], {}
     for (mesh, pairs), name in zip(specs, names):
         if pairs is None:
             models.append(meshfiles.load_unified(mesh, template, F, args.template,
                                                  advice="give MESH:PAIRS to wrap it", axes=axes))
         else:
-            V, report = analysis.wrap_model(template, F, mesh, pairs, log, axes)
+            V, report = next(done)
             models.append(V)
             wrapped[name] = report
     os.makedirs(args.out, exist_ok=True)

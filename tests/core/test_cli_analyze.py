@@ -171,3 +171,50 @@ def test_marker_pairs_wrap_the_template(family):
     assert (d / "out" / "unified" / "remeshed.ply").exists()
     # The wrapped copy of shape 5 lands next to shape5 (sizes kept: --scale none).
     assert report["nearest"]["remeshed"] == "shape5", report["nearest"]
+
+
+def test_the_wraps_run_alike_in_processes_and_on_a_dask_cluster(family):
+    """--jobs 2 and --scheduler local:2 wrap the MESH:PAIRS models as a batch's
+    tasks: the same unified models (to 1e-9) and the same figures as one
+    after another."""
+    from deformation_morph.core.primitives import subdivide
+
+    d, V, F, paths = family
+    models = []
+    for k, (stretch, bulge) in enumerate([(1.5, 0.3), (0.8, 0.1), (1.2, -0.2)]):
+        Vt, Ft = subdivide(shape(V, stretch, bulge), F, 1, method="midpoint")
+        meshfile.write_mesh(d / f"fine{k}.off", Vt, Ft)
+        picked = np.arange(0, len(V), 7)   # the coarse vertices keep their numbers
+        np.savetxt(d / f"fine{k}.pairs", np.c_[picked, picked], fmt="%d")
+        models.append(f"{d / f'fine{k}.off'}:{d / f'fine{k}.pairs'}")
+    runs = {}
+    for name, extra in (("one", ()), ("jobs", ("--jobs", "2")),
+                        ("dask", ("--scheduler", "local:2"))):
+        if name == "dask":
+            pytest.importorskip("distributed")
+        out = d / f"out_{name}"
+        r = dmorph("analyze", "--template", d / "base.obj", "--out", out, *paths[:2], *models,
+                   "--json", *extra)
+        assert r.returncode == 0, r.stderr
+        runs[name] = (json.loads(r.stdout), {k: meshfile.read_mesh(out / "unified" / f"fine{k}.ply").V
+                                             for k in range(3)})
+    report, unified = runs["one"]
+    for name in ("jobs", "dask"):
+        other, other_unified = runs[name]
+        for k in range(3):
+            assert np.allclose(other_unified[k], unified[k], atol=1e-9, rtol=0), (name, k)
+        assert other["distances_to_reference"] == pytest.approx(report["distances_to_reference"],
+                                                                abs=1e-9)
+        assert other["groups"] == report["groups"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (("--jobs", "0"), "--jobs must be at least 1"),
+    (("--retries", "1"), "--retries needs --scheduler"),
+    (("--jobs", "2", "--scheduler", "local:2"), "give one of them"),
+    (("--scheduler", "nowhere"), "give a scheduler address"),
+])
+def test_batch_options_are_checked(family, extra, message):
+    d, V, F, paths = family
+    r = dmorph("analyze", "--template", d / "base.obj", "--out", d / "out", *paths[:2], *extra)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
