@@ -510,7 +510,8 @@ def _facing_away(X, F, surface):
     return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
 
 
-def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None):
+def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None,
+              pairs=None):
     """Smooth out folds and pleats, keeping only the moves that mend them.
 
     Most folds the solve leaves are pleats on the surface: a vertex pushed
@@ -531,7 +532,8 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     gains. Parts on the wrong sheet of the target (a tail lying on the back)
     are not mended this way: their regions gain nothing and stay as the
     solve left them. Triangles in ``ignore`` (thin ones, whose direction is
-    noise) are never counted.
+    noise) are never counted. ``pairs`` is :func:`core.mesh.face_adjacency`
+    of ``F`` (worked out here when not given).
 
     Returns
     -------
@@ -548,7 +550,8 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     degree = np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
     X = X.copy()
     counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
-    pairs = face_adjacency(F) if template_pleats is not None else None
+    if template_pleats is not None and pairs is None:
+        pairs = face_adjacency(F)
 
     def pleats_of(Y):
         if template_pleats is None:
@@ -771,6 +774,16 @@ class _Problem:
             self.bases[key] = A, _diagonal_positions(A)
         return self.bases[key]
 
+    def template_pleats(self):
+        """(m,) bool: the template's own pleats (:func:`pleated_triangles`),
+        and its triangles' edge pairs (:func:`core.mesh.face_adjacency`),
+        worked out once for this wrap and every warm start from it."""
+        if not hasattr(self, "_template_pleats"):
+            self.face_pairs = face_adjacency(self.F_template)
+            self._template_pleats = pleated_triangles(self.V_template, self.F_template,
+                                                      self.face_pairs)
+        return self._template_pleats
+
     def same_inputs(self, V_template, F_template, V_target, F_target):
         return all(a.shape == b.shape and np.array_equal(a, b) for a, b in (
             (V_template, self.V_template), (F_template, self.F_template),
@@ -902,7 +915,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         2 -> 0, TOSCA dog 0 -> decimated 1 121 -> 67; the mean distance to
         the target 0.047 -> 0.048, 0.014 -> 0.014, 0.016 -> 0.017 % of the
         diagonal, fewer triangles facing away, the true and held-out errors
-        unchanged (``benchmarks/bench_correspond.py``).
+        unchanged (``benchmarks/bench_correspond.py``); it costs 0.26 s of
+        2.96 s on SCAPE, 0.33 s of 2.34 s on horse -> camel (idle machine).
     progress : callable(fraction, message), optional
         Told how far the run is, 0..1, after each solve.
     cancel : callable() -> bool, optional
@@ -1144,7 +1158,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     if untangle > 0:
         X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
                               untangle_smooth, problem.thin,
-                              pleated_triangles(V_template, F) if untangle_pleats else None)
+                              problem.template_pleats() if untangle_pleats else None,
+                              problem.face_pairs if untangle_pleats else None)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
     closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True)
