@@ -5,7 +5,9 @@ a problem the user can fix is a :class:`core.errors.InputError` (exit 2)."""
 
 import contextlib
 import os
+import re
 import sys
+import tempfile
 
 
 AXIS_CHOICES = ("X", "Y", "Z", "-X", "-Y", "-Z")
@@ -116,6 +118,64 @@ class stdout_to_stderr:
         sys.stdout.flush()
         os.dup2(self._saved, 1)
         os.close(self._saved)
+        return False
+
+
+# Lines Blender writes while it works that say nothing a user needs: the
+# EGL probe of a headless GPU context, per-frame progress and timings, the
+# files written (the report lists them), FFmpeg's frame appends. Blender 5.0
+# prefixes its log lines with a clock and a category ("00:02.5  render  | ").
+_LOG_PREFIX = re.compile(r"^\s*\d+:\d+\.\d+\s+[\w.]+\s+\|\s?")
+_NOISE = re.compile(r"^(EGL Error|Fra:\s*\d|Saved: |Time: \d|(Video a|A)ppend frame \d|"
+                    r"Output file: |Info: Saved|Read blend: |"
+                    r"Warning: Unable to open a display|WARNING CUEW initialization|"
+                    r"Remaining:|Finished$)")
+
+
+def is_noise(line):
+    """Whether ``line`` (one line Blender wrote) is chatter to hide."""
+    text = _LOG_PREFIX.sub("", line.strip())
+    return not text or bool(_NOISE.match(text))
+
+
+class quiet_blender:
+    """Collect what is written to file descriptors 1 and 2 (Blender writes
+    from C, past ``sys.stdout``) while the block runs, then write it to
+    stderr: every line with ``verbose``, else only those :func:`is_noise`
+    does not hide; also when the block fails, so errors are still seen.
+
+    ``stream`` is a Python file on the real stderr for the block's own
+    messages (the progress line), which are not collected.
+    """
+
+    def __init__(self, verbose=False):
+        self.verbose = verbose
+
+    def __enter__(self):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        self._saved = os.dup(2), os.dup(1)
+        self.stream = os.fdopen(os.dup(self._saved[0]), "w", buffering=1)
+        self._log = tempfile.TemporaryFile(prefix="dmorph-console-")
+        os.dup2(self._log.fileno(), 1)
+        os.dup2(self._log.fileno(), 2)
+        return self
+
+    def __exit__(self, *exc):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.dup2(self._saved[0], 2)
+        os.dup2(self._saved[1], 1)
+        for fd in self._saved:
+            os.close(fd)
+        self.stream.close()
+        self._log.seek(0)
+        lines = self._log.read().decode("utf-8", "replace").splitlines()
+        self._log.close()
+        shown = [line for line in lines if self.verbose or not is_noise(line)]
+        if shown:
+            sys.stderr.write("\n".join(shown) + "\n")
+            sys.stderr.flush()
         return False
 
 

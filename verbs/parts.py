@@ -16,9 +16,7 @@ examples:
 import json
 import sys
 
-from . import stdout_to_stderr
-
-from . import add_axes_arguments, axes_of
+from . import add_axes_arguments, axes_of, quiet_blender, stdout_to_stderr
 
 HELP = "render a rig description's template coloured by part, and list the parts"
 
@@ -36,6 +34,8 @@ def add_arguments(parser):
     parser.add_argument("--fill", type=float, default=0.8,
                         help="share of the picture the template takes (default 0.8)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+    parser.add_argument("--verbose", action="store_true",
+                        help="show Blender's own console lines (hidden otherwise; errors shown)")
     add_axes_arguments(parser)
 
 
@@ -49,7 +49,7 @@ def run(args):
 
     outputs.check_output(args.out, "--out", suffixes=(".png",))
     size = parse_size(args.size)
-    with stdout_to_stderr():
+    with stdout_to_stderr(), quiet_blender(args.verbose):
         report = parts_preview.render_parts(
             args.spec, args.out, args.template, size, view=args.view, fill=args.fill,
             axes=axes_of(args) if args.up or args.forward else None)

@@ -78,7 +78,7 @@ import json
 import os
 import sys
 
-from . import add_axes_arguments, axes_of, stdout_to_stderr
+from . import add_axes_arguments, axes_of, quiet_blender, stdout_to_stderr
 
 HELP = "build a .blend with sliders and keyframes from mesh files and a JSON/TOML description"
 
@@ -99,6 +99,8 @@ def add_arguments(parser):
                              "the .blend, played by a Mesh Cache modifier (for non-linear "
                              "sliders moving at once; see services/bake.py)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
+    parser.add_argument("--verbose", action="store_true",
+                        help="show Blender's own console lines (hidden otherwise; errors shown)")
     add_axes_arguments(parser)
 
 
@@ -113,7 +115,7 @@ def run(args):
     blendfile.check_output(args.out, "--out")
     axes = axes_of(args) if args.up or args.forward else None  # else the description's
     inputs = rig_file.load_inputs(args.spec, args.template, args.models, axes)
-    with stdout_to_stderr():
+    with stdout_to_stderr(), quiet_blender(args.verbose):
         report = rig_file.build_blend(inputs, out, args.spec, camera=args.camera,
                                       light=args.light, bake=args.bake)
     report["out"] = args.out

@@ -149,3 +149,18 @@ def test_a_wrong_up_in_the_description_is_refused_naming_it(files, tmp_path, lin
     r = dmorph("rig", "--spec", files / "bad_up.toml", "--out", tmp_path / "x.blend")
     assert r.returncode == 2 and message in r.stderr and "bad_up.toml" in r.stderr, r.stderr
     assert not (tmp_path / "x.blend").exists()
+
+
+def test_rig_and_parts_hide_blenders_console_lines_unless_verbose(files, tmp_path):
+    """Blender's own lines ('Info: Saved as ...') stay off a verb's stderr."""
+    spec = files / "rig.toml"
+    if not (files / "horse_unified.obj").exists():   # made by the first test when it ran
+        r = dmorph("correspond", files / "cat.obj", files / "horse.off", "--markers",
+                   files / "cat_horse.txt", "--out", files / "horse_unified.obj", "--up", "Y")
+        assert r.returncode == 0, r.stderr
+    r = dmorph("rig", "--spec", spec, "--out", tmp_path / "a.blend")
+    assert r.returncode == 0 and "Info: Saved" not in r.stderr, r.stderr
+    r = dmorph("rig", "--spec", spec, "--out", tmp_path / "b.blend", "--verbose")
+    assert r.returncode == 0 and "Info: Saved" in r.stderr, r.stderr
+    r = dmorph("parts", spec, "--out", tmp_path / "p.png", "--size", "64x48")
+    assert r.returncode == 0 and "Saved" not in r.stderr, r.stderr

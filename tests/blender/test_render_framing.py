@@ -225,7 +225,7 @@ def test_verb_places_a_camera_hides_blenders_chatter_and_names_bad_groups(ext, t
 
 
 def test_noise_filter_keeps_errors(ext):
-    is_noise = ext.verbs.render.is_noise
+    is_noise = ext.verbs.is_noise
     for line in ("EGL Error (0x3009): EGL_BAD_MATCH: Arguments are inconsistent",
                  "00:02.500  render           | Saved: '/tmp/f_0001.png'",
                  "Saved: '/tmp/f_0001.png'", "Time: 00:01.89 (Saving: 00:00.09)", "",
