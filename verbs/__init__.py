@@ -138,6 +138,12 @@ def is_noise(line):
     return not text or bool(_NOISE.match(text))
 
 
+def add_console_argument(parser):
+    """``--verbose``: Blender's own console lines shown (:class:`quiet_blender`)."""
+    parser.add_argument("--verbose", action="store_true",
+                        help="show Blender's own console lines (hidden otherwise; errors shown)")
+
+
 class quiet_blender:
     """Collect what is written to file descriptors 1 and 2 (Blender writes
     from C, past ``sys.stdout``) while the block runs, then write it to

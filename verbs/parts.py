@@ -16,7 +16,8 @@ examples:
 import json
 import sys
 
-from . import add_axes_arguments, axes_of, quiet_blender, stdout_to_stderr
+from . import (add_axes_arguments, add_console_argument, axes_of, quiet_blender,
+               stdout_to_stderr)
 
 HELP = "render a rig description's template coloured by part, and list the parts"
 
@@ -34,8 +35,7 @@ def add_arguments(parser):
     parser.add_argument("--fill", type=float, default=0.8,
                         help="share of the picture the template takes (default 0.8)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
-    parser.add_argument("--verbose", action="store_true",
-                        help="show Blender's own console lines (hidden otherwise; errors shown)")
+    add_console_argument(parser)
     add_axes_arguments(parser)
 
 

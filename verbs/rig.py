@@ -78,7 +78,8 @@ import json
 import os
 import sys
 
-from . import add_axes_arguments, axes_of, quiet_blender, stdout_to_stderr
+from . import (add_axes_arguments, add_console_argument, axes_of, quiet_blender,
+               stdout_to_stderr)
 
 HELP = "build a .blend with sliders and keyframes from mesh files and a JSON/TOML description"
 
@@ -99,8 +100,7 @@ def add_arguments(parser):
                              "the .blend, played by a Mesh Cache modifier (for non-linear "
                              "sliders moving at once; see services/bake.py)")
     parser.add_argument("--json", action="store_true", help="print a JSON report on stdout")
-    parser.add_argument("--verbose", action="store_true",
-                        help="show Blender's own console lines (hidden otherwise; errors shown)")
+    add_console_argument(parser)
     add_axes_arguments(parser)
 
 
