@@ -13,8 +13,12 @@ mesh touches the ground.
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError
 
 from .errors import InputError
+from .mesh import used_vertices
+from .regions import edge_graph
 
 __all__ = ["AXIS_NAMES", "AxesError", "FileAxes", "axis_vector", "default_forward",
            "axis_name", "file_axes", "UpGuess", "guess_up"]
@@ -81,9 +85,6 @@ class FileAxes:
         V = np.asarray(V, dtype=np.float64)
         return V if self.is_identity else V @ self.matrix
 
-    def describe(self):
-        return f"up {self.up}, forward {self.forward}"
-
 
 def file_axes(forward=None, up=None, where="--up/--forward"):
     """The :class:`FileAxes` of ``forward`` and ``up`` (defaults: up Z, and
@@ -119,13 +120,10 @@ class UpGuess:
     scores : dict str -> float
         Per signed axis, the spread of the mesh's ground contact if that
         axis were up (0 to 1; see :func:`guess_up`).
-    longest : str
-        The unsigned axis of the longest bounding-box side.
     """
 
     axis: str
     scores: dict
-    longest: str
 
 
 def guess_up(V, F=None, band=(0.02, 0.05), legs_band=0.12, margin=1.5):
@@ -149,6 +147,10 @@ def guess_up(V, F=None, band=(0.02, 0.05), legs_band=0.12, margin=1.5):
     band : sequence of float
         Shares of the extent whose scores are averaged (robust to a lifted
         foot and to the density of the mesh).
+    legs_band : float
+        The share of the extent above the lowest point whose pieces are
+        counted (legs: a score is kept whole for four or more, a quarter for
+        one).
     margin : float
         The best score must beat the next by this factor to be named.
 
@@ -157,17 +159,10 @@ def guess_up(V, F=None, band=(0.02, 0.05), legs_band=0.12, margin=1.5):
     UpGuess
     """
     V = np.asarray(V, dtype=np.float64)
-    E = None
-    if F is not None and len(F):
-        F = np.asarray(F)
-        used = np.unique(F.ravel())
-        renumber = np.full(len(V), -1)
-        renumber[used] = np.arange(len(used))
-        V, F = V[used], renumber[F]
-        E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    extent = hi - lo
-    longest = "XYZ"[int(np.argmax(extent))]
+    F = np.asarray(F) if F is not None and len(F) else None
+    on = np.ones(len(V), dtype=bool) if F is None else used_vertices(F, len(V))
+    P = V[on]
+    extent = P.max(axis=0) - P.min(axis=0)
     scores = {}
     for name in AXIS_NAMES:
         a = axis_vector(name)
@@ -175,44 +170,36 @@ def guess_up(V, F=None, band=(0.02, 0.05), legs_band=0.12, margin=1.5):
         across = [j for j in range(3) if j != k]
         whole = float(np.prod(extent[across]))
         height = V[:, k] * a[k]
-        span = float(height.max() - height.min())
+        ground = height[on].min()
+        span = float(height[on].max() - ground)
         if whole <= 0 or span <= 0:
             scores[name] = 0.0
             continue
         share = []
         for b in band:
-            touching = V[height <= height.min() + b * span][:, across]
+            touching = V[on & (height <= ground + b * span)][:, across]
             share.append(_hull_area(touching) / whole)
         # Legs: the slice just above the ground is in separate pieces (four
         # for a quadruped, two for a person); a back, a flank or a head lying
         # lowest is one, a head and a raised tail two.
-        legs = 4 if E is None else min(_pieces(E, height <= height.min() + legs_band * span), 4)
+        legs = 4 if F is None else min(
+            _pieces(V, F, on & (height <= ground + legs_band * span)), 4)
         scores[name] = float(np.mean(share)) * legs / 4
     ranked = sorted(scores, key=scores.get, reverse=True)
     best, second = scores[ranked[0]], scores[ranked[1]]
     axis = ranked[0] if best > 0 and best >= margin * second else None
-    return UpGuess(axis=axis, scores=scores, longest=longest)
+    return UpGuess(axis=axis, scores=scores)
 
 
-def _pieces(E, mask):
+def _pieces(V, F, mask):
     """The number of connected pieces of the vertices in ``mask`` (n,) bool,
-    over the edges E (k, 2) with both ends in it."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    index = np.full(len(mask), -1)
-    index[mask] = np.arange(int(mask.sum()))
-    inside = mask[E].all(axis=1)
-    a, b = index[E[inside, 0]], index[E[inside, 1]]
-    n = int(mask.sum())
-    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
-    return connected_components(graph, directed=False)[0]
+    over the mesh's edges with both ends in it (:func:`core.regions.edge_graph`)."""
+    _, labels = connected_components(edge_graph(V, F, mask), directed=False)
+    return len(np.unique(labels[mask]))
 
 
 def _hull_area(P):
     """Area of the convex hull of the (k, 2) points P; 0 when they span no area."""
-    from scipy.spatial import ConvexHull, QhullError
-
     if len(P) < 3:
         return 0.0
     try:
