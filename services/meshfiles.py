@@ -19,8 +19,7 @@ import numpy as np
 from ..core.atomic import check_target
 from ..core.axes import axis_name, axis_vector, file_axes, guess_up
 from ..core.errors import InputError
-from ..core.mesh import (bounding_box_diagonal, check_mesh, edges, face_components, require_valid,
-                         used_vertices)
+from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid, used_vertices
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
@@ -195,12 +194,13 @@ def check_file(spec, axes=None):
                   polygons=int(len(mesh.loop_totals)))
     problems = check_mesh(V, F, name=spec)
     report["counts"] = {kind: 0 for kind in CHECK_KINDS}
-    if len(F):
-        report["counts"]["components"] = int(face_components(F, len(V))[0])
     for p in problems:
         report["counts"][p.kind] = p.count
         (report["errors"] if p.severity == "error" else report["warnings"]).append(p.message)
     report["ok"] = not report["errors"]
+    if report["ok"] and not report["counts"]["components"]:
+        # check_mesh names several pieces only; a usable mesh without that is one.
+        report["counts"]["components"] = 1
     if report["ok"]:
         E = edges(F)
         lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
