@@ -77,6 +77,7 @@ repair after the last level); split, each piece would need the others'
 state passed back and forth.
 """
 
+import functools
 import re
 import time
 from dataclasses import dataclass, field
@@ -774,15 +775,17 @@ class _Problem:
             self.bases[key] = A, _diagonal_positions(A)
         return self.bases[key]
 
+    @functools.cached_property
+    def face_pairs(self):
+        """(p, 2) int: the template's triangles that share an edge
+        (:func:`core.mesh.face_adjacency`), once for this wrap and every
+        warm start from it."""
+        return face_adjacency(self.F_template)
+
+    @functools.cached_property
     def template_pleats(self):
-        """(m,) bool: the template's own pleats (:func:`pleated_triangles`),
-        and its triangles' edge pairs (:func:`core.mesh.face_adjacency`),
-        worked out once for this wrap and every warm start from it."""
-        if not hasattr(self, "_template_pleats"):
-            self.face_pairs = face_adjacency(self.F_template)
-            self._template_pleats = pleated_triangles(self.V_template, self.F_template,
-                                                      self.face_pairs)
-        return self._template_pleats
+        """(m,) bool: the template's own pleats (:func:`pleated_triangles`)."""
+        return pleated_triangles(self.V_template, self.F_template, self.face_pairs)
 
     def same_inputs(self, V_template, F_template, V_target, F_target):
         return all(a.shape == b.shape and np.array_equal(a, b) for a, b in (
@@ -1158,7 +1161,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     if untangle > 0:
         X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
                               untangle_smooth, problem.thin,
-                              problem.template_pleats() if untangle_pleats else None,
+                              problem.template_pleats if untangle_pleats else None,
                               problem.face_pairs if untangle_pleats else None)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
