@@ -133,18 +133,17 @@ def run(args):
     reference = args.reference if args.reference is not None else names[0]
     if reference not in names:
         raise InputError(f"--reference {reference!r}: not one of the models ({', '.join(names)})")
-    # Check every file before the slow part (correspondence) starts.
-    for mesh, pairs in specs:
-        if pairs is not None and not os.path.isfile(pairs):
-            raise InputError(f"{pairs}: no such marker-pair file (for model {mesh})")
-
+    # Every file read or checked before the slow part (correspondence) starts:
+    # the unified models here, the marker-pair files by wrap_models first.
+    unified = {name: meshfiles.load_unified(mesh, template, F, args.template,
+                                            advice="give MESH:PAIRS to wrap it", axes=axes)
+               for (mesh, pairs), name in zip(specs, names) if pairs is None}
     to_wrap = [(mesh, pairs) for mesh, pairs in specs if pairs is not None]
     done = iter(analysis.wrap_models(args.template, template, F, to_wrap, axes, runner, log))
     models, wrapped = [], {}
     for (mesh, pairs), name in zip(specs, names):
         if pairs is None:
-            models.append(meshfiles.load_unified(mesh, template, F, args.template,
-                                                 advice="give MESH:PAIRS to wrap it", axes=axes))
+            models.append(unified[name])
         else:
             V, report = next(done)
             models.append(V)
