@@ -170,11 +170,9 @@ def _focus_object(scene, focus, name):
         if ob.type != 'MESH':
             raise RenderError(f"{name('focus')} {focus!r}: '{head}' is not a mesh object")
         return ob, tail
-    meshes = [ob for ob in scene.objects if ob.type == 'MESH' and not ob.hide_render]
-    rigged = [ob for ob in meshes if _rigged(ob)]
-    candidates = rigged if rigged else meshes
+    candidates = subject_objects(scene)
     if len(candidates) != 1:
-        listed = ", ".join(f"'{ob.name}'" for ob in candidates) or "none"
+        listed = ", ".join(f"'{ob.name}'" for ob in candidates)
         raise RenderError(f"{name('focus')} {focus!r}: which object's group? give OBJECT:GROUP "
                           f"(mesh objects: {listed})")
     return candidates[0], focus
