@@ -132,19 +132,8 @@ def plan_targets(args):
     -------
     list of services.batch.Target
     """
-    from ..services.batch import parse_scheduler, plan_targets
+    from ..services.batch import plan_targets
 
-    if args.jobs < 1:
-        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
-    if args.scheduler is not None:
-        parse_scheduler(args.scheduler)
-        if args.jobs != 1:
-            raise InputError("--jobs and --scheduler: give one of them (--scheduler local:N "
-                             "runs N processes here)")
-    elif args.gather or args.retries is not None:
-        raise InputError(f"{'--gather' if args.gather else '--retries'} needs --scheduler")
-    if args.retries is not None and args.retries < 0:
-        raise InputError(f"--retries must be at least 0, got {args.retries}")
     return plan_targets(args.targets, args.markers, args.out, args.out_dir, args.suffix,
                         args.report)
 
@@ -160,14 +149,25 @@ def options_of(args):
     return options.check(lambda field: "--" + field.replace("_", "-"))
 
 
+def runner_of(args):
+    """The runner ``--jobs`` or ``--scheduler`` asks for, the batch options
+    checked (:func:`services.batch.make_runner`)."""
+    from ..services.batch import make_runner
+
+    if args.gather and args.scheduler is None:
+        raise InputError("--gather needs --scheduler")
+    return make_runner(args.jobs, args.scheduler, args.retries)
+
+
 def run(args):
+    runner = runner_of(args)
     plans = plan_targets(args)
     options_of(args)
     axes_of(args)
     if args.out_dir is None:
-        return _run(args, plans)
+        return _run(args, plans, runner)
     with output_folder(args.out_dir):
-        return _run(args, plans)
+        return _run(args, plans, runner)
 
 
 def _batch(args):
@@ -175,7 +175,7 @@ def _batch(args):
     return bool(args.scheduler or args.resume or args.batch_report)
 
 
-def _run(args, plans):
+def _run(args, plans, runner):
     if len(plans) == 1 and not _batch(args):
         correspond_one(args, plans[0])
         return 0
@@ -183,10 +183,6 @@ def _run(args, plans):
 
     from ..services import batch
 
-    if args.scheduler is not None:
-        runner = batch.DaskRunner(args.scheduler, 2 if args.retries is None else args.retries)
-    else:
-        runner = batch.LocalRunner(args.jobs)
     if args.batch_report:
         batch.check_batch_report(args.batch_report)
     spec = batch.WrapSpec(args.template, options_of(args), axes_of(args), gather=args.gather,
