@@ -176,7 +176,8 @@ def check_file(spec, axes=None):
     dict
         ``mesh``, ``ok`` (no error), ``vertices``, ``triangles``, ``polygons``,
         ``counts`` (kind -> count: problems, 0 when clean; ``components`` is
-        the number of pieces, 1 for a mesh in one piece), ``scale``
+        the number of pieces of a usable mesh, 1 for one piece, 0 for a mesh
+        with an error), ``scale``
         (``diagonal``, ``mean_edge``), ``up`` (the axis that looks up in
         Blender's frame, :func:`core.axes.guess_up`, or None when none stands
         out), ``errors`` and ``warnings`` (messages naming the mesh).

@@ -61,11 +61,12 @@ def run(args):
                 state = "ok" if r["ok"] and not r["warnings"] else (
                     f"{len(r['warnings'])} warning(s)" if r["ok"] else
                     f"{len(r['errors'])} error(s)")
-                pieces = r["counts"].get("components", 0)
+                pieces = r["counts"]["components"]
+                # Pieces are counted on a usable mesh only (the report's 0 otherwise).
+                pieces = f" in {pieces} piece{'s' * (pieces != 1)}" if r["ok"] else ""
                 up = f"; looks {r['up']} up" if r["up"] else ""
                 print(f"{r['mesh']}: {state}: {r['vertices']} vertices, {r['triangles']} "
-                      f"triangles from {r['polygons']} polygons in {pieces} "
-                      f"piece{'s' * (pieces != 1)}{scale}{up}")
+                      f"triangles from {r['polygons']} polygons{pieces}{scale}{up}")
             for message in r["warnings"]:
                 print(f"  warning: {message}")
     for r in reports:
