@@ -176,11 +176,16 @@ def bench_mesh(mods, table, label, T, F, models, args, smooth=False, blender=Fal
     # One morph: blended matrices -> target edges -> vertices (3 columns).
     w = 0.5
     E = deformation.edge_matrices(T, F)
-    edges = (w * Q[0] + (1 - w) * np.eye(3)) @ E
+    # The edges as core.morph and core.parts make them (deformed_edges: read in
+    # place); the same numbers C-ordered (m, 3, 2) cost one copy more.
+    edges = reconstruct.deformed_edges(w * Q[0] + (1 - w) * np.eye(3), E)
     reference = T + w * (models[0] - T)
     t_solve, _ = best_of(lambda: rec.solve(edges, reference), max(r, MS_REPEATS))
     table.add(label, "morph solve, 3 columns (Reconstructor.solve)", t_solve,
               "Dᵀe, solve, centroid shift", key=f"{key}.morph_solve")
+    edges_c = np.ascontiguousarray(edges)
+    t, _ = best_of(lambda: rec.solve(edges_c, reference), max(r, MS_REPEATS))
+    table.add(label, "  the same from C-ordered (m, 3, 2) edges", t, "one copy into (m, 2, 3)")
     profile_morph_solve(table, label, key, rec, edges, reference, max(r, MS_REPEATS))
     t, _ = best_of(lambda: morph.morph(T, F, models[:1], [w]), r)
     table.add(label, "whole morph of one model at ω = 0.5 (core.morph.morph, warm)", t,
@@ -258,7 +263,7 @@ def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
         return B + rec._shift @ delta
 
     steps = [
-        ("  of which: right-hand side Dᵀe (one sparse product, edges in place)",
+        ("  of which: right-hand side Dᵀe (one (n, 2m) CSC product, edges in place)",
          lambda: rec._rhs(edges[None])),
         ("  of which: place the pieces (general path: centroids from the RHS, shift)", place),
         ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from .blend import blend_matrices, normalization
 from .checks import OptionError, require_finite
 from .deformation import edge_matrices, matrices_to_models
-from .reconstruct import edge_weights, reconstructor_for
+from .reconstruct import deformed_edges, edge_weights, reconstructor_for
 
 __all__ = ["vertex_weights_from_faces", "checked_method_options", "morph", "slider_deltas"]
 
@@ -196,7 +196,7 @@ def morph(V_template, F, models, weights, method="normal", normalize=False, up="
         _require_finite_result(Q_blend.reshape(m, 9), W, "morph", "blended matrices")
         _require_finite_result(reference, W, "morph")
         X = _solve_about_centre(reconstructor_for(F, n, backend, edge_weights(T, F)),
-                                Q_blend @ edge_matrices(T, F), reference, hold)
+                                deformed_edges(Q_blend, edge_matrices(T, F)), reference, hold)
     _require_finite_result(X, W, "morph")
     return frame.invert(X) if normalize else X
 

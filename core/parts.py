@@ -50,7 +50,7 @@ import numpy as np
 from .deformation import deformation_matrices, edge_matrices
 from .mesh import face_adjacency, face_areas
 from .morph import vertex_weights_from_faces
-from .reconstruct import pinned_reconstructor_for, reconstructor_for
+from .reconstruct import deformed_edges, pinned_reconstructor_for, reconstructor_for
 from .rotation import (consistent_quaternions, kabsch, matrix_to_quaternion, polar,
                        quaternion_multiply, quaternion_power, quaternion_to_matrix)
 
@@ -474,7 +474,7 @@ class Morpher:
                                            face_weights, self.backend)
             X = rec.solve(Qb @ self.E, ref)
         else:
-            X = self.reconstructor.solve(Qb @ self.E, ref)
+            X = self.reconstructor.solve(deformed_edges(Qb, self.E), ref)
         if has_fixed:
             return X[0] if single else X
         if hold_weights is not None:

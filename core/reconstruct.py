@@ -27,8 +27,8 @@ from .deformation import thin_triangles
 from .mesh import vertex_components, used_vertices
 from .solve import factorize
 
-__all__ = ["edge_operator", "Reconstructor", "reconstructor_for", "clear_cache", "edge_weights",
-           "reconstruct"]
+__all__ = ["edge_operator", "deformed_edges", "Reconstructor", "reconstructor_for", "clear_cache",
+           "edge_weights", "reconstruct"]
 
 
 def edge_operator(F, n_vertices):
@@ -51,6 +51,32 @@ def edge_operator(F, n_vertices):
     cols = np.stack([F[:, [1, 0]], F[:, [2, 0]]], axis=1).reshape(-1)
     vals = np.tile([1.0, -1.0], 2 * m)
     return sp.csr_matrix((vals, (rows, cols)), shape=(2 * m, n_vertices))
+
+
+def deformed_edges(Q, E):
+    """Target edges ``Q @ E``, laid out in memory as the reconstruction reads them.
+
+    The same numbers as ``Q @ E``, as a view whose memory is (..., m, 2, 3)
+    (each edge's three coordinates together), which :meth:`Reconstructor.solve`
+    reads in place for one shape; ``Q @ E`` itself would be copied into that
+    layout on every solve. The product costs the same either way.
+
+    Parameters
+    ----------
+    Q : (..., m, 3, 3) float array
+        Per-triangle matrices.
+    E : (..., m, 3, 2) float array
+        Edge matrices (:func:`core.deformation.edge_matrices`).
+
+    Returns
+    -------
+    (..., m, 3, 2) float64 array
+    """
+    Q = np.asarray(Q, dtype=np.float64)
+    E = np.asarray(E, dtype=np.float64)
+    rows = np.empty(np.broadcast_shapes(Q.shape[:-2], E.shape[:-2]) + (2, 3))
+    np.matmul(Q, E, out=rows.swapaxes(-1, -2))
+    return rows.swapaxes(-1, -2)
 
 
 class Reconstructor:
@@ -134,28 +160,36 @@ class Reconstructor:
         self._loose = np.flatnonzero(~used)
 
     def _rhs_operator_for(self, keep, w):
-        """``Dᵀ W`` without the pinned rows, reading edges in their natural layout.
+        """``Dᵀ W`` without the pinned rows: (n, 2m) CSC, read with 3 columns.
 
-        Target edges come as (m, 3, 2) arrays (triangle, coordinate, edge). Rather
-        than transposing them into (2m, 3) for every solve, the operator is
-        built once to read that layout flat and write vertex coordinates
-        interleaved, (n * 3,): the solve's right-hand side with no copy between.
+        The product reads the edges as (2m, 3) rows, edge ``2k+i`` of triangle
+        k holding its three coordinates, and writes (n, 3) vertex rows: each
+        stored entry then moves three contiguous numbers, a third of the
+        entries (and of the index and value traffic) of an operator reading
+        the (m, 3, 2) layout element by element. CSC walks the edges in
+        memory order and scatters into the (n, 3) result, which stays in
+        cache; CSR would gather edges from all over the array. On the
+        199k-vertex creature of ``benchmarks/bench_morph.py`` (best of 40, the
+        products alone): 7.9 ms, against 13.9 ms for the element-wise (3n, 6m)
+        CSR operator it replaces and 9.8 ms for that one as CSC.
         """
-        Dt = (sp.diags(keep) @ self.D.T @ sp.diags(np.repeat(w, 2))).tocoo()  # (n, 2m)
-        row, col, val = Dt.row, Dt.col, Dt.data
-        d = np.arange(3)
-        rows = (3 * row[:, None] + d).ravel()
-        cols = ((col // 2)[:, None] * 6 + 2 * d + (col % 2)[:, None]).ravel()
-        return sp.csr_matrix((np.repeat(val, 3), (rows, cols)),
-                             shape=(3 * self.n, 6 * len(self.F)))
+        Dt = (sp.diags(keep) @ self.D.T @ sp.diags(np.repeat(w, 2))).tocsc()  # (n, 2m)
+        Dt.eliminate_zeros()  # pinned rows and left-out triangles
+        Dt.sort_indices()
+        return Dt
 
     def _rhs(self, target_edges):
-        """``Dᵀ W e`` for (k, m, 3, 2) edges: (n, 3k), columns (coordinate, shape)."""
-        k = target_edges.shape[0]
-        flat = target_edges.reshape(k, -1)
+        """``Dᵀ W e`` for (k, m, 3, 2) edges: (n, 3k), columns (coordinate, shape).
+
+        Edges whose memory is (m, 2, 3) (as :func:`target_edges` makes them)
+        are read in place; any other layout is copied into it first.
+        """
+        k, m = target_edges.shape[:2]
         if k == 1:
-            return (self._rhs_operator @ flat[0]).reshape(self.n, 3)
-        return (self._rhs_operator @ flat.T).reshape(self.n, 3 * k)
+            rows = np.ascontiguousarray(target_edges[0].transpose(0, 2, 1)).reshape(2 * m, 3)
+        else:  # columns (coordinate, shape)
+            rows = np.ascontiguousarray(target_edges.transpose(1, 3, 2, 0)).reshape(2 * m, 3 * k)
+        return self._rhs_operator @ rows
 
     def solve(self, target_edges, reference, hold="centroid"):
         """Vertices whose triangle edges best match ``target_edges``.
@@ -164,6 +198,8 @@ class Reconstructor:
         ----------
         target_edges : (m, 3, 2) or (k, m, 3, 2) float array
             Wanted edge matrices, one per triangle (for k shapes at once).
+            One shape made by :func:`deformed_edges` is read in place; other
+            layouts cost a copy.
         reference : (n, 3) or (k, n, 3) float array
             Fixes what the edges leave free: each component's centroid (or
             anchor vertex) is placed where ``reference`` has it, and loose

@@ -105,3 +105,59 @@ def test_face_weights_leave_triangles_out():
     reconstruct.clear_cache()
     assert reconstruct.reconstructor_for(F, len(V), face_weights=np.ones(len(F))) \
         is reconstruct.reconstructor_for(F, len(V))
+
+
+def _straightforward(F, n, E, ref, w):
+    """Eq. 3 written out: ``min sum_k w_k ||D_k x - e_k||²`` by a dense
+    least-squares solve per connected piece, each piece moved to the
+    reference's centroid, loose vertices copied. No factor, no folded shift."""
+    from deformation_morph.core.mesh import vertex_components
+
+    D = reconstruct.edge_operator(F, n).toarray()
+    sw = np.sqrt(np.repeat(w, 2))[:, None]
+    e = E.transpose(0, 2, 1).reshape(-1, 3)
+    X, *_ = np.linalg.lstsq(sw * D, sw * e, rcond=None)   # minimum norm: each piece's gauge
+    used = np.zeros(n, dtype=bool)
+    used[F[w > 0].ravel()] = True
+    _, labels = vertex_components(F[w > 0], n)
+    for c in np.unique(labels[used]):
+        piece = used & (labels == c)
+        X[piece] += ref[piece].mean(0) - X[piece].mean(0)
+    X[~used] = ref[~used]
+    return X
+
+
+def test_solve_matches_the_straightforward_formula_in_every_layout():
+    """The folded solve (pinned n x n system, the (n, 2m) right-hand-side
+    operator, pieces placed through the right-hand side) against eq. 3 written
+    out, for edges laid out by deformed_edges (read in place), C-ordered
+    (m, 3, 2) edges (copied), a batch, and two pieces with a loose vertex
+    and a left-out triangle."""
+    from deformation_morph.core.deformation import deformation_matrices
+
+    V, F = uv_sphere(10, 8)
+    V2 = np.vstack([V, V + [4, 0, 0], [[7, 7, 7]]])
+    F2 = np.vstack([F, F + len(V)])
+    n = len(V2)
+    W = bumpy(V2)
+    w = np.ones(len(F2))
+    w[3] = 0.0
+    E_t = edge_matrices(V2, F2)
+    Q = deformation_matrices(V2, W, F2, "normal")
+    Q[5] *= 1.7                      # incompatible edges: a true least-squares problem
+    rec = reconstruct.Reconstructor(F2, n, face_weights=w)
+    in_place = reconstruct.deformed_edges(Q, E_t)
+    plain = Q @ E_t
+    assert np.array_equal(in_place, plain)
+    assert in_place.transpose(0, 2, 1).flags.c_contiguous and plain.flags.c_contiguous
+    expected = _straightforward(F2, n, plain, W, w)
+    scale = np.abs(V2).max()
+    for edges in (in_place, plain):
+        assert np.abs(rec.solve(edges, W) - expected).max() < 1e-12 * scale
+    refs = np.stack([W, V2, 2 * W])
+    Qs = np.stack([Q, np.broadcast_to(np.eye(3), Q.shape), 0.5 * Q])
+    for edges in (reconstruct.deformed_edges(Qs, E_t), Qs @ E_t):
+        batch = rec.solve(edges, refs)
+        for j in range(3):
+            want = _straightforward(F2, n, Qs[j] @ E_t, refs[j], w)
+            assert np.abs(batch[j] - want).max() < 1e-12 * scale
