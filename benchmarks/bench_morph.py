@@ -257,15 +257,27 @@ def profile_morph_solve(table, label, key, rec, edges, reference, repeats):
         print("  (solve breakdown skipped: the Reconstructor's internals changed)")
         return
     B = rec._rhs(edges[None])
+    scratch = B.copy()  # the one-piece path adds in place, as the solve does
 
-    def place():
+    def place_general():
         delta = rec._mean @ reference - rec._pinned_means @ B
         return B + rec._shift @ delta
 
+    def place_whole():
+        delta = rec._mean_row @ reference - rec._pinned_means[0] @ B
+        scratch[rec._shift_rows] += rec._shift_values[:, None] * delta
+        return scratch
+
+    # The path the solve takes: one piece holding every vertex, or the general one.
+    whole = getattr(rec, "_whole", False) and hasattr(rec, "_shift_rows")
+    place = ("  of which: place the piece (one piece: two dot products, a few rows)",
+             place_whole) if whole else \
+        ("  of which: place the pieces (general path: centroids from the RHS, shift)",
+         place_general)
     steps = [
         ("  of which: right-hand side Dᵀe (one (n, 2m) CSC product, edges in place)",
          lambda: rec._rhs(edges[None])),
-        ("  of which: place the pieces (general path: centroids from the RHS, shift)", place),
+        place,
         ("  of which: factor.solve through core.solve", lambda: rec.factor.solve(B)),
     ]
     for what, fn in steps:
