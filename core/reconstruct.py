@@ -181,7 +181,7 @@ class Reconstructor:
     def _rhs(self, target_edges):
         """``Dᵀ W e`` for (k, m, 3, 2) edges: (n, 3k), columns (coordinate, shape).
 
-        Edges whose memory is (m, 2, 3) (as :func:`target_edges` makes them)
+        Edges whose memory is (m, 2, 3) (as :func:`deformed_edges` makes them)
         are read in place; any other layout is copied into it first.
         """
         k, m = target_edges.shape[:2]
