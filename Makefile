@@ -34,7 +34,7 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) scripts/demo.py --out out
 
-BENCHMARKS := bench_morph bench_correspond bench_live_wrap bench_scale bench_parts bench_parts_rig bench_drive bench_transfer bench_transfer_keys bench_meshfile bench_bridge bench_batch
+BENCHMARKS := bench_morph bench_correspond bench_closest bench_live_wrap bench_scale bench_parts bench_parts_rig bench_drive bench_transfer bench_transfer_keys bench_meshfile bench_bridge bench_batch
 
 bench: $(STAMP)
 	@for b in $(BENCHMARKS); do echo "### benchmarks/$$b.py"; $(PY) benchmarks/$$b.py || exit 1; done

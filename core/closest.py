@@ -13,11 +13,30 @@ answers any number of queries. For each query point the candidates are the
 ``neighbours`` triangles with the nearest centroids and every triangle around
 the nearest vertex; the exact closest point on each candidate is computed
 (Ericson, *Real-Time Collision Detection*, §5.1.5) and the nearest compatible
-one wins. The ring catches large triangles whose centroid is far away. It
-is a candidate search, not a proof: a point near the middle of a long sliver
-whose corners and centroid are all far can miss it and get a slightly
-farther point; on the test meshes the answers equal brute force over every
-triangle.
+one wins. The ring catches large triangles whose centroid is far away.
+
+That first guess is not a proof: a point near the middle of a long sliver
+whose corners and centroid are all far can miss it (0.1 % of the queries on
+SCAPE, up to twice the true distance), and a query whose candidates all
+face the wrong way gets no point although a compatible one exists a little
+farther. An exact query (the default) then proves each answer. Every
+triangle lies inside the ball about its centroid through its farthest
+corner; a triangle of radius ``r`` whose centroid is farther than ``D``
+from the query has no point nearer than ``D - r``. The query asks for the
+16 nearest centroids, tests those that could still win, and is proven when
+its distance plus a triangle group's largest radius is within the 16th
+centroid's distance. Triangles are grouped by radius in factors of two,
+each group with a k-d tree of its centroids, so that where the proof fails
+the search covers the group's triangles whose centroid lies within the
+distance plus the group's radius (which holds every triangle that could be
+nearer); a query with nothing compatible yet searches growing balls, up to
+the surface's far side or ``max_distance``. The answers equal brute force
+over every triangle to the last bit (``tests/core/test_closest.py``); on
+the wrap's queries it costs 2-3x the first guess
+(``benchmarks/bench_closest.py``). The wrap's own iterations keep the first
+guess (``SurfaceQuery(..., exact=False)``): exact points there made the
+default wrap 1.3-2.3x slower and fit no better (horse -> camel: 18 pleats
+instead of 9, SCAPE's figures within 1 %); its report's distances are exact.
 
 Speed: the closest-point test runs on one contiguous array per coordinate
 (the triangles' corners, edges and normals stored as rows, gathered in one
@@ -28,6 +47,8 @@ done in the order numpy's ``einsum`` does them, so the answers are the same
 to the last bit as those of the plain per-pair version; measured on SCAPE
 (12,500 queries against the decimated pose) 67 -> 37 ms per query.
 """
+
+import itertools
 
 import numpy as np
 import scipy.sparse as sp
@@ -147,8 +168,13 @@ class SurfaceQuery:
     V : (n, 3) float array
     F : (m, 3) int array
     neighbours : int
-        How many triangles with the nearest centroids are searched per query,
-        besides the triangles around the nearest vertex.
+        How many triangles with the nearest centroids are tried first per
+        query, besides the triangles around the nearest vertex.
+    exact : bool
+        The default of :meth:`query`: prove every answer (and search on
+        where the proof fails), or keep the first guess from the nearest
+        candidates, which is 2-3x faster and misses the true closest point
+        on a few queries in a thousand.
 
     Attributes
     ----------
@@ -156,13 +182,17 @@ class SurfaceQuery:
         Unit normals of the triangles (zero on degenerate ones).
     """
 
-    def __init__(self, V, F, neighbours=6):
+    def __init__(self, V, F, neighbours=6, exact=True):
         self.V = np.ascontiguousarray(V, dtype=np.float64)
         self.F = np.ascontiguousarray(F, dtype=np.int64)
         m = len(self.F)
         if m == 0:
             raise ValueError("cannot query a surface with no triangles")
         self.neighbours = max(1, min(int(neighbours), m))
+        self.exact = bool(exact)
+        # Centroids an exact query asks the tree for at once (measured on
+        # SCAPE and horse -> camel: 12 and 24 were slower).
+        self.proof_neighbours = 16
         self.face_normals = face_normals(self.V, self.F)
         # Per triangle, its corners, edges AB and AC and unit normal, one row
         # per coordinate (18, m): one gather brings everything a candidate
@@ -179,7 +209,27 @@ class SurfaceQuery:
         used = np.flatnonzero(np.diff(self._ptr) > 0)
         self._vertex_ids = used
         self._vertex_tree = cKDTree(self.V[used])
-        self._centroid_tree = cKDTree(self.V[self.F].mean(axis=1))
+        centroids = corners.mean(axis=1)
+        self._centroid_tree = cKDTree(centroids)
+        # The certificate and the exact search bound a triangle by the ball
+        # about its centroid through its farthest corner. Triangles are
+        # grouped by that radius in factors of two, each group with a tree
+        # of its own: a few long slivers then widen the search of their own
+        # group only, not of every query.
+        radius = np.sqrt(((corners - centroids[:, None]) ** 2).sum(axis=2).max(axis=1))
+        unit = max(float(np.median(radius)), 1e-300)
+        group = np.ceil(np.log2(np.maximum(radius, unit) / unit)).astype(np.int64)
+        self._groups = []
+        for g in np.unique(group):
+            ids = np.flatnonzero(group == g)
+            self._groups.append((ids, float(radius[ids].max()), cKDTree(centroids[ids])))
+        self._radius = radius
+        self._radius_max = float(radius.max())
+        # Rounding in the bound (a centroid distance less a radius) is far
+        # below this; pairs are only skipped when beaten by more than it.
+        self._slack = 1e-9 * (float(np.abs(self.V).max()) + self._radius_max)
+        low, high = self.V[used].min(axis=0), self.V[used].max(axis=0)
+        self._box = (low, high)
 
     def _candidates(self, P, normals, cos_min, faces):
         """Closest points and squared distances (masked by normals) of queries
@@ -203,8 +253,9 @@ class SurfaceQuery:
             d2 = np.where(agree > cos_min, raw, np.inf)
         return X, d2, raw
 
-    def query(self, P, normals=None, max_angle=90.0, unfiltered=False):
-        """Closest (compatible) surface point of every query point.
+    def query(self, P, normals=None, max_angle=90.0, unfiltered=False, max_distance=None,
+              exact=None):
+        """Closest (compatible) surface point of every query point, exactly.
 
         Parameters
         ----------
@@ -216,15 +267,24 @@ class SurfaceQuery:
         max_angle : float
         unfiltered : bool
             Also return each query's distance to the surface without the
-            normal test, from the same candidates (so equal to
-            :meth:`distances`, at the cost of one query instead of two).
+            normal test (equal to :meth:`distances`, at the cost of one query
+            instead of two).
+        max_distance : float, optional
+            Compatible points farther than this are not sought: such a query
+            gets none (-1), and the search stops there instead of going on
+            across the surface.
+        exact : bool, optional
+            Prove every answer (default: the surface's ``exact``). Without,
+            the answer is the nearest (compatible) of the candidates only,
+            and a query with no compatible candidate gets none.
 
         Returns
         -------
         points : (q, 3) float64 array
             Closest compatible point (the query itself where there is none).
         faces : (q,) int64 array
-            Its triangle, -1 where no candidate was compatible.
+            Its triangle, -1 where no triangle is compatible (within
+            ``max_distance``; without ``exact``, among the candidates).
         distances : (q,) float64 array
             Distance to it, ``inf`` where there is none.
         surface_distances : (q,) float64 array
@@ -238,12 +298,17 @@ class SurfaceQuery:
             return empty + (np.zeros(0),) if unfiltered else empty
         if normals is not None:
             normals = np.ascontiguousarray(normals, dtype=np.float64)
+        exact = self.exact if exact is None else bool(exact)
         cos_min = np.cos(np.radians(max_angle))
         rows = np.arange(q)
 
         # Candidates 1: the triangles with the nearest centroids, (q, k).
-        _, near_faces = self._centroid_tree.query(P, k=self.neighbours)
-        near_faces = near_faces.reshape(q, -1)
+        # An exact query asks the tree for more centroids at once: the
+        # farther ones tighten its proof below for the cost of a bound each.
+        wide = min(max(self.neighbours, self.proof_neighbours if exact else 0), len(self.F))
+        all_dist, all_faces = self._centroid_tree.query(P, k=wide)
+        all_faces, all_dist = all_faces.reshape(q, -1), all_dist.reshape(q, -1)
+        near_faces = all_faces[:, :self.neighbours]
         Xc, d2c, raw_c = self._candidates(P, normals, cos_min, near_faces)
         best_c = np.argmin(d2c, axis=1)
         best_X = np.column_stack([x[rows, best_c] for x in Xc])
@@ -265,35 +330,171 @@ class SurfaceQuery:
         fq = pair_query[fresh]
         Xf, d2f, raw_f = self._candidates(P[fq], None if normals is None else normals[fq],
                                           cos_min, ring[fresh])
-        Xr = np.zeros((len(ring), 3))
-        Xr[fresh] = np.column_stack(Xf)
-        d2r = np.full(len(ring), np.inf)
-        d2r[fresh] = d2f
-        ring_min = np.minimum.reduceat(d2r, group_start)
-        # First pair of each group that reaches the minimum.
-        hit = np.flatnonzero(d2r == ring_min[pair_query])
-        first_hit = hit[np.r_[True, np.diff(pair_query[hit]) > 0]]
-        better = ring_min < best_d2
-        qs = pair_query[first_hit]
-        take = better[qs]
-        pick = first_hit[take]
-        best_X[qs[take]] = Xr[pick]
-        best_d2[qs[take]] = d2r[pick]
-        best_face[qs[take]] = ring[pick]
+        self._keep_nearer(fq, ring[fresh], Xf, d2f, best_X, best_d2, best_face)
+        if normals is None:
+            raw = best_d2
+        else:
+            raw = raw_c.min(axis=1)
+            np.minimum.at(raw, fq, raw_f)
 
+        # The candidates are a guess; the k-th centroid distance makes it a
+        # proof: a triangle of radius r not among the k has no point nearer
+        # than that distance minus r. Queries (and radius groups) it does not
+        # settle are searched exactly.
+        if exact:
+            if wide > self.neighbours:
+                self._farther(P, normals, cos_min, all_faces[:, self.neighbours:],
+                              all_dist[:, self.neighbours:], best_X, best_d2, best_face, raw)
+            reach = all_dist[:, -1] if wide < len(self.F) else np.full(q, np.inf)
+            self._search(P, normals, cos_min, reach, max_distance, best_X, best_d2, best_face,
+                         raw)
+
+        if max_distance is not None:
+            best_d2 = np.where(best_d2 <= float(max_distance) ** 2, best_d2, np.inf)
         ok = np.isfinite(best_d2)
         points = np.where(ok[:, None], best_X, P)
         faces = np.where(ok, best_face, -1).astype(np.int64)
         distances = np.where(ok, np.sqrt(np.where(ok, best_d2, 0.0)), np.inf)
         if not unfiltered:
             return points, faces, distances
-        if normals is None:
-            return points, faces, distances, distances.copy()
-        raw_r = np.full(len(ring), np.inf)
-        raw_r[fresh] = raw_f
-        # Same candidates, same sums: the minimum a query without normals finds.
-        raw = np.minimum(raw_c.min(axis=1), np.minimum.reduceat(raw_r, group_start))
         return points, faces, distances, np.sqrt(raw)
+
+    @staticmethod
+    def _within(tree, ids, P, radius, k=16):
+        """Every (query, triangle) pair of one radius group whose centroid
+        lies within ``radius`` (q,) of the query.
+
+        Returns the pairs' query rows (into ``P``), their triangles (ids of
+        the whole mesh) and centroid distances, grouped by query in order.
+        A k-nearest query bounded by the radius answers most queries in
+        arrays; only those with k centroids inside go on to a ball query.
+        """
+        k = min(k, tree.n)
+        dist = np.empty((len(P), k))
+        near = np.empty((len(P), k), dtype=np.int64)
+        # The tree takes one bound per call: queries go in bands of radii
+        # within a factor of two, so a band's bound is tight for all of it.
+        band = np.floor(np.log2(np.maximum(radius, 1e-300))).astype(np.int64)
+        for b in np.unique(band):
+            rows = np.flatnonzero(band == b)
+            d, i = tree.query(P[rows], k=k, distance_upper_bound=float(radius[rows].max()))
+            dist[rows], near[rows] = d.reshape(len(rows), k), i.reshape(len(rows), k)
+        full = dist[:, -1] <= radius
+        inside = (dist <= radius[:, None]) & ~full[:, None]
+        rows = np.broadcast_to(np.arange(len(P))[:, None], dist.shape)[inside]
+        picked, found = near[inside], dist[inside]
+        crowded = np.flatnonzero(full)
+        if len(crowded):
+            lists = tree.query_ball_point(P[crowded], radius[crowded], return_sorted=False)
+            counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+            more = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
+                               count=int(counts.sum()))
+            more_rows = np.repeat(crowded, counts)
+            more_dist = np.sqrt(((tree.data[more] - P[more_rows]) ** 2).sum(axis=1))
+            rows = np.r_[rows, more_rows]
+            picked, found = np.r_[picked, more], np.r_[found, more_dist]
+            order = np.argsort(rows, kind="stable")
+            rows, picked, found = rows[order], picked[order], found[order]
+        return rows, ids[picked], found
+
+    @staticmethod
+    def _keep_nearer(pair_query, pair_face, X, d2, best_X, best_d2, best_face):
+        """Take each query's nearest of its candidate pairs where it is
+        strictly nearer than its best so far (so an answer found before is
+        kept to the last bit). Pairs are grouped by query, in query order."""
+        if len(pair_query) == 0:
+            return
+        start = np.flatnonzero(np.r_[True, pair_query[1:] != pair_query[:-1]])
+        low = np.minimum.reduceat(d2, start)
+        owner = pair_query[start]
+        # First pair of each group that reaches the group's minimum.
+        group_of = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(pair_query)]))
+        hit = np.flatnonzero(d2 == low[group_of])
+        first = hit[np.r_[True, group_of[hit][1:] != group_of[hit][:-1]]]
+        take = low < best_d2[owner]
+        pick, who = first[take], owner[take]
+        best_X[who] = np.column_stack([x[pick] for x in X])
+        best_d2[who] = d2[pick]
+        best_face[who] = pair_face[pick]
+
+    def _farther(self, P, normals, cos_min, faces, centre_distance, best_X, best_d2, best_face,
+                 raw):
+        """Test the (q, j) farther centroids' triangles that could still win:
+        those whose bound beats the query's best (or plain distance) so far."""
+        bound = centre_distance - self._radius[faces] - self._slack
+        useful = bound < np.sqrt(raw)[:, None]
+        if normals is not None:
+            agree = np.einsum("qjk,qk->qj", self.face_normals[faces], normals) > cos_min
+            useful |= agree & (bound < np.sqrt(best_d2)[:, None])
+        pair_query, column = np.nonzero(useful)
+        if len(pair_query) == 0:
+            return
+        pair_face = faces[pair_query, column]
+        X, d2, raw_pairs = self._candidates(
+            P[pair_query], None if normals is None else normals[pair_query], cos_min, pair_face)
+        self._keep_nearer(pair_query, pair_face, X, d2, best_X, best_d2, best_face)
+        if normals is not None:
+            np.minimum.at(raw, pair_query, raw_pairs)
+
+    def _search(self, P, normals, cos_min, reach, max_distance, best_X, best_d2, best_face, raw):
+        """Make the candidates' answers exact, in place.
+
+        A query's answer (or, for the plain distance, ``raw``) is proven
+        when every triangle that could be nearer was a candidate: for a
+        radius group ``r``, when ``distance + r <= reach``. The others get
+        every triangle of the group whose centroid lies within
+        ``distance + r`` (a ball query), which holds every triangle within
+        ``distance``. A query with no compatible candidate searches balls
+        that double until one holds a compatible triangle (then one more
+        pass at its distance), the surface's far side, or ``max_distance``.
+        """
+        limit = np.inf if max_distance is None else float(max_distance)
+        low, high = self._box
+        # No triangle is farther from a query than the box's farthest corner.
+        far = np.sqrt((np.maximum(np.abs(P - low), np.abs(P - high)) ** 2).sum(axis=1))
+        want = np.sqrt(np.minimum(best_d2, limit ** 2))
+        radius = np.maximum(want, np.sqrt(raw))
+        pending = np.flatnonzero(radius + self._radius_max > reach)
+        exploring = ~np.isfinite(radius)
+        plain = np.sqrt(raw[exploring])
+        radius[exploring] = np.maximum(np.minimum(2 * np.maximum(reach[exploring], plain),
+                                                  np.minimum(far[exploring], limit)), plain)
+        while len(pending):
+            r = radius[pending]
+            for ids, group_radius, tree in self._groups:
+                sel = np.flatnonzero(r + group_radius > reach[pending])
+                if len(sel) == 0:
+                    continue
+                who = pending[sel]
+                pair_query, faces, centre_distance = self._within(
+                    tree, ids, P[who], r[sel] + group_radius)
+                pair_query = who[pair_query]
+                # A pair can only win if its bound beats the query's best so
+                # far (compatible pairs) or its plain distance (all pairs);
+                # most of a ball fails that for the price of a subtraction.
+                bound = centre_distance - self._radius[faces] - self._slack
+                useful = bound < np.sqrt(raw[pair_query])
+                if normals is not None:
+                    agree = np.einsum("ij,ij->i", self.face_normals[faces],
+                                      normals[pair_query]) > cos_min
+                    useful |= agree & (bound < np.sqrt(best_d2[pair_query]))
+                pair_query, faces = pair_query[useful], faces[useful]
+                if len(faces) == 0:
+                    continue
+                X, d2, raw_pairs = self._candidates(
+                    P[pair_query], None if normals is None else normals[pair_query], cos_min, faces)
+                self._keep_nearer(pair_query, faces, X, d2, best_X, best_d2, best_face)
+                if normals is not None:
+                    np.minimum.at(raw, pair_query, raw_pairs)
+            # Settled: an answer within the searched radius, or nothing
+            # compatible within the surface's reach or the limit.
+            found = np.sqrt(best_d2[pending])
+            again = (found > r) & (r < np.minimum(far[pending], limit))
+            pending = pending[again]
+            found = found[again]
+            radius[pending] = np.where(np.isfinite(found), np.minimum(found, limit),
+                                       np.minimum(2 * radius[pending],
+                                                  np.minimum(far[pending], limit)))
 
     def distances(self, P):
         """Unsigned distance (q,) of each point to the surface, no normal test."""

@@ -670,7 +670,10 @@ class _Problem:
         n, m = len(X0), len(F)
         self.n, self.m = n, m
         self.neighbours = neighbours
-        self.surface = SurfaceQuery(self.T, F_target, neighbours)
+        # The iterations keep the candidates' first guess (see core.closest:
+        # exact points there cost 1.3-2.3x the wrap and fit no better); the
+        # report's distances ask for exact ones.
+        self.surface = SurfaceQuery(self.T, F_target, neighbours, exact=False)
         self.target_normals = vertex_normals(self.T, F_target)
         # Vertex normals of the fit: area-weighted sums of face normals, as
         # one product with the vertex-face incidence.
@@ -1052,12 +1055,13 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         sums = np.stack([np.bincount(j, weights=T[pulling, a], minlength=n) for a in range(3)], 1)
         return weights, sums * reverse_share
 
-    def find_closest(X, unfiltered=False):
+    def find_closest(X, unfiltered=False, exact=None):
         """Closest valid target points (n, 3), their faces (n,), validity (n,)
         and the template's vertex normals (n, 3); with ``unfiltered`` also
         the distances to the target without the normal test (n,)."""
         normals = problem.vertex_normals(X)
-        pts, faces, dist, *surface_distance = surface.query(X, normals, max_angle, unfiltered)
+        pts, faces, dist, *surface_distance = surface.query(
+            X, normals, max_angle, unfiltered, max_distance=limit, exact=exact)
         ok = faces >= 0
         if limit is not None:
             ok &= dist <= limit
@@ -1165,7 +1169,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                               problem.face_pairs if untangle_pleats else None)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
-    closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True)
+    closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True, exact=True)
     # Figures over the vertices of the surface: a loose vertex (in no
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)

@@ -92,23 +92,104 @@ def test_normal_test_picks_the_compatible_side():
     assert faces[0] == -1 and np.isinf(dist[0]) and np.allclose(points, P)
 
 
+def brute_force(V, F, P, N=None, max_angle=90.0):
+    """Distances (q,) from each P to every triangle, the nearest compatible
+    with N (inf where none is) and the nearest of all."""
+    T = V[F]
+    agree_min = np.cos(np.radians(max_angle))
+    n_f = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    n_f /= np.maximum(np.linalg.norm(n_f, axis=1, keepdims=True), 1e-300)
+    best, plain = np.empty(len(P)), np.empty(len(P))
+    for i, p in enumerate(P):
+        d = np.linalg.norm(closest_points_on_triangles(
+            np.broadcast_to(p, (len(F), 3)), T[:, 0], T[:, 1], T[:, 2]) - p, axis=1)
+        plain[i] = d.min()
+        best[i] = plain[i] if N is None else np.where(n_f @ N[i] > agree_min, d, np.inf).min()
+    return best, plain
+
+
 def test_one_query_gives_the_filtered_answer_and_the_plain_distance():
-    """``unfiltered`` adds the distance without the normal test, from the same
-    candidates: bit-equal to a second query without normals."""
+    """``unfiltered`` adds the distance without the normal test: equal to a
+    second query without normals, exact or not."""
     V, F = creature(CAT, resolution=1)
     rng = np.random.default_rng(4)
     P = V[rng.integers(0, len(V), 400)] + rng.normal(scale=0.05, size=(400, 3))
     N = rng.normal(size=(400, 3))
     N /= np.linalg.norm(N, axis=1, keepdims=True)
     q = SurfaceQuery(V, F)
-    points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True)
-    for got, want in zip((points, faces, dist), q.query(P, N, 60.0)):
-        assert np.array_equal(got, want)
-    assert np.array_equal(plain, q.distances(P))
-    # Random normals: many queries have no compatible point, all have a distance.
-    assert np.any(faces < 0) and np.all(np.isfinite(plain)) and np.all(plain <= dist)
-    assert np.array_equal(q.query(P, unfiltered=True)[3], plain)
+    for exact in (True, False):
+        points, faces, dist, plain = q.query(P, N, 60.0, unfiltered=True, exact=exact)
+        for got, want in zip((points, faces, dist), q.query(P, N, 60.0, exact=exact)):
+            assert np.array_equal(got, want)
+        assert np.array_equal(plain, q.query(P, exact=exact)[2])
+        assert np.all(np.isfinite(plain)) and np.all(plain <= dist)
+        assert np.array_equal(q.query(P, unfiltered=True, exact=exact)[3], plain)
+    # Random normals: the candidates alone leave many queries without a
+    # compatible point; on a closed surface every query has one.
+    assert np.any(q.query(P, N, 60.0, exact=False)[1] < 0)
+    assert np.all(q.query(P, N, 60.0)[1] >= 0)
     assert [a.shape for a in q.query(P[:0], N[:0], unfiltered=True)] == [(0, 3), (0,), (0,), (0,)]
+
+
+@pytest.mark.parametrize("spread", [0.005, 0.05, 0.4])
+def test_exact_queries_equal_brute_force_with_and_without_normals(spread):
+    """3,000 random queries near and far from a made creature, with random
+    normals and the wrap's 60 degree test: every distance equals brute force
+    over every triangle, and every point lies at its distance."""
+    V, F = creature(CAT, resolution=2)
+    rng = np.random.default_rng(7)
+    P = V[rng.integers(0, len(V), 3000)] + rng.normal(scale=spread, size=(3000, 3))
+    N = rng.normal(size=(3000, 3))
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    points, faces, dist, plain = SurfaceQuery(V, F).query(P, N, 60.0, unfiltered=True)
+    want, want_plain = brute_force(V, F, P, N, 60.0)
+    assert np.allclose(dist, want, rtol=1e-12, atol=1e-15)
+    assert np.allclose(plain, want_plain, rtol=1e-12, atol=1e-15)
+    assert np.allclose(np.linalg.norm(points - P, axis=1), dist, rtol=1e-12, atol=1e-15)
+    assert np.all(faces >= 0)
+
+
+def sliver_beside_a_grid():
+    """A 20-long sliver in z = 0 and, 0.6 above its left part, a fine grid of
+    small triangles facing down: the grid's centroids and vertices are all
+    nearer the query (-5, 0, 0.4) than anything of the sliver's."""
+    x, y = np.meshgrid(np.linspace(-6, -4, 21), np.linspace(-1, 1, 21))
+    grid = np.column_stack([x.ravel(), y.ravel(), np.ones(x.size)])
+    i = (np.arange(20)[:, None] * 21 + np.arange(20)[None, :]).ravel()
+    quads = np.column_stack([i, i + 1, i + 22, i + 21])
+    F_grid = np.vstack([quads[:, [0, 2, 1]], quads[:, [0, 3, 2]]])
+    sliver = np.array([[-10.0, 0, 0], [10.0, 0, 0], [10.0, 0.05, 0]])
+    V = np.vstack([grid, sliver])
+    F = np.vstack([F_grid, [[len(grid), len(grid) + 1, len(grid) + 2]]])
+    return V, F
+
+
+def test_exact_query_finds_the_sliver_the_candidates_miss():
+    V, F = sliver_beside_a_grid()
+    P = np.array([[-5.0, 0.0, 0.4]])
+    guess = SurfaceQuery(V, F, exact=False).query(P)
+    assert np.isclose(guess[2][0], 0.6)            # the grid: the candidates' guess
+    points, faces, dist = SurfaceQuery(V, F).query(P)
+    assert faces[0] == len(F) - 1 and np.isclose(dist[0], 0.4)
+    assert np.allclose(points[0], [-5.0, 0.0, 0.0])
+    # Upwards, only the sliver's side is compatible; the grid faces down.
+    _, faces, dist = SurfaceQuery(V, F).query(P, np.array([[0.0, 0, 1]]), 60.0)
+    assert faces[0] == len(F) - 1 and np.isclose(dist[0], 0.4)
+    assert SurfaceQuery(V, F, exact=False).query(P, np.array([[0.0, 0, 1]]), 60.0)[1][0] == -1
+
+
+def test_max_distance_bounds_the_search():
+    V, F = sliver_beside_a_grid()
+    P = np.array([[-5.0, 0.0, 0.4], [-5.0, 0.0, 3.0]])
+    up = np.array([[0.0, 0, 1], [0.0, 0, 1]])
+    _, faces, dist = SurfaceQuery(V, F).query(P, up, 60.0, max_distance=1.0)
+    assert faces[0] == len(F) - 1 and np.isclose(dist[0], 0.4)
+    assert faces[1] == -1 and np.isinf(dist[1])    # the sliver is 3 away
+    _, faces, dist = SurfaceQuery(V, F).query(P, up, 60.0, max_distance=5.0)
+    assert faces[1] == len(F) - 1 and np.isclose(dist[1], 3.0)
+    # Nothing compatible anywhere: the growing search ends at the far side.
+    _, faces, dist = SurfaceQuery(V, F).query(P, np.array([[1.0, 0, 0]] * 2), 30.0)
+    assert np.all(faces == -1) and np.all(np.isinf(dist))
 
 
 def test_surface_query_on_a_sphere_gives_radial_distances():
