@@ -511,6 +511,118 @@ def _facing_away(X, F, surface):
     return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
 
 
+def _vertex_graph(F, n):
+    """Edge adjacency of the vertices, (n, n) float csr with ones, and each
+    vertex's neighbour count (n,) (at least 1)."""
+    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    W = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
+    W = ((W + W.T) > 0).astype(np.float64)
+    return W, np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
+
+
+def _corners(F, faces, n):
+    """The vertices (n,) bool of the triangles ``faces`` (m,) bool."""
+    vertices = np.zeros(n, dtype=bool)
+    vertices[F[faces].ravel()] = True
+    return vertices
+
+
+def _grow(W, vertices, rings):
+    """``vertices`` (n,) bool and ``rings`` rings of edge neighbours around."""
+    for _ in range(rings):
+        vertices = vertices | ((W @ vertices.astype(np.float64)) > 0)
+    return vertices
+
+
+def _worth_trying(W, moving, settled):
+    """The ``moving`` vertices (n,) bool whose connected region has a vertex
+    that is not ``settled`` (n,) bool: a region tried before in vain, with
+    nothing moved near it since, would come out the same."""
+    from scipy.sparse.csgraph import connected_components
+
+    _, region = connected_components(W[moving][:, moving], directed=False)
+    open_region = np.bincount(region, weights=~settled[moving]) > 0
+    out = np.zeros_like(moving)
+    out[moving] = open_region[region]
+    return out
+
+
+def _settle(W, settled, regions, chosen, reach=3):
+    """After a round, in place: the vertices of regions that gained nothing
+    are settled, and nothing within ``reach`` rings of a vertex that moved
+    is (a region's trials read the fit about two rings around it)."""
+    inside = regions.vertex >= 0
+    gained = chosen[np.maximum(regions.vertex, 0)] >= 0
+    settled |= inside & ~gained
+    settled &= ~_grow(W, inside & gained, reach)
+
+
+class _Regions:
+    """The connected regions of a set of moving vertices, and the triangles
+    each region answers for: those touching its vertices (their shape
+    changes) and, when ``pairs`` is given, their edge neighbours (whose
+    pleat test reads them).
+
+    Attributes
+    ----------
+    vertex : (n,) int array
+        Region of each vertex, -1 where it does not move.
+    changed : (c,) int array
+        Triangles touching a moving vertex.
+    touched : (t,) int array
+        Triangles some region answers for; ``where`` (t,) gives the region.
+    count : int
+    """
+
+    def __init__(self, W, F, moving, pairs=None):
+        from scipy.sparse.csgraph import connected_components
+
+        _, region = connected_components(W[moving][:, moving], directed=False)
+        self.vertex = np.full(len(moving), -1)
+        self.vertex[moving] = region
+        face = self.vertex[F].max(axis=1)
+        self.changed = np.flatnonzero(face >= 0)
+        self._faces = None
+        if pairs is not None:
+            for a, b in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
+                lone = (face[a] >= 0) & (face[b] < 0)
+                face[b[lone]] = face[a[lone]]
+            # The pairs a touched triangle's pleat test reads, in their order
+            # (so its sums come out as pleated_triangles' do), renumbered
+            # over the triangles they name.
+            near = face >= 0
+            read = pairs[near[pairs[:, 0]] | near[pairs[:, 1]]]
+            self._faces = np.unique(read)
+            self._pairs = np.searchsorted(self._faces, read)
+            self._at = np.searchsorted(self._faces, np.flatnonzero(near))
+        self.touched = np.flatnonzero(face >= 0)
+        self.where = face[self.touched]
+        self.count = region.max() + 1
+
+    def tally(self, flags):
+        """How many of each region's triangles ``flags`` (m,) bool marks, (count,)."""
+        return np.bincount(self.where, weights=flags[self.touched], minlength=self.count)
+
+    def pleated(self, X, F):
+        """:func:`pleated_triangles` of ``(X, F)`` on the touched triangles
+        (the same answer, from their neighbourhood only), False elsewhere;
+        needs the ``pairs``."""
+        out = np.zeros(len(F), dtype=bool)
+        if len(self._faces):
+            out[self.touched] = pleated_triangles(X, F[self._faces], self._pairs)[self._at]
+        return out
+
+
+def _smoothed(X, W, degree, moving, steps):
+    """``X`` (n, 3) with the ``moving`` vertices (n,) bool taken to the mean
+    of their neighbours ``steps`` times (the others held)."""
+    out = X.copy()
+    rows, share = W[moving], degree[moving, None]
+    for _ in range(steps):
+        out[moving] = (rows @ out) / share
+    return out
+
+
 def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None,
               pairs=None):
     """Smooth out folds and pleats, keeping only the moves that mend them.
@@ -523,10 +635,7 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     their neighbours ``smooth`` times, then onto the target's closest
     point; with ``template_pleats``, a region that gains nothing so may keep
     the smoothed positions instead, a hair off the surface: projected back,
-    vertices pressed into a crease of the target pleat again (measured on
-    horse -> camel: 26 new pleats as the solve leaves them; 24 with every
-    region projected, 10 with none, 9 with this choice, which keeps the
-    distance to the target). Each connected
+    vertices pressed into a crease of the target pleat again. Each connected
     region of moved vertices keeps its move only if fewer of the triangles
     it touches (and their edge neighbours, whose pleat test reads them) are
     folded or pleated after it; repeated ``rounds`` times or until no region
@@ -534,7 +643,9 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     are not mended this way: their regions gain nothing and stay as the
     solve left them. Triangles in ``ignore`` (thin ones, whose direction is
     noise) are never counted. ``pairs`` is :func:`core.mesh.face_adjacency`
-    of ``F`` (worked out here when not given).
+    of ``F`` (worked out here when not given). A region that gained nothing
+    is tried again only once something within three rings of it moved
+    (until then its trials would come out the same).
 
     Returns
     -------
@@ -542,83 +653,66 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     folded : (m,) bool array
         Triangles of the returned ``X`` still facing away.
     """
-    from scipy.sparse.csgraph import connected_components
-
     n, m = len(X), len(F)
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    W = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n)).tocsr()
-    W = ((W + W.T) > 0).astype(np.float64)
-    degree = np.maximum(np.asarray(W.sum(axis=1)).ravel(), 1.0)
+    W, degree = _vertex_graph(F, n)
     X = X.copy()
     counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
     if template_pleats is not None and pairs is None:
         pairs = face_adjacency(F)
+    no_pleats = np.zeros(m, dtype=bool)
 
-    def pleats_of(Y):
+    def pleats_of(Y, regions=None):
         if template_pleats is None:
-            return np.zeros(m, dtype=bool)
-        return pleated_triangles(Y, F, pairs) & ~template_pleats & counted
-
-    def grown(faces):
-        """The vertices of ``faces`` (m,) bool and ``rings`` rings around, but markers."""
-        vertices = np.zeros(n, dtype=bool)
-        vertices[F[faces].ravel()] = True
-        for _ in range(rings):
-            vertices |= (W @ vertices.astype(np.float64)) > 0
-        return vertices & ~fixed
+            return no_pleats
+        found = pleated_triangles(Y, F, pairs) if regions is None else regions.pleated(Y, F)
+        return found & ~template_pleats & counted
 
     away = _facing_away(X, F, surface) & counted
     pleat = pleats_of(X)
+    settled = np.zeros(n, dtype=bool)
     for _ in range(rounds):
-        moving = grown(away | pleat)
+        moving = _grow(W, _corners(F, away | pleat, n), rings) & ~fixed
+        moving = _worth_trying(W, moving, settled)
         if not moving.any():
             break
-        smoothed = X.copy()
-        for _ in range(smooth):
-            smoothed[moving] = (W @ smoothed)[moving] / degree[moving, None]
+        smoothed = _smoothed(X, W, degree, moving, smooth)
         projected = smoothed.copy()
         projected[moving] = surface.query(smoothed[moving])[0]
-        # Only triangles touching a moved vertex change shape; a pleat test
-        # also reads the edge neighbours, so they count for the region too.
-        inside = W[moving][:, moving]
-        _, region = connected_components(inside, directed=False)
-        vertex_region = np.full(n, -1)
-        vertex_region[moving] = region
-        face_region = vertex_region[F].max(axis=1)
-        shape_changed = np.flatnonzero(face_region >= 0)
-        if pairs is not None:
-            for a, b in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
-                lone = (face_region[a] >= 0) & (face_region[b] < 0)
-                face_region[b[lone]] = face_region[a[lone]]
-        touched = np.flatnonzero(face_region >= 0)
-        where = face_region[touched]
-        count = region.max() + 1
-        before = np.bincount(where, weights=(away | pleat)[touched], minlength=count)
+        regions = _Regions(W, F, moving, pairs)
+        changed = regions.changed
+        before = regions.tally(away | pleat)
         # Each region keeps the first trial that lowers the count of folded
         # and pleated triangles around it: back onto the target, or (for
         # pleats) left where the smoothing put it.
         trials = [projected] + ([smoothed] if template_pleats is not None else [])
-        chosen = np.full(count, -1)
+        chosen = np.full(regions.count, -1)
         outcomes = []
         for k, trial in enumerate(trials):
             trial_away = away.copy()
-            trial_away[shape_changed] = _facing_away(trial, F[shape_changed], surface) \
-                & counted[shape_changed]
-            after = np.bincount(where, weights=(trial_away | pleats_of(trial))[touched],
-                                minlength=count)
+            trial_away[changed] = _facing_away(trial, F[changed], surface) & counted[changed]
+            after = regions.tally(trial_away | pleats_of(trial, regions))
             chosen[(chosen < 0) & (after < before)] = k
             outcomes.append(trial_away)
         if not (chosen >= 0).any():
             break
-        for k, (trial, trial_away) in enumerate(zip(trials, outcomes)):
-            take = moving & (chosen[np.maximum(vertex_region, 0)] == k)
-            X[take] = trial[take]
-            accepted = touched[chosen[where] == k]
-            away[accepted] = trial_away[accepted]
+        _take(X, away, regions, chosen, trials, outcomes)
+        _settle(W, settled, regions, chosen)
         # Regions next to each other read each other's normals: the pleats
         # of the new X are counted afresh.
         pleat = pleats_of(X)
     return X, away
+
+
+def _take(X, away, regions, chosen, trials, outcomes):
+    """Give each region the trial ``chosen`` for it (-1: none), in place:
+    its vertices' positions and its triangles' facing-away flags."""
+    region_of = chosen[np.maximum(regions.vertex, 0)]
+    picked = chosen[regions.where]
+    for k, (trial, trial_away) in enumerate(zip(trials, outcomes)):
+        take = (regions.vertex >= 0) & (region_of == k)
+        X[take] = trial[take]
+        accepted = regions.touched[picked == k]
+        away[accepted] = trial_away[accepted]
 
 
 class _Problem:
