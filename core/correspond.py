@@ -56,7 +56,13 @@ mend. The same step smooths out pleats that still face the target's way
 but fold against their neighbours (``untangle_pleats``, a crease in a
 render); a region that projecting back would pleat again (vertices pressed
 into a crease of the target) may stay where the smoothing put it, a hair
-off the surface.
+off the surface. What pleats are left after that are re-solved locally for
+the wrap's smoothness alone, the rest of the fit held (``_mend_pleats``),
+and set back towards the target only as far as they stay unpleated. New
+pleats with only the folds untangled -> with both pleat steps: horse ->
+camel 26 -> 1, TOSCA dog 0 -> decimated 1 121 -> 2 (trimesh 1 and 24), the
+mean distance to the target 0.047 -> 0.050 and 0.016 -> 0.017 % of the
+diagonal.
 
 Frames and units: the template is first brought onto the target by the
 similarity that best maps its markers onto theirs, then lengths are measured
@@ -84,6 +90,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .closest import SurfaceQuery
@@ -645,7 +652,9 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     noise) are never counted. ``pairs`` is :func:`core.mesh.face_adjacency`
     of ``F`` (worked out here when not given). A region that gained nothing
     is tried again only once something within three rings of it moved
-    (until then its trials would come out the same).
+    (until then its trials would come out the same). Measured on horse ->
+    camel: 16 new pleats as the solve leaves them, 26 with only the folds
+    mended, 9 with this. The pleats it leaves, :func:`_mend_pleats` takes on.
 
     Returns
     -------
@@ -713,6 +722,123 @@ def _take(X, away, regions, chosen, trials, outcomes):
         X[take] = trial[take]
         accepted = regions.touched[picked == k]
         away[accepted] = trial_away[accepted]
+
+
+def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore=None,
+                 folded=None, rings=(1, 2, 3), rounds=5, smooth=3,
+                 blends=(1.0, 0.75, 0.5, 0.25, 0.0)):
+    """Mend the pleats :func:`_untangle` leaves, lifting as little off the
+    target as it can.
+
+    What the untangle leaves are pleats that neither smoothing nor going
+    back onto the target mends: where the fit is pressed into a crease of
+    the target, or where the template itself is nearly folded (a triangle
+    at 90-120° to a neighbour tips over with little). Around them a
+    different shape is tried: the one the wrap's own smoothness gives.
+    Every connected region of pleats made by the fit (``template_pleats`` as
+    in :func:`_untangle`: their corners and ``rings[0]`` rings around,
+    markers excepted) tries three shapes: its vertices smoothed (``smooth``
+    neighbour-mean steps); the pleats' corners re-solved for the smoothest
+    deformation with every other vertex held (``smoothest(X, free)``, the
+    wrap's smoothness and identity terms, which gives them back the
+    template's local shape); the whole region re-solved so; each at every
+    share in ``blends`` of the way back onto the target (1: on it, 0: where
+    the shape put it). A region takes the trial that leaves it the fewest
+    pleats, of equal ones the one lifting its vertices least off the
+    target, if it has fewer pleats than before and no more pleats and folds
+    together (a triangle both pleated and facing away counts twice): a
+    pleat may become a triangle facing away, never two. Repeated ``rounds``
+    times or until no region gains, then with regions ``rings[1]`` and
+    ``rings[2]`` rings wide for what is still pleated; a region that gained
+    nothing is tried again only when something near it moved.
+
+    Measured (``benchmarks/bench_correspond.py``'s pleat count, new against
+    the template), as the solve leaves them -> after the untangle -> after
+    this: horse -> camel 16 -> 9 -> 1 (trimesh's nricp_sumner 1), SCAPE 0 ->
+    decimated 3 14 -> 0 -> 0 (trimesh 4), TOSCA dog 0 -> decimated 1
+    90 -> 67 -> 2 (trimesh 24); with one iteration a level 15 -> 13 -> 1,
+    50 -> 7 -> 0, 158 -> 83 -> 9. The mean distance to the target went
+    0.048 -> 0.050 % of the diagonal on horse -> camel and moved by less
+    than 2 % elsewhere, the true and held-out errors and the folded share
+    did not move; the untangle and this together take less time than the
+    untangle alone did before (regions tried in vain are not retried).
+
+    Parameters
+    ----------
+    X : (n, 3) float array
+    F : (m, 3) int array
+    surface : SurfaceQuery
+        The target.
+    fixed : (n,) bool array
+        Vertices that never move (markers).
+    template_pleats : (m,) bool array
+    pairs : (p, 2) int array
+        :func:`core.mesh.face_adjacency` of ``F``.
+    smoothest : callable(X, free) -> (n, 3) array
+    ignore : (m,) bool array, optional
+        Triangles never counted (thin ones).
+    folded : (m,) bool array, optional
+        The counted triangles of ``X`` facing away from the target, as
+        :func:`_untangle` returns them (worked out here when not given).
+
+    Returns
+    -------
+    X : (n, 3) float64 array
+    folded : (m,) bool array
+        Triangles of the returned ``X`` facing away from the target.
+    """
+    n, m = len(X), len(F)
+    W, degree = _vertex_graph(F, n)
+    X = X.copy()
+    counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
+    away = _facing_away(X, F, surface) & counted if folded is None else folded.copy()
+    new_pleats = ~template_pleats & counted
+    pleat = pleated_triangles(X, F, pairs) & new_pleats
+    for width in rings:
+        settled = np.zeros(n, dtype=bool)
+        for _ in range(rounds):
+            if not pleat.any():
+                return X, away
+            moving = _worth_trying(W, _grow(W, _corners(F, pleat, n), width) & ~fixed, settled)
+            corners = _corners(F, pleat, n) & moving
+            if not moving.any():
+                break
+            regions = _Regions(W, F, moving, pairs)
+            changed, vertex_region = regions.changed, np.maximum(regions.vertex, 0)
+            trials, lifts = [], []
+            for shape, free in ((_smoothed(X, W, degree, moving, smooth), moving),
+                                (smoothest(X, corners), corners),
+                                (smoothest(X, moving), moving)):
+                if not free.any():
+                    continue
+                on_target = shape.copy()
+                on_target[free] = surface.query(shape[free])[0]
+                lift = np.linalg.norm(shape[moving] - on_target[moving], axis=1)
+                for t in blends:
+                    trials.append(shape + t * (on_target - shape))
+                    lifts.append(np.bincount(vertex_region[moving], weights=(1.0 - t) * lift,
+                                             minlength=regions.count))
+            pleats_before = regions.tally(pleat)
+            both_before = pleats_before + regions.tally(away)
+            chosen = np.full(regions.count, -1)
+            fewest, least = pleats_before.copy(), np.full(regions.count, np.inf)
+            outcomes = []
+            for k, (trial, lift) in enumerate(zip(trials, lifts)):
+                trial_away = away.copy()
+                trial_away[changed] = _facing_away(trial, F[changed], surface) & counted[changed]
+                trial_pleat = regions.pleated(trial, F) & new_pleats
+                pleats = regions.tally(trial_pleat)
+                both = pleats + regions.tally(trial_away)
+                better = (pleats < pleats_before) & (both <= both_before) & (
+                    (pleats < fewest) | ((pleats == fewest) & (lift < least)))
+                chosen[better], fewest[better], least[better] = k, pleats[better], lift[better]
+                outcomes.append(trial_away)
+            if not (chosen >= 0).any():
+                break
+            _take(X, away, regions, chosen, trials, outcomes)
+            _settle(W, settled, regions, chosen)
+            pleat = pleated_triangles(X, F, pairs) & new_pleats
+    return X, away
 
 
 class _Problem:
@@ -872,6 +998,45 @@ class _Problem:
             self.bases[key] = A, _diagonal_positions(A)
         return self.bases[key]
 
+    def smoothest(self, X, free, w_smooth=1.0, w_identity=0.001):
+        """The fit ``X`` (n, 3) with its ``free`` vertices (n,) bool re-solved
+        for the smoothest deformation: ``w_S E_S + w_I E_I`` (thin triangles'
+        ties included) least with every other vertex where ``X`` has it, no
+        closest points, no markers.
+
+        Normal vertices are rebuilt from ``X`` (the untangle moves vertices
+        without them); those of triangles touching a free vertex are
+        unknowns too. A free piece with no held vertex keeps its place
+        through the faint damping pull of the solve.
+        """
+        n, F = self.n, self.F_template
+        unknown = np.zeros(n + self.m, dtype=bool)
+        unknown[:n] = free
+        unknown[n + np.flatnonzero(free[F].any(axis=1) & ~self.thin)] = True
+        idx = np.flatnonzero(unknown)
+        A, _ = self.base(w_smooth, w_identity)
+        columns = A[:, idx]  # symmetric: the rows of the unknowns, transposed
+        # The held unknowns these rows read: vertices, and normal vertices
+        # rebuilt as normal_frames does (v1 + c / sqrt|c|).
+        read = np.unique(columns.indices)  # CSC: row indices
+        held = np.zeros(n + self.m, dtype=bool)
+        held[read[~unknown[read]]] = True
+        Y = np.zeros((n + self.m, 3))
+        Y[:n] = X
+        faces = np.flatnonzero((held | unknown)[n:])
+        c = np.cross(X[F[faces, 1]] - X[F[faces, 0]], X[F[faces, 2]] - X[F[faces, 0]])
+        length = np.sqrt(np.linalg.norm(c, axis=1, keepdims=True))
+        Y[n + faces] = X[F[faces, 0]] + np.divide(c, length, out=np.zeros_like(c),
+                                                  where=length > 0)
+        rhs = w_identity * self.identity_rhs[idx] - columns.T @ (Y * held[:, None]) \
+            + self.damping * Y[idx]
+        if self.tie_rhs is not None:
+            rhs += w_smooth * self.tie_rhs[idx]
+        inner = columns.tocsr()[idx] + self.damping * sp.identity(len(idx), format="csr")
+        out = X.copy()
+        out[free] = splu(inner.tocsc()).solve(rhs)[:np.count_nonzero(free)]
+        return out
+
     @functools.cached_property
     def face_pairs(self):
         """(p, 2) int: the template's triangles that share an edge
@@ -1011,12 +1176,17 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         Also smooth out the pleats the fit made (:func:`pleated_triangles`
         of the fit and not of the template), a region left where the
         smoothing puts it when going back onto the target would pleat it
-        again: new pleats horse -> camel 26 -> 9, SCAPE 0 -> decimated 3
-        2 -> 0, TOSCA dog 0 -> decimated 1 121 -> 67; the mean distance to
-        the target 0.047 -> 0.048, 0.014 -> 0.014, 0.016 -> 0.017 % of the
-        diagonal, fewer triangles facing away, the true and held-out errors
-        unchanged (``benchmarks/bench_correspond.py``); it costs 0.26 s of
-        2.96 s on SCAPE, 0.33 s of 2.34 s on horse -> camel (idle machine).
+        again, and then mend what is left by re-solving it for the wrap's
+        smoothness alone (``_mend_pleats``): new pleats, off -> on, horse ->
+        camel 26 -> 1, SCAPE 0 -> decimated 3 2 -> 0, TOSCA dog 0 ->
+        decimated 1 121 -> 2 (trimesh's nricp_sumner 1, 4, 24); the mean
+        distance to the target 0.047 -> 0.050, 0.014 -> 0.014,
+        0.016 -> 0.017 % of the diagonal, fewer triangles facing away, the
+        true and held-out errors unchanged (``benchmarks/bench_correspond.py``);
+        the whole repair takes 0.2-0.5 s on horse -> camel and SCAPE, 1.3 s
+        on the dog (whose solve leaves 1,300 triangles facing away), less
+        than the untangle alone took before regions tried in vain were left
+        alone.
     progress : callable(fraction, message), optional
         Told how far the run is, 0..1, after each solve.
     cancel : callable() -> bool, optional
@@ -1261,6 +1431,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                               untangle_smooth, problem.thin,
                               problem.template_pleats if untangle_pleats else None,
                               problem.face_pairs if untangle_pleats else None)
+        if untangle_pleats:
+            last = schedule[run[-1]]
+            X, folded = _mend_pleats(
+                X, F, surface, is_marker, problem.template_pleats, problem.face_pairs,
+                functools.partial(problem.smoothest, w_smooth=last.w_smooth,
+                                  w_identity=last.w_identity), problem.thin, folded)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
     closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True, exact=True)

@@ -317,6 +317,58 @@ def test_untangle_mends_a_pleat_and_keeps_the_rest():
     np.testing.assert_array_equal(folded, before)
 
 
+def test_smoothest_takes_a_dent_out_of_the_template():
+    """Re-solved for the wrap's smoothness alone with the rest held, dented
+    vertices of the undeformed template go back where they were (every map
+    the identity is the one shape with no smoothness or identity cost), and
+    nothing else moves."""
+    V, F = creature(CAT, resolution=1)
+    picked = farthest_points(V, 10)
+    problem = cc.correspond(V, F, V, F, np.c_[picked, picked], untangle=0).state.problem
+    X0 = problem.X0
+    free = np.zeros(len(V), dtype=bool)
+    free[F[:12].ravel()] = True
+    dented = X0.copy()
+    dented[free] += np.random.default_rng(3).normal(scale=0.3, size=(free.sum(), 3))
+    out = problem.smoothest(dented, free)
+    np.testing.assert_allclose(out[free], X0[free], atol=1e-6)
+    np.testing.assert_array_equal(out[~free], dented[~free])
+
+
+def test_mend_pleats_takes_the_pleats_the_untangle_leaves(cat_dog):
+    """The made cat onto the dog: the untangle leaves a pleat (on the head),
+    the mending takes it out without moving a marker or anything far from
+    it, folding nothing, and the moved vertices stay near the target
+    (measured: three vertices moved, back on it)."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    raw = cc.correspond(Vc, Fc, Vt, Ft, markers, untangle=0)
+    problem = raw.state.problem
+    X = raw.state.unknowns[:problem.n]
+    fixed = np.zeros(problem.n, dtype=bool)
+    fixed[markers[:, 0]] = True
+    pairs, own = problem.face_pairs, problem.template_pleats
+
+    def new_pleats(Y):
+        return cc.pleated_triangles(Y, Fc, pairs) & ~own
+
+    untangled, folded = cc._untangle(X, Fc, problem.surface, fixed, 20, 1, 3, problem.thin,
+                                     own, pairs)
+    assert new_pleats(untangled).sum() >= 1  # what there is to mend
+    mended, folded_after = cc._mend_pleats(untangled, Fc, problem.surface, fixed, own, pairs,
+                                           problem.smoothest, problem.thin, folded)
+    assert new_pleats(mended).sum() == 0
+    assert folded_after.sum() <= folded.sum()
+    np.testing.assert_array_equal(folded_after, cc._facing_away(mended, Fc, problem.surface)
+                                  & ~problem.thin)
+    moved = np.any(mended != untangled, axis=1)
+    assert moved.any() and not moved[fixed].any()
+    W, _ = cc._vertex_graph(Fc, problem.n)
+    near = cc._grow(W, cc._corners(Fc, new_pleats(untangled), problem.n), 3)
+    assert not moved[~near].any()
+    # Lifted a little at most: a tenth of an edge (the unit) off the target.
+    assert problem.surface.distances(mended[moved]).max() < 0.1
+
+
 def test_rotation_term_holds_a_bent_pose():
     """A pose of the same body (the cat's front half turned 80° about a
     near-vertical axis, blended over a band), with only 6 markers: the

@@ -105,15 +105,14 @@ def new_pleats(X, V_template, F):
     return int(np.sum(pleated_triangles(X, F) & ~pleated_triangles(V_template, F)))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 16 aim not met: the default wrap leaves 9 new pleats on horse -> camel, trimesh's "
-    "nricp_sumner 1 (ours lies 5x closer to the surface, 0.048% against 0.27% of the diagonal; "
-    "the pleats are where the fit is pressed onto the camel's creases: ears, elbows, the "
-    "hind legs' join). The solve leaves 26; the untangle step's pleat repair (a region "
-    "smoothed, back onto the target or, where that pleats it again, left off it) takes "
-    "them to 9; measured on the other pairs: SCAPE 0 -> decimated 3 0 against 4, TOSCA dog "
-    "0 -> decimated 1 67 against 24"))
 def test_horse_onto_camel_makes_no_more_pleats_than_trimesh():
+    """Issue 16: the default wrap leaves no more new pleats than trimesh's
+    nricp_sumner while lying 5x closer to the camel (0.050 % against 0.27 %
+    of the diagonal). Measured 1 against 1: the solve leaves 16, the
+    untangle 9, the mending (a pleat's region re-solved for smoothness alone
+    and set back towards the camel as far as it stays unpleated) 1; the
+    other pairs of the benchmark: SCAPE 0 -> decimated 3 0 against 4, TOSCA
+    dog 0 -> decimated 1 2 against 24."""
     trimesh_registration = pytest.importorskip("trimesh.registration")
     import trimesh
 
