@@ -473,7 +473,8 @@ def fmt(value, width=8, digits=4):
 
 COLUMNS = (f"{'case':17} {'method':7} {'verts':>6} {'target':>6} {'mk':>4} {'sec':>6} "
            f"{'solv':>4} {'fac':>3} {'1 fac':>6} {'MB':>6} {'RSS':>6} {'true':>7} {'true90':>7} "
-           f"{'held':>7} {'dist':>8} {'distmax':>7} {'marker':>7} {'flipped':>7} {'flip0':>7}")
+           f"{'held':>7} {'dist':>8} {'distmax':>7} {'marker':>7} {'flipped':>7} {'flip0':>7} "
+           f"{'pleats':>6}")
 
 
 def print_row(row, one_factor):
@@ -484,7 +485,8 @@ def print_row(row, one_factor):
           f"{fmt(row.get('true_mean'), 7)} {fmt(row.get('true_p90'), 7)} "
           f"{fmt(row.get('held_mean'), 7)} {fmt(row['mean_distance'], 8, 5)} "
           f"{fmt(row['max_distance'], 7)} {fmt(row['marker_mean'], 7)} "
-          f"{fmt(row['flipped'], 7)} {fmt(row.get('flipped_full'), 7)}", flush=True)
+          f"{fmt(row['flipped'], 7)} {fmt(row.get('flipped_full'), 7)} "
+          f"{row['pleats_new']:6d}", flush=True)
 
 
 def ratio(a, b):
@@ -558,7 +560,8 @@ def main(argv=None):
           "marker pairs the fit never saw; dist/distmax: template to target surface; marker: "
           "marker residual; all as shares of the target's bounding-box diagonal. flipped: share "
           "of triangles facing more than 90° away from the target at their centroid's closest "
-          "point; flip0: the same against the undecimated pose. '1 fac': one bare "
+          "point; flip0: the same against the undecimated pose; pleats: triangles pleated "
+          "against their edge neighbours that are not in the template. '1 fac': one bare "
           "factorisation of our system matrix with the back-end correspond uses (cvxopt where "
           "installed: analysis and numbers), seconds; 'fac': factorisations in the run; RSS: MB the solve added to the peak resident "
           "set of a child process holding only the case; MB: tracemalloc peak (--traced).")
