@@ -1088,7 +1088,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
                untangle_pleats=True,
-               w_rotation=0.0, start=None, warm_levels=1):
+               w_rotation=0.0, start=None, warm_levels=1, warm_iterations=2,
+               warm_sweeps=2):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -1209,6 +1210,15 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         how many seconds it saved against the cold run the chain began with.
     warm_levels : int
         Closest-point levels a warm start runs (the schedule's last ones).
+    warm_iterations, warm_sweeps : int
+        ICP iterations per level and conjugate-gradient sweeps per solve of
+        a warm start (a cold run's are the schedule's and ``cg_sweeps``).
+        The fit it starts from has converged with the old markers: two
+        iterations of two sweeps land where the level's four of five do
+        (``benchmarks/bench_live_wrap.py``: the same gap to the cold wrap
+        and true error within 2 % of it, on SCAPE and the made cat) in
+        about half the time; one iteration drifts the made cat's true error
+        by 6 % when nothing changed.
     name, target_name : str
         Used in messages.
 
@@ -1331,13 +1341,19 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             ok &= dist <= limit
         return (pts, faces, ok, normals) + tuple(surface_distance)
 
-    total_steps = sum(1 if schedule[k].w_closest == 0 else max(1, schedule[k].iterations)
-                      for k in run)
+    def level_iterations(k):
+        """ICP iterations level k runs: one for a marker-only level."""
+        if schedule[k].w_closest == 0:
+            return 1
+        return min(max(1, int(schedule[k].iterations)),
+                   max(1, int(warm_iterations)) if warm else np.inf)
+
+    total_steps = sum(level_iterations(k) for k in run)
     log, step = [], 0
     valid = np.zeros(n, dtype=bool)
     for phase_index in run:
         phase = schedule[phase_index]
-        iterations = 1 if phase.w_closest == 0 else max(1, int(phase.iterations))
+        iterations = level_iterations(phase_index)
         closest_levels = sum(ph.w_closest > 0 for ph in schedule[:phase_index])
         if phase.w_closest <= 0:
             w_rot = 0.0
@@ -1407,7 +1423,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                 # closest points afresh after it, a few sweeps will do (the
                 # outer iterations converge to the same fit as exact solves:
                 # measured on the benchmark's cases).
-                Y_new, sweeps, _ = _pcg(A, rhs, Y, factor.solve, cg_tolerance, cg_sweeps)
+                Y_new, sweeps, _ = _pcg(A, rhs, Y, factor.solve, cg_tolerance,
+                                        warm_sweeps if warm else cg_sweeps)
                 how = "pcg"
             moved = float(np.max(np.linalg.norm(Y_new[:n] - Y[:n], axis=1)))
             Y = Y_new
@@ -1422,8 +1439,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                          f"iteration {it + 1}: moved {moved * rel:.2e} of the diagonal")
             if phase.w_closest > 0 and moved * rel < tolerance:
                 break
-        step = sum(1 if schedule[k].w_closest == 0 else max(1, schedule[k].iterations)
-                   for k in run[:run.index(phase_index) + 1])
+        step = sum(level_iterations(k) for k in run[:run.index(phase_index) + 1])
 
     X = Y[:n]
     if untangle > 0:
