@@ -27,10 +27,13 @@ from the query has no point nearer than ``D - r``. The query asks for the
 its distance plus a triangle group's largest radius is within the 16th
 centroid's distance. Triangles are grouped by radius in factors of two,
 each group with a k-d tree of its centroids, so that where the proof fails
-the search covers the group's triangles whose centroid lies within the
-distance plus the group's radius (which holds every triangle that could be
-nearer); a query with nothing compatible yet searches growing balls, up to
-the surface's far side or ``max_distance``. The answers equal brute force
+the search takes the group's centroids nearest first, in k-nearest queries
+of growing k bounded by the distance plus the group's radius (which holds
+every triangle that could be nearer), and stops as soon as the next
+centroid is too far to beat the best found; a query with nothing
+compatible yet searches growing balls, up to the surface's far side or
+``max_distance``. An exact query needs no ring: the proof finds what it
+is there to catch. The answers equal brute force
 over every triangle to the last bit (``tests/core/test_closest.py``); on
 the wrap's queries it costs 2-3x the first guess
 (``benchmarks/bench_closest.py``). The wrap's own iterations keep the first
@@ -47,8 +50,6 @@ done in the order numpy's ``einsum`` does them, so the answers are the same
 to the last bit as those of the plain per-pair version; measured on SCAPE
 (12,500 queries against the decimated pose) 67 -> 37 ms per query.
 """
-
-import itertools
 
 import numpy as np
 import scipy.sparse as sp
@@ -315,27 +316,31 @@ class SurfaceQuery:
         best_d2 = d2c[rows, best_c]
         best_face = near_faces[rows, best_c]
 
-        # Candidates 2: the ring of the nearest vertex, ragged, in query order.
-        # It catches large triangles whose centroid is far from the query.
-        _, nv = self._vertex_tree.query(P)
-        nv = self._vertex_ids[nv]
-        starts, counts = self._ptr[nv], self._ptr[nv + 1] - self._ptr[nv]
-        group_start = np.cumsum(counts) - counts
-        pair_query = np.repeat(rows, counts)
-        ring = self._faces[np.repeat(starts - group_start, counts) + np.arange(counts.sum())]
-        # Most of the ring (two in three pairs on SCAPE) is among the nearest
-        # centroids' triangles already: same point, same distance, and the
-        # ring only wins when strictly nearer, so those pairs are skipped.
-        fresh = np.flatnonzero(~(near_faces[pair_query] == ring[:, None]).any(axis=1))
-        fq = pair_query[fresh]
-        Xf, d2f, raw_f = self._candidates(P[fq], None if normals is None else normals[fq],
-                                          cos_min, ring[fresh])
-        self._keep_nearer(fq, ring[fresh], Xf, d2f, best_X, best_d2, best_face)
-        if normals is None:
-            raw = best_d2
+        if exact:
+            # The proof below finds what the ring is there to catch.
+            raw = best_d2 if normals is None else raw_c.min(axis=1)
         else:
-            raw = raw_c.min(axis=1)
-            np.minimum.at(raw, fq, raw_f)
+            # Candidates 2: the ring of the nearest vertex, ragged, in query order.
+            # It catches large triangles whose centroid is far from the query.
+            _, nv = self._vertex_tree.query(P)
+            nv = self._vertex_ids[nv]
+            starts, counts = self._ptr[nv], self._ptr[nv + 1] - self._ptr[nv]
+            group_start = np.cumsum(counts) - counts
+            pair_query = np.repeat(rows, counts)
+            ring = self._faces[np.repeat(starts - group_start, counts) + np.arange(counts.sum())]
+            # Most of the ring (two in three pairs on SCAPE) is among the nearest
+            # centroids' triangles already: same point, same distance, and the
+            # ring only wins when strictly nearer, so those pairs are skipped.
+            fresh = np.flatnonzero(~(near_faces[pair_query] == ring[:, None]).any(axis=1))
+            fq = pair_query[fresh]
+            Xf, d2f, raw_f = self._candidates(P[fq], None if normals is None else normals[fq],
+                                              cos_min, ring[fresh])
+            self._keep_nearer(fq, ring[fresh], Xf, d2f, best_X, best_d2, best_face)
+            if normals is None:
+                raw = best_d2
+            else:
+                raw = raw_c.min(axis=1)
+                np.minimum.at(raw, fq, raw_f)
 
         # The candidates are a guess; the k-th centroid distance makes it a
         # proof: a triangle of radius r not among the k has no point nearer
@@ -359,43 +364,63 @@ class SurfaceQuery:
             return points, faces, distances
         return points, faces, distances, np.sqrt(raw)
 
-    @staticmethod
-    def _within(tree, ids, P, radius, k=16):
-        """Every (query, triangle) pair of one radius group whose centroid
-        lies within ``radius`` (q,) of the query.
+    def _search_group(self, P, normals, cos_min, who, radius, limit, ids, group_radius, tree,
+                      best_X, best_d2, best_face, raw, k=16):
+        """Test, for each query ``who``, the triangles of one radius group
+        whose centroid lies within its search radius plus the group's
+        radius, nearest first, in place.
 
-        Returns the pairs' query rows (into ``P``), their triangles (ids of
-        the whole mesh) and centroid distances, grouped by query in order.
-        A k-nearest query bounded by the radius answers most queries in
-        arrays; only those with k centroids inside go on to a ball query.
+        The centroids come from k-nearest queries bounded by the radius, k
+        growing fourfold for the queries that find k inside; a query leaves
+        as soon as its k-th centroid is farther than its best so far plus
+        the group's radius (nothing farther can beat it), so a query far
+        from the surface does not enumerate the whole ball its first guess
+        drew.
         """
-        k = min(k, tree.n)
-        dist = np.empty((len(P), k))
-        near = np.empty((len(P), k), dtype=np.int64)
-        # The tree takes one bound per call: queries go in bands of radii
-        # within a factor of two, so a band's bound is tight for all of it.
-        band = np.floor(np.log2(np.maximum(radius, 1e-300))).astype(np.int64)
-        for b in np.unique(band):
-            rows = np.flatnonzero(band == b)
-            d, i = tree.query(P[rows], k=k, distance_upper_bound=float(radius[rows].max()))
-            dist[rows], near[rows] = d.reshape(len(rows), k), i.reshape(len(rows), k)
-        full = dist[:, -1] <= radius
-        inside = (dist <= radius[:, None]) & ~full[:, None]
-        rows = np.broadcast_to(np.arange(len(P))[:, None], dist.shape)[inside]
-        picked, found = near[inside], dist[inside]
-        crowded = np.flatnonzero(full)
-        if len(crowded):
-            lists = tree.query_ball_point(P[crowded], radius[crowded], return_sorted=False)
-            counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-            more = np.fromiter(itertools.chain.from_iterable(lists), dtype=np.int64,
-                               count=int(counts.sum()))
-            more_rows = np.repeat(crowded, counts)
-            more_dist = np.sqrt(((tree.data[more] - P[more_rows]) ** 2).sum(axis=1))
-            rows = np.r_[rows, more_rows]
-            picked, found = np.r_[picked, more], np.r_[found, more_dist]
-            order = np.argsort(rows, kind="stable")
-            rows, picked, found = rows[order], picked[order], found[order]
-        return rows, ids[picked], found
+        done = 0
+        while len(who):
+            k_now = min(k, tree.n)
+            dist = np.empty((len(who), k_now))
+            near = np.empty((len(who), k_now), dtype=np.int64)
+            reach = radius + group_radius
+            # The tree takes one bound per call: queries go in bands of radii
+            # within a factor of two, so a band's bound is tight for all of it.
+            band = np.floor(np.log2(np.maximum(reach, 1e-300))).astype(np.int64)
+            for b in np.unique(band):
+                rows = np.flatnonzero(band == b)
+                d, i = tree.query(P[who[rows]], k=k_now,
+                                  distance_upper_bound=float(reach[rows].max()))
+                dist[rows], near[rows] = d.reshape(len(rows), k_now), i.reshape(len(rows), k_now)
+            inside = dist[:, done:] <= reach[:, None]
+            rows, column = np.nonzero(inside)
+            pair_query = who[rows]
+            faces = ids[near[:, done:][rows, column]]
+            # A pair can only win if its bound beats the query's best so far
+            # (compatible pairs) or its plain distance (all pairs); most
+            # pairs fail that for the price of a subtraction.
+            bound = dist[:, done:][rows, column] - self._radius[faces] - self._slack
+            useful = bound < np.sqrt(raw[pair_query])
+            if normals is not None:
+                agree = np.einsum("ij,ij->i", self.face_normals[faces],
+                                  normals[pair_query]) > cos_min
+                useful |= agree & (bound < np.sqrt(best_d2[pair_query]))
+            pair_query, faces = pair_query[useful], faces[useful]
+            if len(faces):
+                X, d2, raw_pairs = self._candidates(
+                    P[pair_query], None if normals is None else normals[pair_query], cos_min,
+                    faces)
+                self._keep_nearer(pair_query, faces, X, d2, best_X, best_d2, best_face)
+                if normals is not None:
+                    np.minimum.at(raw, pair_query, raw_pairs)
+            if k_now == tree.n:
+                return
+            # What a query still needs: its best (compatible, within the
+            # limit) and its plain distance, at most the radius it came with.
+            need = np.minimum(radius, np.maximum(np.sqrt(np.minimum(best_d2[who], limit ** 2)),
+                                                 np.sqrt(raw[who])))
+            more = dist[:, -1] <= need + group_radius
+            who, radius = who[more], need[more]
+            done, k = k_now, 4 * k
 
     @staticmethod
     def _keep_nearer(pair_query, pair_face, X, d2, best_X, best_d2, best_face):
@@ -463,29 +488,9 @@ class SurfaceQuery:
             r = radius[pending]
             for ids, group_radius, tree in self._groups:
                 sel = np.flatnonzero(r + group_radius > reach[pending])
-                if len(sel) == 0:
-                    continue
-                who = pending[sel]
-                pair_query, faces, centre_distance = self._within(
-                    tree, ids, P[who], r[sel] + group_radius)
-                pair_query = who[pair_query]
-                # A pair can only win if its bound beats the query's best so
-                # far (compatible pairs) or its plain distance (all pairs);
-                # most of a ball fails that for the price of a subtraction.
-                bound = centre_distance - self._radius[faces] - self._slack
-                useful = bound < np.sqrt(raw[pair_query])
-                if normals is not None:
-                    agree = np.einsum("ij,ij->i", self.face_normals[faces],
-                                      normals[pair_query]) > cos_min
-                    useful |= agree & (bound < np.sqrt(best_d2[pair_query]))
-                pair_query, faces = pair_query[useful], faces[useful]
-                if len(faces) == 0:
-                    continue
-                X, d2, raw_pairs = self._candidates(
-                    P[pair_query], None if normals is None else normals[pair_query], cos_min, faces)
-                self._keep_nearer(pair_query, faces, X, d2, best_X, best_d2, best_face)
-                if normals is not None:
-                    np.minimum.at(raw, pair_query, raw_pairs)
+                if len(sel):
+                    self._search_group(P, normals, cos_min, pending[sel], r[sel], limit, ids,
+                                       group_radius, tree, best_X, best_d2, best_face, raw)
             # Settled: an answer within the searched radius, or nothing
             # compatible within the surface's reach or the limit.
             found = np.sqrt(best_d2[pending])
