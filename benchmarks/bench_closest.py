@@ -77,7 +77,7 @@ def main():
                         help="queries checked against brute force per set")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
-    print(f"{'queries':<40s} {'first guess':>11s} {'exact':>11s}  ratio  guess misses (worst)")
+    print(f"{'queries':<50s} {'first guess':>11s} {'exact':>11s}  ratio  guess misses (worst)")
     for title, (Vq, Fq), (Vt, Ft) in cases():
         diag = bounding_box_diagonal(Vt)
         N = vertex_normals(Vq, Fq)
@@ -96,7 +96,7 @@ def main():
             worse = found & ((guess[1] < 0) | (guess[2] > exact[2] * (1 + 1e-12) + 1e-15))
             farther = np.where(found & (guess[1] >= 0), guess[2] / np.maximum(exact[2], 1e-300), 1)
             label = f"{title}, off by {offset:.0%} ({len(P)})"
-            print(f"{label:<40s} {fmt(t_guess):>11s} {fmt(t_exact):>11s}  "
+            print(f"{label:<50s} {fmt(t_guess):>11s} {fmt(t_exact):>11s}  "
                   f"{t_exact / t_guess:4.1f}x  {worse.mean():.2%} ({farther.max():.2f}x; "
                   f"{np.mean(found & (guess[1] < 0)):.2%} none)", flush=True)
 

@@ -1205,7 +1205,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         the warm start of a live wrap. Its alignment, the target's search,
         the system's matrices and the last factorisation are reused, and
         only the last ``warm_levels`` closest-point levels of the schedule are
-        run, from its fit, with the markers given now (moved, added or
+        run (``warm_iterations`` each), from its fit, with the markers given now (moved, added or
         removed ones). The report's ``warm_start`` says what was reused and
         how many seconds it saved against the cold run the chain began with.
     warm_levels : int
