@@ -168,8 +168,8 @@ def test_pose_on_decimated_surface(name):
 @pytest.mark.parametrize("name", [
     pytest.param("scape", marks=not_met("0.16% of 25,000 triangles, 3 in 4 oriented like the "
                                         "truth in creases (README)")),
-    pytest.param("tosca-cat", marks=not_met("2.4% of 55,712 triangles, mostly the tail")),
-    pytest.param("tosca-dog", marks=not_met("1.4% of 50,528 triangles")),
+    pytest.param("tosca-cat", marks=not_met("2.3% (1,295) of 55,712 triangles, mostly the tail")),
+    pytest.param("tosca-dog", marks=not_met("1.3% (644) of 50,528 triangles")),
 ])
 def test_pose_no_flipped_triangles(name):
     """No triangle faces away from the true surface (the undecimated B); see
@@ -184,7 +184,7 @@ def test_horse_on_camel_surface():
     assert figures["surface"] < 0.0027, figures
 
 
-@not_met("2.1% of 16,843 triangles, in clusters on toes, ears and the tail "
+@not_met("2.0% (345) of 16,843 triangles, in clusters on toes, ears and the tail "
          "off the camel's surface")
 def test_horse_camel_no_flipped_triangles():
     figures = horse_camel()
