@@ -273,7 +273,11 @@ class SurfaceQuery:
         max_distance : float, optional
             Compatible points farther than this are not sought: such a query
             gets none (-1), and the search stops there instead of going on
-            across the surface.
+            across the surface. Without it, a query whose only compatible
+            triangles are far away tests every triangle in between (one
+            compatible triangle in a corner of an 80 x 80 grid seen from
+            behind: 107 s for 12,500 queries; with ``max_distance`` 0.05,
+            0.18 s); one that no triangle agrees with is settled at once.
         exact : bool, optional
             Prove every answer (default: the surface's ``exact``). Without,
             the answer is the nearest (compatible) of the candidates only,
@@ -364,6 +368,15 @@ class SurfaceQuery:
             return points, faces, distances
         return points, faces, distances, np.sqrt(raw)
 
+    def _any_compatible(self, normals, cos_min, chunk=1 << 22):
+        """Whether any triangle's normal is within the angle of each query
+        normal (q, 3): one matrix product against every triangle, in chunks."""
+        out = np.zeros(len(normals), dtype=bool)
+        step = max(1, chunk // max(1, len(self.F)))
+        for s in range(0, len(normals), step):
+            out[s:s + step] = (normals[s:s + step] @ self.face_normals.T).max(axis=1) > cos_min
+        return out
+
     def _search_group(self, P, normals, cos_min, who, radius, limit, ids, group_radius, tree,
                       best_X, best_d2, best_face, raw, k=16):
         """Test, for each query ``who``, the triangles of one radius group
@@ -377,6 +390,15 @@ class SurfaceQuery:
         from the surface does not enumerate the whole ball its first guess
         drew.
         """
+        # Queries far from the surface can ask for thousands of centroids
+        # each: taken in slices so that one slice's arrays stay small.
+        slice_size = max(1, (1 << 21) // min(tree.n, max(k, 1) * 64))
+        if len(who) > slice_size:
+            for s in range(0, len(who), slice_size):
+                self._search_group(P, normals, cos_min, who[s:s + slice_size],
+                                   radius[s:s + slice_size], limit, ids, group_radius, tree,
+                                   best_X, best_d2, best_face, raw, k)
+            return
         done = 0
         while len(who):
             k_now = min(k, tree.n)
@@ -481,6 +503,15 @@ class SurfaceQuery:
         radius = np.maximum(want, np.sqrt(raw))
         pending = np.flatnonzero(radius + self._radius_max > reach)
         exploring = ~np.isfinite(radius)
+        if normals is not None and exploring.any():
+            # A query no triangle of the whole surface agrees with has
+            # nothing to find: settled now, not after balls across the
+            # surface (a flat target seen from behind: every query).
+            hopeless = np.flatnonzero(exploring)
+            hopeless = hopeless[~self._any_compatible(normals[hopeless], cos_min)]
+            radius[hopeless] = np.minimum(far[hopeless], limit)
+            pending = np.setdiff1d(pending, hopeless, assume_unique=True)
+            exploring[hopeless] = False
         plain = np.sqrt(raw[exploring])
         radius[exploring] = np.maximum(np.minimum(2 * np.maximum(reach[exploring], plain),
                                                   np.minimum(far[exploring], limit)), plain)

@@ -211,7 +211,9 @@ class Correspondence:
         The deformed template, template vertex order, in the target's frame.
     closest_points : (n, 3) float64 array
         Each vertex's closest valid point on the target (the vertex itself
-        where it has none).
+        where it has none): the exact closest point whose normal is within
+        ``max_angle`` of the vertex's, within ``match_tolerance`` (and
+        ``max_distance``, when given).
     closest_faces : (n,) int64 array
         The target triangle of that point, -1 where none is valid.
     distances : (n,) float64 array
@@ -1329,16 +1331,18 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         sums = np.stack([np.bincount(j, weights=T[pulling, a], minlength=n) for a in range(3)], 1)
         return weights, sums * reverse_share
 
-    def find_closest(X, unfiltered=False, exact=None):
+    def find_closest(X, unfiltered=False, exact=None, reach=None):
         """Closest valid target points (n, 3), their faces (n,), validity (n,)
         and the template's vertex normals (n, 3); with ``unfiltered`` also
-        the distances to the target without the normal test (n,)."""
+        the distances to the target without the normal test (n,). Valid:
+        compatible, and within ``max_distance`` and ``reach`` if given."""
         normals = problem.vertex_normals(X)
+        bound = limit if reach is None else reach if limit is None else min(limit, reach)
         pts, faces, dist, *surface_distance = surface.query(
-            X, normals, max_angle, unfiltered, max_distance=limit, exact=exact)
+            X, normals, max_angle, unfiltered, max_distance=bound, exact=exact)
         ok = faces >= 0
-        if limit is not None:
-            ok &= dist <= limit
+        if bound is not None:
+            ok &= dist <= bound
         return (pts, faces, ok, normals) + tuple(surface_distance)
 
     def level_iterations(k):
@@ -1455,7 +1459,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                                   w_identity=last.w_identity), problem.thin, folded)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
-    closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True, exact=True)
+    # Exact, and sought within the match tolerance only: a vertex whose
+    # compatible points are all farther is unmatched whatever they are, and
+    # an exact search without a bound would cross the whole surface for it
+    # (a template whose normals face away from the target's: every vertex).
+    closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True, exact=True,
+                                                   reach=match_tolerance / rel)
     # Figures over the vertices of the surface: a loose vertex (in no
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)

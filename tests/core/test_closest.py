@@ -225,3 +225,26 @@ def test_degenerate_triangles_among_a_surfaces_candidates():
     # The degenerate triangles themselves give finite answers, pairwise too.
     X = closest_points_on_triangles(P[:40], V[F[:40, 0]], V[F[:40, 1]], V[F[:40, 2]])
     assert np.isfinite(X).all()
+
+
+def test_a_query_no_triangle_agrees_with_is_settled_without_a_search(monkeypatch):
+    """A flat grid seen from behind: no triangle anywhere agrees with the
+    queries' normals, so they get none at once, not after searching balls
+    across the whole surface (which took 122 s and 2.9 GB for 12,500
+    queries on an 80 x 80 grid before)."""
+    from deformation_morph.core.primitives import subdivided_grid
+
+    V, F = subdivided_grid(20, 20)                 # faces +z
+    rng = np.random.default_rng(8)
+    low, high = V[:, :2].min(axis=0), V[:, :2].max(axis=0)
+    P = np.c_[rng.uniform(low, high, (500, 2)), rng.uniform(0.0, 0.05, 500)]
+    behind = np.tile([0.0, 0.0, -1.0], (500, 1))
+    surface = SurfaceQuery(V, F)
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("searched for a point no triangle can give")
+
+    monkeypatch.setattr(SurfaceQuery, "_search_group", no_search)
+    points, faces, dist, plain = surface.query(P, behind, 60.0, unfiltered=True)
+    assert np.all(faces == -1) and np.all(np.isinf(dist)) and np.array_equal(points, P)
+    assert np.allclose(plain, P[:, 2], atol=1e-12)  # the plain distance is still exact
