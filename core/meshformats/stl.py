@@ -20,7 +20,10 @@ def read(path, data):
     n_binary = struct.unpack("<I", data[80:84])[0] if len(data) >= 84 else None
     if n_binary is not None and len(data) == 84 + 50 * n_binary:
         corners = np.frombuffer(data, STL_RECORD, n_binary, 84)["v"].reshape(-1, 3)
-        corners = corners.astype(np.float64)
+        # A damaged file's signalling NaNs make numpy 1.x warn on the cast;
+        # the NaNs themselves are the loader's to refuse (services.meshfiles).
+        with np.errstate(invalid="ignore"):
+            corners = corners.astype(np.float64)
     elif data.lstrip()[:5].lower() == b"solid":
         corners = _ascii_stl_corners(path, data)
     elif n_binary is not None:

@@ -8,6 +8,8 @@ PLY, STL) is never read as a smaller mesh. And the fast whole-file paths
 give exactly what the line-by-line readers give, or hand over to them.
 """
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -78,7 +80,8 @@ def test_truncated_at_every_offset(files, tmp_path, name):
 @pytest.mark.parametrize("name", ["m.obj", "m.off", "m.ply", "b.ply", "m.stl", "a.stl"])
 def test_flipped_bytes(files, tmp_path, name):
     data = files[name]
-    rng = np.random.default_rng(abs(hash(name)) % 2 ** 32)
+    # crc32, not hash(): the same damage every run (str hashes are salted).
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
     for _ in range(400):
         damaged = bytearray(data)
         for at in rng.integers(0, len(data), size=rng.integers(1, 4)):
