@@ -352,8 +352,12 @@ class SurfaceQuery:
         # settle are searched exactly.
         if exact:
             if wide > self.neighbours:
-                self._farther(P, normals, cos_min, all_faces[:, self.neighbours:],
-                              all_dist[:, self.neighbours:], best_X, best_d2, best_face, raw)
+                # The farther centroids of the wide query, as pairs in query order.
+                farther = np.s_[:, self.neighbours:]
+                self._test_pairs(P, normals, cos_min,
+                                 np.repeat(rows, wide - self.neighbours),
+                                 all_faces[farther].ravel(), all_dist[farther].ravel(),
+                                 best_X, best_d2, best_face, raw)
             reach = all_dist[:, -1] if wide < len(self.F) else np.full(q, np.inf)
             self._search(P, normals, cos_min, reach, max_distance, best_X, best_d2, best_face,
                          raw)
@@ -413,27 +417,11 @@ class SurfaceQuery:
                 d, i = tree.query(P[who[rows]], k=k_now,
                                   distance_upper_bound=float(reach[rows].max()))
                 dist[rows], near[rows] = d.reshape(len(rows), k_now), i.reshape(len(rows), k_now)
-            inside = dist[:, done:] <= reach[:, None]
-            rows, column = np.nonzero(inside)
+            rows, column = np.nonzero(dist[:, done:] <= reach[:, None])
             pair_query = who[rows]
             faces = ids[near[:, done:][rows, column]]
-            # A pair can only win if its bound beats the query's best so far
-            # (compatible pairs) or its plain distance (all pairs); most
-            # pairs fail that for the price of a subtraction.
-            bound = dist[:, done:][rows, column] - self._radius[faces] - self._slack
-            useful = bound < np.sqrt(raw[pair_query])
-            if normals is not None:
-                agree = np.einsum("ij,ij->i", self.face_normals[faces],
-                                  normals[pair_query]) > cos_min
-                useful |= agree & (bound < np.sqrt(best_d2[pair_query]))
-            pair_query, faces = pair_query[useful], faces[useful]
-            if len(faces):
-                X, d2, raw_pairs = self._candidates(
-                    P[pair_query], None if normals is None else normals[pair_query], cos_min,
-                    faces)
-                self._keep_nearer(pair_query, faces, X, d2, best_X, best_d2, best_face)
-                if normals is not None:
-                    np.minimum.at(raw, pair_query, raw_pairs)
+            self._test_pairs(P, normals, cos_min, pair_query, faces,
+                             dist[:, done:][rows, column], best_X, best_d2, best_face, raw)
             if k_now == tree.n:
                 return
             # What a query still needs: its best (compatible, within the
@@ -464,22 +452,27 @@ class SurfaceQuery:
         best_d2[who] = d2[pick]
         best_face[who] = pair_face[pick]
 
-    def _farther(self, P, normals, cos_min, faces, centre_distance, best_X, best_d2, best_face,
-                 raw):
-        """Test the (q, j) farther centroids' triangles that could still win:
-        those whose bound beats the query's best (or plain distance) so far."""
+    def _test_pairs(self, P, normals, cos_min, pair_query, faces, centre_distance, best_X,
+                    best_d2, best_face, raw):
+        """Test the (query, triangle) pairs that could still win, in place:
+        those whose bound (the centroid's distance less the triangle's
+        radius) beats the query's best so far (compatible pairs) or its
+        plain distance (all pairs); most pairs fail that for the price of a
+        subtraction. Pairs grouped by query, in query order, as
+        :meth:`_keep_nearer` takes them."""
         bound = centre_distance - self._radius[faces] - self._slack
-        useful = bound < np.sqrt(raw)[:, None]
+        useful = bound < np.sqrt(raw[pair_query])
         if normals is not None:
-            agree = np.einsum("qjk,qk->qj", self.face_normals[faces], normals) > cos_min
-            useful |= agree & (bound < np.sqrt(best_d2)[:, None])
-        pair_query, column = np.nonzero(useful)
-        if len(pair_query) == 0:
+            # The agreement summed as _candidates sums it, so a pair skipped
+            # here is one it would have found incompatible too.
+            agree = _dot3(self.face_normals[faces].T, normals[pair_query].T) > cos_min
+            useful |= agree & (bound < np.sqrt(best_d2[pair_query]))
+        pair_query, faces = pair_query[useful], faces[useful]
+        if len(faces) == 0:
             return
-        pair_face = faces[pair_query, column]
         X, d2, raw_pairs = self._candidates(
-            P[pair_query], None if normals is None else normals[pair_query], cos_min, pair_face)
-        self._keep_nearer(pair_query, pair_face, X, d2, best_X, best_d2, best_face)
+            P[pair_query], None if normals is None else normals[pair_query], cos_min, faces)
+        self._keep_nearer(pair_query, faces, X, d2, best_X, best_d2, best_face)
         if normals is not None:
             np.minimum.at(raw, pair_query, raw_pairs)
 
@@ -488,9 +481,9 @@ class SurfaceQuery:
 
         A query's answer (or, for the plain distance, ``raw``) is proven
         when every triangle that could be nearer was a candidate: for a
-        radius group ``r``, when ``distance + r <= reach``. The others get
-        every triangle of the group whose centroid lies within
-        ``distance + r`` (a ball query), which holds every triangle within
+        radius group ``r``, when ``distance + r <= reach``. The others test
+        the group's triangles whose centroid lies within ``distance + r``
+        (:meth:`_search_group`), which holds every triangle within
         ``distance``. A query with no compatible candidate searches balls
         that double until one holds a compatible triangle (then one more
         pass at its distance), the surface's far side, or ``max_distance``.
@@ -509,7 +502,6 @@ class SurfaceQuery:
             # surface (a flat target seen from behind: every query).
             hopeless = np.flatnonzero(exploring)
             hopeless = hopeless[~self._any_compatible(normals[hopeless], cos_min)]
-            radius[hopeless] = np.minimum(far[hopeless], limit)
             pending = np.setdiff1d(pending, hopeless, assume_unique=True)
             exploring[hopeless] = False
         plain = np.sqrt(raw[exploring])
