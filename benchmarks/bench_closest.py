@@ -26,18 +26,10 @@ import numpy as np
 from timing import best_of, fmt
 
 from deformation_morph.core.closest import SurfaceQuery, closest_points_on_triangles
-from deformation_morph.core.mesh import bounding_box_diagonal, face_normals
+from deformation_morph.core.mesh import bounding_box_diagonal, face_normals, vertex_normals
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 DATA = pathlib.Path(os.environ.get("DMORPH_SHARED_DATA", REPO.parent / "shared" / "data"))
-
-
-def vertex_normals(V, F):
-    N = np.zeros_like(V)
-    fn = face_normals(V, F)
-    for c in range(3):
-        np.add.at(N, F[:, c], fn)
-    return N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
 
 
 def brute_force(V, F, P, N, max_angle):

@@ -1207,8 +1207,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         the warm start of a live wrap. Its alignment, the target's search,
         the system's matrices and the last factorisation are reused, and
         only the last ``warm_levels`` closest-point levels of the schedule are
-        run (``warm_iterations`` each), from its fit, with the markers given now (moved, added or
-        removed ones). The report's ``warm_start`` says what was reused and
+        run (``warm_iterations`` each), from its fit, with the markers given
+        now (moved, added or removed ones). The report's ``warm_start`` says what was reused and
         how many seconds it saved against the cold run the chain began with.
     warm_levels : int
         Closest-point levels a warm start runs (the schedule's last ones).
@@ -1338,12 +1338,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         compatible, and within ``max_distance`` and ``reach`` if given."""
         normals = problem.vertex_normals(X)
         bound = limit if reach is None else reach if limit is None else min(limit, reach)
+        # The query leaves points beyond the bound out (face -1) itself.
         pts, faces, dist, *surface_distance = surface.query(
             X, normals, max_angle, unfiltered, max_distance=bound, exact=exact)
-        ok = faces >= 0
-        if bound is not None:
-            ok &= dist <= bound
-        return (pts, faces, ok, normals) + tuple(surface_distance)
+        return (pts, faces, faces >= 0, normals) + tuple(surface_distance)
 
     def level_iterations(k):
         """ICP iterations level k runs: one for a marker-only level."""
