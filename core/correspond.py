@@ -325,6 +325,11 @@ def check_markers(markers, n_template, n_target, name="markers"):
     return M
 
 
+# A warm start carries the last repair over to vertices whose solve moved
+# less than this many mean edge lengths since the last one (SCAPE, one
+# marker changed: half the vertices move under 0.002, 99 % under 0.03).
+_REPLAY_REACH = 0.05
+
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 _INDEX = re.compile(r"[-+]?\d+")
 
@@ -633,7 +638,7 @@ def _smoothed(X, W, degree, moving, steps):
 
 
 def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None,
-              pairs=None):
+              pairs=None, tried=None):
     """Smooth out folds and pleats, keeping only the moves that mend them.
 
     Most folds the solve leaves are pleats on the surface: a vertex pushed
@@ -680,7 +685,8 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
 
     away = _facing_away(X, F, surface) & counted
     pleat = pleats_of(X)
-    settled = np.zeros(n, dtype=bool)
+    settled = np.zeros(n, dtype=bool) if tried is None else \
+        _grow(W, _corners(F, tried, n), rings) & ~fixed
     for _ in range(rounds):
         moving = _grow(W, _corners(F, away | pleat, n), rings) & ~fixed
         moving = _worth_trying(W, moving, settled)
@@ -728,7 +734,7 @@ def _take(X, away, regions, chosen, trials, outcomes):
 
 def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore=None,
                  folded=None, rings=(1, 2, 3), rounds=5, smooth=3,
-                 blends=(1.0, 0.75, 0.5, 0.25, 0.0)):
+                 blends=(1.0, 0.75, 0.5, 0.25, 0.0), tried=None):
     """Mend the pleats :func:`_untangle` leaves, lifting as little off the
     target as it can.
 
@@ -797,7 +803,8 @@ def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore
     new_pleats = ~template_pleats & counted
     pleat = pleated_triangles(X, F, pairs) & new_pleats
     for width in rings:
-        settled = np.zeros(n, dtype=bool)
+        settled = np.zeros(n, dtype=bool) if tried is None else \
+            _grow(W, _corners(F, tried, n), width) & ~fixed
         for _ in range(rounds):
             if not pleat.any():
                 return X, away
@@ -1075,12 +1082,22 @@ class WrapState:
         The markers it was fitted with.
     cold_seconds : float
         Seconds of the cold run the chain of warm starts began with.
+    solved : (n + m, 3) float64 array
+        The unknowns as the last solve left them, before the fold repair:
+        where a warm start's iterations begin, since the solve pulls a
+        repaired region back towards its own fit (from ``unknowns`` one
+        iteration is not enough, from these it is).
+    unmended : (m,) bool array
+        Triangles the repair left folded or pleated: tried in vain, a warm
+        start does not try them again until something near them moves.
     """
 
     problem: object
     unknowns: np.ndarray
     markers: np.ndarray
     cold_seconds: float
+    solved: np.ndarray
+    unmended: np.ndarray
 
 
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
@@ -1090,7 +1107,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
                untangle_pleats=True,
-               w_rotation=0.0, start=None, warm_levels=1, warm_iterations=2,
+               w_rotation=0.0, start=None, warm_levels=1, warm_iterations=1,
                warm_sweeps=2):
     """Wrap the template onto the target (eq. 9).
 
@@ -1207,20 +1224,24 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         the warm start of a live wrap. Its alignment, the target's search,
         the system's matrices and the last factorisation are reused, and
         only the last ``warm_levels`` closest-point levels of the schedule are
-        run (``warm_iterations`` each), from its fit, with the markers given
-        now (moved, added or removed ones). The report's ``warm_start`` says what was reused and
-        how many seconds it saved against the cold run the chain began with.
+        run (``warm_iterations`` each), from its last solve, with the markers
+        given now (moved, added or removed ones); its fold repair is carried
+        over where the solve barely moved, and what it could not mend is not
+        tried again until something near it moves. The report's
+        ``warm_start`` says what was reused and how many seconds it saved
+        against the cold run the chain began with.
     warm_levels : int
         Closest-point levels a warm start runs (the schedule's last ones).
     warm_iterations, warm_sweeps : int
         ICP iterations per level and conjugate-gradient sweeps per solve of
         a warm start (a cold run's are the schedule's and ``cg_sweeps``).
-        The fit it starts from has converged with the old markers: two
-        iterations of two sweeps land where the level's four of five do
+        The solve it starts from has converged with the old markers: one
+        iteration of two sweeps lands where the level's four of five do
         (``benchmarks/bench_live_wrap.py``: the same gap to the cold wrap
-        and true error within 2 % of it, on SCAPE and the made cat) in
-        about half the time; one iteration drifts the made cat's true error
-        by 6 % when nothing changed.
+        and a true error at or below it, on SCAPE and the made cat). Started
+        from the repaired fit instead, one iteration drifted the made cat's
+        true error by 6 % when nothing changed (the solve pulls a repaired
+        region back); from the solve it moves 9e-5 of the diagonal on average.
     name, target_name : str
         Used in messages.
 
@@ -1273,7 +1294,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         if not problem.same_inputs(V_template, F_template, V_target, F_target):
             raise ValueError(f"start is a wrap of other meshes than {name} -> {target_name}: "
                              "a warm start needs the same template and target")
-        Y = state.unknowns.copy()
+        Y = state.solved.copy()
         closest_levels = [k for k, ph in enumerate(schedule) if ph.w_closest > 0]
         if not closest_levels:
             raise ValueError("a warm start needs a schedule with a closest-point level")
@@ -1444,17 +1465,26 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         step = sum(level_iterations(k) for k in run[:run.index(phase_index) + 1])
 
     X = Y[:n]
+    tried = None
+    if warm:
+        # The last repair, carried over where this solve barely moved from the
+        # last one: what it mended stays mended, and the untangle below finds
+        # only what is new (SCAPE: 24 folds and 2 pleats to look at instead
+        # of 116 and 15). What it tried in vain is not tried again.
+        still = np.linalg.norm(X - state.solved[:n], axis=1) < _REPLAY_REACH * problem.mean_edge / unit
+        X = X + (state.unknowns[:n] - state.solved[:n]) * still[:, None]
+        tried = state.unmended
     if untangle > 0:
         X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
                               untangle_smooth, problem.thin,
                               problem.template_pleats if untangle_pleats else None,
-                              problem.face_pairs if untangle_pleats else None)
+                              problem.face_pairs if untangle_pleats else None, tried=tried)
         if untangle_pleats:
             last = schedule[run[-1]]
             X, folded = _mend_pleats(
                 X, F, surface, is_marker, problem.template_pleats, problem.face_pairs,
                 functools.partial(problem.smoothest, w_smooth=last.w_smooth,
-                                  w_identity=last.w_identity), problem.thin, folded)
+                                  w_identity=last.w_identity), problem.thin, folded, tried=tried)
     else:
         folded = _facing_away(X, F, surface) & ~problem.thin
     # Exact, and sought within the match tolerance only: a vertex whose
@@ -1500,7 +1530,9 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             "saved_seconds": cold_seconds - seconds,
             "reused": ["alignment", "target search", "system matrices", "factorisation"]}
     # A later warm start begins from the repaired fit.
+    unmended = folded | (pleated_triangles(X, F, problem.face_pairs) & ~problem.template_pleats
+                         & ~problem.thin)
     state = WrapState(problem, np.vstack([X, Y[n:]]), M,
-                      seconds if cold_seconds is None else cold_seconds)
+                      seconds if cold_seconds is None else cold_seconds, Y.copy(), unmended)
     return Correspondence(out, closest * unit + problem.centre, cfaces, dist * unit,
                           problem.similarity, report, log, state)

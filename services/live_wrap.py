@@ -9,8 +9,9 @@ edited, Edit Mode left): :func:`refresh` reads the template, the target and
 their pairs as the Wrap button does (:func:`services.correspond_scene.prepare`),
 and when the pairs differ from the last wrap's, wraps again with the core's
 warm start (``start=``: the alignment, the target's closest-point search,
-the system's matrices and the factorisation are kept; two iterations of
-the last closest-point level run, from the last fit). The first wrap of a pair, or
+the system's matrices and the factorisation are kept; one iteration of
+the last closest-point level runs, from the last solve, and the last fold
+repair is carried over). The first wrap of a pair, or
 one after a mesh changed, is cold. The result is written as the Wrap button
 writes it (same key, same stored report), so the key is the same whichever
 made it; the status line says what the warm start saved.

@@ -424,14 +424,15 @@ def test_a_thin_template_triangle_does_not_wreck_the_wrap(cat_dog, wrapped, kind
 
 def test_a_warm_start_with_the_same_markers_keeps_the_fit(cat_dog, wrapped):
     """Started from its own result, a wrap stays where it was, as accurate,
-    and says what it reused. The fit is free to slide a little along the
-    surface where nothing holds it (ear tips, the tail): measured 5e-4 of
-    the diagonal on average, 0.9% at the 99th percentile, true error
-    0.00287 against the cold run's 0.00294."""
+    and says what it reused. It starts from its own last solve, so the one
+    iteration finds it at rest: measured 9e-5 of the diagonal on average,
+    0.06 % at the 99th percentile, true error 0.00288 against the cold
+    run's 0.00292 (from the repaired fit instead, where the solve pulls a
+    repaired region back: 5e-4 and 0.9 % with two iterations)."""
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
     again = cc.correspond(Vc, Fc, Vt, Ft, markers, start=wrapped)
     gap = np.linalg.norm(again.vertices - wrapped.vertices, axis=1) / bounding_box_diagonal(Vt)
-    assert gap.mean() < 1e-3 and np.percentile(gap, 99) < 1.5e-2, (gap.mean(), gap.max())
+    assert gap.mean() < 3e-4 and np.percentile(gap, 99) < 3e-3, (gap.mean(), gap.max())
     assert truth_error(again, truth, Vt).mean() <= truth_error(wrapped, truth, Vt).mean() * 1.05
     assert again.report["mean_distance_rel"] < 1e-3
     warm = again.report["warm_start"]
@@ -445,9 +446,9 @@ def test_a_warm_start_after_a_marker_change_equals_a_cold_wrap(cat_dog, wrapped,
     """A marker moved to its neighbour's place, a marker added, one removed:
     the warm wrap from the old result lands where a cold wrap with the new
     markers does, to a small share of the diagonal, in fewer solves, and at
-    least as close to the truth (measured: gaps 0.0010 / 0.0006 / 0.0014 of
-    the diagonal on average; true error 0.0030 / 0.0029 / 0.0029 warm against
-    0.0034 / 0.0030 / 0.0035 cold)."""
+    least as close to the truth (measured: gaps 0.0007 / 0.0002 / 0.0011 of
+    the diagonal on average; true error 0.0029 / 0.0029 / 0.0029 warm against
+    0.0034 / 0.0029 / 0.0034 cold, in one solve against 13)."""
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
     new = markers.copy()
     if change == "moved":
