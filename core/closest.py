@@ -57,7 +57,7 @@ from scipy.spatial import cKDTree
 
 from .mesh import face_normals
 
-__all__ = ["closest_points_on_triangles", "SurfaceQuery"]
+__all__ = ["closest_points_on_triangles", "packed_triangles", "SurfaceQuery"]
 
 
 def _dot(a, b):
@@ -161,6 +161,18 @@ def closest_points_on_triangles(P, A, B, C):
     return np.column_stack(X)
 
 
+def packed_triangles(V, F, normals=None):
+    """Per triangle its corners, edges AB and AC and unit normal, one row
+    per coordinate, (18, m) float64: one gather brings everything a
+    candidate test reads, each coordinate contiguous."""
+    corners = V[F]
+    if normals is None:
+        normals = face_normals(V, F)
+    return np.ascontiguousarray(np.concatenate(
+        [corners[:, 0], corners[:, 1], corners[:, 2], corners[:, 1] - corners[:, 0],
+         corners[:, 2] - corners[:, 0], normals], axis=1).T)
+
+
 class SurfaceQuery:
     """Closest-point queries against one triangle mesh.
 
@@ -195,13 +207,8 @@ class SurfaceQuery:
         # SCAPE and horse -> camel: 12 and 24 were slower).
         self.proof_neighbours = 16
         self.face_normals = face_normals(self.V, self.F)
-        # Per triangle, its corners, edges AB and AC and unit normal, one row
-        # per coordinate (18, m): one gather brings everything a candidate
-        # test reads, each coordinate contiguous.
+        self._packed = packed_triangles(self.V, self.F, self.face_normals)
         corners = self.V[self.F]
-        self._packed = np.ascontiguousarray(np.concatenate(
-            [corners[:, 0], corners[:, 1], corners[:, 2], corners[:, 1] - corners[:, 0],
-             corners[:, 2] - corners[:, 0], self.face_normals], axis=1).T)
         # Vertex -> triangles as CSR: row v lists the triangles using v.
         inc = sp.csr_matrix((np.ones(3 * m), (self.F.ravel(), np.repeat(np.arange(m), 3))),
                             shape=(len(self.V), m))
@@ -232,7 +239,7 @@ class SurfaceQuery:
         low, high = self.V[used].min(axis=0), self.V[used].max(axis=0)
         self._box = (low, high)
 
-    def _candidates(self, P, normals, cos_min, faces):
+    def _candidates(self, P, normals, cos_min, faces, packed=None):
         """Closest points and squared distances (masked by normals) of queries
         against candidate triangles.
 
@@ -240,10 +247,12 @@ class SurfaceQuery:
         copies) or (q,) (one per query, the queries already repeated).
         Returns the points' coordinates (3 arrays), squared distances (inf
         where the normals disagree) and squared distances without the normal
-        test, each shaped like ``faces``.
+        test, each shaped like ``faces``. ``packed`` (18, m), from
+        :func:`packed_triangles`, tests the same triangles where they are
+        now instead (a surface whose vertices moved).
         """
         # One gather of every candidate's corners and normal, in columns.
-        cols = np.take(self._packed, faces, axis=1)
+        cols = np.take(self._packed if packed is None else packed, faces, axis=1)
         p = [P[:, a, None] if faces.ndim == 2 else P[:, a] for a in range(3)]
         X, raw = _closest_on_triangles(p, cols[0:3], cols[3:6], cols[6:9], cols[9:12],
                                        cols[12:15])
