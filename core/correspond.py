@@ -94,6 +94,7 @@ from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
 from .closest import SurfaceQuery
+from .closest_tracking import ClosestTracker
 from .deformation import cluster_neighbours, invert_frames, normal_frames, thin_triangles
 from .mesh import (MeshError, bounding_box_diagonal, face_adjacency, face_normals,
                    used_vertices, vertex_normals)
@@ -329,6 +330,14 @@ def check_markers(markers, n_template, n_target, name="markers"):
 # less than this many mean edge lengths since the last one (SCAPE, one
 # marker changed: half the vertices move under 0.002, 99 % under 0.03).
 _REPLAY_REACH = 0.05
+# A warm start's report and fold test track their closest points
+# (core.closest_tracking) with neighbourhoods this many mean edges beyond
+# each answer; the coverage, whose surface (the fit) moves, with wider ones
+# and a new snapshot when a tenth of the fit moved half that since the last
+# (SCAPE: 0.3 and 0.1 measured 0.26 s an update, 0.1 and 0.02 0.37 s).
+_TRACK_MARGIN = 0.1
+_COVERAGE_MARGIN = 0.3
+_COVERAGE_RENEW = 0.1
 
 _NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 _INDEX = re.compile(r"[-+]?\d+")
@@ -518,10 +527,12 @@ def pleated_triangles(V, F, pairs=None):
     return np.einsum("ij,ij->i", N, around) < 0
 
 
-def _facing_away(X, F, surface):
+def _facing_away(X, F, surface, tracker=None):
     """Triangles of ``(X, F)`` whose normal points more than 90° away from
-    ``surface``'s normal at the closest point to their centroid, (m,) bool."""
-    _, faces, _ = surface.query(X[F].mean(axis=1))
+    ``surface``'s normal at the closest point to their centroid, (m,) bool;
+    the closest points from ``tracker`` (a :class:`ClosestTracker` of
+    ``surface``, exact) when given."""
+    _, faces, _ = (surface if tracker is None else tracker).query(X[F].mean(axis=1))
     return np.einsum("ij,ij->i", face_normals(X, F), surface.face_normals[faces]) < 0
 
 
@@ -638,7 +649,7 @@ def _smoothed(X, W, degree, moving, steps):
 
 
 def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template_pleats=None,
-              pairs=None, tried=None):
+              pairs=None, tried=None, tracker=None, graph=None):
     """Smooth out folds and pleats, keeping only the moves that mend them.
 
     Most folds the solve leaves are pleats on the surface: a vertex pushed
@@ -670,7 +681,7 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
         Triangles of the returned ``X`` still facing away.
     """
     n, m = len(X), len(F)
-    W, degree = _vertex_graph(F, n)
+    W, degree = _vertex_graph(F, n) if graph is None else graph
     X = X.copy()
     counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
     if template_pleats is not None and pairs is None:
@@ -683,7 +694,7 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
         found = pleated_triangles(Y, F, pairs) if regions is None else regions.pleated(Y, F)
         return found & ~template_pleats & counted
 
-    away = _facing_away(X, F, surface) & counted
+    away = _facing_away(X, F, surface, tracker) & counted
     pleat = pleats_of(X)
     settled = np.zeros(n, dtype=bool) if tried is None else \
         _grow(W, _corners(F, tried, n), rings) & ~fixed
@@ -734,7 +745,7 @@ def _take(X, away, regions, chosen, trials, outcomes):
 
 def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore=None,
                  folded=None, rings=(1, 2, 3), rounds=5, smooth=3,
-                 blends=(1.0, 0.75, 0.5, 0.25, 0.0), tried=None):
+                 blends=(1.0, 0.75, 0.5, 0.25, 0.0), tried=None, graph=None):
     """Mend the pleats :func:`_untangle` leaves, lifting as little off the
     target as it can.
 
@@ -796,7 +807,7 @@ def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore
         Triangles of the returned ``X`` facing away from the target.
     """
     n, m = len(X), len(F)
-    W, degree = _vertex_graph(F, n)
+    W, degree = _vertex_graph(F, n) if graph is None else graph
     X = X.copy()
     counted = np.ones(m, dtype=bool) if ignore is None else ~ignore
     away = _facing_away(X, F, surface) & counted if folded is None else folded.copy()
@@ -1054,6 +1065,12 @@ class _Problem:
         return face_adjacency(self.F_template)
 
     @functools.cached_property
+    def vertex_graph(self):
+        """The template's :func:`_vertex_graph`, once for this wrap and
+        every warm start from it."""
+        return _vertex_graph(self.F_template, self.n)
+
+    @functools.cached_property
     def template_pleats(self):
         """(m,) bool: the template's own pleats (:func:`pleated_triangles`)."""
         return pleated_triangles(self.V_template, self.F_template, self.face_pairs)
@@ -1098,6 +1115,7 @@ class WrapState:
     cold_seconds: float
     solved: np.ndarray
     unmended: np.ndarray
+    trackers: dict
 
 
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
@@ -1352,7 +1370,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         sums = np.stack([np.bincount(j, weights=T[pulling, a], minlength=n) for a in range(3)], 1)
         return weights, sums * reverse_share
 
-    def find_closest(X, unfiltered=False, exact=None, reach=None):
+    def find_closest(X, unfiltered=False, exact=None, reach=None, tracker=None):
         """Closest valid target points (n, 3), their faces (n,), validity (n,)
         and the template's vertex normals (n, 3); with ``unfiltered`` also
         the distances to the target without the normal test (n,). Valid:
@@ -1360,8 +1378,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         normals = problem.vertex_normals(X)
         bound = limit if reach is None else reach if limit is None else min(limit, reach)
         # The query leaves points beyond the bound out (face -1) itself.
-        pts, faces, dist, *surface_distance = surface.query(
-            X, normals, max_angle, unfiltered, max_distance=bound, exact=exact)
+        if tracker is not None:
+            pts, faces, dist, *surface_distance = tracker.query(
+                X, normals, max_angle, unfiltered, max_distance=bound)
+        else:
+            pts, faces, dist, *surface_distance = surface.query(
+                X, normals, max_angle, unfiltered, max_distance=bound, exact=exact)
         return (pts, faces, faces >= 0, normals) + tuple(surface_distance)
 
     def level_iterations(k):
@@ -1371,6 +1393,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         return min(max(1, int(schedule[k].iterations)),
                    max(1, int(warm_iterations)) if warm else np.inf)
 
+    trackers = state.trackers if warm else {}
+    edge = problem.mean_edge / unit
+    if warm:
+        for key in ("vertices", "centroids"):
+            if key not in trackers:
+                trackers[key] = ClosestTracker(surface, _TRACK_MARGIN * edge)
     total_steps = sum(level_iterations(k) for k in run)
     log, step = [], 0
     valid = np.zeros(n, dtype=bool)
@@ -1471,34 +1499,46 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         # last one: what it mended stays mended, and the untangle below finds
         # only what is new (SCAPE: 24 folds and 2 pleats to look at instead
         # of 116 and 15). What it tried in vain is not tried again.
-        still = np.linalg.norm(X - state.solved[:n], axis=1) < _REPLAY_REACH * problem.mean_edge / unit
+        still = np.linalg.norm(X - state.solved[:n], axis=1) < _REPLAY_REACH * edge
         X = X + (state.unknowns[:n] - state.solved[:n]) * still[:, None]
         tried = state.unmended
     if untangle > 0:
         X, folded = _untangle(X, F, surface, is_marker, untangle, untangle_rings,
                               untangle_smooth, problem.thin,
                               problem.template_pleats if untangle_pleats else None,
-                              problem.face_pairs if untangle_pleats else None, tried=tried)
+                              problem.face_pairs if untangle_pleats else None, tried=tried,
+                              tracker=trackers.get("centroids"), graph=problem.vertex_graph)
         if untangle_pleats:
             last = schedule[run[-1]]
             X, folded = _mend_pleats(
                 X, F, surface, is_marker, problem.template_pleats, problem.face_pairs,
                 functools.partial(problem.smoothest, w_smooth=last.w_smooth,
-                                  w_identity=last.w_identity), problem.thin, folded, tried=tried)
+                                  w_identity=last.w_identity), problem.thin, folded, tried=tried,
+                graph=problem.vertex_graph)
     else:
-        folded = _facing_away(X, F, surface) & ~problem.thin
+        folded = _facing_away(X, F, surface, trackers.get("centroids")) & ~problem.thin
     # Exact, and sought within the match tolerance only: a vertex whose
     # compatible points are all farther is unmatched whatever they are, and
     # an exact search without a bound would cross the whole surface for it
     # (a template whose normals face away from the target's: every vertex).
     closest, cfaces, valid, _, dist = find_closest(X, unfiltered=True, exact=True,
-                                                   reach=match_tolerance / rel)
+                                                   reach=match_tolerance / rel,
+                                                   tracker=trackers.get("vertices"))
     # Figures over the vertices of the surface: a loose vertex (in no
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    wrapped = SurfaceQuery(X, F, problem.neighbours)
-    coverage = wrapped.distances(T[used_vertices(F_target, len(T))])
+    target_used = T[used_vertices(F_target, len(T))]
+    if "coverage" in trackers:
+        coverage = trackers["coverage"].query(target_used, V=X)[2]
+    else:
+        wrapped = SurfaceQuery(X, F, problem.neighbours)
+        if warm:
+            trackers["coverage"] = ClosestTracker(wrapped, _COVERAGE_MARGIN * edge,
+                                                  renew_share=_COVERAGE_RENEW)
+            coverage = trackers["coverage"].query(target_used)[2]
+        else:
+            coverage = wrapped.distances(target_used)
     # Folded triangles: facing away from the target surface they lie on;
     # thin ones have no direction to face.
     solid = ~problem.thin
@@ -1533,6 +1573,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     unmended = folded | (pleated_triangles(X, F, problem.face_pairs) & ~problem.template_pleats
                          & ~problem.thin)
     state = WrapState(problem, np.vstack([X, Y[n:]]), M,
-                      seconds if cold_seconds is None else cold_seconds, Y.copy(), unmended)
+                      seconds if cold_seconds is None else cold_seconds, Y.copy(), unmended,
+                      trackers)
     return Correspondence(out, closest * unit + problem.centre, cfaces, dist * unit,
                           problem.similarity, report, log, state)

@@ -12,7 +12,7 @@ import pytest
 
 from deformation_morph.core import correspond as cc
 from deformation_morph.core.closest import SurfaceQuery
-from deformation_morph.core.mesh import MeshError, bounding_box_diagonal
+from deformation_morph.core.mesh import MeshError, bounding_box_diagonal, vertex_normals
 from deformation_morph.core.primitives import CAT, DOG, creature, icosphere, subdivide
 from deformation_morph.core.solve import available_backends
 from dmtest import farthest_points
@@ -467,6 +467,34 @@ def test_a_warm_start_after_a_marker_change_equals_a_cold_wrap(cat_dog, wrapped,
     assert truth_error(warm, truth, Vt).mean() <= truth_error(cold, truth, Vt).mean() * 1.1
     assert abs(warm.report["marker_max"] - cold.report["marker_max"]) / diag < 2e-3
     assert warm.report["solves"] < cold.report["solves"]
+
+
+def test_a_warm_starts_report_is_exact(cat_dog, wrapped):
+    """A warm start's report tracks its closest points from one update to the
+    next (``core.closest_tracking``) instead of searching afresh: after four
+    warm starts (markers sliding one vertex each) its distances to the
+    target, closest points and coverage equal exact queries of the result
+    from scratch."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    result, new = wrapped, markers.copy()
+    for k in range(4):
+        ring = np.unique(Ft[np.any(Ft == new[k, 1], axis=1)])
+        new[k, 1] = ring[ring != new[k, 1]][0]
+        result = cc.correspond(Vc, Fc, Vt, Ft, new, start=result)
+    assert result.state.trackers["vertices"].fresh < 0.2 * len(Vc)
+    diag = bounding_box_diagonal(Vt)
+    target = SurfaceQuery(Vt, Ft)
+    assert np.allclose(result.distances, target.distances(result.vertices), rtol=1e-9,
+                       atol=1e-12 * diag)
+    normals = vertex_normals(result.vertices, Fc)
+    points, faces, _ = target.query(result.vertices, normals, 60.0,
+                                    max_distance=0.01 * diag)
+    assert np.array_equal(faces >= 0, result.closest_faces >= 0)
+    assert np.allclose(points, result.closest_points, rtol=0, atol=1e-9 * diag)
+    coverage = SurfaceQuery(result.vertices, Fc).distances(Vt) / diag
+    rep = result.report
+    assert np.isclose(rep["coverage_mean_rel"], coverage.mean(), rtol=1e-9)
+    assert np.isclose(rep["coverage_max_rel"], coverage.max(), rtol=1e-9)
 
 
 def test_a_warm_start_of_other_meshes_is_refused(cat_dog, wrapped):
