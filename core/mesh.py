@@ -4,7 +4,29 @@ polygon meshes as Blender (and the mesh files) store them (:class:`Polygons`).
 
 Polygons are fan-triangulated so a polygon's triangles keep its vertex
 order; everything else here (edges, adjacency, components, areas, normals,
-checks) works on the triangles. Nothing in this module knows Blender.
+winding and which way each piece faces, checks) works on the triangles.
+Nothing in this module knows Blender.
+
+Which way a piece faces (:func:`piece_orientations`) is the sign of its
+signed volume, ``(1/6) sum a . (b x c)`` over its triangles: positive when
+the normals the winding gives point out of the solid. On a closed,
+consistently wound piece that is exact. Elsewhere the triangles' oriented
+edges do not cancel: what is left (open borders, seams between triangles
+wound against each other, odd non-manifold edges) is closed here by cones,
+and the volume of the closed piece is ``V(c) - (1/3) sum_l (p_l - c) . B_l``
+for a cone to a point ``p_l`` over each connected part ``l`` of what is
+left, whose vector area is ``B_l`` (``V(c)``: the volume with every cone to
+the centre ``c`` of the piece's bounding box). Over every ``p_l`` in that box
+it ranges over ``V(c) +- (1/3) sum_l sum_i h_i |B_l,i|`` (``h``: the box's
+half widths), so when ``|V(c)|`` is larger than that bound every such
+closure agrees on the sign and it is known; otherwise it is unknown. Small
+holes or a few triangles wound the wrong way leave the sign known; a sheet,
+or a piece wound half one way and half the other, leaves it unknown.
+
+Length: the relations of one triangle mesh (edges and which way triangles
+run along them, adjacency, pieces, which way each faces) share their edge
+keys, and :func:`check_mesh` reports on all of them; kept together so a
+check and what it checks stay side by side.
 """
 
 from dataclasses import dataclass, field
@@ -19,6 +41,7 @@ __all__ = [
     "MeshError",
     "MeshProblem",
     "Polygons",
+    "Orientations",
     "triangulate_polygons",
     "edges",
     "edge_face_counts",
@@ -28,12 +51,19 @@ __all__ = [
     "face_areas",
     "face_normals",
     "vertex_normals",
+    "winding_conflicts",
+    "piece_orientations",
     "bounding_box_diagonal",
     "used_vertices",
     "farthest_points",
     "check_mesh",
     "require_valid",
 ]
+
+
+# The fix a winding or orientation warning gives.
+RECALCULATE = (
+    "recalculate the normals (Blender: Edit Mode, Mesh > Normals > Recalculate Outside)")
 
 
 class MeshError(InputError):
@@ -48,7 +78,8 @@ class MeshProblem:
     ``severity`` is ``"error"`` for input nothing can be computed from
     (non-finite coordinates, indices out of range, empty) and ``"warning"``
     for input the method handles but a user should know about (degenerate
-    triangles, non-manifold edges, several pieces).
+    triangles, non-manifold edges, several pieces, inconsistent winding,
+    normals that point inward).
     """
 
     kind: str
@@ -199,6 +230,31 @@ def edge_face_counts(F):
     return np.stack([uniq // n, uniq % n], axis=1), counts
 
 
+def _edge_directions(F):
+    """Unique edges, how many triangles use each, and which way they run along it.
+
+    Returns
+    -------
+    E : (e, 2) int64 array
+        Unique edges, ``E[:, 0] < E[:, 1]``, sorted (a triangle's repeated
+        corner gives an edge ``(a, a)``).
+    counts : (e,) int64 array
+        Triangles using each edge.
+    net : (e,) int64 array
+        Triangles running along it from ``E[:, 0]`` to ``E[:, 1]`` less those
+        running the other way: 0 where consistently wound neighbours meet,
+        +-2 where two triangles are wound against each other, +-1 on a border.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    half = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    keys = np.sort(half, axis=1)
+    ids, n = _edge_ids(keys)
+    uniq, inverse, counts = np.unique(ids, return_inverse=True, return_counts=True)
+    way = np.sign(half[:, 1] - half[:, 0])  # 0 for (a, a): it runs nowhere
+    net = np.bincount(inverse.ravel(), weights=way, minlength=len(uniq))
+    return np.stack([uniq // n, uniq % n], axis=1), counts, net.astype(np.int64)
+
+
 def face_adjacency(F):
     """Pairs of triangles that share an edge.
 
@@ -293,6 +349,133 @@ def vertex_normals(V, F):
         np.add.at(N, F[:, corner], c)
     norm = np.linalg.norm(N, axis=1, keepdims=True)
     return np.where(norm > 0, N / np.where(norm > 0, norm, 1), 0.0)
+
+
+def winding_conflicts(F):
+    """Edges whose two triangles are wound against each other.
+
+    Two consistently wound neighbours run along the edge they share in
+    opposite directions (``a -> b`` and ``b -> a``); where both run ``a -> b``
+    one of them is flipped, and their normals point to opposite sides.
+    Edges of more than two triangles are left to the non-manifold check:
+    they have no consistent winding to compare with.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    E : (k, 2) int64 array
+        The edges, ``E[:, 0] < E[:, 1]``, sorted; empty for a consistently
+        wound mesh.
+    """
+    E, counts, net = _edge_directions(F)
+    return E[(counts == 2) & (net != 0)]
+
+
+@dataclass(frozen=True)
+class Orientations:
+    """Which way each piece of a triangle mesh faces (:func:`piece_orientations`).
+
+    Attributes
+    ----------
+    labels : (m,) int64 array
+        The piece of every triangle, as :func:`face_components` numbers them.
+    first_vertex : (c,) int64 array
+        A vertex of each piece (its lowest index), for messages.
+    volume : (c,) float64 array
+        Signed volume of each piece, what is left open closed by cones to the
+        centre of its bounding box (see the module notes).
+    doubt : (c,) float64 array
+        How far ``volume`` moves at most when those cones go to any other
+        points of the box instead: 0 for a closed piece.
+    closed : (c,) bool array
+        The piece is closed and consistently wound: every edge is run along
+        as often one way as the other.
+    sign : (c,) int8 array
+        +1 facing outward (positive volume), -1 inward, 0 unknown (the
+        volume's sign depends on how the piece is closed, or the piece is flat).
+    """
+
+    labels: np.ndarray
+    first_vertex: np.ndarray
+    volume: np.ndarray
+    doubt: np.ndarray
+    closed: np.ndarray
+    sign: np.ndarray
+
+    def facing(self):
+        """The mesh as a whole: ``"outward"`` or ``"inward"`` when every piece
+        whose sign is known faces that way, ``"mixed"`` when they disagree,
+        ``"unknown"`` when no piece's sign is known."""
+        known = set(self.sign[self.sign != 0].tolist())
+        return {frozenset(): "unknown", frozenset({1}): "outward",
+                frozenset({-1}): "inward"}.get(frozenset(known), "mixed")
+
+
+def piece_orientations(V, F):
+    """Which way each connected piece of a triangle mesh faces, by its signed volume.
+
+    Exact on a closed, consistently wound piece; on another piece the sign
+    is known only when every closure of what is left open by cones from
+    points of the piece's bounding box agrees on it (the module notes).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        At least one triangle, indices in range (:func:`check_mesh` finds
+        meshes that are not so).
+
+    Returns
+    -------
+    Orientations
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    _, vertex_piece = vertex_components(F, n)
+    pieces, labels = np.unique(vertex_piece[F[:, 0]], return_inverse=True)
+    labels = labels.ravel()
+    c = len(pieces)
+    remap = np.full(int(vertex_piece.max()) + 1, -1)
+    remap[pieces] = np.arange(c)
+    vertex_piece = remap[vertex_piece]              # -1 for a vertex in no triangle
+    on = vertex_piece >= 0
+    lo = np.full((c, 3), np.inf)
+    hi = np.full((c, 3), -np.inf)
+    np.minimum.at(lo, vertex_piece[on], V[on])
+    np.maximum.at(hi, vertex_piece[on], V[on])
+    centre, half = (lo + hi) / 2, (hi - lo) / 2
+    first_vertex = np.full(c, n, dtype=np.int64)
+    np.minimum.at(first_vertex, vertex_piece[on], np.flatnonzero(on))
+    # Centred on each piece's box: the volumes of cones to its centre, and
+    # fewer digits lost than about a far origin.
+    X = V - centre[np.maximum(vertex_piece, 0)]
+    tetra = np.einsum("ij,ij->i", X[F[:, 0]], np.cross(X[F[:, 1]], X[F[:, 2]])) / 6
+    volume = np.bincount(labels, weights=tetra, minlength=c)
+    # What is left where oriented edges do not cancel, in connected parts.
+    E, _, net = _edge_directions(F)
+    left = (net != 0) & (E[:, 0] != E[:, 1])
+    R, w = E[left], net[left]
+    doubt = np.zeros(c)
+    if len(R):
+        A = sp.coo_matrix((np.ones(len(R)), (R[:, 0], R[:, 1])), shape=(n, n))
+        _, part = connected_components(A, directed=False)
+        parts, part_of_edge = np.unique(part[R[:, 0]], return_inverse=True)
+        B = np.zeros((len(parts), 3))
+        np.add.at(B, part_of_edge.ravel(), 0.5 * w[:, None] * np.cross(X[R[:, 0]], X[R[:, 1]]))
+        piece_of_part = np.empty(len(parts), dtype=np.int64)
+        piece_of_part[part_of_edge] = vertex_piece[R[:, 0]]  # a part lies in one piece
+        doubt = np.bincount(piece_of_part, minlength=c,
+                            weights=np.einsum("ij,ij->i", np.abs(B), half[piece_of_part]) / 3)
+    closed = np.bincount(vertex_piece[R[:, 0]], minlength=c) == 0
+    # A flat closed piece (two sheets back to back) has a volume of rounding
+    # error: below this share of its box's cube it counts as none.
+    flat = 1e-9 * np.linalg.norm(hi - lo, axis=1) ** 3
+    sign = np.where(np.abs(volume) > np.maximum(doubt, flat), np.sign(volume), 0).astype(np.int8)
+    return Orientations(labels, first_vertex, volume, doubt, closed, sign)
 
 
 def used_vertices(F, n_vertices):
@@ -404,9 +587,28 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
     if boundary.any():
         add("boundary", "warning", boundary.sum(),
             f"{int(boundary.sum())} boundary edges (the surface has holes or open borders)")
-    count, _ = face_components(F, len(V))
+    conflicts = winding_conflicts(F)
+    if len(conflicts):
+        add("winding", "warning", len(conflicts),
+            f"{len(conflicts)} edges with inconsistent winding: the two triangles on each are "
+            f"wound against each other, so their normals point to opposite sides (first: "
+            f"{conflicts[:3].tolist()}); {RECALCULATE}", conflicts[:3].tolist())
+    facing = piece_orientations(V, F)
+    count = len(facing.sign)
     if count > 1:
         add("components", "warning", count, f"{count} disconnected pieces")
+    inward = np.flatnonzero(facing.sign < 0)
+    if len(inward):
+        firsts = ", ".join(map(str, facing.first_vertex[inward][:5].tolist()))
+        which = "" if count == 1 else (
+            f" on {len(inward)} of {count} pieces (the piece"
+            f"{' of vertex' if len(inward) == 1 else 's of vertices'} {firsts})")
+        add("inward", "warning", len(inward),
+            f"normals point inward{which}: the signed volume is negative, so the faces are "
+            "wound the other way round (clockwise seen from outside), and a wrap between it and "
+            f"a mesh facing outward matches almost nothing; {RECALCULATE}, or for a wrap's "
+            "target give dmorph correspond --flip-target (Flip Target in the Wrap panel)",
+            facing.first_vertex[inward][:5].tolist())
     loose = ~used_vertices(F, len(V))
     if loose.any():
         add("loose", "warning", loose.sum(), f"{int(loose.sum())} vertices in no triangle")

@@ -19,7 +19,8 @@ import numpy as np
 from ..core.atomic import check_target
 from ..core.axes import axis_name, axis_vector, file_axes, guess_up
 from ..core.errors import InputError
-from ..core.mesh import bounding_box_diagonal, check_mesh, edges, require_valid, used_vertices
+from ..core.mesh import (bounding_box_diagonal, check_mesh, edges, piece_orientations,
+                         require_valid, used_vertices)
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
@@ -27,7 +28,8 @@ __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blen
            "save_mesh", "save_atomic", "check_file", "file_axes"]
 
 ORDER_KEEPING_SUFFIXES = (".obj", ".ply", ".off")
-CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose")
+CHECK_KINDS = ("degenerate", "non-manifold", "boundary", "components", "loose", "winding",
+               "inward")
 
 
 def split_blend_spec(spec):
@@ -180,10 +182,14 @@ def check_file(spec, axes=None):
         with an error), ``scale``
         (``diagonal``, ``mean_edge``), ``up`` (the axis that looks up in
         Blender's frame, :func:`core.axes.guess_up`, or None when none stands
-        out), ``errors`` and ``warnings`` (messages naming the mesh).
+        out), ``facing`` (which way the normals face,
+        :meth:`core.mesh.Orientations.facing`: ``"outward"``, ``"inward"``,
+        ``"mixed"`` or ``"unknown"``; None for a mesh with an error),
+        ``errors`` and ``warnings`` (messages naming the mesh).
     """
     report = {"mesh": spec, "ok": False, "vertices": None, "triangles": None, "polygons": None,
-              "counts": {}, "scale": None, "up": None, "errors": [], "warnings": []}
+              "counts": {}, "scale": None, "up": None, "facing": None, "errors": [],
+              "warnings": []}
     try:
         mesh = load_mesh(spec, axes)
         F, _ = mesh.triangles() if len(mesh.loop_totals) else (np.zeros((0, 3), np.int64), None)
@@ -207,6 +213,7 @@ def check_file(spec, axes=None):
         lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
         report["scale"] = {"diagonal": float(bounding_box_diagonal(V[used_vertices(F, len(V))])),
                            "mean_edge": float(lengths.mean())}
+        report["facing"] = piece_orientations(V, F).facing()
         up = guess_up(V, F).axis
         report["up"] = up
         if up is not None and up != "Z":

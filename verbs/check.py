@@ -4,8 +4,15 @@
 Errors (the mesh cannot be used: no vertices or triangles, NaN or infinite
 coordinates, face indices out of range) and warnings (degenerate triangles,
 non-manifold edges, boundary edges, several disconnected pieces, vertices
-in no triangle), with the mesh's scale: its bounding-box diagonal and mean
+in no triangle, neighbours wound against each other, normals that point
+inward), with the mesh's scale: its bounding-box diagonal and mean
 edge length. Polygons are fan-triangulated as the other verbs do.
+
+Which way the normals face is the sign of the mesh's signed volume: exact
+for a closed surface, known for one with small holes when no way of closing
+them could change it, unknown for a sheet (core.mesh.piece_orientations).
+A wrap between a mesh facing outward and one facing inward matches almost
+nothing, so 'dmorph correspond' refuses it.
 
 It also says which axis looks up (where the mesh's lowest points spread
 like feet) and warns when that is not Z, the up of Blender's frame: give
@@ -26,7 +33,11 @@ import sys
 
 from . import add_axes_arguments, axes_of
 
-HELP = "report degenerate, non-manifold, boundary, pieces and scale of meshes"
+HELP = "report degenerate, non-manifold, boundary, pieces, winding and scale of meshes"
+
+FACING = {"outward": "normals face outward", "inward": "normals face inward",
+          "mixed": "its pieces face different ways",
+          "unknown": "which way it faces is unknown (too open or flat)"}
 
 
 def add_arguments(parser):
@@ -65,8 +76,9 @@ def run(args):
                 # Pieces are counted on a usable mesh only (the report's 0 otherwise).
                 pieces = f" in {pieces} piece{'s' * (pieces != 1)}" if r["ok"] else ""
                 up = f"; looks {r['up']} up" if r["up"] else ""
+                facing = f"; {FACING[r['facing']]}" if r["facing"] else ""
                 print(f"{r['mesh']}: {state}: {r['vertices']} vertices, {r['triangles']} "
-                      f"triangles from {r['polygons']} polygons{pieces}{scale}{up}")
+                      f"triangles from {r['polygons']} polygons{pieces}{scale}{facing}{up}")
             for message in r["warnings"]:
                 print(f"  warning: {message}")
     for r in reports:

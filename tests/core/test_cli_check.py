@@ -121,3 +121,29 @@ def test_shared_data_counts_match_their_provenance():
         assert report["counts"]["boundary"] == boundary, report["mesh"]
         assert report["counts"]["non-manifold"] == nonmanifold, report["mesh"]
         assert report["scale"]["mean_edge"] < report["scale"]["diagonal"]
+
+
+def test_inward_normals_and_inconsistent_winding_are_warned_of(meshes, tmp_path):
+    """A dog wound inside out is no error (exit 0) but says so, and how to
+    fix it; a few triangles wound against their neighbours are counted."""
+    _, V, F = meshes
+    Vd, Fd = creature(DOG, resolution=1)
+    meshfile.write_mesh(tmp_path / "dog_flipped.obj", Vd, Fd[:, ::-1])
+    patched = Fd.copy()
+    patched[[10, 700]] = patched[[10, 700], ::-1]
+    meshfile.write_mesh(tmp_path / "dog_patched.obj", Vd, patched)
+    r = dmorph("check", tmp_path / "dog_flipped.obj", tmp_path / "dog_patched.obj",
+               meshes[0] / "cat.obj", "--json")
+    assert r.returncode == 0, r.stderr
+    flipped, patched, cat = json.loads(r.stdout)
+    assert flipped["facing"] == "inward" and flipped["counts"]["inward"] == 1
+    assert flipped["counts"]["winding"] == 0
+    (warning,) = flipped["warnings"]
+    assert "dog_flipped.obj: normals point inward" in warning
+    assert "Recalculate Outside" in warning and "--flip-target" in warning
+    assert patched["counts"]["winding"] == 6 and patched["facing"] == "outward"
+    assert any("6 edges with inconsistent winding" in w for w in patched["warnings"])
+    assert cat["facing"] == "outward" and cat["warnings"] == []
+    r = dmorph("check", tmp_path / "dog_flipped.obj")
+    assert r.returncode == 0 and "1 warning(s)" in r.stdout and "normals face inward" in r.stdout
+    assert "  warning: " in r.stdout and "normals point inward" in r.stdout

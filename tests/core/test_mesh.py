@@ -107,3 +107,112 @@ def test_farthest_points_spread_and_start_at_the_x_extreme():
     for j in range(1, 12):
         d = np.min(np.linalg.norm(V[:, None] - V[picked[:j]][None], axis=2), axis=1)
         assert np.isclose(d[picked[j]], d.max())
+
+
+def _flip(F, faces):
+    F = F.copy()
+    F[faces] = F[faces, ::-1]
+    return F
+
+
+def test_closed_mesh_faces_outward_by_its_volume():
+    from scipy.spatial import ConvexHull
+
+    V, F = uv_sphere()
+    facing = mesh.piece_orientations(V, F)
+    assert len(mesh.winding_conflicts(F)) == 0
+    assert facing.closed.tolist() == [True] and facing.doubt.tolist() == [0.0]
+    # A convex polyhedron: its hull's volume is its own.
+    assert facing.volume[0] == pytest.approx(ConvexHull(V).volume, rel=1e-12)
+    assert facing.sign.tolist() == [1] and facing.facing() == "outward"
+    flipped = mesh.piece_orientations(V, F[:, ::-1])
+    assert flipped.volume[0] == pytest.approx(-facing.volume[0], rel=1e-12)
+    assert flipped.sign.tolist() == [-1] and flipped.facing() == "inward"
+    assert len(mesh.winding_conflicts(F[:, ::-1])) == 0       # wound the other way, consistently
+
+
+def test_made_creatures_face_outward_and_their_flips_inward():
+    from deformation_morph.core.primitives import CAT, DOG, creature
+
+    for params in (CAT, DOG):
+        V, F = creature(params, resolution=1)
+        assert mesh.piece_orientations(V, F).facing() == "outward"
+        assert mesh.piece_orientations(V, F[:, ::-1]).facing() == "inward"
+
+
+def test_a_few_flipped_faces_are_found_edge_by_edge():
+    V, F = uv_sphere()
+    faces = [5, 100, 250]                      # far apart: no two share an edge
+    pairs = mesh.face_adjacency(F)
+    assert not np.isin(pairs, faces).all(axis=1).any()
+    conflicts = mesh.winding_conflicts(_flip(F, faces))
+    expected = np.unique(np.sort(np.concatenate([F[faces][:, [0, 1]], F[faces][:, [1, 2]],
+                                                 F[faces][:, [2, 0]]]), axis=1), axis=0)
+    assert conflicts.tolist() == expected.tolist()
+    # Not closed any more, but three small seams cannot turn a sphere's sign.
+    facing = mesh.piece_orientations(V, _flip(F, faces))
+    assert facing.closed.tolist() == [False] and 0 < facing.doubt[0] < 0.1 * facing.volume[0]
+    assert facing.facing() == "outward"
+    problems = {p.kind: p for p in mesh.check_mesh(V, _flip(F, faces), "Scan")}
+    assert problems["winding"].count == 9 and "Scan: 9 edges with inconsistent winding" in \
+        problems["winding"].message and "Recalculate Outside" in problems["winding"].message
+    assert "inward" not in problems
+
+
+def test_half_flipped_and_flat_meshes_have_no_known_sign():
+    from deformation_morph.core.primitives import subdivided_grid
+
+    V, F = uv_sphere()
+    half = np.flatnonzero(V[F[:, 0], 0] > 0)
+    facing = mesh.piece_orientations(V, _flip(F, half))
+    assert facing.sign.tolist() == [0] and facing.facing() == "unknown"
+    Vg, Fg = subdivided_grid(6, 6)                  # a sheet: open, flat
+    sheet = mesh.piece_orientations(Vg, Fg)
+    assert sheet.sign.tolist() == [0] and sheet.facing() == "unknown"
+    assert not {"inward", "winding"} & {p.kind for p in mesh.check_mesh(Vg, Fg, "Sheet")}
+
+
+def test_an_open_piece_is_known_when_no_closure_by_cones_changes_its_sign():
+    """A sphere with a hole: its volume closed by a cone to any point of its
+    box lies within volume +- doubt, and the bound is reached at a corner."""
+    import itertools
+
+    V, F = uv_sphere()
+    cap = np.flatnonzero((V[F][:, :, 2] > 0.9).all(axis=1))  # the triangles round the top pole
+    F_open = np.delete(F, cap, axis=0)
+    facing = mesh.piece_orientations(V, F_open)
+    assert facing.closed.tolist() == [False] and facing.sign.tolist() == [1]
+    E, counts = mesh.edge_face_counts(F_open)
+    rim = E[counts == 1]
+    # The rim as F_open runs along it, closed by a fan to a corner p.
+    directed = np.concatenate([F_open[:, [0, 1]], F_open[:, [1, 2]], F_open[:, [2, 0]]])
+    on_rim = np.isin(np.sort(directed, axis=1) @ [1, 10 ** 6], rim @ [1, 10 ** 6])
+    loop = directed[on_rim]
+    used = V[np.unique(F_open)]                    # the pole is in no triangle now
+    lo, hi = used.min(axis=0), used.max(axis=0)
+    closed_volumes = []
+    for corner in itertools.product(*zip(lo, hi)):
+        W = np.vstack([V, corner])
+        fan = np.c_[np.full(len(loop), len(V)), loop[:, 1], loop[:, 0]]
+        closed = mesh.piece_orientations(W, np.vstack([F_open, fan]))
+        assert closed.closed.tolist() == [True]
+        closed_volumes.append(closed.volume[0])
+    assert min(closed_volumes) == pytest.approx(facing.volume[0] - facing.doubt[0], rel=1e-9)
+    assert max(closed_volumes) == pytest.approx(facing.volume[0] + facing.doubt[0], rel=1e-9)
+    assert min(closed_volumes) > 0
+
+
+def test_check_names_the_pieces_that_face_inward():
+    V, F = uv_sphere(8, 6)
+    V2 = np.vstack([V, V + 3])
+    F2 = np.vstack([F, F[:, ::-1] + len(V)])
+    facing = mesh.piece_orientations(V2, F2)
+    assert facing.sign.tolist() == [1, -1] and facing.facing() == "mixed"
+    assert facing.first_vertex.tolist() == [0, len(V)]
+    problems = {p.kind: p for p in mesh.check_mesh(V2, F2, "Twins")}
+    assert problems["inward"].count == 1
+    assert problems["inward"].message.startswith(
+        f"Twins: normals point inward on 1 of 2 pieces (the piece of vertex {len(V)})")
+    assert "--flip-target" in problems["inward"].message
+    only = {p.kind: p for p in mesh.check_mesh(V, F[:, ::-1], "Inside")}
+    assert only["inward"].message.startswith("Inside: normals point inward: the signed volume")
