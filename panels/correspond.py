@@ -83,7 +83,8 @@ class VIEW3D_PT_dmorph_correspond(TemplateSubPanel, bpy.types.Panel):
                       ("marker_first", "marker_after"), ("steps", "paper_iterations"))
         else:
             col.prop(settings, "iterations")
-        prop_column(layout, settings, "max_angle", "max_distance", "reverse", "rigidity", "frame")
+        prop_column(layout, settings, "max_angle", "max_distance", "reverse", "rigidity", "frame",
+                    "flip_target", "min_matched")
         row = layout.row(align=True)
         row.operator("dmorph.correspond", icon='MOD_SHRINKWRAP')
         row.prop(settings, "live", toggle=True, icon='REC')

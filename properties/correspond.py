@@ -84,6 +84,17 @@ class DMORPH_PG_correspond(PropertyGroup):
                     "targets that are poses of the template's own body: 1 with 8 iterations "
                     "brings SCAPE's true error from 0.69% to 0.45% of the diagonal. A shape "
                     "that is not a pose of the template fits worse (0: off, the paper)")
+    flip_target: BoolProperty(
+        name="Flip Target", default=False,
+        description="Wind the target's faces the other way round for the wrap, which refuses "
+                    "a target whose normals face otherwise than the template's (the target's "
+                    "mesh is not changed)")
+    min_matched: FloatProperty(
+        name="Min Matched", default=0.85, min=0.0, max=1.0, precision=2, subtype='FACTOR',
+        description="Refuse a result in which less than this share of the template's vertices "
+                    "matched the target (every real wrap measured matched 0.97 or more, "
+                    "failed ones 0.75 or less); lower it for a target that covers only part "
+                    "of the template")
     frame: EnumProperty(
         name="Place",
         items=[('TEMPLATE', "At Template", "Map the result back by the inverse of the markers' "

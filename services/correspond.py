@@ -6,9 +6,13 @@ operator share, on plain arrays.
 :class:`CorrespondOptions` is the one options object of the capability: the
 verb builds it from its arguments, the operator from the template's
 settings (:func:`services.correspond_scene.options_from_settings`), and both
-hand it to :func:`prepare`, which checks the two meshes, the marker pairs
-and that every piece of the template is held by a marker or overlaps the
-target, and to :func:`run`. :func:`wrap_files` is the whole run on mesh
+hand it to :func:`prepare`, which checks the two meshes, that their
+normals face the same way (:func:`core.mesh.piece_orientations`: the wrap
+pairs points whose normals agree, so a target wound inside out matches
+almost nothing), the marker pairs and that every piece of the template is
+held by a marker or overlaps the target, and to :func:`run`, which refuses a
+result that matched too little of the template to be a fit
+(:class:`UnmatchedError`, ``min_matched``). :func:`wrap_files` is the whole run on mesh
 files, as a worker of a batch runs it; no Blender is needed for any of it
 (a ``file.blend:Object`` argument starts it, through :mod:`services.meshfiles`).
 """
@@ -24,15 +28,26 @@ from ..core import correspond as core
 from ..core.checks import Number, check_numbers
 from ..core.correspond import CorrespondenceCancelled
 from ..core.errors import InputError
-from ..core.mesh import (MeshError, bounding_box_diagonal, require_valid, used_vertices,
-                         vertex_components)
+from ..core.mesh import (MeshError, bounding_box_diagonal, piece_orientations, require_valid,
+                         used_vertices, vertex_components)
 from . import meshfiles
 
-__all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "check_sides", "prepare",
-           "run", "unified_vertices", "BackgroundRun", "wrap_files", "CorrespondenceCancelled"]
+__all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "UnmatchedError",
+           "check_sides", "prepare", "run", "accept", "unified_vertices", "BackgroundRun",
+           "wrap_files", "CorrespondenceCancelled"]
 
 # Mesh warnings a wrap reports; boundaries and non-manifold edges are normal in scans.
-WARN_KINDS = ("loose", "components", "degenerate")
+# Which way a mesh faces is the wrap's own check (prepare): only the two
+# meshes' agreement matters to it.
+WARN_KINDS = ("loose", "components", "degenerate", "winding")
+
+# What the Wrap panel calls the flip, for messages of both front doors.
+FLIP = "Flip Target in the Correspondence panel, --flip-target"
+
+
+class UnmatchedError(InputError):
+    """A wrap that ran to the end but matched too little of the template to
+    be a fit: the result is refused, nothing is written."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +72,7 @@ _NUMBERS = {
     "max_distance": Number(low=0, low_open=True, optional=True),
     "reverse": Number(low=0),
     "rigidity": Number(low=0),
+    "min_matched": Number(low=0, high=1),
 }
 
 
@@ -86,6 +102,27 @@ class CorrespondOptions:
         inverse of the markers' similarity to where the template is.
     align : bool
         Move the template onto the target by the markers first.
+    flip_target : bool
+        Wind the target's triangles the other way round for the wrap (its
+        normals then point the other way); the target's own data is not
+        touched. For a target whose normals face otherwise than the template's.
+    min_matched : float
+        The least share of the template's vertices that must end within the
+        match tolerance of a compatible target point (the report's
+        ``matched``) for the result to be accepted (:func:`accept`).
+        Measured (``benchmarks/bench_correspond.py``'s cases through
+        ``core.correspond``: the made cat onto the made dog at two
+        resolutions, horse -> camel, cat -> lion, the low-poly cat -> dog,
+        SCAPE 0 -> 3 also decimated, FAUST 0 -> 24, TOSCA cat and dog
+        0 -> 1 decimated, each with the default, fast, rigid and paper
+        schedules): every legitimate wrap matched 0.970-1.0, the test
+        suite's wraps through this service 0.985-1.0. Failed wraps of six
+        of those cases (default and fast schedules) matched 0.06-0.75: a
+        target wound inside out 0.06-0.68, marker partners shuffled
+        0.28-0.69 or shifted by one pair 0.29-0.75 (SCAPE). 0.85 lies well
+        between. (Without alignment, a target turned 90° or a diagonal away
+        still wraps, on the markers: 0.97-1.0.) A target that covers only
+        part of the template (a partial scan) matches less and wants it lower.
     """
 
     schedule: str = "default"
@@ -97,6 +134,8 @@ class CorrespondOptions:
     rigidity: float = 0.0
     frame: str = "target"
     align: bool = True
+    flip_target: bool = False
+    min_matched: float = 0.85
 
     def check(self, name=str):
         """The options, their numbers as plain ``int``/``float``, or
@@ -129,7 +168,8 @@ class CorrespondOptions:
         """The settings a run used, plain values, for its report."""
         used = {"schedule": self.schedule, "max_angle": float(self.max_angle),
                 "max_distance": float(self.max_distance or 0.0), "reverse": float(self.reverse),
-                "rigidity": float(self.rigidity), "frame": self.frame}
+                "rigidity": float(self.rigidity), "frame": self.frame,
+                "flip_target": int(self.flip_target), "min_matched": float(self.min_matched)}
         if self.schedule == "paper":
             used.update(dataclasses.asdict(self.paper))
         else:
@@ -218,6 +258,48 @@ def _check_pieces(template, target, pairs):
                 f"not overlap {target.label}: add a marker pair on it")
 
 
+def _check_facing(template, target, flipped):
+    """Refuse a template and a target whose normals face opposite ways.
+
+    Closest pairs count only where the two meshes' normals agree (the core's
+    ``max_angle``), so a target wound inside out against the template
+    matches almost nothing, and the wrap ends in a shape the markers alone
+    made. Only the agreement matters: both inward wrap as well as both
+    outward. A mesh whose way is unknown (a sheet, a piece wound half each
+    way) is not judged.
+
+    Returns
+    -------
+    list of str
+        Warnings: a mesh whose pieces face different ways.
+    """
+    ways, warnings = [], []
+    for side, other in ((template, target), (target, template)):
+        orientations = piece_orientations(side.V, side.F)
+        ways.append(orientations.facing())
+        if ways[-1] == "mixed":
+            inward = orientations.first_vertex[orientations.sign < 0]
+            warnings.append(
+                f"{side.label}: its pieces face different ways ({len(inward)} of "
+                f"{len(orientations.sign)} inward, the first the piece of vertex "
+                f"{int(inward[0])}): the wrap matches little on pieces that face otherwise "
+                f"than {other.label}")
+    if set(ways) != {"outward", "inward"}:
+        return warnings
+    if flipped:
+        raise InputError(
+            f"{template.label} faces {ways[0]} and {target.label}, wound the other way round "
+            f"for the wrap ({FLIP}), faces {ways[1]}: the wrap pairs points whose normals "
+            "agree, so it would match almost nothing; turn the flip off")
+    wrong = template if ways[0] == "inward" else target
+    raise InputError(
+        f"{template.label} faces {ways[0]} and {target.label} faces {ways[1]} (the sign of "
+        "their signed volumes: one is wound the other way round): the wrap pairs points whose "
+        "normals agree, so it would match almost nothing; recalculate the normals of "
+        f"{wrong.label} (Blender: Edit Mode, Mesh > Normals > Recalculate Outside), or wind "
+        f"the target the other way round for the wrap only ({FLIP})")
+
+
 def check_sides(template, target):
     """Refuse an empty or non-finite mesh (naming it); the warnings a wrap reports.
 
@@ -260,12 +342,16 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
     Raises
     ------
     InputError
-        A bad option, an empty or non-finite mesh, marker pairs out of
-        range, fewer than 3 pairs to align by, a piece of the template
-        that nothing holds; the message names the mesh or file.
+        A bad option, an empty or non-finite mesh, a template and a target
+        whose normals face opposite ways (after ``flip_target``), marker
+        pairs out of range, fewer than 3 pairs to align by, a piece of the
+        template that nothing holds; the message names the mesh or file.
     """
     options = options.check()
     warnings = check_sides(template, target) if warnings is None else list(warnings)
+    if options.flip_target:  # an array of the job's own: the caller's mesh is not touched
+        target = dataclasses.replace(target, F=np.ascontiguousarray(target.F[:, ::-1]))
+    warnings += _check_facing(template, target, options.flip_target)
     pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
     if options.align:
         if len(pairs) < 3:
@@ -287,11 +373,49 @@ def run(job, progress=None, cancel=None, start=None):
     Returns
     -------
     core.correspond.Correspondence
+        Accepted (:func:`accept`).
+
+    Raises
+    ------
+    UnmatchedError
+        Too little of the template matched the target.
     """
     options = job.options.core_options()
-    return core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
-                           job.markers, progress=progress, cancel=cancel, start=start,
-                           name=job.template.name, target_name=job.target.name, **options)
+    result = core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
+                             job.markers, progress=progress, cancel=cancel, start=start,
+                             name=job.template.name, target_name=job.target.name, **options)
+    return accept(job, result)
+
+
+def accept(job, result):
+    """The wrap's result, unless it matched too little of the template to be a fit.
+
+    A wrap whose closest points found nothing compatible still ends, in the
+    shape the markers and smoothness alone give, with small marker
+    residuals; only its ``matched`` share says it failed.
+
+    Returns
+    -------
+    core.correspond.Correspondence
+        ``result``.
+
+    Raises
+    ------
+    UnmatchedError
+        ``result.report["matched"]`` is below ``job.options.min_matched``;
+        the message names template and target, the share and the likely
+        causes (those measured: ``CorrespondOptions.min_matched``).
+    """
+    matched = result.report["matched"]
+    if matched >= job.options.min_matched:
+        return result
+    raise UnmatchedError(
+        f"{job.template.label} -> {job.target.label}: only {100 * matched:.1f}% of the "
+        f"template's vertices matched the target (at least {100 * job.options.min_matched:.3g}% "
+        "is asked, --min-matched / Min Matched): the wrap failed and nothing was written. "
+        "Likely causes: markers on the wrong places (pairs joining different parts), normals "
+        f"facing opposite ways ('dmorph check' says which way each faces; {FLIP}), or a "
+        "target that covers only part of the template (then ask for less)")
 
 
 def unified_vertices(result, frame):

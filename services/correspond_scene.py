@@ -16,7 +16,8 @@ changed since, is never overwritten: the result takes a free name
 another mesh that took its name.
 
 Frames: the target is read in the template's local frame (so object
-transforms, including a non-uniform scale, count as the user sees them).
+transforms, including a non-uniform scale, count as the user sees them; a
+mirroring one reverses the target's winding there, as Blender draws it).
 The key is, by default, mapped back by the inverse of the markers'
 similarity, so the unified model sits where the template is and has its
 size (``frame = 'TEMPLATE'``); ``'TARGET'`` keeps it where the target is.
@@ -30,7 +31,7 @@ import numpy as np
 
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import read_mesh, vertices_in_space_of
+from ..bridge.mesh import matrix_world, read_mesh, vertices_in_space_of
 from ..core.errors import InputError
 from .correspond import CorrespondOptions, PaperWeights, Side, check_sides, unified_vertices
 from .correspond import prepare as prepare_arrays
@@ -67,7 +68,8 @@ def options_from_settings(settings):
         schedule=settings.schedule.lower(), iterations=settings.iterations, paper=paper,
         max_angle=float(settings.max_angle), max_distance=float(settings.max_distance) or None,
         reverse=float(settings.reverse), rigidity=float(settings.rigidity),
-        frame=settings.frame.lower())
+        frame=settings.frame.lower(), flip_target=bool(settings.flip_target),
+        min_matched=float(settings.min_matched))
 
 
 def _listed(names):
@@ -92,16 +94,24 @@ def prepare(template, target, options):
     ------
     InputError
         With the object named: not a mesh, the template in Edit Mode, an empty
-        or NaN mesh, an empty marker group, fewer than 3 pairs, a piece
+        or NaN mesh, a template and a target whose normals face opposite ways
+        (``flip_target`` reverses the target's winding in the job's arrays,
+        never in its mesh), an empty marker group, fewer than 3 pairs, a piece
         of the template with no marker and no overlap, a key name that is the
         template's Basis.
     """
     check_mesh_pair(template, target, ("template", "target"), CorrespondError,
                     {"template": "the result is written as a shape key"})
     tmesh = read_mesh(template)
+    F_target = read_mesh(target).F
+    relative = np.linalg.inv(matrix_world(template)) @ matrix_world(target)
+    if np.linalg.det(relative[:3, :3]) < 0:
+        # A mirroring transform turns the target inside out in the template's
+        # frame; Blender draws it as its winding says, and so the wrap takes it.
+        F_target = F_target[:, ::-1]
     sides = (Side(template.name, f"'{template.name}'", tmesh.V, tmesh.F),
              Side(target.name, f"'{target.name}'", vertices_in_space_of(target, template),
-                  read_mesh(target).F))
+                  F_target))
     warnings = check_sides(*sides)
     found = bm_markers.pair_markers(template, target, sides[0].V, sides[1].V)
     if found.template_only:

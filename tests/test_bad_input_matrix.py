@@ -43,6 +43,8 @@ MESH_CASES = {
                                     ["--max-distance nan", "must be a finite number"]),
     "correspond-iterations-0": (CORRESPOND + ("--out", "{d}/o.obj", "--iterations", "0"),
                                 ["--iterations 0", "must be >= 1"]),
+    "correspond-min-matched-nan": (CORRESPOND + ("--out", "{d}/o.obj", "--min-matched", "nan"),
+                                   ["--min-matched nan", "must be a finite number"]),
     # outputs that cannot be written: refused before the work, naming the path
     "correspond-out-is-folder": (CORRESPOND + ("--out", "{d}/folder.obj"),
                                  ["folder.obj", "is a folder"]),

@@ -35,6 +35,13 @@ targets whose output is complete and newer than its inputs; --batch-report
 FILE.json (and FILE.csv) lists every target: done, skipped or failed and why,
 seconds, worker, fit figures.
 
+The wrap pairs points whose normals agree, so it refuses a template and a
+target that face opposite ways (one wound inside out: 'dmorph check' says
+which way each faces), unless --flip-target; and it refuses a result in which
+less than --min-matched (0.85) of the template matched the target (markers on
+the wrong places, a target inside out that could not be told so): exit 2,
+nothing written.
+
 The paper's method as written: --schedule paper --max-angle 90 --reverse 0.
 """
 
@@ -108,6 +115,15 @@ def add_arguments(parser):
                              "not a pose of the template fits worse")
     parser.add_argument("--no-align", action="store_true",
                         help="do not move the template onto the target by the markers first")
+    parser.add_argument("--flip-target", action="store_true",
+                        help="wind the target's faces the other way round for the wrap (its "
+                             "file is not changed): for a target whose normals face otherwise "
+                             "than the template's, which the wrap refuses")
+    parser.add_argument("--min-matched", type=float, default=0.85, metavar="SHARE",
+                        help="refuse a result (exit 2, nothing written) in which less than "
+                             "this share of the template's vertices matched the target "
+                             "(default 0.85; every real wrap measured matched 0.97 or more, "
+                             "failed ones 0.75 or less); lower it for a partial scan")
     parser.add_argument("--report", metavar="FILE",
                         help="also write the fit report as JSON ('{stem}' allowed; several "
                              "targets without it: one file with the list of reports)")
@@ -145,7 +161,8 @@ def options_of(args):
     options = CorrespondOptions(
         schedule=args.schedule, iterations=args.iterations, max_angle=args.max_angle,
         max_distance=args.max_distance, reverse=args.reverse, rigidity=args.rigidity,
-        frame=args.frame, align=not args.no_align)
+        frame=args.frame, align=not args.no_align, flip_target=args.flip_target,
+        min_matched=args.min_matched)
     return options.check(lambda field: "--" + field.replace("_", "-"))
 
 

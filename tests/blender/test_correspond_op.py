@@ -266,11 +266,31 @@ def _error_case(ext, scene, case):
         return cat, dog, "'Cat' is in Edit Mode"
     if case == "same mesh":
         return cat, cat, "is the template itself"
+    if case == "inside-out target":
+        dog.data.flip_normals()
+        return cat, dog, "'Cat' faces outward and 'Dog' faces inward .* Recalculate Outside"
+    if case == "shifted markers":
+        shift_markers(ext, dog)
+        return cat, dog, ("'Cat' -> 'Dog': only .*% of the template's vertices matched the "
+                          "target .* markers on the wrong places")
     raise AssertionError(case)
 
 
+def shift_markers(ext, ob):
+    """Each marker group of ``ob`` takes the next one's name: every pair then
+    joins different places, and the wrap fails (58.6% of the cat matched the
+    scene's dog so)."""
+    names = ext.bridge.markers.marker_group_names(ob)
+    groups = [ob.vertex_groups[name] for name in names]
+    for group in groups:
+        group.name = "moving." + group.name
+    for group, name in zip(groups, names[1:] + names[:1]):
+        group.name = name
+
+
 @pytest.mark.parametrize("case", ["two pairs", "empty group", "not a mesh", "nan target",
-                                  "empty target", "loose piece", "edit mode", "same mesh"])
+                                  "empty target", "loose piece", "edit mode", "same mesh",
+                                  "inside-out target", "shifted markers"])
 def test_errors_name_the_object_and_change_nothing(ext, scene, case):
     template, target, message = _error_case(ext, scene, case)
     before = snapshot(ext)
@@ -414,3 +434,47 @@ def test_the_result_follows_the_template_through_a_rename(ext, scene):
     assert "Dog" in ext.bridge.shape_keys.key_names(cat)
     assert impostor.data.shape_keys is None
     assert any("'Renamed' -> key 'Dog'" in text for _, text in reports)
+
+
+def test_a_failed_wrap_in_the_worker_is_reported_and_writes_nothing(ext, scene):
+    """The modal path: the refusal of a result that matched too little comes
+    from the worker thread, and the key is not written."""
+    cat, dog, _ = scene
+    shift_markers(ext, dog)
+    job = prepare(ext, cat, dog)
+    before = snapshot(ext)
+    results, reports = drive_modal(ext, job, [])
+    assert results[-1] == {'CANCELLED'}
+    assert any(kind == {'ERROR'} and "of the template's vertices matched the target" in text
+               for kind, text in reports), reports
+    assert snapshot(ext) == before
+
+
+def test_flip_target_wraps_an_inside_out_target_and_leaves_its_mesh(ext, scene):
+    cat, dog, _ = scene
+    dog.data.flip_normals()
+    F = ext.bridge.mesh.read_mesh(dog).F
+    cat.dmorph_correspond.flip_target = True
+    assert run(cat, dog) == {'FINISHED'}
+    report = ext.services.correspond_scene.stored_report(cat, "Dog")
+    assert report["matched"] > 0.95 and report["flipped"] < 0.03, report
+    assert report["setting_flip_target"] == 1
+    assert np.array_equal(ext.bridge.mesh.read_mesh(dog).F, F)   # the dog as it was
+    dog.data.flip_normals()                                          # outward again: the flip
+    with pytest.raises(RuntimeError, match="'Dog', wound the other way round for the wrap"):
+        run(cat, dog)                                                # would turn it inward
+
+
+def test_a_mirrored_target_is_wrapped_as_blender_draws_it(ext, scene):
+    """A target mirrored by its object's scale, its mesh mirrored and wound
+    back so it looks right: in the template's frame its faces would point
+    inward unless the mirror's reversal of the winding is taken into account."""
+    cat, dog, _ = scene
+    V = ext.bridge.mesh.read_vertices(dog)
+    ext.bridge.mesh.write_vertices(dog.data, V * [1.0, -1.0, 1.0])
+    dog.data.flip_normals()
+    dog.scale = (1.5, -1.5, 1.5)
+    bpy.context.view_layer.update()
+    assert run(cat, dog) == {'FINISHED'}
+    report = ext.services.correspond_scene.stored_report(cat, "Dog")
+    assert report["matched"] > 0.95 and report["flipped"] < 0.03, report

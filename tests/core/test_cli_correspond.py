@@ -147,3 +147,65 @@ def test_a_piece_nothing_holds_is_refused_as_the_operator_refuses_it(files, tmp_
     assert r.returncode == 2, r.stderr
     assert "a piece of 3 vertices" in r.stderr and "add a marker pair on it" in r.stderr
     assert not out.exists()
+
+
+def test_a_target_wound_inside_out_is_refused_before_the_solve(files, tmp_path):
+    """The wrap pairs points whose normals agree: onto a dog whose faces are
+    reversed it matched 6% and exited 0. Refused now, naming both meshes, the
+    problem and the fixes; --flip-target wraps it as the dog itself."""
+    d, Vc, Fc, truth = files
+    dog = meshfile.read_mesh(d / "dog.off")
+    F = dog.triangles()[0]
+    meshfile.write_mesh(tmp_path / "dog_flipped.obj", dog.V, F[:, ::-1])
+    out = tmp_path / "o.obj"
+    r = dmorph("correspond", d / "cat.obj", tmp_path / "dog_flipped.obj", "--markers",
+               d / "pairs.cons", "--out", out)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "cat.obj faces outward and " in r.stderr
+    assert "dog_flipped.obj faces inward" in r.stderr and "Recalculate Outside" in r.stderr
+    assert "--flip-target" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+    r = dmorph("correspond", d / "cat.obj", tmp_path / "dog_flipped.obj", "--markers",
+               d / "pairs.cons", "--out", out, "--flip-target", "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["matched"] > 0.95 and report["flipped"] < 0.03
+    plain = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+                   "--out", tmp_path / "plain.obj")
+    assert plain.returncode == 0, plain.stderr
+    assert np.allclose(meshfile.read_mesh(out).V, meshfile.read_mesh(tmp_path / "plain.obj").V)
+    # Both inward is no disagreement; the flip then makes one.
+    meshfile.write_mesh(tmp_path / "cat_flipped.obj", Vc, Fc[:, ::-1])
+    r = dmorph("correspond", tmp_path / "cat_flipped.obj", tmp_path / "dog_flipped.obj",
+               "--markers", d / "pairs.cons", "--out", tmp_path / "both.obj", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["matched"] > 0.95, r.stderr
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", d / "pairs.cons",
+               "--out", tmp_path / "no.obj", "--flip-target")
+    assert r.returncode == 2 and "turn the flip off" in r.stderr, r.stderr
+    assert not (tmp_path / "no.obj").exists()
+
+
+def test_a_wrap_that_matched_too_little_is_refused(files, tmp_path):
+    """Marker partners shifted by one pair each join different parts: the
+    wrap ends, with small marker residuals, in a shape that matched little
+    of the dog. Exit 2, nothing written, the share and the likely causes."""
+    d, Vc, Fc, _ = files
+    pairs = np.loadtxt(d / "pairs.cons", skiprows=1, delimiter=",", dtype=int)
+    wrong = tmp_path / "wrong.txt"
+    np.savetxt(wrong, np.c_[pairs[:, 0], np.roll(pairs[:, 1], 1)], fmt="%d")
+    out = tmp_path / "o.obj"
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", wrong, "--out", out)
+    assert r.returncode == 2, (r.returncode, r.stdout, r.stderr)
+    assert "cat.obj -> " in r.stderr and "dog.off: only " in r.stderr
+    assert "of the template's vertices matched the target" in r.stderr
+    assert "markers on the wrong places" in r.stderr and "--min-matched" in r.stderr
+    assert not out.exists() and "Traceback" not in r.stderr
+    share = float(r.stderr.split("only ")[1].split("%")[0]) / 100
+    # Asked for less, the same wrap is written, and its report says that share.
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", wrong, "--out", out,
+               "--min-matched", "0", "--json")
+    assert r.returncode == 0 and out.exists(), r.stderr
+    assert round(100 * json.loads(r.stdout)["matched"], 1) == round(100 * share, 1)
+    r = dmorph("correspond", d / "cat.obj", d / "dog.off", "--markers", wrong, "--out", out,
+               "--min-matched", "1.5")
+    assert r.returncode == 2 and "--min-matched 1.5: must be >= 0 and <= 1" in r.stderr
