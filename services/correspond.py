@@ -33,7 +33,7 @@ from ..core.mesh import (MeshError, bounding_box_diagonal, piece_orientations, r
 from . import meshfiles
 
 __all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "UnmatchedError",
-           "check_sides", "prepare", "run", "accept", "unified_vertices", "BackgroundRun",
+           "check_sides", "flipped", "prepare", "run", "accept", "unified_vertices", "BackgroundRun",
            "wrap_files", "CorrespondenceCancelled"]
 
 # Mesh warnings a wrap reports; boundaries and non-manifold edges are normal in scans.
@@ -209,6 +209,9 @@ class WrapJob:
     options : CorrespondOptions
     warnings : list of str
         About the meshes and the markers; the run goes ahead.
+    mesh_warnings : list of str
+        Those about the meshes alone (:func:`check_sides`), which a later
+        job of the same meshes can take over.
     marker_names : list of str
         The markers' names, where they have them (marker groups).
     key_name : str or None
@@ -227,6 +230,7 @@ class WrapJob:
     marker_names: list = field(default_factory=list)
     key_name: str = None
     template_uid: int = None
+    mesh_warnings: list = None
 
 
 def _check_pieces(template, target, pairs):
@@ -258,7 +262,7 @@ def _check_pieces(template, target, pairs):
                 f"not overlap {target.label}: add a marker pair on it")
 
 
-def _check_facing(template, target, flipped):
+def _check_facing(template, target, was_flipped):
     """Refuse a template and a target whose normals face opposite ways.
 
     Closest pairs count only where the two meshes' normals agree (the core's
@@ -286,7 +290,7 @@ def _check_facing(template, target, flipped):
                 f"than {other.label}")
     if set(ways) != {"outward", "inward"}:
         return warnings
-    if flipped:
+    if was_flipped:
         raise InputError(
             f"{template.label} faces {ways[0]} and {target.label}, wound the other way round "
             f"for the wrap ({FLIP}), faces {ways[1]}: the wrap pairs points whose normals "
@@ -300,8 +304,15 @@ def _check_facing(template, target, flipped):
         f"the target the other way round for the wrap only ({FLIP})")
 
 
-def check_sides(template, target):
-    """Refuse an empty or non-finite mesh (naming it); the warnings a wrap reports.
+def flipped(side):
+    """``side`` with its triangles wound the other way round (a copy)."""
+    return dataclasses.replace(side, F=np.ascontiguousarray(side.F[:, ::-1]))
+
+
+def check_sides(template, target, flip_target=False):
+    """Refuse an empty or non-finite mesh, or a template and a target whose
+    normals face opposite ways (after ``flip_target``), naming them; the
+    warnings a wrap reports about its meshes.
 
     Returns
     -------
@@ -311,7 +322,8 @@ def check_sides(template, target):
     for side in (template, target):
         warnings += [w.message for w in require_valid(side.V, side.F, side.label)
                      if w.kind in WARN_KINDS]
-    return warnings
+    return warnings + _check_facing(template, flipped(target) if flip_target else target,
+                                    flip_target)
 
 
 def prepare(template, target, markers, options, markers_label="markers", advice="",
@@ -329,9 +341,9 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
     advice : str
         Added to the message when there are too few markers to align.
     warnings : list of str, optional
-        When the caller has checked the meshes with :func:`check_sides`: its
-        warnings and any of its own, carried into the job. Otherwise the
-        meshes are checked here.
+        When the caller has checked the meshes with :func:`check_sides`
+        (with ``options.flip_target``): its warnings and any of its own,
+        carried into the job. Otherwise the meshes are checked here.
     marker_names, key_name
         Carried into the job.
 
@@ -348,17 +360,19 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
         template that nothing holds; the message names the mesh or file.
     """
     options = options.check()
-    warnings = check_sides(template, target) if warnings is None else list(warnings)
+    mesh_warnings = check_sides(template, target, options.flip_target) if warnings is None \
+        else None
+    warnings = list(mesh_warnings if warnings is None else warnings)
     if options.flip_target:  # an array of the job's own: the caller's mesh is not touched
-        target = dataclasses.replace(target, F=np.ascontiguousarray(target.F[:, ::-1]))
-    warnings += _check_facing(template, target, options.flip_target)
+        target = flipped(target)
     pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
     if options.align:
         if len(pairs) < 3:
             raise InputError(f"{markers_label}: {len(pairs)} marker pairs; aligning the template "
                              "needs at least 3" + (f" ({advice})" if advice else ""))
         _check_pieces(template, target, pairs)
-    return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name)
+    return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name,
+                   mesh_warnings=mesh_warnings)
 
 
 def run(job, progress=None, cancel=None, start=None):

@@ -45,10 +45,13 @@ class LiveWrap:
         The pairs it was wrapped with.
     result : core.correspond.Correspondence
         Its result (``state`` is what a warm start reuses).
+    job : services.correspond.WrapJob
+        What it ran: its mesh checks stand while the meshes are these.
     """
 
     markers: np.ndarray
     result: object
+    job: object
 
 
 _WRAPS = {}
@@ -86,8 +89,9 @@ def refresh(template, target, force=False):
         As the Wrap button's (the object named); nothing is written then.
     """
     options = correspond_scene.options_from_settings(template.dmorph_correspond)
-    job = correspond_scene.prepare(template, target, options)
     held = _WRAPS.get(_key(template, target))
+    job = correspond_scene.prepare(template, target, options,
+                                   checked=None if held is None else held.job)
     if held is not None and not force and np.array_equal(held.markers, job.markers):
         return None
     start = None
@@ -96,7 +100,7 @@ def refresh(template, target, force=False):
         start = held.result
     result = correspond.run(job, start=start)
     report = correspond_scene.write(job, result)
-    _WRAPS[_key(template, target)] = LiveWrap(job.markers.copy(), result)
+    _WRAPS[_key(template, target)] = LiveWrap(job.markers.copy(), result, job)
     warm = result.report.get("warm_start")
     return dict(report, warm_start=warm) if warm else report
 

@@ -4,6 +4,7 @@ the template again from the last result and updates its key, after the
 depsgraph update that follows the change (``view_layer.update()`` here, as
 Blender's event loop does after an edit)."""
 
+import bmesh
 import bpy
 from dmtest import farthest_points
 import numpy as np
@@ -123,3 +124,37 @@ def test_a_bad_change_is_reported_and_writes_nothing(ext, pair):
     status = cat.dmorph_correspond.status
     assert status.startswith("Error:") and "'Cat'" in status and "at least 3" in status, status
     assert np.array_equal(key(ext, cat, "Dog"), first)
+
+
+def test_unchanged_meshes_are_not_checked_again_and_a_changed_one_is(ext, pair, monkeypatch):
+    """A marker change re-prepares the same meshes: their checks stand (they
+    are most of a refresh's reading time on SCAPE). A mesh that changed is
+    checked afresh: the dog wound inside out is refused, and nothing is
+    written."""
+    cat, dog, picked = pair
+    scene = ext.services.correspond_scene
+    checks = []
+    real = scene.check_sides
+    monkeypatch.setattr(scene, "check_sides", lambda *a: checks.append(a) or real(*a))
+    cat.dmorph_correspond.live = True
+    settle()
+    assert len(checks) == 1
+    first = key(ext, cat, "Dog")
+    dog.vertex_groups["marker.01"].add([int(picked[26])], 1.0, 'REPLACE')
+    dog.vertex_groups["marker.01"].remove([int(picked[1])])
+    settle()
+    assert "warm start" in cat.dmorph_correspond.status
+    assert len(checks) == 1
+    moved = key(ext, cat, "Dog")
+    assert not np.array_equal(moved, first)
+    bm = bmesh.new()
+    bm.from_mesh(dog.data)
+    bmesh.ops.reverse_faces(bm, faces=bm.faces[:])
+    bm.to_mesh(dog.data)
+    bm.free()
+    dog.data.update()
+    settle()
+    assert len(checks) == 2
+    status = cat.dmorph_correspond.status
+    assert status.startswith("Error:") and "'Dog'" in status and "faces" in status, status
+    assert np.array_equal(key(ext, cat, "Dog"), moved)
