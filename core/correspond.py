@@ -1126,7 +1126,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
                untangle_pleats=True,
                w_rotation=0.0, start=None, warm_levels=1, warm_iterations=1,
-               warm_sweeps=2):
+               warm_sweeps=2, track=False):
     """Wrap the template onto the target (eq. 9).
 
     Parameters
@@ -1250,6 +1250,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         against the cold run the chain began with.
     warm_levels : int
         Closest-point levels a warm start runs (the schedule's last ones).
+    track : bool
+        Take, in this cold run, the closest-point neighbourhoods that warm
+        starts from it track (:mod:`core.closest_tracking`), so that the
+        first of them is as quick as the later ones (a live wrap's first
+        wrap: SCAPE 2.6 -> 3.2 s here, its first warm start 0.87 -> 0.23 s).
+        The answers are those of a run without. A warm start always tracks.
     warm_iterations, warm_sweeps : int
         ICP iterations per level and conjugate-gradient sweeps per solve of
         a warm start (a cold run's are the schedule's and ``cg_sweeps``).
@@ -1395,10 +1401,9 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
 
     trackers = state.trackers if warm else {}
     edge = problem.mean_edge / unit
-    if warm:
-        for key in ("vertices", "centroids"):
-            if key not in trackers:
-                trackers[key] = ClosestTracker(surface, _TRACK_MARGIN * edge)
+    for key in ("vertices", "centroids") if warm else ("vertices",) if track else ():
+        if key not in trackers:
+            trackers[key] = ClosestTracker(surface, _TRACK_MARGIN * edge)
     total_steps = sum(level_iterations(k) for k in run)
     log, step = [], 0
     valid = np.zeros(n, dtype=bool)
@@ -1533,7 +1538,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         coverage = trackers["coverage"].query(target_used, V=X)[2]
     else:
         wrapped = SurfaceQuery(X, F, problem.neighbours)
-        if warm:
+        if warm or track:
             trackers["coverage"] = ClosestTracker(wrapped, _COVERAGE_MARGIN * edge,
                                                   renew_share=_COVERAGE_RENEW)
             coverage = trackers["coverage"].query(target_used)[2]
@@ -1545,6 +1550,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     flipped = float(np.mean(folded[solid])) if solid.any() else 0.0
     marker_err = np.linalg.norm(X[M[:, 0]] - marker_positions, axis=1) if len(M) else np.zeros(1)
 
+    if track and not warm:
+        # The fold test's neighbourhoods too, taken now (this run's own fold
+        # test keeps the first guess: its answers are those of track=False).
+        trackers["centroids"] = ClosestTracker(surface, _TRACK_MARGIN * edge)
+        trackers["centroids"].query(X[F].mean(axis=1))
     out = X * unit + problem.centre
     seconds = time.perf_counter() - t_start
     report = {
@@ -1569,7 +1579,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             "levels": len(run), "solves": len(log), "cold_seconds": cold_seconds,
             "saved_seconds": cold_seconds - seconds,
             "reused": ["alignment", "target search", "system matrices", "factorisation"]}
-    # A later warm start begins from the repaired fit.
+    # The repaired fit, the solve it came from (where a later warm start
+    # begins, carrying the repair over) and what the repair left.
     unmended = folded | (pleated_triangles(X, F, problem.face_pairs) & ~problem.template_pleats
                          & ~problem.thin)
     state = WrapState(problem, np.vstack([X, Y[n:]]), M,

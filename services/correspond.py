@@ -375,7 +375,7 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
                    mesh_warnings=mesh_warnings)
 
 
-def run(job, progress=None, cancel=None, start=None):
+def run(job, progress=None, cancel=None, start=None, track=False):
     """Wrap the job's template onto its target (arrays only: safe in a thread).
 
     Parameters
@@ -383,6 +383,9 @@ def run(job, progress=None, cancel=None, start=None):
     start : core.correspond.Correspondence, optional
         An earlier wrap of the same meshes to start from (a warm start: the
         live wrap after a marker change).
+    track : bool
+        A cold wrap that warm starts will follow (the live wrap's first):
+        it prepares their closest-point tracking (the core's ``track``).
 
     Returns
     -------
@@ -397,7 +400,8 @@ def run(job, progress=None, cancel=None, start=None):
     options = job.options.core_options()
     result = core.correspond(job.template.V, job.template.F, job.target.V, job.target.F,
                              job.markers, progress=progress, cancel=cancel, start=start,
-                             name=job.template.name, target_name=job.target.name, **options)
+                             track=track, name=job.template.name, target_name=job.target.name,
+                             **options)
     return accept(job, result)
 
 

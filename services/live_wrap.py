@@ -11,8 +11,9 @@ and when the pairs differ from the last wrap's, wraps again with the core's
 warm start (``start=``: the alignment, the target's closest-point search,
 the system's matrices and the factorisation are kept; one iteration of
 the last closest-point level runs, from the last solve, and the last fold
-repair is carried over). The first wrap of a pair, or
-one after a mesh changed, is cold. The result is written as the Wrap button
+repair is carried over; the closest points are tracked from one update to
+the next, :mod:`core.closest_tracking`). The first wrap of a pair, or one
+after a mesh changed, is cold, and prepares that tracking. The result is written as the Wrap button
 writes it (same key, same stored report), so the key is the same whichever
 made it; the status line says what the warm start saved.
 
@@ -98,7 +99,8 @@ def refresh(template, target, force=False):
     if held is not None and held.result.state.problem.same_inputs(
             job.template.V, job.template.F, job.target.V, job.target.F):
         start = held.result
-    result = correspond.run(job, start=start)
+    # A cold wrap here is followed by warm ones: it prepares their tracking.
+    result = correspond.run(job, start=start, track=start is None)
     report = correspond_scene.write(job, result)
     _WRAPS[_key(template, target)] = LiveWrap(job.markers.copy(), result, job)
     warm = result.report.get("warm_start")

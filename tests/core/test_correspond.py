@@ -497,6 +497,26 @@ def test_a_warm_starts_report_is_exact(cat_dog, wrapped):
     assert np.isclose(rep["coverage_max_rel"], coverage.max(), rtol=1e-9)
 
 
+def test_a_cold_wrap_that_prepares_tracking_gives_the_same_answers(cat_dog, wrapped):
+    """``track=True`` (the live wrap's first wrap) takes the neighbourhoods
+    in the cold run: the same result and report, and the first warm start
+    from it answers most of its closest points from them."""
+    Vc, Fc, Vt, Ft, truth, markers = cat_dog
+    tracked = cc.correspond(Vc, Fc, Vt, Ft, markers, track=True)
+    assert np.array_equal(tracked.vertices, wrapped.vertices)
+    for field in ("mean_distance", "max_distance", "matched", "coverage_mean_rel",
+                  "coverage_max_rel", "flipped"):
+        assert tracked.report[field] == wrapped.report[field], field
+    new = markers.copy()
+    ring = np.unique(Ft[np.any(Ft == new[0, 1], axis=1)])
+    new[0, 1] = ring[ring != new[0, 1]][0]
+    warm = cc.correspond(Vc, Fc, Vt, Ft, new, start=tracked)
+    trackers = warm.state.trackers
+    assert trackers["vertices"].fresh < 0.2 * len(Vc)
+    assert trackers["centroids"].fresh < 0.2 * len(Fc)
+    assert trackers["coverage"].fresh < 0.2 * len(Vt)
+
+
 def test_a_warm_start_of_other_meshes_is_refused(cat_dog, wrapped):
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
     with pytest.raises(ValueError, match="same template and target"):
