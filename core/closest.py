@@ -40,6 +40,9 @@ the wrap's queries it costs 2-3x the first guess
 guess (``SurfaceQuery(..., exact=False)``): exact points there made the
 default wrap 1.3-2.3x slower and fit no better (horse -> camel: 18 pleats
 instead of 9, SCAPE's figures within 1 %); its report's distances are exact.
+A live wrap's warm starts ask again after every marker change, with every
+point moved a little: :mod:`core.closest_tracking` proves the same exact
+answers from each point's last neighbourhood, at a few per cent of a search.
 
 Speed: the closest-point test runs on one contiguous array per coordinate
 (the triangles' corners, edges and normals stored as rows, gathered in one
