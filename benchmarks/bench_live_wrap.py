@@ -186,7 +186,8 @@ def main(argv=None):
     args = parser.parse_args(argv)
     names = args.only.split(",") if args.only else CASES
     print(f"{'case':16s} {'verts':>7s} {'first s':>8s} {'cold s':>8s} {'warm s':>8s} "
-          f"{'1st warm':>8s} {'speed':>8s} {'gap mean':>9s} {'gap p99':>9s} {'err cold':>9s} {'err warm':>9s}")
+          f"{'1st warm':>8s} {'speed':>8s} {'gap mean':>9s} {'gap p99':>9s} {'err cold':>9s} "
+          f"{'err warm':>9s}")
     for name in names:
         need = bc.NEEDS_DATA.get(name)
         if need and not (bc.DATA / need).exists():

@@ -133,32 +133,32 @@ class ClosestTracker:
                 packed = packed_triangles(V, snap.F)
         # From here V is None where the snapshot is where the surface is.
         V = None if packed is None else V
-        ask = _Ask(P, normals, np.cos(np.radians(max_angle)), max_distance, snap, packed)
-        self._from_neighbourhoods(ask)
+        found = _Answers(P, normals, np.cos(np.radians(max_angle)), max_distance, snap, packed)
+        self._from_neighbourhoods(found)
         if fast is not None and len(fast):
-            ask.fast(V, fast, max_angle)
+            found.fast(V, fast, max_angle)
         # No triangle outside a neighbourhood is nearer than its radius less
         # the way the point and the (slow) triangles moved since: an answer
         # inside that is exact, and "none within the limit" too when the
         # limit is inside it.
-        proven = ask.need() + snap._slack <= self._radius - np.linalg.norm(P - self._P, axis=1) \
+        proven = found.need() + snap._slack <= self._radius - np.linalg.norm(P - self._P, axis=1) \
             - slow
         fresh = np.flatnonzero(~proven)
         self.fresh = len(fresh)
         if len(fresh):
-            self._answer_fresh(ask, fresh, slow, V, max_angle)
-        ok = ask.face >= 0
-        distances = np.where(ok, np.sqrt(np.where(ok, ask.d2, 0.0)), np.inf)
-        out = (np.where(ok[:, None], ask.X, P), ask.face, distances)
-        return out + (np.sqrt(ask.raw),) if unfiltered else out
+            self._answer_fresh(found, fresh, slow, V, max_angle)
+        ok = found.face >= 0
+        distances = np.where(ok, np.sqrt(np.where(ok, found.d2, 0.0)), np.inf)
+        out = (np.where(ok[:, None], found.X, P), found.face, distances)
+        return out + (np.sqrt(found.raw),) if unfiltered else out
 
-    def _from_neighbourhoods(self, ask):
+    def _from_neighbourhoods(self, found):
         """Test every point's neighbourhood where its triangles are now."""
         counts = np.diff(self._ptr)
         rows = np.repeat(np.arange(len(counts)), counts)
-        ask.test(rows, self._faces)
+        found.test(rows, self._faces)
 
-    def _answer_fresh(self, ask, fresh, slow, V, max_angle):
+    def _answer_fresh(self, found, fresh, slow, V, max_angle):
         """Answer the points ``fresh`` (r,) exactly and give them new
         neighbourhoods.
 
@@ -169,23 +169,23 @@ class ClosestTracker:
         nothing found yet takes the surface's first guess as that bound.
         """
         snap = self.surface
-        blind = fresh[~np.isfinite(ask.need()[fresh])]
+        blind = fresh[~np.isfinite(found.need()[fresh])]
         if len(blind) and V is None:
-            ask.take(blind, snap.query(ask.P[blind], None if ask.N is None else ask.N[blind],
-                                       max_angle, unfiltered=True,
-                                       max_distance=ask.max_distance, exact=False))
-        rows, faces, radius, tracked = self._neighbourhoods(ask.P[fresh],
-                                                            ask.need()[fresh] + slow)
-        ask.test(fresh[rows], faces)
+            normals = None if found.N is None else found.N[blind]
+            found.take(blind, snap.query(found.P[blind], normals, max_angle, unfiltered=True,
+                                         max_distance=found.max_distance, exact=False))
+        rows, faces, radius, tracked = self._neighbourhoods(found.P[fresh],
+                                                            found.need()[fresh] + slow)
+        found.test(fresh[rows], faces)
         lost = fresh[~tracked]
         if len(lost):
             # Too far from everything to track: the surface where it is now.
             now = snap if V is None else SurfaceQuery(V, snap.F, snap.neighbours)
-            got = now.query(ask.P[lost], None if ask.N is None else ask.N[lost], max_angle,
-                            unfiltered=True, max_distance=ask.max_distance, exact=True)
-            ask.X[lost], ask.face[lost] = got[0], got[1]
-            ask.d2[lost], ask.raw[lost] = got[2] ** 2, got[3] ** 2
-        self._splice(fresh, rows, faces, radius, ask.P[fresh])
+            got = now.query(found.P[lost], None if found.N is None else found.N[lost], max_angle,
+                            unfiltered=True, max_distance=found.max_distance, exact=True)
+            found.X[lost], found.face[lost] = got[0], got[1]
+            found.d2[lost], found.raw[lost] = got[2] ** 2, got[3] ** 2
+        self._splice(fresh, rows, faces, radius, found.P[fresh])
 
     def _neighbourhoods(self, P, reach):
         """Every snapshot triangle within ``reach`` (r,) plus the margin of
@@ -215,7 +215,8 @@ class ClosestTracker:
                 near = np.empty((len(who), k), dtype=np.int64)
                 for b in np.unique(band):
                     sel = np.flatnonzero(band == b)
-                    d, i = tree.query(P[who[sel]], k=k, distance_upper_bound=float(bound[who[sel]].max()))
+                    d, i = tree.query(P[who[sel]], k=k,
+                                      distance_upper_bound=float(bound[who[sel]].max()))
                     dist[sel], near[sel] = d.reshape(len(sel), k), i.reshape(len(sel), k)
                 inside = dist <= bound[who, None]
                 full = inside[:, -1] & (k < tree.n)
@@ -257,8 +258,9 @@ class ClosestTracker:
         self._radius[fresh] = radius
 
 
-class _Ask:
-    """One query's points and their best answers so far, improved in place."""
+class _Answers:
+    """One query's points and the best answers found for them so far,
+    improved in place."""
 
     def __init__(self, P, normals, cos_min, max_distance, snap, packed):
         q = len(P)

@@ -673,6 +673,11 @@ def _untangle(X, F, surface, fixed, rounds, rings, smooth, ignore=None, template
     (until then its trials would come out the same). Measured on horse ->
     camel: 16 new pleats as the solve leaves them, 26 with only the folds
     mended, 9 with this. The pleats it leaves, :func:`_mend_pleats` takes on.
+    ``tried`` (m,) bool marks triangles an earlier repair left as they are
+    (a warm start's): their regions count as tried in vain from the start.
+    ``tracker`` (a :class:`ClosestTracker` of ``surface``) answers the first
+    fold test of all triangles; ``graph`` is :func:`_vertex_graph` of ``F``
+    when the caller has it.
 
     Returns
     -------
@@ -799,6 +804,11 @@ def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore
     folded : (m,) bool array, optional
         The counted triangles of ``X`` facing away from the target, as
         :func:`_untangle` returns them (worked out here when not given).
+    tried : (m,) bool array, optional
+        Triangles an earlier repair left pleated (a warm start's): their
+        regions count as tried in vain from the start, at every width.
+    graph : tuple, optional
+        :func:`_vertex_graph` of ``F``, when the caller has it.
 
     Returns
     -------
@@ -1107,6 +1117,12 @@ class WrapState:
     unmended : (m,) bool array
         Triangles the repair left folded or pleated: tried in vain, a warm
         start does not try them again until something near them moves.
+    trackers : dict of str -> ClosestTracker
+        The closest-point trackers of the chain (``"vertices"``: the
+        report's, ``"centroids"``: the fold test's, ``"coverage"``: the
+        target's vertices against the fit); shared by every warm start from
+        here on (each proves its answers from its own last positions,
+        whatever state asks).
     """
 
     problem: object
@@ -1254,7 +1270,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         Take, in this cold run, the closest-point neighbourhoods that warm
         starts from it track (:mod:`core.closest_tracking`), so that the
         first of them is as quick as the later ones (a live wrap's first
-        wrap: SCAPE 2.6 -> 3.2 s here, its first warm start 0.87 -> 0.23 s).
+        wrap: SCAPE 2.7 -> 3.3 s here, its first warm start 0.87 -> 0.25 s).
         The answers are those of a run without. A warm start always tracks.
     warm_iterations, warm_sweeps : int
         ICP iterations per level and conjugate-gradient sweeps per solve of

@@ -33,8 +33,8 @@ from ..core.mesh import (MeshError, bounding_box_diagonal, piece_orientations, r
 from . import meshfiles
 
 __all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "UnmatchedError",
-           "check_sides", "flipped", "prepare", "run", "accept", "unified_vertices", "BackgroundRun",
-           "wrap_files", "CorrespondenceCancelled"]
+           "check_sides", "flipped", "prepare", "run", "accept", "unified_vertices",
+           "BackgroundRun", "wrap_files", "CorrespondenceCancelled"]
 
 # Mesh warnings a wrap reports; boundaries and non-manifold edges are normal in scans.
 # Which way a mesh faces is the wrap's own check (prepare): only the two
