@@ -53,6 +53,8 @@ __all__ = [
     "vertex_normals",
     "winding_conflicts",
     "piece_orientations",
+    "inspect_mesh",
+    "refuse_errors",
     "bounding_box_diagonal",
     "used_vertices",
     "farthest_points",
@@ -224,10 +226,8 @@ def edge_face_counts(F):
     counts : (e,) int64 array
         1 on a boundary, 2 inside a manifold, more on non-manifold edges.
     """
-    keys, _ = _edge_keys(np.asarray(F))
-    ids, n = _edge_ids(keys)
-    uniq, counts = np.unique(ids, return_counts=True)
-    return np.stack([uniq // n, uniq % n], axis=1), counts
+    E, counts, _ = _edge_directions(F)
+    return E, counts
 
 
 def _edge_directions(F):
@@ -301,7 +301,11 @@ def vertex_components(F, n_vertices):
     labels : (n,) int array
         Component of every vertex; a vertex in no triangle is a component of its own.
     """
-    E = edges(F)
+    return _edge_components(edges(F), n_vertices)
+
+
+def _edge_components(E, n_vertices):
+    """:func:`vertex_components` of the graph of the edges ``E`` (e, 2)."""
     A = sp.coo_matrix(
         (np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n_vertices, n_vertices)
     )
@@ -370,7 +374,11 @@ def winding_conflicts(F):
         The edges, ``E[:, 0] < E[:, 1]``, sorted; empty for a consistently
         wound mesh.
     """
-    E, counts, net = _edge_directions(F)
+    return _winding_conflicts(*_edge_directions(F))
+
+
+def _winding_conflicts(E, counts, net):
+    """:func:`winding_conflicts` from :func:`_edge_directions`' answer."""
     return E[(counts == 2) & (net != 0)]
 
 
@@ -432,10 +440,16 @@ def piece_orientations(V, F):
     -------
     Orientations
     """
+    F = np.asarray(F, dtype=np.int64)
+    return _piece_orientations(V, F, *_edge_directions(F))
+
+
+def _piece_orientations(V, F, E, counts, net):
+    """:func:`piece_orientations` with :func:`_edge_directions`' answer."""
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     n = len(V)
-    _, vertex_piece = vertex_components(F, n)
+    _, vertex_piece = _edge_components(E, n)
     pieces, labels = np.unique(vertex_piece[F[:, 0]], return_inverse=True)
     labels = labels.ravel()
     c = len(pieces)
@@ -456,7 +470,6 @@ def piece_orientations(V, F):
     tetra = np.einsum("ij,ij->i", X[F[:, 0]], np.cross(X[F[:, 1]], X[F[:, 2]])) / 6
     volume = np.bincount(labels, weights=tetra, minlength=c)
     # What is left where oriented edges do not cancel, in connected parts.
-    E, _, net = _edge_directions(F)
     left = (net != 0) & (E[:, 0] != E[:, 1])
     R, w = E[left], net[left]
     doubt = np.zeros(c)
@@ -520,7 +533,16 @@ def farthest_points(V, k):
 
 
 def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
-    """Everything that is wrong or unusual about a triangle mesh.
+    """Everything that is wrong or unusual about a triangle mesh: the
+    problems of :func:`inspect_mesh`.
+    """
+    return inspect_mesh(V, F, name, degenerate_tolerance)[0]
+
+
+def inspect_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
+    """Everything that is wrong or unusual about a triangle mesh, and which
+    way its pieces face (which the "inward" warning comes from: a caller
+    that needs both asks once).
 
     Parameters
     ----------
@@ -536,6 +558,8 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
     -------
     problems : list of MeshProblem
         Errors first, then warnings; empty for a clean mesh.
+    orientations : Orientations or None
+        :func:`piece_orientations`; None when an error stops the checks.
     """
     V = np.asarray(V)
     F = np.asarray(F)
@@ -548,25 +572,25 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
 
     if V.ndim != 2 or V.shape[1] != 3:
         add("shape", "error", 1, f"vertices must be an (n, 3) array, got shape {V.shape}")
-        return problems
+        return problems, None
     if len(V) == 0:
         add("empty", "error", 1, "has no vertices")
-        return problems
+        return problems, None
     if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
         add("empty", "error", 1, "has no triangles")
-        return problems
+        return problems, None
     finite = np.isfinite(V).all(axis=1)
     if not finite.all():
         bad = np.flatnonzero(~finite)
         add("non-finite", "error", len(bad),
             f"{len(bad)} vertices have NaN or infinite coordinates (first: {bad[:5].tolist()})",
             bad[:5].tolist())
-        return problems
+        return problems, None
     if F.min() < 0 or F.max() >= len(V):
         bad = np.flatnonzero((F < 0).any(axis=1) | (F >= len(V)).any(axis=1))
         add("index", "error", len(bad),
             f"{len(bad)} triangles use vertex indices outside 0..{len(V) - 1}", bad[:5].tolist())
-        return problems
+        return problems, None
 
     repeated = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
     diag = bounding_box_diagonal(V[used_vertices(F, len(V))])
@@ -577,7 +601,7 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
         add("degenerate", "warning", len(bad),
             f"{len(bad)} degenerate (zero-area) triangles (first: {bad[:5].tolist()})",
             bad[:5].tolist())
-    E, counts = edge_face_counts(F)
+    E, counts, net = _edge_directions(F)
     nonmanifold = counts > 2
     if nonmanifold.any():
         add("non-manifold", "warning", nonmanifold.sum(),
@@ -587,13 +611,13 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
     if boundary.any():
         add("boundary", "warning", boundary.sum(),
             f"{int(boundary.sum())} boundary edges (the surface has holes or open borders)")
-    conflicts = winding_conflicts(F)
+    conflicts = _winding_conflicts(E, counts, net)
     if len(conflicts):
         add("winding", "warning", len(conflicts),
             f"{len(conflicts)} edges with inconsistent winding: the two triangles on each are "
             f"wound against each other, so their normals point to opposite sides (first: "
             f"{conflicts[:3].tolist()}); {RECALCULATE}", conflicts[:3].tolist())
-    facing = piece_orientations(V, F)
+    facing = _piece_orientations(V, F, E, counts, net)
     count = len(facing.sign)
     if count > 1:
         add("components", "warning", count, f"{count} disconnected pieces")
@@ -612,7 +636,7 @@ def check_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
     loose = ~used_vertices(F, len(V))
     if loose.any():
         add("loose", "warning", loose.sum(), f"{int(loose.sum())} vertices in no triangle")
-    return problems
+    return problems, facing
 
 
 def require_valid(V, F, name="mesh", forbid=()):
@@ -624,7 +648,19 @@ def require_valid(V, F, name="mesh", forbid=()):
     warnings : list of MeshProblem
         The remaining warnings, for the caller to report.
     """
-    problems = check_mesh(V, F, name)
+    return refuse_errors(check_mesh(V, F, name), forbid)
+
+
+def refuse_errors(problems, forbid=()):
+    """Raise :class:`MeshError` for every error among ``problems`` (of
+    :func:`check_mesh` or :func:`inspect_mesh`), and for the warning kinds
+    listed in ``forbid``.
+
+    Returns
+    -------
+    warnings : list of MeshProblem
+        The remaining warnings, for the caller to report.
+    """
     fatal = [p for p in problems if p.severity == "error" or p.kind in forbid]
     if fatal:
         raise MeshError("; ".join(p.message for p in fatal))

@@ -28,8 +28,8 @@ from ..core import correspond as core
 from ..core.checks import Number, check_numbers
 from ..core.correspond import CorrespondenceCancelled
 from ..core.errors import InputError
-from ..core.mesh import (MeshError, bounding_box_diagonal, piece_orientations, require_valid,
-                         used_vertices, vertex_components)
+from ..core.mesh import (MeshError, bounding_box_diagonal, inspect_mesh, piece_orientations,
+                         refuse_errors, used_vertices, vertex_components)
 from . import meshfiles
 
 __all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "UnmatchedError",
@@ -262,8 +262,9 @@ def _check_pieces(template, target, pairs):
                 f"not overlap {target.label}: add a marker pair on it")
 
 
-def _check_facing(template, target, was_flipped):
-    """Refuse a template and a target whose normals face opposite ways.
+def _check_facing(template, target, orientations, was_flipped):
+    """Refuse a template and a target whose normals face opposite ways;
+    ``orientations`` is the two sides' :class:`core.mesh.Orientations`.
 
     Closest pairs count only where the two meshes' normals agree (the core's
     ``max_angle``), so a target wound inside out against the template
@@ -278,14 +279,14 @@ def _check_facing(template, target, was_flipped):
         Warnings: a mesh whose pieces face different ways.
     """
     ways, warnings = [], []
-    for side, other in ((template, target), (target, template)):
-        orientations = piece_orientations(side.V, side.F)
-        ways.append(orientations.facing())
+    for side, other, facing in ((template, target, orientations[0]),
+                                (target, template, orientations[1])):
+        ways.append(facing.facing())
         if ways[-1] == "mixed":
-            inward = orientations.first_vertex[orientations.sign < 0]
+            inward = facing.first_vertex[facing.sign < 0]
             warnings.append(
                 f"{side.label}: its pieces face different ways ({len(inward)} of "
-                f"{len(orientations.sign)} inward, the first the piece of vertex "
+                f"{len(facing.sign)} inward, the first the piece of vertex "
                 f"{int(inward[0])}): the wrap matches little on pieces that face otherwise "
                 f"than {other.label}")
     if set(ways) != {"outward", "inward"}:
@@ -318,12 +319,15 @@ def check_sides(template, target, flip_target=False):
     -------
     list of str
     """
-    warnings = []
+    warnings, orientations = [], []
     for side in (template, target):
-        warnings += [w.message for w in require_valid(side.V, side.F, side.label)
-                     if w.kind in WARN_KINDS]
-    return warnings + _check_facing(template, flipped(target) if flip_target else target,
-                                    flip_target)
+        problems, facing = inspect_mesh(side.V, side.F, side.label)
+        warnings += [w.message for w in refuse_errors(problems) if w.kind in WARN_KINDS]
+        orientations.append(facing)
+    if flip_target:
+        target = flipped(target)
+        orientations[1] = piece_orientations(target.V, target.F)
+    return warnings + _check_facing(template, target, orientations, flip_target)
 
 
 def prepare(template, target, markers, options, markers_label="markers", advice="",

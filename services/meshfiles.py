@@ -19,8 +19,8 @@ import numpy as np
 from ..core.atomic import check_target
 from ..core.axes import axis_name, axis_vector, file_axes, guess_up
 from ..core.errors import InputError
-from ..core.mesh import (bounding_box_diagonal, check_mesh, edges, piece_orientations,
-                         require_valid, used_vertices)
+from ..core.mesh import (bounding_box_diagonal, edges, inspect_mesh, require_valid,
+                         used_vertices)
 from ..core.meshfile import MeshFileError, Polygons, read_mesh, write_mesh
 
 __all__ = ["ORDER_KEEPING_SUFFIXES", "CHECK_KINDS", "split_blend_spec", "is_blend_spec",
@@ -199,7 +199,7 @@ def check_file(spec, axes=None):
     V = mesh.V
     report.update(vertices=int(len(V)), triangles=int(len(F)),
                   polygons=int(len(mesh.loop_totals)))
-    problems = check_mesh(V, F, name=spec)
+    problems, orientations = inspect_mesh(V, F, name=spec)
     report["counts"] = {kind: 0 for kind in CHECK_KINDS}
     for p in problems:
         report["counts"][p.kind] = p.count
@@ -213,7 +213,7 @@ def check_file(spec, axes=None):
         lengths = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
         report["scale"] = {"diagonal": float(bounding_box_diagonal(V[used_vertices(F, len(V))])),
                            "mean_edge": float(lengths.mean())}
-        report["facing"] = piece_orientations(V, F).facing()
+        report["facing"] = orientations.facing()
         up = guess_up(V, F).axis
         report["up"] = up
         if up is not None and up != "Z":
