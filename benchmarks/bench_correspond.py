@@ -38,6 +38,16 @@ is printed (``--no-rss`` skips it); ``--traced`` adds the tracemalloc peak of
 the call (numpy arrays only; CHOLMOD's and SuperLU's C buffers are not
 traced). Times are of untraced runs.
 
+The floor (beside trimesh's pairs, unless ``--no-floor``): how fast the
+whole process could be if closest points, repairs and the report cost
+nothing. Each wrap is run once more with its factorisations, solves and
+conjugate-gradient calls recorded, and those are replayed alone on the
+run's own matrices (their answers must equal the run's: the "replay"
+column); the set-up of its operators is timed in that run; and the
+process's own share (interpreter, imports, reading, checks, writing) is
+the whole ``./dmorph correspond`` less the in-process wrap. Their sum beside
+a tenth of trimesh's time says whether a schedule can reach 10x at all.
+
 Targets given another topology by Blender's Decimate modifier (ratio 0.5,
 collapse, through ``bpy`` in this process) are marked ``-dec``: SCAPE
 0 -> decimated 3 with its 36 landmarks, TOSCA cat 0 -> decimated 1 and dog
@@ -102,7 +112,7 @@ FAUST person 0 → person 2 (shared numbering: true error), TOSCA cat 0 → 1.
 
     .venv/5.0/bin/python benchmarks/bench_correspond.py [--repeats 1] [--only NAME,...]
         [--schedules default,paper,rot,rigid,fast] [--no-trimesh] [--trimesh-repeat 1] [--no-rss] [--traced]
-        [--json FILE]
+        [--no-end-to-end] [--no-floor] [--json FILE]
 """
 
 import argparse
@@ -363,6 +373,107 @@ def run_cli(case, schedule_name, repeats):
     return best, X
 
 
+def linear_algebra_floor(case, schedule_name, repeats):
+    """The part of a wrap no faster closest-point search or report can take
+    away: its system set-up and its own linear algebra.
+
+    The wrap is run once with ``core.correspond``'s factorisations, solves
+    and conjugate-gradient calls recorded (their matrices and right-hand
+    sides), and those calls are then replayed alone, in order, on a fresh
+    factor (best of ``repeats``). The set-up (``_Problem``: the operators
+    and products of eq. 9 built once) is timed in the recorded run. The
+    untangle's and pleat mend's local solves are not counted: a floor only
+    holds what the schedule itself must do.
+
+    Returns
+    -------
+    dict
+        ``setup_seconds``, ``algebra_seconds``, ``algebra_solves`` (back
+        substitutions, preconditioner applications included),
+        ``algebra_factorisations``, and ``algebra_replay_gap``: the largest
+        difference of the replay's answers from the run's, relative (0 when
+        the replay is the run's own algebra).
+    """
+    from deformation_morph.core import correspond as cc
+    from deformation_morph.core import solve as cs
+
+    calls, depth, setup = [], [0], []
+
+    def recorded(kind, function):
+        def wrapper(*args, **kwargs):
+            top = depth[0] == 0
+            depth[0] += 1
+            try:
+                result = function(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+            if top:
+                out = result[0] if kind == "pcg" else result
+                calls.append((kind, args, out if kind in ("solve", "pcg") else None))
+            return result
+        return wrapper
+
+    def timed_setup(self, *args, **kwargs):
+        t = time.perf_counter()
+        problem_init(self, *args, **kwargs)
+        setup.append(time.perf_counter() - t)
+
+    saved = (cc.factorize, cc._pcg, cs.Factorization.refactor, cs.Factorization.solve,
+             cc._Problem.__init__)
+    problem_init = saved[4]
+    untangle, mend = cc._untangle, cc._mend_pleats
+
+    def unrecorded(function):
+        def wrapper(*args, **kwargs):
+            depth[0] += 1
+            try:
+                return function(*args, **kwargs)
+            finally:
+                depth[0] -= 1
+        return wrapper
+
+    cc.factorize, cc._pcg = recorded("factorize", saved[0]), recorded("pcg", saved[1])
+    cs.Factorization.refactor = recorded("refactor", saved[2])
+    cs.Factorization.solve = recorded("solve", saved[3])
+    cc._Problem.__init__ = timed_setup
+    cc._untangle, cc._mend_pleats = unrecorded(untangle), unrecorded(mend)
+    try:
+        run_ours(case, schedule_name)
+    finally:
+        (cc.factorize, cc._pcg, cs.Factorization.refactor, cs.Factorization.solve,
+         cc._Problem.__init__) = saved
+        cc._untangle, cc._mend_pleats = untangle, mend
+
+    solves = [0]
+
+    def counted(B):
+        solves[0] += 1
+        return factors[-1].solve(B)
+
+    best, gap = float("inf"), 0.0
+    for _ in range(max(1, repeats)):
+        factors, solves[0], outputs = [], 0, []
+        t = time.perf_counter()
+        for kind, args, _ in calls:
+            if kind == "factorize":
+                factors.append(cs.factorize(*args))
+            elif kind == "refactor":
+                factors[-1].refactor(args[1])
+            elif kind == "solve":
+                outputs.append(counted(args[1]))
+            else:
+                A, B, X0, _, tol, sweeps = args
+                outputs.append(cc._pcg(A, B, X0, counted, tol, sweeps)[0])
+        best = min(best, time.perf_counter() - t)
+        # The replay must be the run's own algebra: the same answers.
+        recorded_outputs = [out for kind, _, out in calls if kind in ("solve", "pcg")]
+        gap = max([gap] + [float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+                           for a, b in zip(outputs, recorded_outputs)])
+    return {"setup_seconds": sum(setup), "algebra_seconds": best, "algebra_solves": solves[0],
+            "algebra_factorisations": sum(k in ("factorize", "refactor") for k, _, _ in calls),
+            "algebra_replay_gap": gap}
+
+
 def trimesh_available():
     try:
         import rtree  # noqa: F401  (trimesh's closest points on faces need it)
@@ -510,6 +621,9 @@ def main(argv=None):
                         help="also run each solve under tracemalloc for its peak (slow)")
     parser.add_argument("--no-end-to-end", action="store_true",
                         help="skip timing the whole ./dmorph correspond process")
+    parser.add_argument("--no-floor", action="store_true",
+                        help="skip replaying each wrap's set-up and linear algebra alone (the "
+                             "floor set beside a tenth of trimesh's time)")
     parser.add_argument("--json", help="also write the rows as JSON to this file")
     parser.add_argument("--child", nargs=2, metavar=("CASE", "METHOD"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -545,6 +659,9 @@ def main(argv=None):
                 row["cli_seconds"], X = run_cli(case, method, args.repeats)
                 row["cli_gap"] = float(np.abs(X - X_ours).max()
                                        / np.linalg.norm(np.ptp(case["target"][0], axis=0)))
+            if "cli_seconds" in row and name in TRIMESH_CASES and not no_trimesh \
+                    and not args.no_floor:
+                row.update(linear_algebra_floor(case, method, args.repeats))
             rows.append(row)
             by_method[method] = row
             print_row(row, one_factor)
@@ -593,6 +710,30 @@ def main(argv=None):
               "the template (new pleats; core.correspond.pleated_triangles), ours / trimesh's.")
         print("cli s: the whole ./dmorph correspond process (start, reading the OBJ files, "
               "the wrap, writing); cli x: trimesh in-process seconds / that.")
+        floors = [(n, o, t) for n, o, t in pairs if "algebra_seconds" in o and "cli_seconds" in o]
+        if floors:
+            print()
+            print("the floor: what the whole process takes at the least, if the closest "
+                  "points, repairs and report were free:")
+            head = (f"{'case':17} {'ours':7} {'start+io':>8} {'set-up':>6} {'algebra':>7} "
+                    f"{'solves':>6} {'fac':>3} {'replay':>7} {'floor':>6} {'tm/10':>6} "
+                    f"{'floor x':>7}")
+            print(head)
+            print("-" * len(head))
+            for name, ours, theirs in floors:
+                start = ours["cli_seconds"] - ours["seconds"]
+                floor = start + ours["setup_seconds"] + ours["algebra_seconds"]
+                print(f"{name:17} {ours['schedule']:7} {start:8.2f} {ours['setup_seconds']:6.2f} "
+                      f"{ours['algebra_seconds']:7.2f} {ours['algebra_solves']:6d} "
+                      f"{ours['algebra_factorisations']:3d} {ours['algebra_replay_gap']:7.0e} "
+                      f"{floor:6.2f} "
+                      f"{theirs['seconds'] / 10:6.2f} {theirs['seconds'] / floor:6.1f}x")
+            print("start+io: the whole process less the in-process wrap (interpreter, imports, "
+                  "reading, checks, writing); set-up: the wrap's operators built once (eq. 9); "
+                  "algebra: its factorisations, solves and conjugate-gradient sweeps replayed "
+                  "alone on the run's own matrices (replay: the largest relative difference of "
+                  "its answers from the run's); floor x: trimesh seconds / the floor, the most "
+                  "this schedule could reach with everything else free.")
         print("speed-up: trimesh seconds / ours; ratio: our error / trimesh's (below 1: ours is "
               "closer). Goals (issue 3): at least 10x faster at equal or lower error; TOSCA cat "
               "(28k vertices) in under 20 s.")
