@@ -596,6 +596,14 @@ def inspect_mesh(V, F, name="mesh", degenerate_tolerance=1e-12):
     diag = bounding_box_diagonal(V[used_vertices(F, len(V))])
     area = face_areas(V.astype(np.float64), F)
     degenerate = repeated | (area <= degenerate_tolerance * max(diag, 1e-300) ** 2)
+    if degenerate.all():
+        # No triangle spans an area: no normal, no deformation matrix, no
+        # scale to normalise by. Every verb would give a point, a NaN or a
+        # traceback from it (a model all at one point crashed morph --normalize).
+        add("collapsed", "error", len(F),
+            f"every one of its {len(F)} triangles has zero area (its vertices lie at one point "
+            f"or on one line; bounding-box diagonal {diag:.3g}): it has no surface to work with")
+        return problems, None
     if degenerate.any():
         bad = np.flatnonzero(degenerate)
         add("degenerate", "warning", len(bad),

@@ -2,11 +2,11 @@
 """Report what is wrong or unusual with each MESH.
 
 Errors (the mesh cannot be used: no vertices or triangles, NaN or infinite
-coordinates, face indices out of range) and warnings (degenerate triangles,
-non-manifold edges, boundary edges, several disconnected pieces, vertices
-in no triangle, neighbours wound against each other, normals that point
-inward), with the mesh's scale: its bounding-box diagonal and mean
-edge length. Polygons are fan-triangulated as the other verbs do.
+coordinates, face indices out of range, every triangle of zero area) and
+warnings (degenerate triangles, non-manifold edges, boundary edges, several
+disconnected pieces, vertices in no triangle, neighbours wound against each
+other, normals that point inward), with the mesh's scale: its bounding-box
+diagonal and mean edge length. Polygons are fan-triangulated as the other verbs do.
 
 Which way the normals face is the sign of the mesh's signed volume: exact
 for a closed surface, known for one with small holes when no way of closing

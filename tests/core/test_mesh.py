@@ -96,6 +96,23 @@ def test_check_warns_on_degenerate_and_nonmanifold():
         mesh.require_valid(V, F, "Cat", forbid=("non-manifold",))
 
 
+def test_a_mesh_with_no_triangle_of_area_is_an_error():
+    """All at one point or on one line: no normal, no matrix, no scale. It
+    was a warning, and morph --normalize then failed with a traceback."""
+    V, F = uv_sphere(8, 6)
+    for flat, where in ((np.zeros_like(V) + 2.0, "at one point"),
+                        (V * [1, 0, 0], "on one line")):
+        problems, facing = mesh.inspect_mesh(flat, F, "Cat")
+        assert [p.kind for p in problems] == ["collapsed"] and facing is None, where
+        assert problems[0].severity == "error" and "Cat: every one of its" in problems[0].message
+        with pytest.raises(mesh.MeshError, match="zero area"):
+            mesh.require_valid(flat, F, "Cat")
+    # One triangle with area is enough: the rest are degenerate, a warning.
+    n = len(V)
+    V, F = np.vstack([np.zeros_like(V), np.eye(3)]), np.vstack([F, [n, n + 1, n + 2]])
+    assert {p.kind: p.severity for p in mesh.check_mesh(V, F)}["degenerate"] == "warning"
+
+
 def test_farthest_points_spread_and_start_at_the_x_extreme():
     from deformation_morph.core.mesh import farthest_points
 
