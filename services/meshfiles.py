@@ -105,8 +105,34 @@ def load_unified(spec, template, F, template_spec, advice="run 'dmorph correspon
         raise InputError(f"{spec}: has {len(model.V)} vertices, the template {template_spec} "
                          f"has {len(template.V)}; models must be unified models of the template "
                          f"({advice})")
+    if len(model.loop_totals):
+        # The count alone does not make a unified model: the same mesh saved
+        # in another vertex order (its faces then join other indices) passed
+        # and morphed into a tangle at exit 0. Triangulated otherwise than the
+        # template (another diagonal per quad) it still shares 2/3 of its edges.
+        model_edges = edges(model.triangles()[0])
+        shared = _shared_edge_share(model_edges, edges(F), len(model.V))
+        if shared < UNIFIED_EDGE_SHARE:
+            raise InputError(
+                f"{spec}: its faces join other vertices than those of the template "
+                f"{template_spec} (only {100 * shared:.1f}% of its edges are the template's): "
+                "its vertices are not in the template's order, so it is not a unified model "
+                f"of it ({advice})")
     require_valid(model.V, F, spec)
     return model.V
+
+
+# A unified model's edges are the template's (all, or 2/3 of them when its
+# quads were split along the other diagonals); a mesh in another vertex
+# order shares almost none.
+UNIFIED_EDGE_SHARE = 0.5
+
+
+def _shared_edge_share(E, E_template, n):
+    """Share of the edges ``E`` (e, 2) that are edges of ``E_template`` too."""
+    if len(E) == 0:
+        return 1.0
+    return float(np.isin(E[:, 0] * n + E[:, 1], E_template[:, 0] * n + E_template[:, 1]).mean())
 
 
 def check_output(path, what=None):

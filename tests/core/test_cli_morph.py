@@ -44,6 +44,25 @@ def test_full_weight_reproduces_a_model_far_from_the_origin(tmp_path):
     assert np.abs(out.V - W).max() < 1e-9 * diagonal
 
 
+def test_a_model_triangulated_otherwise_is_still_a_unified_model(tmp_path):
+    """Models must join the template's vertices (a model in another vertex
+    order is refused, tests/test_bad_input_matrix.py); quads split along the
+    other diagonals, or a model with holes, still do."""
+    from deformation_morph.core.meshfile import Polygons
+    from deformation_morph.core.primitives import CAT, DOG, creature_quads
+
+    V, Q = creature_quads(CAT, resolution=1)
+    W, _ = creature_quads(DOG, resolution=1)
+    meshfile.write_mesh(tmp_path / "t.obj", V, Polygons.from_lists(V, Q.tolist()))
+    other = np.concatenate([Q[:, [0, 1, 3]], Q[:, [1, 2, 3]]])
+    for name, F in (("other.obj", other), ("holes.ply", other[::3])):
+        meshfile.write_mesh(tmp_path / name, W, F)
+        r = dmorph("morph", tmp_path / "t.obj", tmp_path / name, "--weights", "1",
+                   "--out", tmp_path / "o.obj")
+        assert r.returncode == 0, r.stderr
+        assert np.abs(meshfile.read_mesh(tmp_path / "o.obj").V - W).max() < 1e-12
+
+
 def test_half_weight_matches_core_and_reports_json(pair):
     d, V, W, F = pair
     r = dmorph("morph", d / "t.obj", d / "m.off", "--weights", "0.5", "--out", d / "o.obj",
