@@ -245,13 +245,25 @@ class Correspondence:
         return ((self.vertices - t) @ R) / s
 
 
-def similarity_from_markers(source, target, allow_reflection=False):
+# Marker points whose second spread (singular value) is below this share of
+# their first lie on one line as far as the similarity can tell: the turn
+# about that line is left to rounding.
+_COLLINEAR = 1e-6
+
+
+def similarity_from_markers(source, target, allow_reflection=False, name="markers",
+                            sides=("the template", "the target")):
     """Least-squares similarity ``target ≈ s R source + t`` (Umeyama 1991).
 
     Parameters
     ----------
     source, target : (k, 3) float arrays
-        Matching points, k >= 3 and not all on one line.
+        Matching points, k >= 3, on either side not all at one point nor on
+        one line.
+    name : str
+        What messages call the markers (their file).
+    sides : (str, str)
+        What messages call the two sides' meshes.
 
     Returns
     -------
@@ -259,15 +271,33 @@ def similarity_from_markers(source, target, allow_reflection=False):
     R : (3, 3) float64 array
         A rotation (det +1) unless ``allow_reflection``.
     t : (3,) float64 array
+
+    Raises
+    ------
+    MeshError
+        Fewer than 3 points, or one side's points all at one point (the
+        scale would be 0: the template shrank to a point, and the wrap
+        blamed its edges) or on one line (the turn about it is free: the
+        wrap then failed, matching 72%).
     """
     source = np.asarray(source, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
     mu_s, mu_t = source.mean(axis=0), target.mean(axis=0)
     a, b = source - mu_s, target - mu_t
+    if len(a) < 3:
+        raise MeshError(f"{name}: {len(a)} markers; aligning {sides[0]} with {sides[1]} needs "
+                        "at least 3")
+    for side, points, place in zip(sides, (a, b), (source, target)):
+        spread = np.linalg.svd(points, compute_uv=False)
+        # The mean of equal points can miss them by a rounding: 1e-12 of their size.
+        if spread[0] <= 1e-12 * np.sqrt(len(a)) * np.abs(place).max():
+            raise MeshError(f"{name}: the markers' {len(a)} vertices of {side} are all at one "
+                            f"point: they cannot align {sides[0]} with {sides[1]}")
+        if spread[1] <= _COLLINEAR * spread[0]:
+            raise MeshError(f"{name}: the markers' {len(a)} vertices of {side} all lie on one "
+                            "line, so they leave the turn about it free: add a marker off "
+                            "that line")
     var_s = np.sum(a ** 2) / len(a)
-    if len(a) < 3 or var_s <= 0:
-        raise MeshError("markers: need at least 3 markers that are not all at one point "
-                        "to align the template with the target")
     U, S, Vt = np.linalg.svd(b.T @ a / len(a))
     d = np.ones(3)
     if not allow_reflection and np.linalg.det(U) * np.linalg.det(Vt) < 0:

@@ -410,6 +410,13 @@ def check_poses(poses, n, source_name, names):
         rows = np.flatnonzero(~np.isfinite(P[i]).all(axis=1))
         raise TransferError(f"{source_name}: {label(i)} has NaN or infinite coordinates at "
                             f"{len(rows)} vertices (first: {rows[:5].tolist()})")
+    # A pose of zeros (an export or a key that lost its vertices) has every
+    # gradient zero: it was carried, at exit 0, as the target shrunk to a point.
+    collapsed = np.flatnonzero(np.ptp(P, axis=1).max(axis=1) == 0) if n else []
+    if len(collapsed):
+        raise TransferError(f"{source_name}: {label(int(collapsed[0]))} has all its {n} vertices "
+                            f"at one point {P[collapsed[0], 0].tolist()}: a collapsed pose has no "
+                            "shape to carry")
     return P
 
 

@@ -28,13 +28,14 @@ from ..core import correspond as core
 from ..core.checks import Number, check_numbers
 from ..core.correspond import CorrespondenceCancelled
 from ..core.errors import InputError
-from ..core.mesh import (MeshError, bounding_box_diagonal, inspect_mesh, piece_orientations,
+from ..core.mesh import (bounding_box_diagonal, inspect_mesh, piece_orientations,
                          refuse_errors, used_vertices, vertex_components)
 from . import meshfiles
 
 __all__ = ["PaperWeights", "CorrespondOptions", "Side", "WrapJob", "UnmatchedError",
-           "check_sides", "flipped", "prepare", "run", "accept", "unified_vertices",
-           "BackgroundRun", "wrap_files", "CorrespondenceCancelled"]
+           "check_sides", "marker_similarity", "flipped", "prepare", "run", "accept",
+           "unmatched_error", "unified_vertices", "BackgroundRun", "wrap_files",
+           "CorrespondenceCancelled"]
 
 # Mesh warnings a wrap reports; boundaries and non-manifold edges are normal in scans.
 # Which way a mesh faces is the wrap's own check (prepare): only the two
@@ -233,7 +234,22 @@ class WrapJob:
     mesh_warnings: list = None
 
 
-def _check_pieces(template, target, pairs):
+def marker_similarity(template, target, pairs, markers_label="markers"):
+    """The similarity the markers place the template on the target by, or an
+    :class:`InputError` naming the marker file and the mesh whose marker
+    vertices are too few, all at one point or on one line (checked before
+    the wrap: the core's own refusal came after it, or as a failed wrap).
+
+    Returns
+    -------
+    (float, (3, 3) array, (3,) array)
+        ``(s, R, t)``, :func:`core.correspond.similarity_from_markers`.
+    """
+    return core.similarity_from_markers(template.V[pairs[:, 0]], target.V[pairs[:, 1]],
+                                        name=markers_label, sides=(template.label, target.label))
+
+
+def _check_pieces(template, target, pairs, similarity):
     """Every connected piece of the template needs a marker or, placed by the
     markers' similarity, to overlap the target (else nothing holds it)."""
     V, F, V_target = template.V, template.F, target.V
@@ -242,10 +258,6 @@ def _check_pieces(template, target, pairs):
     pieces = np.unique(labels[used])
     if len(pieces) <= 1:
         return
-    try:
-        similarity = core.similarity_from_markers(V[pairs[:, 0]], V_target[pairs[:, 1]])
-    except MeshError as exc:
-        raise InputError(f"{template.label} -> {target.label}: {exc}") from exc
     aligned = core.apply_similarity(V, similarity)
     margin = 0.02 * bounding_box_diagonal(V_target)
     lo, hi = V_target.min(axis=0) - margin, V_target.max(axis=0) + margin
@@ -262,9 +274,10 @@ def _check_pieces(template, target, pairs):
                 f"not overlap {target.label}: add a marker pair on it")
 
 
-def _check_facing(template, target, orientations, was_flipped):
+def _check_facing(template, target, orientations, was_flipped, flip_advice=FLIP):
     """Refuse a template and a target whose normals face opposite ways;
-    ``orientations`` is the two sides' :class:`core.mesh.Orientations`.
+    ``orientations`` is the two sides' :class:`core.mesh.Orientations`;
+    ``flip_advice`` names the caller's flip of the target (None: it has none).
 
     Closest pairs count only where the two meshes' normals agree (the core's
     ``max_angle``), so a target wound inside out against the template
@@ -297,12 +310,13 @@ def _check_facing(template, target, orientations, was_flipped):
             f"for the wrap ({FLIP}), faces {ways[1]}: the wrap pairs points whose normals "
             "agree, so it would match almost nothing; turn the flip off")
     wrong = template if ways[0] == "inward" else target
+    flip = (f", or wind the target the other way round for the wrap only ({flip_advice})"
+            if flip_advice else "")
     raise InputError(
         f"{template.label} faces {ways[0]} and {target.label} faces {ways[1]} (the sign of "
         "their signed volumes: one is wound the other way round): the wrap pairs points whose "
         "normals agree, so it would match almost nothing; recalculate the normals of "
-        f"{wrong.label} (Blender: Edit Mode, Mesh > Normals > Recalculate Outside), or wind "
-        f"the target the other way round for the wrap only ({FLIP})")
+        f"{wrong.label} (Blender: Edit Mode, Mesh > Normals > Recalculate Outside){flip}")
 
 
 def flipped(side):
@@ -310,10 +324,12 @@ def flipped(side):
     return dataclasses.replace(side, F=np.ascontiguousarray(side.F[:, ::-1]))
 
 
-def check_sides(template, target, flip_target=False):
+def check_sides(template, target, flip_target=False, flip_advice=FLIP):
     """Refuse an empty or non-finite mesh, or a template and a target whose
     normals face opposite ways (after ``flip_target``), naming them; the
-    warnings a wrap reports about its meshes.
+    warnings a wrap reports about its meshes. ``flip_advice`` is how the
+    message names the flip of the target, None for a workflow without one
+    (the transfer).
 
     Returns
     -------
@@ -327,7 +343,7 @@ def check_sides(template, target, flip_target=False):
     if flip_target:
         target = flipped(target)
         orientations[1] = piece_orientations(target.V, target.F)
-    return warnings + _check_facing(template, target, orientations, flip_target)
+    return warnings + _check_facing(template, target, orientations, flip_target, flip_advice)
 
 
 def prepare(template, target, markers, options, markers_label="markers", advice="",
@@ -374,7 +390,8 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
         if len(pairs) < 3:
             raise InputError(f"{markers_label}: {len(pairs)} marker pairs; aligning the template "
                              "needs at least 3" + (f" ({advice})" if advice else ""))
-        _check_pieces(template, target, pairs)
+        _check_pieces(template, target, pairs,
+                      marker_similarity(template, target, pairs, markers_label))
     return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name,
                    mesh_warnings=mesh_warnings)
 
@@ -431,13 +448,26 @@ def accept(job, result):
     matched = result.report["matched"]
     if matched >= job.options.min_matched:
         return result
-    raise UnmatchedError(
-        f"{job.template.label} -> {job.target.label}: only {100 * matched:.1f}% of the "
-        f"template's vertices matched the target (at least {100 * job.options.min_matched:.3g}% "
-        "is asked, --min-matched / Min Matched): the wrap failed and nothing was written. "
+    raise unmatched_error(job.template.label, job.target.label, matched, job.options.min_matched)
+
+
+def unmatched_error(template_label, target_label, matched, least, role="template",
+                    asked="--min-matched / Min Matched", flip=FLIP):
+    """The :class:`UnmatchedError` of a wrap that matched ``matched`` of the
+    ``role`` mesh's vertices when ``least`` was asked (``asked`` names that
+    setting, ``flip`` the flip of the target, None for a workflow without one)."""
+    facing = f"'dmorph check' says which way each faces; {flip}" if flip else \
+        "'dmorph check' says which way each faces"
+    shown = f"{100 * matched:.1f}"
+    if float(shown) >= 100 * least:  # 84.96% is not "85.0%" when 85% is asked
+        shown = f"{np.floor(10000 * matched) / 100:.2f}"
+    return UnmatchedError(
+        f"{template_label} -> {target_label}: only {shown}% of the "
+        f"{role}'s vertices matched the target (at least {100 * least:.3g}% "
+        f"is asked, {asked}): the wrap failed and nothing was written. "
         "Likely causes: markers on the wrong places (pairs joining different parts), normals "
-        f"facing opposite ways ('dmorph check' says which way each faces; {FLIP}), or a "
-        "target that covers only part of the template (then ask for less)")
+        f"facing opposite ways ({facing}), or a target that covers only part of the "
+        f"{role} (then ask for less)")
 
 
 def unified_vertices(result, frame):

@@ -28,7 +28,7 @@ from ..core.errors import InputError
 from ..core.mesh import bounding_box_diagonal
 from ..core.mirror import side_weights
 from . import meshfiles
-from .correspond import Side, check_sides
+from .correspond import Side, check_sides, marker_similarity, unmatched_error
 
 __all__ = ["TransferOptions", "TransferJob", "TransferResult", "choose_keys", "prepare", "run",
            "mirror_weights", "plan_outputs", "transfer_files", "plain_report",
@@ -71,6 +71,15 @@ class TransferOptions:
     mirror_group : str
     left, right : str
         Suffixes of the halves.
+    min_matched : float
+        The least share of the source's vertices the wrap must match on the
+        target (the wrap report's ``matched``), as for the correspondence
+        (``services.correspond.CorrespondOptions.min_matched``); else the
+        transfer is refused before its solve. Every transfer measured
+        matched 0.986-1.0 (the made cat onto the made dog, horse and cat,
+        horse -> camel, cat -> lion, fast and accurate); markers shifted by
+        one pair on the made dog 0.39, and went on, at exit 0, to carry the
+        cat's poses onto the wrong parts of the dog.
     """
 
     keys: tuple = ()
@@ -84,6 +93,7 @@ class TransferOptions:
     mirror_group: str = ""
     left: str = ".L"
     right: str = ".R"
+    min_matched: float = 0.85
 
     def check(self, name=str):
         """The options themselves, or :class:`InputError` naming the bad one
@@ -104,6 +114,8 @@ class TransferOptions:
             raise InputError(f"{name('mirror_axis')} must be x, y or z, got {self.mirror_axis!r}")
         if not 0 <= self.seam < 1:
             raise InputError(f"{name('seam')} must be in [0, 1), got {self.seam}")
+        if not 0 <= self.min_matched <= 1:
+            raise InputError(f"{name('min_matched')} must be in [0, 1], got {self.min_matched}")
         if self.mirror == "group" and not self.mirror_group:
             raise InputError(f"{name('mirror_group')}: name the vertex group that splits the keys")
         if self.mirror != "none" and (not self.left or not self.right or self.left == self.right):
@@ -120,7 +132,8 @@ class TransferOptions:
         return {"keys": list(self.keys), "quality": self.quality, "frame": self.frame,
                 "max_angle": float(self.max_angle), "reach": float(self.reach),
                 "mirror": self.mirror, "mirror_axis": self.mirror_axis,
-                "seam": float(self.seam), "mirror_group": self.mirror_group}
+                "seam": float(self.seam), "mirror_group": self.mirror_group,
+                "min_matched": float(self.min_matched)}
 
 
 @dataclass
@@ -218,11 +231,13 @@ def prepare(source, target, markers, poses, pose_names, options, markers_label="
         than the source or with NaNs; the message names the mesh or pose.
     """
     options.check()
-    warnings = list(warnings) + check_sides(source, target)
+    # The transfer has no flip of its target: its own triangles are solved for.
+    warnings = list(warnings) + check_sides(source, target, flip_advice=None)
     pairs = check_markers(markers, len(source.V), len(target.V), markers_label)
     if len(pairs) < 3:
         raise InputError(f"{markers_label}: {len(pairs)} marker pairs; placing {source.label} "
                          f"on {target.label} needs at least 3")
+    marker_similarity(source, target, pairs, markers_label)
     if len(pose_names) == 0:
         raise InputError(f"{source.label}: no poses to transfer")
     P = core.check_poses(poses, len(source.V), source.label, list(pose_names))
@@ -244,6 +259,11 @@ def run(job, progress=None, cancel=None):
     Returns
     -------
     TransferResult
+
+    Raises
+    ------
+    services.correspond.UnmatchedError
+        The wrap matched less of the source than ``options.min_matched``.
     """
     start = time.perf_counter()
     report = progress or (lambda fraction, message: None)
@@ -252,11 +272,17 @@ def run(job, progress=None, cancel=None):
     def wrap_progress(fraction, message):
         report(WRAP_SHARE * fraction, f"wrapping: {message}")
 
-    setup = core.TransferSetup.build(
+    names = dict(source_name=job.source.label, target_name=job.target.label)
+    pairs = core.triangle_correspondence(
         job.source.V, job.source.F, job.target.V, job.target.F, job.markers,
-        frame=options.frame, max_angle=options.max_angle, reach=options.reach,
-        wrap_options=options.wrap_options(), progress=wrap_progress, cancel=cancel,
-        source_name=job.source.label, target_name=job.target.label)
+        max_angle=options.max_angle, reach=options.reach, wrap_options=options.wrap_options(),
+        progress=wrap_progress, cancel=cancel, **names)
+    matched = pairs.report["wrap"]["matched"]
+    if matched < options.min_matched:
+        raise unmatched_error(job.source.label, job.target.label, matched, options.min_matched,
+                              role="source", asked="--min-matched", flip=None)
+    setup = core.TransferSetup(job.source.V, job.source.F, job.target.V, job.target.F, pairs,
+                               frame=options.frame, **names)
     solve_start = time.perf_counter()
     out = np.empty((len(job.poses), len(job.target.V), 3))
     for where, block in setup.iter_transfer(job.poses, job.pose_names):

@@ -7,7 +7,7 @@ no temporary left).
 
 Grow it with every verb and option: a case is the arguments after the verb
 (``{d}`` is the case's folder, holding the made meshes and files below) and
-the words the message must hold.
+the words the message must hold (a word starting with ``!`` must not be in it).
 """
 
 import json
@@ -25,6 +25,8 @@ from dmtest import dmorph
 CORRESPOND = ("correspond", "{d}/cat.obj", "{d}/dog.obj", "--markers", "{d}/pairs.txt",
               "--iterations", "1")
 MORPH = ("morph", "{d}/cat.obj", "{d}/dog.obj", "--weights", "0.5")
+TRANSFER = ("transfer", "{d}/cat.obj", "{d}/dog.obj", "--markers", "{d}/pairs.txt",
+            "--out-dir", "{d}/poses", "--quality", "fast")
 ANALYZE = ("analyze", "--template", "{d}/cat.obj", "{d}/cat.obj", "{d}/dog.obj", "{d}/dog2.obj")
 DRIVE = ("drive", "{d}/fake.blend", "{d}/depth", "--intrinsics", "500,500,32,24")
 RENDER = ("render", "{d}/fake.blend")
@@ -64,6 +66,38 @@ MESH_CASES = {
     "morph-out-is-folder": (MORPH + ("--out", "{d}/folder.obj"), ["folder.obj", "is a folder"]),
     "morph-out-unwritable": (MORPH + ("--out", "{d}/locked/o.obj"),
                              ["locked/o.obj", "not writable"]),
+    # meshes and markers no verb can work from, refused naming them (each
+    # was a wrong answer at exit 0, a traceback or a message blaming another file)
+    "check-collapsed": (("check", "{d}/point.obj"),
+                        ["point.obj: every one of its", "triangles has zero area"]),
+    "morph-model-collapsed-normalize": (("morph", "{d}/cat.obj", "{d}/point.obj", "--weights",
+                                         "0.5", "--normalize", "--out", "{d}/o.obj"),
+                                        ["point.obj", "zero area"]),
+    "morph-model-in-another-order": (("morph", "{d}/cat.obj", "{d}/shuffled.obj", "--weights",
+                                      "1", "--out", "{d}/o.obj"),
+                                     ["shuffled.obj: its faces join other vertices",
+                                      "not in the template's order"]),
+    "correspond-markers-at-one-point": (("correspond", "{d}/cat.obj", "{d}/dog.obj",
+                                         "--markers", "{d}/one-point.txt", "--out", "{d}/o.obj"),
+                                        ["one-point.txt", "vertices of {d}/dog.obj are all at "
+                                         "one point"]),
+    "correspond-markers-on-a-line": (("correspond", "{d}/cat.obj", "{d}/dog.obj", "--markers",
+                                      "{d}/line.txt", "--out", "{d}/o.obj"),
+                                     ["line.txt", "vertices of {d}/cat.obj all lie on one line"]),
+    "transfer-markers-on-a-line": (TRANSFER[:4] + ("{d}/line.txt",) + TRANSFER[5:]
+                                   + ("--poses", "{d}/dog.obj"),
+                                   ["line.txt", "all lie on one line"]),
+    "transfer-collapsed-pose": (TRANSFER + ("--poses", "{d}/dog2.obj", "{d}/point.obj"),
+                                ["pose '{d}/point.obj' has all its", "at one point"]),
+    "transfer-target-inward": (("transfer", "{d}/cat.obj", "{d}/dog-inward.obj")
+                               + TRANSFER[3:] + ("--poses", "{d}/dog.obj"),
+                               ["dog-inward.obj faces inward", "Recalculate Outside",
+                                "!--flip-target", "!Correspondence panel"]),
+    "transfer-wrap-failed": (TRANSFER[:4] + ("{d}/shifted.txt",) + TRANSFER[5:]
+                             + ("--poses", "{d}/dog.obj"),
+                             ["cat.obj -> ", "of the source's vertices matched", "--min-matched"]),
+    "transfer-min-matched-big": (TRANSFER + ("--poses", "{d}/dog.obj", "--min-matched", "1.5"),
+                                 ["--min-matched must be in [0, 1]", "1.5"]),
     "analyze-smoothness-nan": (ANALYZE + ("--out", "{d}/an", "--method", "smooth",
                                           "--smoothness", "nan"),
                                ["--smoothness nan", "must be a finite number"]),
@@ -158,6 +192,22 @@ def folder(tmp_path_factory):
     meshfile.write_mesh(d / "dog2.obj", 0.5 * (Vc + Vd), Fc)
     picked = np.linspace(0, len(Vc) - 1, 40).astype(int)
     (d / "pairs.txt").write_text("".join(f"{i} {i}\n" for i in picked))
+    # Meshes and markers that cannot be worked from: the cat shrunk to a
+    # point, the dog in another vertex order and wound inside out, marker
+    # partners all one vertex or shifted by one pair, marker vertices on a line.
+    meshfile.write_mesh(d / "point.obj", np.zeros_like(Vc), Fc)
+    order = np.random.default_rng(0).permutation(len(Vd))
+    meshfile.write_mesh(d / "shuffled.obj", Vd[order], np.argsort(order)[Fc])
+    meshfile.write_mesh(d / "dog-inward.obj", Vd, Fc[:, ::-1])
+    (d / "one-point.txt").write_text("".join(f"{i} 5\n" for i in picked))
+    (d / "shifted.txt").write_text("".join(f"{i} {j}\n" for i, j in zip(picked,
+                                                                        np.roll(picked, 1))))
+    # On the line: the most vertices of the middle plane (y = 0) at one height.
+    middle = np.flatnonzero(np.abs(Vc[:, 1]) < 1e-9)
+    heights, counts = np.unique(np.round(Vc[middle, 2], 9), return_counts=True)
+    spine = middle[np.round(Vc[middle, 2], 9) == heights[counts.argmax()]]
+    assert len(spine) >= 3
+    (d / "line.txt").write_text("".join(f"{i} {i}\n" for i in spine))
     (d / "fake.blend").write_text("not a blend file\n")
     for name, spec in RIG_SPECS.items():
         spec = {"template": "cat.obj", "models": {"Dog": "dog.obj"}, **spec}
@@ -182,7 +232,11 @@ def _run_case(folder, argv, words):
     assert r.returncode == 2, (r.returncode, r.stderr)
     message = r.stderr.strip().splitlines()[-1]
     for word in words:
-        assert word in message, (word, r.stderr)
+        word = word.replace("{d}", str(folder))
+        if word.startswith("!"):
+            assert word[1:] not in message, (word, r.stderr)
+        else:
+            assert word in message, (word, r.stderr)
     assert "Warning" not in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert _files(folder) == before                          # nothing written, nothing left
     assert not os.path.exists("/proc/dmorph-o.obj")

@@ -76,6 +76,10 @@ def add_arguments(parser):
                              "(default 0.05)")
     parser.add_argument("--mirror-group", default="", metavar="GROUP",
                         help="vertex group of the target whose weight goes to .L")
+    parser.add_argument("--min-matched", type=float, default=0.85, metavar="SHARE",
+                        help="refuse (exit 2, nothing written) a wrap in which less than this "
+                             "share of the source's vertices matched the target (default 0.85, "
+                             "as for 'dmorph correspond'); lower it for a partial target")
     parser.add_argument("--report", metavar="FILE", help="also write the report as JSON")
     parser.add_argument("--json", action="store_true", help="print the report as JSON on stdout")
     add_axes_arguments(parser)
@@ -94,7 +98,7 @@ def options_of(args):
 
     options = TransferOptions(keys=tuple(args.keys), quality=args.quality, frame=args.frame,
                               mirror=args.mirror, mirror_axis=args.mirror_axis, seam=args.seam,
-                              mirror_group=args.mirror_group)
+                              mirror_group=args.mirror_group, min_matched=args.min_matched)
     return options.check(lambda field: "--" + field.replace("_", "-"))
 
 

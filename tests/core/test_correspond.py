@@ -204,6 +204,26 @@ def test_similarity_from_markers_recovers_a_known_transform():
         cc.similarity_from_markers(P[:2], P[:2])
 
 
+@pytest.mark.parametrize("side", [0, 1])
+def test_similarity_from_markers_refuses_points_at_one_point_or_on_a_line(side):
+    """Partners all one vertex gave scale 0 (the wrap then blamed the
+    template's edges); points on a line leave the turn about it to rounding
+    (the wrap failed, matching 72%)."""
+    rng = np.random.default_rng(5)
+    P = rng.normal(size=(20, 3)) + 1e4                    # far from the origin too
+    sides = ("cat.obj", "dog.obj")
+    for bad, words in ((np.full_like(P, 1e4 + 0.3), "are all at one point"),
+                       (np.outer(rng.normal(size=20), [1, 2, 3]) + 1e4, "all lie on one line")):
+        pair = (bad, P) if side == 0 else (P, bad)
+        with pytest.raises(MeshError, match=f"pairs.txt: the markers' 20 vertices of "
+                                            f"{sides[side]} {words}"):
+            cc.similarity_from_markers(*pair, name="pairs.txt", sides=sides)
+    # Nearly on a line, but not to rounding: still a similarity.
+    thin = np.outer(rng.normal(size=20), [1, 2, 3]) + 1e-3 * rng.normal(size=(20, 3))
+    s, R, t = cc.similarity_from_markers(thin, cc.apply_similarity(thin, SIMILARITY))
+    assert np.isclose(s, SIMILARITY[0]) and np.allclose(R, SIMILARITY[1], atol=1e-6)
+
+
 def test_two_pieces_each_with_markers():
     """A template of two separate spheres wraps onto two moved ellipsoids."""
     V, F = icosphere(level=2)

@@ -163,6 +163,9 @@ def test_bad_poses_raise_an_input_error_naming_the_object(cat_to_dog):
         setup.transfer(np.stack([Vs, bad]), names=["Rest", "Brow"])
     with pytest.raises(InputError, match=r"cat: poses must be \(k, 778, 3\)"):
         setup.transfer(np.zeros((2, 778, 2)))
+    # A pose of zeros (a lost export) was carried as the target shrunk to a point.
+    with pytest.raises(TransferError, match="'Lost' has all its 778 vertices at one point"):
+        setup.transfer(np.stack([Vs, np.zeros_like(Vs)]), names=["Rest", "Lost"])
 
 
 def test_bad_markers_and_meshes_raise_an_input_error(cat_to_dog):
