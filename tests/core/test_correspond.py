@@ -259,7 +259,8 @@ def test_bad_meshes_are_named():
         cc.correspond(V, F, bad, F, markers, name="t.obj", target_name="u.obj")
     with pytest.raises(MeshError, match="t.obj: has no triangles"):
         cc.correspond(V, F[:0], V, F, markers, name="t.obj", target_name="u.obj")
-    with pytest.raises(MeshError, match="at least 3 markers"):
+    with pytest.raises(MeshError, match="2 markers; aligning the template with the target "
+                                        "needs at least 3"):
         cc.correspond(V, F, V, F, markers[:2])
 
 
