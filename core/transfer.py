@@ -612,7 +612,8 @@ class TransferSetup:
         if frame == "world" and angle > 30:
             warnings.append(f"the markers turn {source_name} by {angle:.0f} degrees onto "
                             f"{target_name}: if the two do not stand in one frame, "
-                            "use frame='markers'")
+                            "use the markers' frame (--frame markers; frame='markers' in "
+                            "Python)")
         if c.report.get("unpaired", 0):
             warnings.append(f"{c.report['unpaired']} triangles of {target_name} have no source "
                             "triangle facing their way nearby; they follow the nearest one")

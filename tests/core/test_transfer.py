@@ -284,7 +284,7 @@ def test_frame_markers_turns_gradients_with_the_target():
     error = np.linalg.norm(turned.transfer(pose) - plain @ R.T, axis=1) / diag
     assert error.max() < 1e-9, error.max()
     world = TransferSetup.build(Vs, Fs, Vt @ R.T, Ft, CAGE_MARKERS)
-    assert any("frame='markers'" in w for w in world.report["warnings"])
+    assert any("--frame markers" in w for w in world.report["warnings"])
     wrong = np.linalg.norm(world.transfer(pose) - plain @ R.T, axis=1) / diag
     assert wrong.mean() > 0.01, wrong.mean()                                    # 0.038
 
