@@ -97,7 +97,7 @@ from .closest import SurfaceQuery
 from .closest_tracking import ClosestTracker
 from .deformation import cluster_neighbours, invert_frames, normal_frames, thin_triangles
 from .mesh import (MeshError, bounding_box_diagonal, face_adjacency, face_normals,
-                   used_vertices, vertex_normals)
+                   used_vertices, vertex_components, vertex_normals)
 from .solve import default_backend, factorize
 
 __all__ = [
@@ -1111,6 +1111,12 @@ class _Problem:
         return _vertex_graph(self.F_template, self.n)
 
     @functools.cached_property
+    def target_pieces(self):
+        """``(count, labels)``: the target's connected pieces, the piece of
+        every target vertex (p,) (:func:`core.mesh.vertex_components`)."""
+        return vertex_components(self.F_target, len(self.T))
+
+    @functools.cached_property
     def template_pleats(self):
         """(m,) bool: the template's own pleats (:func:`pleated_triangles`)."""
         return pleated_triangles(self.V_template, self.F_template, self.face_pairs)
@@ -1200,7 +1206,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         point on the far side passes a 90° test.
     max_distance : float, optional
         Also reject closest pairs farther than this share of the target's
-        bounding-box diagonal.
+        bounding-box diagonal, both ways (the reverse pull's too).
     tolerance : float
         An ICP level stops when no vertex moved more than this share of the
         diagonal in its last iteration.
@@ -1232,6 +1238,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         lengths) from their nearest template vertex pull: where the template
         already covers the target, a nearest-vertex pull would drag template
         vertices sideways towards clusters of a denser target's vertices.
+        Nor do vertices of a target piece that holds no marker and that the
+        fit reaches nowhere (``pieces_left`` in the report).
     w_rotation : float or sequence of float
         Weight of a term that holds every triangle's map to its nearest
         rotation (found from the last iteration; not in the paper, an
@@ -1329,8 +1337,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         more than 90° away from the target surface normal at the closest
         point to their centroid: folds; after ``untangle``; thin triangles
         left out), ``thin_triangles`` (template triangles too thin for a frame,
-        see :class:`_Problem`), ``seconds`` and ``solves``; after a warm start
-        also ``warm_start``. ``state`` holds what a warm start reuses.
+        see :class:`_Problem`), ``seconds`` and ``solves``,
+        ``pieces_left`` and ``pieces_left_vertices`` (pieces of the target
+        with no marker that the fit reaches nowhere: they do not pull the
+        template, and ``warnings`` says so); after a warm start also
+        ``warm_start``. ``state`` holds what a warm start reuses.
     """
     t_start = time.perf_counter()
     V_template = np.asarray(V_template, dtype=np.float64)
@@ -1394,17 +1405,35 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     reach = reverse_reach * problem.mean_edge / unit
     reverse_share = n / len(T)
     target_normals = problem.target_normals
+    piece_count, piece_of = problem.target_pieces
+    marked_pieces = np.zeros(piece_count, dtype=bool)
+    marked_pieces[piece_of[M[:, 1]]] = True
 
     def reverse_pull(X, normals):
         """Target vertices pulling their nearest compatible template vertex.
 
         Returns per-vertex spring weights (n,) and weighted target sums (n, 3),
         so the term stays on the diagonal of A. Each target vertex weighs
-        n/p, so both directions weigh alike whatever the vertex counts.
+        n/p (p: the target vertices of the pieces taking part), so both
+        directions weigh alike whatever the vertex counts.
         """
         tree = cKDTree(X)
         first, _ = tree.query(T)
-        far = np.flatnonzero(first > reach)
+        pulls = first > reach
+        if piece_count > 1:
+            # A piece of the target that holds no marker and that the fit
+            # reaches nowhere is not the template's to cover (a prop, a
+            # floor, a second character): pulled towards, it dragged the
+            # template off its own target at exit 0 (a dog copy 2 m away:
+            # 3.4 % of the diagonal off on average, 95 % at worst).
+            reached = marked_pieces.copy()
+            reached[piece_of[~pulls]] = True
+            taking_part = reached[piece_of]
+            pulls &= taking_part
+            share = n / max(1, np.count_nonzero(taking_part))
+        else:
+            share = reverse_share
+        far = np.flatnonzero(pulls)
         k = min(4, n)
         dist, near = tree.query(T[far], k=k)
         near, dist = near.reshape(len(far), k), dist.reshape(len(far), k)
@@ -1416,11 +1445,15 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         # template covers the target, this nearest-vertex pull would drag its
         # vertices sideways towards the target's vertex clusters.
         has = ok[rows, pick] & (dist[rows, pick] > reach)
+        if limit is not None:
+            # max_distance bounds both directions: a pair farther apart is no
+            # match either way.
+            has &= dist[rows, pick] <= limit
         j = near[rows, pick][has]
         pulling = far[has]
-        weights = np.bincount(j, minlength=n) * reverse_share
+        weights = np.bincount(j, minlength=n) * share
         sums = np.stack([np.bincount(j, weights=T[pulling, a], minlength=n) for a in range(3)], 1)
-        return weights, sums * reverse_share
+        return weights, sums * share
 
     def find_closest(X, unfiltered=False, exact=None, reach=None, tracker=None):
         """Closest valid target points (n, 3), their faces (n,), validity (n,)
@@ -1579,7 +1612,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    target_used = T[used_vertices(F_target, len(T))]
+    target_mask = used_vertices(F_target, len(T))
+    target_used = T[target_mask]
     if "coverage" in trackers:
         coverage = trackers["coverage"].query(target_used, V=X)[2]
     else:
@@ -1590,6 +1624,21 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
             coverage = trackers["coverage"].query(target_used)[2]
         else:
             coverage = wrapped.distances(target_used)
+    # Target pieces left out of the pull (see reverse_pull), by where the fit
+    # ended: no marker on them and no point of theirs within reach of it.
+    left = np.zeros(piece_count, dtype=bool)
+    if piece_count > 1:
+        nearest = np.full(piece_count, np.inf)
+        np.minimum.at(nearest, piece_of[target_mask], coverage)
+        left = ~marked_pieces & (nearest > reach) & np.isfinite(nearest)
+    left_vertices = int(np.count_nonzero(left[piece_of[target_mask]]))
+    warnings = []
+    if left.any():
+        warnings.append(
+            f"{target_name}: {int(left.sum())} of its {piece_count} pieces ({left_vertices} "
+            f"vertices) hold no marker and lie away from the wrapped {name}: they were left out "
+            "of the wrap (a prop, a floor, another character?); give such a piece a marker "
+            "pair if the template should cover it")
     # Folded triangles: facing away from the target surface they lie on;
     # thin ones have no direction to face.
     solid = ~problem.thin
@@ -1619,6 +1668,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         "flipped": flipped, "thin_triangles": int(problem.thin.sum()),
         "target_diagonal": problem.diag, "unit": unit,
         "seconds": seconds, "solves": len(log),
+        "pieces_left": int(left.sum()), "pieces_left_vertices": left_vertices,
+        "warnings": warnings,
     }
     if warm:
         report["warm_start"] = {

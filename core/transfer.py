@@ -608,7 +608,7 @@ class TransferSetup:
         self._factor_now()
 
         angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))))
-        warnings = []
+        warnings = list(c.report.get("warnings", ()))
         if frame == "world" and angle > 30:
             warnings.append(f"the markers turn {source_name} by {angle:.0f} degrees onto "
                             f"{target_name}: if the two do not stand in one frame, "

@@ -436,7 +436,7 @@ def accept(job, result):
     Returns
     -------
     core.correspond.Correspondence
-        ``result``.
+        ``result``; its report's ``warnings`` are added to ``job.warnings``.
 
     Raises
     ------
@@ -447,6 +447,10 @@ def accept(job, result):
     """
     matched = result.report["matched"]
     if matched >= job.options.min_matched:
+        # The fit's own warnings (target pieces it left out) join the job's,
+        # once: a live wrap accepts many results of one job.
+        job.warnings.extend(w for w in result.report.get("warnings", ())
+                            if w not in job.warnings)
         return result
     raise unmatched_error(job.template.label, job.target.label, matched, job.options.min_matched)
 

@@ -149,6 +149,29 @@ def test_a_piece_nothing_holds_is_refused_as_the_operator_refuses_it(files, tmp_
     assert not out.exists()
 
 
+def test_a_target_piece_without_markers_far_away_is_left_out_and_said(files, tmp_path):
+    """A second dog beside the target, no marker on it: the wrap is the one
+    onto the dog alone (it used to be dragged towards the second, at exit
+    0), and the verb says which piece it left out."""
+    d, Vc, Fc, _ = files
+    dog = meshfile.read_mesh(d / "dog.off")
+    Vt, Ft = dog.V, dog.triangles()[0]
+    shift = [0, 0, 1.5 * np.ptp(Vt[:, 2])]
+    meshfile.write_mesh(tmp_path / "two.obj", np.vstack([Vt, Vt + shift]),
+                        np.vstack([Ft, Ft + len(Vt)]))
+    outs = []
+    for target in (d / "dog.off", tmp_path / "two.obj"):
+        out = tmp_path / f"{target.stem}.ply"
+        r = dmorph("correspond", d / "cat.obj", target, "--markers", d / "pairs.cons",
+                   "--out", out, "--json")
+        assert r.returncode == 0, r.stderr
+        outs.append((meshfile.read_mesh(out).V, json.loads(r.stdout), r.stderr))
+    (alone, _, _), (beside, report, stderr) = outs
+    assert np.abs(beside - alone).max() < 1e-4 * bounding_box_diagonal(Vt)
+    assert report["pieces_left"] == 1 and report["pieces_left_vertices"] == len(Vt)
+    assert "1 of its 2 pieces" in stderr and "hold no marker" in stderr
+
+
 def test_a_target_wound_inside_out_is_refused_before_the_solve(files, tmp_path):
     """The wrap pairs points whose normals agree: onto a dog whose faces are
     reversed it matched 6% and exited 0. Refused now, naming both meshes, the

@@ -235,6 +235,45 @@ def test_two_pieces_each_with_markers():
     assert np.isfinite(result.vertices).all()
     assert result.report["mean_distance_rel"] < 1e-3
     assert result.report["coverage_max_rel"] < 0.01
+    assert result.report["pieces_left"] == 0
+
+
+def test_an_unmarked_piece_the_fit_reaches_takes_part():
+    """Markers on one of two pieces: the other, placed near its own target
+    piece (stretched twice along x) by the markers, is reached and pulled
+    out to the stretched ends, not left out (measured: coverage 1.0 % of
+    the diagonal, 2.4 % when only marked pieces pull)."""
+    V, F = icosphere(level=2)
+    V2 = np.vstack([V, V + [3, 0, 0]])
+    F2 = np.vstack([F, F + len(V)])
+    target = np.vstack([V, V * [2.0, 1.0, 1.0] + [3, 0, 0]])
+    picked = farthest_points(V, 6)
+    result = cc.correspond(V2, F2, target, F2, np.c_[picked, picked])
+    assert result.report["pieces_left"] == 0 and result.report["warnings"] == []
+    assert result.report["coverage_max_rel"] < 0.015
+
+
+@pytest.mark.parametrize("extra", ["copy", "sphere"])
+def test_an_unmarked_piece_away_from_the_template_leaves_the_wrap_alone(cat_dog, wrapped, extra):
+    """A target piece with no marker that the fit reaches nowhere (a second
+    character, a prop) does not pull the template: it used to drag it off,
+    at exit 0 (a dog copy beside the dog: 3.4 % of the diagonal off on
+    average, 95 % at worst). The report counts it and warns."""
+    Vc, Fc, Vt, Ft, _, markers = cat_dog
+    size = np.ptp(Vt, axis=0)
+    if extra == "copy":
+        V_extra, F_extra = Vt + [0, 1.5 * size[1], 0], Ft
+    else:
+        V_extra, F_extra = icosphere(3, 0.15 * size.max())
+        V_extra = V_extra + Vt.mean(axis=0) + [0, 0.8 * size[1], 0]
+    V2, F2 = np.vstack([Vt, V_extra]), np.vstack([Ft, F_extra + len(Vt)])
+    result = cc.correspond(Vc, Fc, V2, F2, markers)
+    off = np.linalg.norm(result.vertices - wrapped.vertices, axis=1) / bounding_box_diagonal(Vt)
+    assert off.max() < 1e-4
+    assert result.report["pieces_left"] == 1
+    assert result.report["pieces_left_vertices"] == len(V_extra)
+    assert "1 of its 2 pieces" in result.report["warnings"][0]
+    assert wrapped.report["pieces_left"] == 0 and wrapped.report["warnings"] == []
 
 
 @pytest.mark.parametrize("markers, message", [
