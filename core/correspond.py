@@ -71,7 +71,7 @@ vertex to the surface about as hard as ``w_S = 1`` holds it to its
 neighbours, whatever the model's size or resolution, so one schedule serves
 a 400-vertex and a 30,000-vertex template alike. Results are given back in
 the target's frame; figures in the report are in target units or shares of
-the target's bounding-box diagonal.
+the target's bounding-box diagonal (of its vertices in triangles).
 
 Nothing here knows Blender. Long runs report progress through a callback
 and can be cancelled through another; a cancelled run raises
@@ -926,10 +926,14 @@ class _Problem:
         self.V_target, self.F_target = V_target, F_target
         self.name, self.target_name = name, target_name
         self.similarity, self.units, self.backend = similarity, units, backend
-        diag = bounding_box_diagonal(V_target)
+        # The target's extent is that of its surface: a stray vertex in no
+        # triangle (an OBJ's leftover) widened the diagonal every tolerance
+        # and figure is a share of, and so loosened the wrap.
+        surface = V_target[used_vertices(F_target, len(V_target))]
+        diag = bounding_box_diagonal(surface)
         if diag <= 0:
             raise MeshError(f"{target_name}: all vertices are at one point")
-        centre = 0.5 * (V_target.min(axis=0) + V_target.max(axis=0))
+        centre = 0.5 * (surface.min(axis=0) + surface.max(axis=0))
         aligned = apply_similarity(V_template, similarity)
         edges = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)],
                                axis=2)

@@ -238,6 +238,20 @@ def test_two_pieces_each_with_markers():
     assert result.report["pieces_left"] == 0
 
 
+def test_a_stray_vertex_changes_neither_the_wrap_nor_its_figures(cat_dog, wrapped):
+    """A vertex in no triangle far off (an OBJ's leftover) used to widen the
+    diagonal every tolerance and figure is a share of: the wrap stopped a
+    solve early, 1.9 % of the diagonal off at worst, and its report read
+    ten times closer than it was."""
+    Vc, Fc, Vt, Ft, _, markers = cat_dog
+    stray = Vt.mean(axis=0) + 10 * np.ptp(Vt, axis=0)
+    result = cc.correspond(Vc, Fc, np.vstack([Vt, stray]), Ft, markers)
+    diag = bounding_box_diagonal(Vt)
+    assert np.abs(result.vertices - wrapped.vertices).max() < 1e-9 * diag
+    for figure in ("mean_distance_rel", "matched", "coverage_max_rel", "target_diagonal"):
+        assert result.report[figure] == pytest.approx(wrapped.report[figure], rel=1e-9)
+
+
 def test_an_unmarked_piece_the_fit_reaches_takes_part():
     """Markers on one of two pieces: the other, placed near its own target
     piece (stretched twice along x) by the markers, is reached and pulled
