@@ -71,7 +71,8 @@ vertex to the surface about as hard as ``w_S = 1`` holds it to its
 neighbours, whatever the model's size or resolution, so one schedule serves
 a 400-vertex and a 30,000-vertex template alike. Results are given back in
 the target's frame; figures in the report are in target units or shares of
-the target's bounding-box diagonal (of its vertices in triangles).
+the target's bounding-box diagonal (of the pieces that hold markers, the
+vertices in triangles).
 
 Nothing here knows Blender. Long runs report progress through a callback
 and can be cancelled through another; a cancelled run raises
@@ -904,7 +905,9 @@ def _mend_pleats(X, F, surface, fixed, template_pleats, pairs, smoothest, ignore
 class _Problem:
     """The parts of one template-onto-target wrap that no marker changes.
 
-    The alignment and units, the target's closest-point search, and the
+    The alignment, units and the target's extent (set by the cold wrap's
+    markers; warm starts after a marker change keep them), the target's
+    connected pieces, the target's closest-point search, and the
     system's fixed matrices: ``G`` (unknowns to per-triangle maps), the
     smoothness ``GᵀKG``, the identity ``GᵀG``, the ties of thin triangles
     ``HᵀH``, each level's matrix without its diagonal. A warm start
@@ -921,20 +924,19 @@ class _Problem:
     """
 
     def __init__(self, V_template, F_template, V_target, F_target, similarity, units,
-                 backend, name, target_name, neighbours=6):
+                 backend, name, target_name, neighbours=6, marked=()):
         self.V_template, self.F_template = V_template, F_template
         self.V_target, self.F_target = V_target, F_target
         self.name, self.target_name = name, target_name
         self.similarity, self.units, self.backend = similarity, units, backend
-        # The target's extent is that of its surface: a stray vertex in no
-        # triangle (an OBJ's leftover) widened the diagonal every tolerance
-        # and figure is a share of, and so loosened the wrap.
-        surface = V_target[used_vertices(F_target, len(V_target))]
+        aligned = apply_similarity(V_template, similarity)
+        count, piece_of = vertex_components(F_target, len(V_target))
+        self.target_pieces = (count, piece_of)  # (count, the piece of every target vertex)
+        surface = V_target[self._extent(aligned, marked)]
         diag = bounding_box_diagonal(surface)
         if diag <= 0:
             raise MeshError(f"{target_name}: all vertices are at one point")
         centre = 0.5 * (surface.min(axis=0) + surface.max(axis=0))
-        aligned = apply_similarity(V_template, similarity)
         edges = np.linalg.norm(aligned[F_template] - aligned[np.roll(F_template, 1, axis=1)],
                                axis=2)
         mean_edge = float(edges.mean())
@@ -1004,6 +1006,32 @@ class _Problem:
         # The factorisation in use and what it was made for, kept between runs.
         self.factor = self.factor_diag = None
         self.factor_closest = 0.0
+
+    def _extent(self, aligned, marked):
+        """Mask (p,) of the target vertices whose box is the target's extent.
+
+        The surface the template is placed on: vertices in triangles, of the
+        pieces that hold a marker or that the template, placed by the
+        markers (``aligned`` (n, 3)), overlaps. A stray vertex in no
+        triangle (an OBJ's leftover) or a piece away from the template (a
+        second character, a floor below) widened the diagonal every
+        tolerance and figure is a share of, and so loosened the wrap (a
+        floor under the dog: a failed wrap's "matched" 0.47 -> 0.75).
+        """
+        count, piece_of = self.target_pieces
+        used = used_vertices(self.F_target, len(self.V_target))
+        if count == 1 or not used.any():
+            return used
+        low = np.full((count, 3), np.inf)
+        high = np.full((count, 3), -np.inf)
+        np.minimum.at(low, piece_of[used], self.V_target[used])
+        np.maximum.at(high, piece_of[used], self.V_target[used])
+        margin = 0.02 * bounding_box_diagonal(aligned)
+        near = np.all((low <= aligned.max(axis=0) + margin)
+                      & (high >= aligned.min(axis=0) - margin), axis=1)
+        near[piece_of[np.asarray(marked, dtype=np.int64)]] = True
+        extent = used & near[piece_of]
+        return extent if extent.any() else used
 
     def _ties(self, X0, F, cluster, around):
         """Rows tying each thin triangle's edges to the mean map around it.
@@ -1113,12 +1141,6 @@ class _Problem:
         """The template's :func:`_vertex_graph`, once for this wrap and
         every warm start from it."""
         return _vertex_graph(self.F_template, self.n)
-
-    @functools.cached_property
-    def target_pieces(self):
-        """``(count, labels)``: the target's connected pieces, the piece of
-        every target vertex (p,) (:func:`core.mesh.vertex_components`)."""
-        return vertex_components(self.F_target, len(self.T))
 
     @functools.cached_property
     def template_pleats(self):
@@ -1337,7 +1359,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         ``marker_max`` (marker residuals, target units; ``marker_mean_rel``,
         ``marker_max_rel`` as shares of the diagonal), ``coverage_mean_rel``,
         ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
-        the diagonal), ``flipped`` (share of triangles whose normal points
+        the diagonal; pieces left out, below, not counted), ``flipped`` (share of triangles whose normal points
         more than 90° away from the target surface normal at the closest
         point to their centroid: folds; after ``untangle``; thin triangles
         left out), ``thin_triangles`` (template triangles too thin for a frame,
@@ -1395,7 +1417,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         else:
             raise ValueError(f"align must be 'similarity' or 'none', not {align!r}")
         problem = _Problem(V_template, F_template, V_target, F_target, similarity, units,
-                           backend, name, target_name, neighbours)
+                           backend, name, target_name, neighbours, marked=M[:, 1])
         Y = problem.Y0.copy()
         run = list(range(len(schedule)))
         cold_seconds = None
@@ -1635,7 +1657,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         nearest = np.full(piece_count, np.inf)
         np.minimum.at(nearest, piece_of[target_mask], coverage)
         left = ~marked_pieces & (nearest > reach) & np.isfinite(nearest)
-    left_vertices = int(np.count_nonzero(left[piece_of[target_mask]]))
+    left_out = left[piece_of[target_mask]]
+    left_vertices = int(np.count_nonzero(left_out))
+    # What the template covers is measured on what it was to cover.
+    covered = coverage[~left_out]
     warnings = []
     if left.any():
         warnings.append(
@@ -1667,8 +1692,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         "marker_mean": float(marker_err.mean() * unit), "marker_max": float(marker_err.max() * unit),
         "marker_mean_rel": float(marker_err.mean() * rel),
         "marker_max_rel": float(marker_err.max() * rel),
-        "coverage_mean_rel": float(coverage.mean() * rel),
-        "coverage_max_rel": float(coverage.max() * rel),
+        "coverage_mean_rel": float(covered.mean() * rel),
+        "coverage_max_rel": float(covered.max() * rel),
         "flipped": flipped, "thin_triangles": int(problem.thin.sum()),
         "target_diagonal": problem.diag, "unit": unit,
         "seconds": seconds, "solves": len(log),

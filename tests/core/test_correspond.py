@@ -13,7 +13,8 @@ import pytest
 from deformation_morph.core import correspond as cc
 from deformation_morph.core.closest import SurfaceQuery
 from deformation_morph.core.mesh import MeshError, bounding_box_diagonal, vertex_normals
-from deformation_morph.core.primitives import CAT, DOG, creature, icosphere, subdivide
+from deformation_morph.core.primitives import (CAT, DOG, creature, icosphere, subdivide,
+                                               subdivided_grid)
 from deformation_morph.core.solve import available_backends
 from dmtest import farthest_points
 
@@ -267,25 +268,33 @@ def test_an_unmarked_piece_the_fit_reaches_takes_part():
     assert result.report["coverage_max_rel"] < 0.015
 
 
-@pytest.mark.parametrize("extra", ["copy", "sphere"])
+@pytest.mark.parametrize("extra", ["copy", "sphere", "floor"])
 def test_an_unmarked_piece_away_from_the_template_leaves_the_wrap_alone(cat_dog, wrapped, extra):
     """A target piece with no marker that the fit reaches nowhere (a second
-    character, a prop) does not pull the template: it used to drag it off,
+    character, a prop, a floor) does not pull the template: it used to drag it off,
     at exit 0 (a dog copy beside the dog: 3.4 % of the diagonal off on
     average, 95 % at worst). The report counts it and warns."""
     Vc, Fc, Vt, Ft, _, markers = cat_dog
     size = np.ptp(Vt, axis=0)
     if extra == "copy":
         V_extra, F_extra = Vt + [0, 1.5 * size[1], 0], Ft
-    else:
+    elif extra == "sphere":
         V_extra, F_extra = icosphere(3, 0.15 * size.max())
         V_extra = V_extra + Vt.mean(axis=0) + [0, 0.8 * size[1], 0]
+    else:  # a floor four times the target's size a little below it
+        V_extra, F_extra = subdivided_grid(20, 20, size=(4 * size[0], 4 * size[1]))
+        V_extra = V_extra + [Vt[:, 0].mean() - 2 * size[0], Vt[:, 1].mean() - 2 * size[1],
+                             Vt[:, 2].min() - 0.1 * size[2]]
     V2, F2 = np.vstack([Vt, V_extra]), np.vstack([Ft, F_extra + len(Vt)])
     result = cc.correspond(Vc, Fc, V2, F2, markers)
     off = np.linalg.norm(result.vertices - wrapped.vertices, axis=1) / bounding_box_diagonal(Vt)
     assert off.max() < 1e-4
     assert result.report["pieces_left"] == 1
     assert result.report["pieces_left_vertices"] == len(V_extra)
+    # Its figures are those of the dog alone: the extra piece neither widens
+    # the diagonal they are shares of, nor counts as uncovered.
+    for figure in ("target_diagonal", "matched", "mean_distance_rel", "coverage_max_rel"):
+        assert result.report[figure] == pytest.approx(wrapped.report[figure], rel=1e-6)
     assert "1 of its 2 pieces" in result.report["warnings"][0]
     assert wrapped.report["pieces_left"] == 0 and wrapped.report["warnings"] == []
 
