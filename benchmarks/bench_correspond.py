@@ -338,7 +338,8 @@ def run_ours(case, schedule_name):
         options = {}
     result = cc.correspond(Vs, Fs, Vt, Ft, case["markers"], **options)
     return result.vertices, {"solves": result.report["solves"],
-                             "factorisations": sum(e["solver"] == "factor" for e in result.log),
+                             "factorisations": sum(e["solver"] in ("factor", "refactor")
+                                                   for e in result.log),
                              "coverage_max": result.report["coverage_max_rel"]}
 
 

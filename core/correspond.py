@@ -26,19 +26,22 @@ template and ``Ṽ_k`` the same of the unknowns. The terms are
 Every coordinate is a separate least-squares problem with one matrix
 ``A = G^T (w_S K + w_I I) G + diag(w_C c + w_M m)`` over the ``n + m``
 unknowns (vertices and normal vertices): only its diagonal changes between
-steps. So ``G^T K G`` and ``G^T G`` are built once, and the matrix is
-factored only where its diagonal jumps: for the markers-only first solve and
-at each closest-point level (with cholespy, whose every factorisation
-analyses the matrix afresh, only at the first: see ``refactor_ratio``).
-The pattern never changes, so with cvxopt's CHOLMOD the ordering and
-symbolic analysis are done once and each level redoes the numbers only
-(SCAPE: 0.11 s for the first, 0.05 s for each later one, against 0.44 s per
-factorisation with cholespy). Every later solve (the further ICP
-iterations of a level) takes at most a few conjugate-gradient sweeps
-preconditioned with the level's factor, warm-started from the current fit.
-Those inexact solves are steps of an outer iteration that finds closest
-points afresh anyway; measured on every benchmark case, the fit is the same
-as with a factorisation per iteration, in about 20% less time.
+steps. So ``G^T K G`` and ``G^T G`` are built once. The pattern never
+changes, so with cvxopt's CHOLMOD the ordering and symbolic analysis are
+done once and every later factorisation redoes the numbers only (SCAPE:
+0.11 s for the first, 0.035-0.05 s for each later one, against 0.44 s per
+factorisation with cholespy), and every solve of a cold wrap is exact on
+its own factor (``refactor_iterations``): measured in one process, that is
+5-25 % quicker than the few conjugate-gradient sweeps on each level's
+factor it replaced, at the same errors. With a back-end that analyses
+every matrix afresh (cholespy, SuperLU: where cvxopt has no wheel) the
+matrix is factored only where its diagonal jumps, at the markers-only
+first solve and the first closest-point level (``refactor_ratio``), and
+the other solves take at most a few conjugate-gradient sweeps
+preconditioned with the last factor, warm-started from the current fit;
+those inexact solves are steps of an outer iteration that finds closest
+points afresh anyway. A warm start (the live wrap) solves that way too, on
+the factor the last wrap left.
 
 Folds: what the solve leaves facing away from the target is mostly pleats,
 single vertices pushed across their neighbours along the surface (on SCAPE
@@ -1199,7 +1202,8 @@ class WrapState:
 def correspond(V_template, F_template, V_target, F_target, markers, schedule=None,
                align="similarity", max_angle=60.0, max_distance=None, tolerance=1e-4,
                match_tolerance=0.01, neighbours=6, reverse=1.0, cg_tolerance=1e-6,
-               cg_sweeps=5, refactor_ratio=None, reverse_reach=1.0, units="edge",
+               cg_sweeps=5, refactor_ratio=None, refactor_iterations=None, reverse_reach=1.0,
+               units="edge",
                progress=None, cancel=None, backend=None, name="template",
                target_name="target", untangle=20, untangle_rings=1, untangle_smooth=3,
                untangle_pleats=True,
@@ -1254,6 +1258,15 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         every level (1.5) with a back-end that keeps its symbolic analysis
         (``"cvxopt"``: a level's numeric factorisation costs about 8
         conjugate-gradient sweeps), else 1000 (two factorisations a run).
+    refactor_iterations : bool, optional
+        The later ICP iterations of a level factor their matrix afresh too
+        (exact solves) instead of ``cg_sweeps`` sweeps on the level's
+        factor. Default: with ``"cvxopt"``, which redoes only the numbers
+        (measured in one process, alternating: SCAPE 0 -> decimated 3 3.33
+        -> 2.76 s, TOSCA dog 10.2 -> 7.6 s, horse -> camel 3.59 -> 3.43 s,
+        a 50k-vertex made cat 30.1 -> 27.3 s, at the same errors), not with
+        a back-end that analyses every matrix afresh. Warm starts keep their
+        sweeps.
     reverse : float
         Weight, relative to ``w_C``, of the pull of every target vertex on its
         nearest compatible template vertex (each target vertex weighing
@@ -1388,6 +1401,8 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         backend = default_backend(refactoring=True)
     if refactor_ratio is None:
         refactor_ratio = 1.5 if backend == "cvxopt" else 1000.0
+    if refactor_iterations is None:
+        refactor_iterations = backend == "cvxopt"
     schedule = tuple(default_schedule() if schedule is None else schedule)
     if not schedule:
         raise ValueError("the schedule has no phases")
@@ -1576,6 +1591,12 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
                 Y_new, how = factor.solve(rhs), "factor"
             elif np.array_equal(diag_w, problem.factor_diag):
                 Y_new, how = factor.solve(rhs), "reuse"
+            elif refactor_iterations and not warm:
+                # Only the numbers again (the pattern's analysis is kept):
+                # cheaper than the sweeps on the level's factor, and exact.
+                factor.refactor(A)
+                problem.factor_diag = diag_w
+                Y_new, how = factor.solve(rhs), "refactor"
             else:
                 # The matrix differs from the factored one on its diagonal
                 # only: where closest pairs changed, and by the change of w_C

@@ -24,7 +24,8 @@ def test_floor_replays_the_wraps_own_algebra(monkeypatch):
 
     floor = bench_correspond.linear_algebra_floor(case, "default", repeats=2)
 
-    assert floor["algebra_factorisations"] == sum(e["solver"] == "factor" for e in log)
+    assert floor["algebra_factorisations"] == sum(e["solver"] in ("factor", "refactor")
+                                                  for e in log)
     # A factor step is one solve, a conjugate-gradient step one per sweep
     # (its first preconditioning included, its last direction never used).
     assert floor["algebra_solves"] == sum(e["cg_sweeps"] if e["solver"] == "pcg" else 1

@@ -128,16 +128,19 @@ def test_progress_and_cancel(cat_dog):
 
 def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
     """By default a factorisation per weight level where the back-end keeps its
-    symbolic analysis (cvxopt: only the numbers are redone), else two a run (the
-    markers-only solve, the first closest level); the other solves are conjugate
-    gradients on the last factor. Either way the fit is about the same."""
+    symbolic analysis (cvxopt: only the numbers are redone), and every later
+    iteration's numbers redone too; else two a run (the markers-only solve,
+    the first closest level) and the other solves conjugate gradients on the
+    last factor. Either way the fit is about the same."""
     from deformation_morph.core.solve import default_backend
 
     levels = len(cc.default_schedule())
     per_level = default_backend(refactoring=True) == "cvxopt"
     solvers = [entry["solver"] for entry in wrapped.log]
     assert solvers.count("factor") == (levels if per_level else 2)
-    assert solvers.count("pcg") + solvers.count("reuse") == len(solvers) - solvers.count("factor")
+    later = "refactor" if per_level else "pcg"
+    assert solvers.count(later) > 0
+    assert solvers.count(later) + solvers.count("reuse") == len(solvers) - solvers.count("factor")
     assert all(entry["cg_sweeps"] <= 5 for entry in wrapped.log)
     Vc, Fc, Vt, Ft, truth, markers = cat_dog
     other = cc.correspond(Vc, Fc, Vt, Ft, markers, refactor_ratio=1000.0 if per_level else 1.0)
@@ -149,6 +152,10 @@ def test_later_solves_reuse_the_factorisation(cat_dog, wrapped):
     solved = [cc.correspond(Vc, Fc, Vt, Ft, markers, untangle=0, refactor_ratio=ratio)
               for ratio in (None, 1000.0 if per_level else 1.0)]
     assert np.abs(solved[0].vertices - solved[1].vertices).max() / diag < 0.01
+    # Sweeps on the level's factor instead of its iterations' own: the same fit.
+    swept = cc.correspond(Vc, Fc, Vt, Ft, markers, untangle=0, refactor_iterations=False)
+    assert "refactor" not in [e["solver"] for e in swept.log]
+    assert np.abs(swept.vertices - solved[0].vertices).max() / diag < 0.01
 
 
 @pytest.mark.parametrize("backend", [b for b in ("cholespy", "scipy")
