@@ -11,8 +11,11 @@ frame f of the range, what the core solves at the sliders' exact values:
 
 * ``V`` is the template's Basis.
 * ``omega_s(f)`` is the slider's custom property ``ob["dm_<name>"]`` at frame
-  f: its keyframe F-curve evaluated there (the constant property value when it
-  is not animated), clamped to the slider's [Min, Max] as the rig's keys are.
+  f as the rig's drivers read it: its keyframe F-curve evaluated there (the
+  constant property value when it is not animated), or, when a driver, NLA
+  strips or a blended action set it, the scene evaluated at f
+  (:mod:`bridge.animated`); clamped to the slider's [Min, Max] as the rig's
+  keys are.
 * ``D_s(omega)`` is the slider's offset from the Basis at that exact value:
   ``omega * Delta_s`` for a linear slider (its rig key, computed again through
   :func:`core.morph.slider_deltas`), and ``f_s(omega) - V`` for a sampled one,
@@ -24,11 +27,14 @@ frame f of the range, what the core solves at the sliders' exact values:
 
 Sliders are summed, as the rig's shape keys are; there is no joint solve of
 several sliders. Other shape keys of the object (the models, the user's own)
-do not enter. The positions are written to a PC2 file, a Mesh Cache modifier
-(first in the stack, overwriting the positions, one sample a frame) plays
-it, and the rig's own keys are muted, so the file renders the baked
-animation in any Blender, with or without this extension. :func:`clear_bake`
-undoes it.
+do not enter. A slider whose rig keys the user has muted is at rest in the
+rig, and is left out of the bake (:func:`switched_off`). The positions are
+written to a PC2 file, a Mesh Cache modifier (first in the stack,
+overwriting the positions, one sample a frame) plays it, and the rig's own
+keys are muted, so the file renders the baked animation in any Blender,
+with or without this extension. The keys the bake muted are recorded on the
+Key ID (:data:`BAKE_MUTED`): :func:`clear_bake` unmutes those, and a key the
+user had muted stays muted.
 """
 
 import os
@@ -38,12 +44,16 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..bridge import compat, pointcache
-from ..properties.template import ensure_slider_prop
+from ..bridge import animated, pointcache
+from ..properties.template import ensure_slider_prop, slider_key_names
 from .progress import part_of, reporter
 from .rig import SOLVE_SHARE, RigError, SliderSolver, is_rig_key, is_sampled, solving
 
-__all__ = ["BakeResult", "slider_values", "exact_positions", "bake_point_cache", "clear_bake"]
+__all__ = ["BAKE_MUTED", "BakeResult", "slider_values", "switched_off", "exact_positions",
+           "bake_point_cache", "clear_bake"]
+
+# The rig keys a bake muted, on the Key ID: {name: 1} (clear_bake unmutes only those).
+BAKE_MUTED = "dmorph_bake_muted"
 
 
 @dataclass
@@ -76,7 +86,9 @@ class BakeResult:
 
 
 def slider_values(ob, frames):
-    """Each slider's ω at each frame, clamped to its range.
+    """Each slider's ω at each frame, as the rig's drivers read it (its
+    keyframes, a driver on it, NLA strips: :func:`bridge.animated.property_values`),
+    clamped to its range.
 
     Parameters
     ----------
@@ -88,17 +100,51 @@ def slider_values(ob, frames):
     dict str -> (k,) float64 array
         Slider name to its values.
     """
-    curves = {fc.data_path: fc for fc in compat.action_fcurves(ob)}
+    props = {slider.name: ensure_slider_prop(ob, slider) for slider in ob.dmorph.sliders}
+    read = animated.property_values(ob, list(props.values()), frames)
     values = {}
     for slider in ob.dmorph.sliders:
-        prop = ensure_slider_prop(ob, slider)
-        fcurve = curves.get(f'["{prop}"]')
-        if fcurve is None:
-            omega = np.full(len(frames), float(ob[prop]))
-        else:
-            omega = np.array([fcurve.evaluate(float(f)) for f in frames], dtype=np.float64)
+        omega = read[props[slider.name]]
         values[slider.name] = np.clip(omega, slider.minimum, slider.maximum)
     return values
+
+
+def _bake_muted(keys):
+    """The rig keys a bake muted, recorded on the Key ID (a set of names)."""
+    return set(keys[BAKE_MUTED].keys()) if BAKE_MUTED in keys.keys() else set()
+
+
+def switched_off(ob):
+    """The sliders whose rig keys the user has muted (not a bake): the rig
+    plays them at rest, and so does the bake.
+
+    Returns
+    -------
+    set of str
+        Slider names.
+
+    Raises
+    ------
+    RigError
+        A slider of which some rig keys are muted and some not (the rig then
+        plays a mix of its in-betweens that no value of the slider gives).
+    """
+    keys = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
+    if keys is None:
+        return set()
+    ours = _bake_muted(keys)
+    names = [kb.name for kb in keys.key_blocks]
+    off = set()
+    for slider in ob.dmorph.sliders:
+        own = slider_key_names(slider.name, names)
+        muted = [k for k in own if keys.key_blocks[k].mute and k not in ours]
+        if muted and len(muted) < len(own):
+            raise RigError(f"slider '{slider.name}' of '{ob.name}': its rig keys "
+                           f"{', '.join(muted[:4])} are muted and the others not: unmute them, "
+                           "or mute them all to leave the slider out of the bake")
+        if muted:
+            off.add(slider.name)
+    return off
 
 
 def exact_positions(ob, frames, backend=None, progress=None):
@@ -128,11 +174,16 @@ def exact_positions(ob, frames, backend=None, progress=None):
     solver = SliderSolver(ob, backend)
     V = solver.V
     omegas = slider_values(ob, frames)
+    off = switched_off(ob)
+    warnings = [f"'{ob.name}': slider '{name}' is left out of the bake: its rig keys are muted"
+                for name in sorted(off)]
     X = np.repeat(V[None], len(frames), axis=0)
     progress = reporter(progress)
     with solving(ob):
-        # A slider at rest over the whole range adds nothing.
-        moving = [slider for slider in solver.sliders if np.any(omegas[slider.name] != 0.0)]
+        # A slider at rest over the whole range adds nothing; nor does one
+        # whose keys are muted, as the rig plays it.
+        moving = [slider for slider in solver.sliders
+                  if slider.name not in off and np.any(omegas[slider.name] != 0.0)]
         progress(0.0, f"solving {len(moving)} moving slider(s) over {len(frames)} frame(s)")
         items = solver.inputs(moving)
         sampled_count = sum(is_sampled(item.slider) for item in items)
@@ -155,7 +206,7 @@ def exact_positions(ob, frames, backend=None, progress=None):
                      f"slider '{item.slider.name}' solved at {int((~at_rest).sum())} value(s)")
     if not np.isfinite(X).all():
         raise RigError(f"'{ob.name}': the bake gave non-finite positions")
-    return X, omegas, solver.warnings
+    return X, omegas, solver.warnings + warnings
 
 
 def _absolute(path):
@@ -209,17 +260,21 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None,
     muted = []
     keys = ob.data.shape_keys
     if keys is not None:
+        ours = _bake_muted(keys)
         for block in keys.key_blocks:
-            if is_rig_key(block.name):
+            if is_rig_key(block.name) and not block.mute:
                 block.mute = True
+                ours.add(block.name)
                 muted.append(block.name)
+        keys[BAKE_MUTED] = {name: 1 for name in sorted(ours)}
     ob.data.update()
     progress(1.0, f"baked {len(frames)} frame(s)")
     return BakeResult(target, frames, X, omegas, muted, time.perf_counter() - start, warnings)
 
 
 def clear_bake(ob):
-    """Remove the bake's Mesh Cache modifier and unmute the rig keys.
+    """Remove the bake's Mesh Cache modifier and unmute the rig keys the bake
+    muted (a key the user had muted stays muted).
 
     Returns
     -------
@@ -231,8 +286,12 @@ def clear_bake(ob):
         ob.modifiers.remove(mod)
     keys = ob.data.shape_keys if ob.type == 'MESH' else None
     if keys is not None:
+        # A bake before the record was kept muted every rig key.
+        ours = _bake_muted(keys) if BAKE_MUTED in keys.keys() else None
         for block in keys.key_blocks:
-            if is_rig_key(block.name):
+            if is_rig_key(block.name) and (ours is None or block.name in ours):
                 block.mute = False
+        if ours is not None:
+            del keys[BAKE_MUTED]
     ob.data.update()
     return mod is not None

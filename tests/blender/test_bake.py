@@ -122,3 +122,91 @@ def test_bake_errors_name_the_problem(ext, dog, tmp_path):
     with pytest.raises(rig.RigError, match="not saved yet"):
         bake.bake_point_cache(ob, "//a.pc2", 1, 2)
     assert not ob.modifiers                      # nothing written on errors
+
+
+@pytest.fixture
+def linear_dog(ext):
+    """The dog with two linear sliders ("Cat", "Ears"), its rig built: the
+    rig's shape-key mix is then the exact morph at every value, so a bake
+    must equal what the rig plays at every frame."""
+    ob, V, _, _ = made_dog(ext)
+    bpy.context.view_layer.objects.active = ob
+    ext.services.sliders.add_slider(ob, "Cat", model_key="Cat")
+    ext.services.sliders.add_slider(ob, "Ears", model_key="Ears up")
+    assert bpy.ops.dmorph.rig_build() == {'FINISHED'}, ob.dmorph.status
+    bpy.context.scene.frame_start, bpy.context.scene.frame_end = 1, 9
+    return ob
+
+
+def assert_bake_plays_the_rig(ext, ob, tmp_path):
+    diag = np.linalg.norm(np.ptp(ext.bridge.mesh.read_vertices(ob), axis=0))
+    rig_frames = {f: evaluated_vertices(ob, f) for f in FRAMES}
+    bpy.context.scene.frame_set(4)
+    result = ext.services.bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 1, 9)
+    assert bpy.context.scene.frame_current == 4          # given back
+    for f in FRAMES:
+        assert np.abs(result.positions[f - 1] - rig_frames[f]).max() < 1e-6 * diag, f
+    return result, rig_frames
+
+
+def test_a_slider_set_by_a_driver_or_nla_strips_is_baked_as_the_rig_plays_it(ext, linear_dog,
+                                                                              tmp_path):
+    """The slider's value comes from a driver (an empty's height) or from an
+    action pushed down to an NLA strip: no F-curve of the object's active
+    action holds it, and a bake that read only those took its value now as
+    constant over the range (0.23 of the dog's size off at frame 1)."""
+    ob = linear_dog
+    control = bpy.data.objects.new("Control", None)
+    bpy.context.scene.collection.objects.link(control)
+    control.keyframe_insert("location", index=2, frame=1)
+    control.location.z = 1.0
+    control.keyframe_insert("location", index=2, frame=9)
+    fcurve = ob.driver_add('["dm_Cat"]')
+    var = fcurve.driver.variables.new()
+    var.type = 'TRANSFORMS'
+    var.targets[0].id = control
+    var.targets[0].transform_type = 'LOC_Z'
+    fcurve.driver.expression = var.name
+    result, rig_frames = assert_bake_plays_the_rig(ext, ob, tmp_path)
+    assert np.abs(rig_frames[9] - rig_frames[1]).max() > 0.1          # it moves
+    assert result.omegas["Cat"][0] == 0.0 and result.omegas["Cat"][-1] == pytest.approx(1.0)
+    ext.services.bake.clear_bake(ob)
+
+    ob.driver_remove('["dm_Cat"]')
+    ob["dm_Cat"] = 0.0
+    key_values(ob, {"dm_Ears": ((1, 0.0), (9, 1.0))})
+    action = ob.animation_data.action
+    ob.animation_data.nla_tracks.new().strips.new("ears", 1, action)
+    ob.animation_data.action = None
+    result, _ = assert_bake_plays_the_rig(ext, ob, tmp_path)
+    assert result.omegas["Ears"][0] == 0.0 and result.omegas["Ears"][-1] == pytest.approx(1.0)
+
+
+def test_a_muted_rig_key_is_left_out_and_stays_muted(ext, linear_dog, tmp_path):
+    """The user muted the "Cat" slider's key: the rig plays the ears alone, so
+    must the bake; Clear Bake unmutes what the bake muted, not the user's key."""
+    ob = linear_dog
+    bake = ext.services.bake
+    key_values(ob, {"dm_Cat": ((1, 0.0), (9, 1.0)), "dm_Ears": ((1, 1.0), (9, 0.0))})
+    blocks = ob.data.shape_keys.key_blocks
+    blocks["dmorph:Cat"].mute = True
+    result, _ = assert_bake_plays_the_rig(ext, ob, tmp_path)
+    assert result.muted == ["dmorph:Ears"]
+    assert any("slider 'Cat' is left out of the bake" in w for w in result.warnings)
+    again, _ = assert_bake_plays_the_rig(ext, ob, tmp_path)     # a re-bake knows its own mutes
+    assert again.muted == [] and not any("'Ears'" in w for w in again.warnings)
+    assert bake.clear_bake(ob)
+    assert blocks["dmorph:Cat"].mute and not blocks["dmorph:Ears"].mute
+    assert bake.BAKE_MUTED not in ob.data.shape_keys.keys()
+
+
+def test_a_sampled_slider_muted_in_part_is_refused(ext, dog, tmp_path):
+    ob = dog[0]
+    blocks = ob.data.shape_keys.key_blocks
+    blocks["dmorph:Ears@1"].mute = True
+    with pytest.raises(ext.services.rig.RigError,
+                       match="slider 'Ears' of 'Dog': its rig keys dmorph:Ears@1 are muted and "
+                             "the others not"):
+        ext.services.bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 1, 9)
+    assert not ob.modifiers and not (tmp_path / "a.pc2").exists()
+    assert [kb.name for kb in blocks if kb.mute] == ["dmorph:Ears@1"]
