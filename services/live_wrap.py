@@ -12,8 +12,10 @@ warm start (``start=``: the alignment, the target's closest-point search,
 the system's matrices and the factorisation are kept; one iteration of
 the last closest-point level runs, from the last solve, and the last fold
 repair is carried over; the closest points are tracked from one update to
-the next, :mod:`core.closest_tracking`). The first wrap of a pair, or one
-after a mesh changed, is cold, and prepares that tracking. The result is written as the Wrap button
+the next, :mod:`core.closest_tracking`). A change of the correspondence
+settings wraps again too, cold when the core sees it (a warm start keeps
+the old settings' matrices). The first wrap of a pair, or one after a mesh
+changed, is cold, and prepares that tracking. The result is written as the Wrap button
 writes it (same key, same stored report), so the key is the same whichever
 made it; the status line says what the warm start saved.
 
@@ -69,13 +71,15 @@ def forget(template=None):
 
 
 def refresh(template, target, force=False):
-    """Wrap ``template`` onto ``target`` again if their pairs changed.
+    """Wrap ``template`` onto ``target`` again if their pairs or its
+    correspondence settings changed since the last wrap (warm when only the
+    pairs did, or the settings the core does not see: Frame, Min Matched).
 
     Parameters
     ----------
     template, target : bpy.types.Object
     force : bool
-        Wrap even when the pairs are the ones of the last wrap.
+        Wrap even when the pairs and settings are the ones of the last wrap.
 
     Returns
     -------
@@ -93,11 +97,16 @@ def refresh(template, target, force=False):
     held = _WRAPS.get(_key(template, target))
     job = correspond_scene.prepare(template, target, options,
                                    checked=None if held is None else held.job)
-    if held is not None and not force and np.array_equal(held.markers, job.markers):
+    if (held is not None and not force and held.job.options == options
+            and np.array_equal(held.markers, job.markers)):
         return None
     start = None
-    if held is not None and held.result.state.problem.same_inputs(
-            job.template.V, job.template.F, job.target.V, job.target.F):
+    # The warm start reuses the system's matrices and factorisation, made
+    # with the settings of the wrap it starts from: under other settings
+    # (Rigidity, the schedule) it lands where neither settings would.
+    if (held is not None and held.job.options.core_options() == options.core_options()
+            and held.result.state.problem.same_inputs(job.template.V, job.template.F,
+                                                      job.target.V, job.target.F)):
         start = held.result
     # A cold wrap here is followed by warm ones: it prepares their tracking.
     result = correspond.run(job, start=start, track=start is None)

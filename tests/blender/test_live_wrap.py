@@ -158,3 +158,30 @@ def test_unchanged_meshes_are_not_checked_again_and_a_changed_one_is(ext, pair, 
     status = cat.dmorph_correspond.status
     assert status.startswith("Error:") and "'Dog'" in status and "faces" in status, status
     assert np.array_equal(key(ext, cat, "Dog"), moved)
+
+
+def test_a_settings_change_rewraps_cold_under_the_new_settings(ext, pair):
+    """A warm start reuses the matrices and factorisation of the wrap it
+    starts from. After Rigidity 0 -> 1 and a new marker, it landed 4x as far
+    from the wrap of the new settings as a warm start usually lands (mean
+    0.0020 against 0.0005 of the diagonal) while the stored report said
+    Rigidity 1. A settings change alone left the key of the old settings."""
+    cat, dog, picked = pair
+    live = ext.services.live_wrap
+    live.refresh(cat, dog)
+    cat.dmorph_correspond.rigidity = 1.0
+    report = live.refresh(cat, dog)                     # no marker change: wrapped again
+    assert report is not None and "warm_start" not in report
+    assert report["setting_rigidity"] == 1.0
+    assert np.array_equal(key(ext, cat, "Dog"), cold_wrap(ext, cat, dog).astype(np.float32))
+    assert live.refresh(cat, dog) is None               # nothing changed since
+    ext.bridge.markers.add_marker(cat, "marker.24", int(picked[24]))
+    ext.bridge.markers.add_marker(dog, "marker.24", int(picked[24]))
+    cat.dmorph_correspond.iterations = 1
+    report = live.refresh(cat, dog)
+    assert "warm_start" not in report
+    assert np.array_equal(key(ext, cat, "Dog"), cold_wrap(ext, cat, dog).astype(np.float32))
+    # Where the result is put is no setting of the core's: wrapped again, warm.
+    cat.dmorph_correspond.frame = 'TEMPLATE'
+    report = live.refresh(cat, dog)
+    assert "warm_start" in report and report["frame"] == 'TEMPLATE'
