@@ -29,6 +29,7 @@ __all__ = [
     "write_vertices",
     "new_mesh_object",
     "decimated",
+    "unseen_changes",
     "matrix_world",
     "vertices_in_space_of",
     "ensure_object_mode_data",
@@ -293,6 +294,38 @@ def new_mesh_object(name, V, polygons_or_F, collection=None):
     ob = bpy.data.objects.new(name, me)
     (collection or bpy.context.scene.collection).objects.link(ob)
     return ob
+
+
+# Modifiers that change no vertex position (normals, UVs, weights, particles).
+_SHAPE_KEEPING_MODIFIERS = frozenset((
+    'UV_PROJECT', 'UV_WARP', 'WEIGHTED_NORMAL', 'NORMAL_EDIT', 'VERTEX_WEIGHT_EDIT',
+    'VERTEX_WEIGHT_MIX', 'VERTEX_WEIGHT_PROXIMITY', 'DATA_TRANSFER', 'PARTICLE_SYSTEM',
+    'COLLISION', 'SURFACE'))
+
+
+def unseen_changes(ob):
+    """What makes the shape Blender shows of ``ob`` differ from its mesh as
+    :func:`read_mesh` reads it: its modifiers shown in the viewport that can
+    move or add vertices, and its shape keys in effect (relative keys,
+    neither muted nor at 0).
+
+    Returns
+    -------
+    list of str
+        ``"modifier 'Subdivision'"``, ``"shape key 'Open' at 0.50"``; empty
+        when the viewport shows the mesh as it is.
+    """
+    found = [f"modifier '{mod.name}'" for mod in ob.modifiers
+             if mod.show_viewport and mod.type not in _SHAPE_KEEPING_MODIFIERS]
+    keys = ob.data.shape_keys
+    if keys is not None and ob.type == 'MESH':
+        if not keys.use_relative:
+            found.append("absolute shape keys")
+        else:
+            found += [f"shape key '{kb.name}' at {kb.value:.2f}" for kb in keys.key_blocks
+                      if kb != keys.reference_key and not kb.mute and kb.value != 0.0
+                      and kb.relative_key != kb]
+    return found
 
 
 def matrix_world(ob):

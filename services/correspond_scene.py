@@ -15,6 +15,12 @@ changed since, is never overwritten: the result takes a free name
 ``session_uid``), so a rename during a modal run cannot send the result to
 another mesh that took its name.
 
+The meshes are read as they are, without modifiers or shape keys: the
+template's key then sits under its own modifiers like any key of it, and a
+target whose modifiers or keys change the shape the viewport shows (a
+Subdivision, an Armature's pose, a key at 1) is wrapped as its mesh is, with
+a warning naming them.
+
 Frames: the target is read in the template's local frame (so object
 transforms, including a non-uniform scale, count as the user sees them; a
 mirroring one reverses the target's winding there, as Blender draws it).
@@ -31,7 +37,7 @@ import numpy as np
 
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import matrix_world, read_mesh, vertices_in_space_of
+from ..bridge.mesh import matrix_world, read_mesh, unseen_changes, vertices_in_space_of
 from ..core.errors import InputError
 from .correspond import (CorrespondOptions, PaperWeights, Side, check_sides, flipped,
                          unified_vertices)
@@ -123,6 +129,11 @@ def prepare(template, target, options, checked=None):
     else:
         mesh_warnings = check_sides(*sides, options.flip_target)
     warnings = list(mesh_warnings)
+    unseen = unseen_changes(target)
+    if unseen:
+        warnings.append(f"'{target.name}': the viewport shows it changed by its "
+                        f"{_listed(unseen)}; the wrap reads its mesh without them (apply them, "
+                        "or turn them off, to wrap onto the shape you see)")
     found = bm_markers.pair_markers(template, target, sides[0].V, sides[1].V)
     if found.template_only:
         warnings.append(f"'{template.name}': markers with no partner on '{target.name}' are "

@@ -262,6 +262,11 @@ class SliderSolver:
                                f"the template '{ob.name}' has {n}")
             M = mesh_io.vertices_in_space_of(model, ob)
             what = f"model '{model.name}'"
+            unseen = mesh_io.unseen_changes(model)
+            warning = (f"{where}: the viewport shows model '{model.name}' changed by its "
+                       f"{', '.join(unseen[:6])}; the rig reads its mesh without them")
+            if unseen and warning not in self.warnings:
+                self.warnings.append(warning)
         if not np.isfinite(M).all():
             bad = np.flatnonzero(~np.isfinite(M).all(axis=1))
             raise RigError(f"{where}: {what} has {len(bad)} vertices with NaN or infinite "

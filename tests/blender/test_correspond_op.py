@@ -478,3 +478,29 @@ def test_a_mirrored_target_is_wrapped_as_blender_draws_it(ext, scene):
     assert run(cat, dog) == {'FINISHED'}
     report = ext.services.correspond_scene.stored_report(cat, "Dog")
     assert report["matched"] > 0.95 and report["flipped"] < 0.03, report
+
+
+def test_a_target_shown_otherwise_than_its_mesh_is_wrapped_as_its_mesh_with_a_warning(
+        ext, scene, capfd):
+    """The dog with a Subdivision modifier and a key at 1 that scales it:
+    the wrap reads its mesh (the key is what a wrap of the mesh gives), and
+    says that the viewport shows another shape, naming what makes it."""
+    cat, dog, _ = scene
+    assert run(cat, dog) == {'FINISHED'}
+    plain = ext.bridge.shape_keys.read_key(cat, "Dog")
+    capfd.readouterr()
+    keys = ext.bridge.shape_keys
+    keys.ensure_basis(dog)
+    keys.write_key(dog, "Big", keys.read_key(dog, "Basis") * 1.3).value = 1.0
+    dog.modifiers.new("Smooth it", 'SUBSURF')
+    dog.modifiers.new("Normals", 'WEIGHTED_NORMAL')          # moves nothing: not named
+    assert run(cat, dog) == {'FINISHED'}
+    out = capfd.readouterr().out
+    assert ("'Dog': the viewport shows it changed by its modifier 'Smooth it', shape key "
+            "'Big' at 1.00; the wrap reads its mesh without them") in out, out
+    assert "Normals" not in out
+    assert np.array_equal(ext.bridge.shape_keys.read_key(cat, "Dog"), plain)
+    dog.modifiers["Smooth it"].show_viewport = False
+    dog.data.shape_keys.key_blocks["Big"].mute = True
+    assert run(cat, dog) == {'FINISHED'}
+    assert "viewport shows" not in capfd.readouterr().out

@@ -158,6 +158,18 @@ def test_object_model_is_read_in_the_templates_frame(ext, rigged):
     X = evaluated_vertices(ob)
     expected = core_morph.morph(data.V, data.F, M[None], [0.5])
     assert relative_error(X, expected) < 1e-6
+    assert "viewport shows" not in ob.dmorph.status
+
+    # A modifier that moves the model's vertices: the rig still reads its
+    # mesh (the same keys), and says the viewport shows another shape.
+    model.modifiers.new("Bend it", 'SIMPLE_DEFORM')
+    assert bpy.ops.dmorph.rig_build() == {'FINISHED'}
+    set_value(ob, "dm_Model", 0.5)
+    assert relative_error(evaluated_vertices(ob), expected) < 1e-6
+    result = rig.build_rig(ob)
+    assert any("slider 'Model' of 'Template': the viewport shows model 'Model' changed by "
+               "its modifier 'Bend it'; the rig reads its mesh without them" in w
+               for w in result.warnings), result.warnings
 
 
 def test_extrapolation_beyond_the_model(ext, rigged):
