@@ -30,6 +30,7 @@ __all__ = [
     "new_mesh_object",
     "decimated",
     "unseen_changes",
+    "not_kept",
     "matrix_world",
     "vertices_in_space_of",
     "ensure_object_mode_data",
@@ -326,6 +327,26 @@ def unseen_changes(ob):
                       if kb != keys.reference_key and not kb.mute and kb.value != 0.0
                       and kb.relative_key != kb]
     return found
+
+
+def not_kept(id_data):
+    """Why changes to the data-block ``id_data`` are not saved with this file,
+    or "": linked from a library, or a library override (both are read
+    again from the library when the file opens; a shape key added to an
+    overridden mesh is gone then too).
+
+    Returns
+    -------
+    str
+        ``"linked from the library '//lib.blend'"``, ``"a library override"`` or "".
+    """
+    if id_data is None:
+        return ""
+    if id_data.library is not None:
+        return f"linked from the library '{id_data.library.filepath}'"
+    if id_data.override_library is not None:
+        return "a library override"
+    return ""
 
 
 def matrix_world(ob):

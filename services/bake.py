@@ -45,7 +45,9 @@ import bpy
 import numpy as np
 
 from ..bridge import animated, pointcache
+from ..bridge.mesh import not_kept
 from ..properties.template import ensure_slider_prop, slider_key_names
+from .mesh_pair import check_keys_kept
 from .progress import part_of, reporter
 from .rig import SOLVE_SHARE, RigError, SliderSolver, is_rig_key, is_sampled, solving
 
@@ -209,6 +211,16 @@ def exact_positions(ob, frames, backend=None, progress=None):
     return X, omegas, solver.warnings + warnings
 
 
+def _check_kept(ob):
+    """Refuse a template whose bake would not be saved: the object linked
+    (its Mesh Cache modifier), its mesh or Key linked or overridden (the
+    rig keys the bake mutes)."""
+    if ob.library is not None:
+        raise RigError(f"the template '{ob.name}' is {not_kept(ob)}, where the bake's modifier "
+                       "is not saved: make it local first")
+    check_keys_kept(ob, "template", RigError)
+
+
 def _absolute(path):
     if path.startswith("//") and not bpy.data.filepath:
         raise RigError(f"'{path}' is relative to the .blend, which is not saved yet: save it "
@@ -251,6 +263,8 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None,
     if not os.path.isdir(os.path.dirname(target)):
         raise RigError(f"'{path}': folder {os.path.dirname(target)} does not exist")
     frames = np.arange(frame_start, frame_end + 1)
+    if ob is not None and ob.type == 'MESH':
+        _check_kept(ob)
     progress = reporter(progress)
     X, omegas, warnings = exact_positions(ob, frames, backend, part_of(progress, 0.0, SOLVE_SHARE))
     progress(SOLVE_SHARE, f"writing {len(frames)} frame(s) to {os.path.basename(target)}")

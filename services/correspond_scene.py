@@ -113,7 +113,8 @@ def prepare(template, target, options, checked=None):
         template's Basis.
     """
     check_mesh_pair(template, target, ("template", "target"), CorrespondError,
-                    {"template": "the result is written as a shape key"})
+                    {"template": "the result is written as a shape key"},
+                    keys_written=("template",))
     tmesh = read_mesh(template)
     F_target = read_mesh(target).F
     relative = np.linalg.inv(matrix_world(template)) @ matrix_world(target)

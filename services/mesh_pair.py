@@ -1,12 +1,27 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The check every two-object workflow starts with: two different mesh
-objects, the ones it writes to not in Edit Mode (the wrap, Transfer Shape
-Keys, Transfer Animation)."""
+objects, the ones it writes to not in Edit Mode and, where it writes shape
+keys, with a mesh whose keys are saved (the wrap, Transfer Shape Keys,
+Transfer Animation)."""
 
-__all__ = ["check_mesh_pair"]
+from ..bridge.mesh import not_kept
+
+__all__ = ["check_mesh_pair", "check_keys_kept"]
 
 
-def check_mesh_pair(first, second, roles, error, not_in_edit_mode):
+def check_keys_kept(ob, role, error):
+    """Refuse an object whose shape keys would not be saved: its mesh or its
+    Key linked from a library or a library override (Blender reads those
+    again from the library when the file opens, and the written keys are gone)."""
+    for what, id_data in (("mesh", ob.data), ("shape keys", ob.data.shape_keys)):
+        reason = not_kept(id_data)
+        if reason:
+            raise error(f"the {role} '{ob.name}': its {what} '{id_data.name}' is {reason}, "
+                        "where a shape key written is not saved: make it local first "
+                        "(Object > Relations > Make Local, with its object data)")
+
+
+def check_mesh_pair(first, second, roles, error, not_in_edit_mode, keys_written=()):
     """Refuse a missing object, one that is not a mesh, the same mesh twice,
     or an object in Edit Mode that the workflow reads or writes.
 
@@ -19,6 +34,8 @@ def check_mesh_pair(first, second, roles, error, not_in_edit_mode):
         The :class:`core.errors.InputError` subclass raised.
     not_in_edit_mode : dict str -> str
         Role -> why it must leave Edit Mode (the end of the message).
+    keys_written : tuple of str
+        Roles the workflow writes shape keys on (:func:`check_keys_kept`).
     """
     pair = ((first, roles[0]), (second, roles[1]))
     for ob, role in pair:
@@ -31,3 +48,5 @@ def check_mesh_pair(first, second, roles, error, not_in_edit_mode):
     for ob, role in pair:
         if role in not_in_edit_mode and ob.mode == 'EDIT':
             raise error(f"'{ob.name}' is in Edit Mode: leave it, {not_in_edit_mode[role]}")
+        if role in keys_written:
+            check_keys_kept(ob, role, error)

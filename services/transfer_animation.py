@@ -97,7 +97,7 @@ def prepare(source, target, frame_start, frame_end, path, options, markers_path=
         too few markers.
     """
     options.check()
-    check_objects(source, target)
+    check_objects(source, target, keys_written=())    # a modifier plays the cache
     frame_start, frame_end = int(frame_start), int(frame_end)
     if frame_end < frame_start:
         raise TransferSceneError(f"'{source.name}': frame range {frame_start}..{frame_end} is "

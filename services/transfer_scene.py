@@ -188,10 +188,12 @@ def made_keys(target, unchanged=False):
             and (not unchanged or value.get("digest") == _digest(target, name))}
 
 
-def check_objects(source, target):
-    """Two different mesh objects, neither in Edit Mode, or TransferSceneError."""
+def check_objects(source, target, keys_written=("target",)):
+    """Two different mesh objects, neither in Edit Mode, the target's keys
+    saved with the file when they are written, or TransferSceneError."""
     check_mesh_pair(source, target, ("source", "target"), TransferSceneError,
-                    {role: "to transfer keys" for role in ("source", "target")})
+                    {role: "to transfer keys" for role in ("source", "target")},
+                    keys_written=keys_written)
 
 
 def _chosen_with_relatives(source, chosen, warnings):
