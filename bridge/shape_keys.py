@@ -5,8 +5,10 @@ import numpy as np
 
 from .mesh import read_vertices
 
-__all__ = ["key_blocks", "reference_key", "ensure_basis", "read_key", "read_rest", "write_key",
-           "remove_keys", "key_names"]
+__all__ = ["BASIS_NAME", "key_blocks", "reference_key", "basis_name", "ensure_basis", "read_key",
+           "read_rest", "write_key", "remove_keys", "key_names"]
+
+BASIS_NAME = "Basis"  # the reference key ensure_basis makes
 
 
 def key_blocks(ob):
@@ -26,11 +28,18 @@ def reference_key(ob):
     return keys.reference_key if keys is not None else None
 
 
+def basis_name(ob):
+    """The name of the object's reference key, or of the one :func:`ensure_basis`
+    makes when it has none: a key of this name written would be its rest shape."""
+    basis = reference_key(ob)
+    return BASIS_NAME if basis is None else basis.name
+
+
 def ensure_basis(ob):
     """The reference key, made from the mesh vertices if the object has no keys."""
     basis = reference_key(ob)
     if basis is None:
-        basis = ob.shape_key_add(name="Basis", from_mix=False)
+        basis = ob.shape_key_add(name=BASIS_NAME, from_mix=False)
     return basis
 
 
@@ -69,10 +78,13 @@ def read_rest(ob):
     return read_key(ob, basis.name)
 
 
-def write_key(ob, name, V, relative_key=None):
+def write_key(ob, name, V, relative_key=None, basis=False):
     """Create or overwrite a shape key with the positions ``V``.
 
-    A new key starts at value 0; an existing key keeps its value.
+    A new key starts at value 0; an existing key keeps its value. The
+    reference key (the rest shape) is written only when ``basis`` says so:
+    a result that takes its name by accident (an object with no keys yet and
+    a key to write called "Basis") raises instead of replacing the rest.
 
     Parameters
     ----------
@@ -83,23 +95,34 @@ def write_key(ob, name, V, relative_key=None):
         Absolute positions in the object's local frame.
     relative_key : bpy.types.ShapeKey, optional
         What the key is relative to; the Basis by default.
+    basis : bool
+        Write the reference key when ``name`` is its name.
 
     Returns
     -------
     bpy.types.ShapeKey
+
+    Raises
+    ------
+    ValueError
+        ``name`` is the reference key's and ``basis`` is false (callers check
+        the name first, :func:`basis_name`, and tell the user).
     """
     V = np.asarray(V, dtype=np.float32)
     n = len(ob.data.vertices)
     if V.shape != (n, 3):
         raise ValueError(f"'{ob.name}' has {n} vertices, got key positions of shape {V.shape}")
-    basis = ensure_basis(ob)
+    if name == basis_name(ob) and not basis:
+        raise ValueError(f"'{ob.name}': '{name}' is its Basis, the rest shape: not overwritten")
+    reference = ensure_basis(ob)
     block = key_blocks(ob).get(name)
     if block is None:
         block = ob.shape_key_add(name=name, from_mix=False)
         # New keys can start at value 1 (Blender 5.0); a new key should not
         # change the shape until someone turns it up.
         block.value = 0.0
-    block.relative_key = relative_key or basis
+    if block != reference:
+        block.relative_key = relative_key or reference
     block.points.foreach_set("co", V.ravel())
     ob.data.update()
     return block

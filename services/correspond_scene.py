@@ -150,10 +150,11 @@ def prepare(template, target, options, checked=None):
             f"'{template.name}' and '{target.name}' share {len(found.names)} marker pairs; "
             "aligning the template with the target needs at least 3 (vertex groups "
             "'marker.<name>' of one vertex, with the same name on both)")
-    basis = shape_keys.reference_key(template)
-    if basis is not None and basis.name == target.name:
+    if shape_keys.basis_name(template) == target.name:
+        # With no keys yet the wrap makes a Basis of that name: the result would be the rest.
         raise CorrespondError(f"the target '{target.name}' has the name of the Basis key of "
-                              f"'{template.name}': rename one of them")
+                              f"'{template.name}' (or of the one the wrap makes when it has "
+                              "none): rename one of them")
     job = prepare_arrays(*sides, found.pairs, options,
                          markers_label=f"markers '{template.name}' -> '{target.name}'",
                          warnings=warnings, marker_names=found.names, key_name=target.name)
@@ -266,6 +267,9 @@ def write(job, result):
     if not np.isfinite(V).all():
         raise CorrespondError(f"the fit of '{template.name}' onto '{job.target.name}' is not "
                               "finite")
+    if shape_keys.basis_name(template) == job.key_name:
+        raise CorrespondError(f"'{template.name}': its Basis is now called '{job.key_name}', "
+                              "like the key to write: the key was not written")
     name = key_name_to_write(template, job.key_name)
     if name != job.key_name:
         job.warnings.append(f"'{template.name}' has a key '{job.key_name}' that no wrap wrote "

@@ -410,6 +410,10 @@ def load_inputs(spec_path=None, template=None, model_items=(), axes=None):
     where_spec = spec_path or "rig"
     models = dict(spec.get("models", {}))
     models.update(parse_models(model_items))
+    if shape_keys.BASIS_NAME in models:
+        # Its shape key would be the rig's rest shape.
+        raise InputError(f"{where_spec}: a model is called '{shape_keys.BASIS_NAME}', the name "
+                         "of the template's rest shape: rename it")
     template_path = template or spec.get("template")
     if not template_path:
         raise InputError("no template: give TEMPLATE or 'template' in --spec")

@@ -250,10 +250,12 @@ def _refuse_clashes(target, plans):
     if twice:
         raise TransferSceneError(f"the transfer would make two keys named {twice} on "
                                  f"'{target.name}' (a split half and a key of that name)")
-    basis = shape_keys.reference_key(target)
-    if basis is not None and basis.name in written:
-        raise TransferSceneError(f"'{target.name}': its Basis is called '{basis.name}', like a "
-                                 "key the transfer would make: rename one of them")
+    basis = shape_keys.basis_name(target)
+    if basis in written:
+        # With no keys yet the transfer makes a Basis of that name: the key would be the rest.
+        raise TransferSceneError(f"'{target.name}': its Basis is called '{basis}' (or will be, "
+                                 "when it has no keys yet), like a key the transfer would make: "
+                                 "rename one of them")
     made, ours = made_keys(target), made_keys(target, unchanged=True)
     theirs = [n for n in written if n in shape_keys.key_names(target) and n not in ours]
     if theirs:

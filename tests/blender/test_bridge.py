@@ -112,6 +112,25 @@ def test_shape_keys_round_trip(bridge):
         bridge.keys.read_key(ob, "Down")
 
 
+def test_a_key_named_like_the_basis_never_replaces_the_rest(bridge):
+    """An object with no keys gets a Basis called "Basis": a key of that name
+    written then was the rest shape itself (the wrap onto an object called
+    "Basis" replaced the template's rest with the dog)."""
+    ob = bridge.mesh.new_mesh_object("Keys", V, POLYGONS)
+    assert bridge.keys.basis_name(ob) == "Basis"
+    with pytest.raises(ValueError, match="'Keys': 'Basis' is its Basis, the rest shape"):
+        bridge.keys.write_key(ob, "Basis", V + 1)
+    assert ob.data.shape_keys is None
+    bridge.keys.ensure_basis(ob).name = "Rest"
+    assert bridge.keys.basis_name(ob) == "Rest"
+    with pytest.raises(ValueError, match="'Rest' is its Basis"):
+        bridge.keys.write_key(ob, "Rest", V + 1)
+    bridge.keys.write_key(ob, "Basis", V + 1)            # an ordinary key now
+    assert np.array_equal(bridge.keys.read_key(ob, "Rest"), V.astype(np.float32))
+    bridge.keys.write_key(ob, "Rest", V + 2, basis=True)  # asked for
+    assert np.array_equal(bridge.keys.read_key(ob, "Rest"), (V + 2).astype(np.float32))
+
+
 def test_remove_keys_by_predicate_keeps_basis_and_drops_drivers(bridge):
     ob = bridge.mesh.new_mesh_object("Keys", V, POLYGONS)
     for name in ("x:a", "x:b", "keep"):

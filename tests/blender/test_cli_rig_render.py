@@ -124,6 +124,8 @@ def test_rig_pose_slider_from_json_groups_and_render_range(files, tmp_path):
     ("bad toml", "cannot be read as TOML"),
     ("bad frames", "frames must be two numbers"),
     ("bad samples", "samples must be a number"),
+    # Its key would have been the rig's rest shape: the template's replaced by the horse.
+    ("model called Basis", "a model is called 'Basis', the name of the template's rest shape"),
 ])
 def test_rig_bad_input_exits_2(files, tmp_path, case, message):
     d = files[0]
@@ -139,6 +141,8 @@ def test_rig_bad_input_exits_2(files, tmp_path, case, message):
         args[2] = f"Horse={d / 'nan.obj'}"
     elif case == "vertex count":
         args[2] = f"Horse={d / 'fine_cat.obj'}"
+    elif case == "model called Basis":
+        args[2] = f"Basis={d / 'horse.ply'}"
     elif case == "no NAME=":
         args[2] = str(d / "horse.ply")
     elif case == "not .blend":

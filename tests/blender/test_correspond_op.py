@@ -266,6 +266,13 @@ def _error_case(ext, scene, case):
         return cat, dog, "'Cat' is in Edit Mode"
     if case == "same mesh":
         return cat, cat, "is the template itself"
+    if case == "target called Basis":
+        # The cat with no keys yet: the wrap's Basis would take the name of
+        # the key to write, and the dog became the cat's rest shape.
+        cat.shape_key_clear()
+        dog.name = "Basis"
+        return cat, dog, ("the target 'Basis' has the name of the Basis key of 'Cat' \\(or of "
+                          "the one the wrap makes when it has none\\)")
     if case == "inside-out target":
         dog.data.flip_normals()
         return cat, dog, "'Cat' faces outward and 'Dog' faces inward .* Recalculate Outside"
@@ -290,6 +297,7 @@ def shift_markers(ext, ob):
 
 @pytest.mark.parametrize("case", ["two pairs", "empty group", "not a mesh", "nan target",
                                   "empty target", "loose piece", "edit mode", "same mesh",
+                                  "target called Basis",
                                   "inside-out target", "shifted markers"])
 def test_errors_name_the_object_and_change_nothing(ext, scene, case):
     template, target, message = _error_case(ext, scene, case)

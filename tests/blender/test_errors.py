@@ -124,7 +124,7 @@ def test_non_finite_template(ext):
     ext.bridge.shape_keys.write_key(ob, "Gallop", bumped(V))
     V[5] = np.nan
     ext.bridge.mesh.write_vertices(ob.data, V)
-    ext.bridge.shape_keys.write_key(ob, "Basis", V)
+    ext.bridge.shape_keys.write_key(ob, "Basis", V, basis=True)
     ext.services.sliders.add_slider(ob, model_key="Gallop")
     fails_cleanly(ext, ob, r"template 'Horse': 1 vertices have NaN or infinite coordinates")
 

@@ -134,6 +134,26 @@ def test_drivers_point_where_the_source_did_and_self_references_become_the_targe
     assert blocks["Fix"].value == pytest.approx(0.6)
 
 
+def test_a_source_key_named_like_the_basis_the_target_will_get_is_refused(ext, scene):
+    """The target with no keys yet gets a Basis called "Basis": a source key
+    of that name (the source's own Basis called "Rest") became the target's
+    rest shape, the nod written over its rest."""
+    cat, dog = scene
+    dog.shape_key_clear()
+    cat.data.shape_keys.reference_key.name = "Rest"
+    cat.data.shape_keys.key_blocks["Nod"].name = "Basis"
+    co = ext.bridge.mesh.read_vertices(dog)
+    with pytest.raises(RuntimeError, match=r"'Dog': its Basis is called 'Basis' \(or will be, "
+                                           r"when it has no keys yet\), like a key the transfer "
+                                           r"would make"):
+        transfer()
+    assert dog.data.shape_keys is None
+    assert ext.bridge.mesh.read_vertices(dog).tobytes() == co.tobytes()
+    assert transfer(keys="Blink") == {'FINISHED'}
+    assert [kb.name for kb in dog.data.shape_keys.key_blocks] == ["Basis", "Blink"]
+    assert key_co(dog, "Basis").tobytes() == co.astype(np.float32).tobytes()
+
+
 def test_a_rerun_updates_its_keys_and_never_a_users_key(ext, scene):
     cat, dog = scene
     assert transfer() == {'FINISHED'}
