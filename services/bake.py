@@ -211,14 +211,22 @@ def exact_positions(ob, frames, backend=None, progress=None):
     return X, omegas, solver.warnings + warnings
 
 
-def _check_kept(ob):
-    """Refuse a template whose bake would not be saved: the object linked
-    (its Mesh Cache modifier), its mesh or Key linked or overridden (the
-    rig keys the bake mutes)."""
+def _check_writable(ob):
+    """Refuse a template whose bake would not be saved (the object linked:
+    its Mesh Cache modifier; its mesh or Key linked or overridden: the rig
+    keys the bake mutes), or would stop other objects: the keys it mutes
+    are on the mesh, which every object sharing it plays."""
     if ob.library is not None:
         raise RigError(f"the template '{ob.name}' is {not_kept(ob)}, where the bake's modifier "
                        "is not saved: make it local first")
     check_keys_kept(ob, "template", RigError)
+    others = [o.name for o in bpy.data.objects if o.data == ob.data and o != ob]
+    if others:
+        raise RigError(f"the template '{ob.name}' shares its mesh '{ob.data.name}' with "
+                       f"{', '.join(others[:4])}{' ...' if len(others) > 4 else ''}: the bake "
+                       "mutes the rig's keys of that mesh, which would stop them playing the rig "
+                       "too; make the mesh single-user first (Object > Relations > Make Single "
+                       "User > Object & Data)")
 
 
 def _absolute(path):
@@ -264,7 +272,7 @@ def bake_point_cache(ob, path, frame_start, frame_end, backend=None, stage=None,
         raise RigError(f"'{path}': folder {os.path.dirname(target)} does not exist")
     frames = np.arange(frame_start, frame_end + 1)
     if ob is not None and ob.type == 'MESH':
-        _check_kept(ob)
+        _check_writable(ob)
     progress = reporter(progress)
     X, omegas, warnings = exact_positions(ob, frames, backend, part_of(progress, 0.0, SOLVE_SHARE))
     progress(SOLVE_SHARE, f"writing {len(frames)} frame(s) to {os.path.basename(target)}")

@@ -210,3 +210,21 @@ def test_a_sampled_slider_muted_in_part_is_refused(ext, dog, tmp_path):
         ext.services.bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 1, 9)
     assert not ob.modifiers and not (tmp_path / "a.pc2").exists()
     assert [kb.name for kb in blocks if kb.mute] == ["dmorph:Ears@1"]
+
+
+def test_a_template_sharing_its_mesh_is_refused(ext, linear_dog, tmp_path):
+    """A linked duplicate plays the same rig keys (they are the mesh's): the
+    bake muted them and froze the duplicate at rest (0.23 off at frame 9)."""
+    ob = linear_dog
+    key_values(ob, {"dm_Cat": ((1, 0.0), (9, 1.0))})
+    twin = ob.copy()
+    bpy.context.scene.collection.objects.link(twin)
+    plays = evaluated_vertices(twin, 9)
+    cache = tmp_path / "a.pc2"
+    with pytest.raises(ext.services.rig.RigError,
+                       match=r"the template 'Dog' shares its mesh 'Dog' with Dog.001: the bake "
+                             r"mutes the rig's keys of that mesh"):
+        ext.services.bake.bake_point_cache(ob, str(cache), 1, 9)
+    assert not cache.exists() and not ob.modifiers
+    assert not any(kb.mute for kb in ob.data.shape_keys.key_blocks)
+    assert np.array_equal(evaluated_vertices(twin, 9), plays)
