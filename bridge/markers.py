@@ -138,6 +138,13 @@ class MarkerPairs:
     def unpaired(self):
         return self.template_only + self.target_only
 
+    def several_warning(self):
+        """The warning that groups of several vertices stand for one, or ""."""
+        if not self.several:
+            return ""
+        return ("markers of several vertices use the vertex nearest their centroid: "
+                + ", ".join(self.several[:6]) + (" ..." if len(self.several) > 6 else ""))
+
 
 def pair_markers(template, target, V_template=None, V_target=None):
     """Pair the marker groups of two mesh objects by name.

@@ -143,8 +143,7 @@ def prepare(template, target, options, checked=None):
         warnings.append(f"'{target.name}': markers with no partner on '{template.name}' are "
                         f"left out: {_listed(found.target_only)}")
     if found.several:
-        warnings.append(f"markers of several vertices use the vertex nearest their centroid: "
-                        f"{', '.join(found.several[:6])}")
+        warnings.append(found.several_warning())
     if len(found.names) < 3:
         raise CorrespondError(
             f"'{template.name}' and '{target.name}' share {len(found.names)} marker pairs; "

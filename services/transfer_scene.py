@@ -292,6 +292,8 @@ def marker_pairs(source, target, V_source, V_target, markers_path, warnings):
     found = bm_markers.pair_markers(source, target, V_source, V_target)
     if found.unpaired:
         warnings.append(f"markers with no partner are left out: {', '.join(found.unpaired[:6])}")
+    if found.several:
+        warnings.append(found.several_warning())
     if len(found.names) < 3:
         raise TransferSceneError(
             f"'{source.name}' and '{target.name}' share {len(found.names)} marker pairs; the "

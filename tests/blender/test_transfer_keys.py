@@ -394,3 +394,18 @@ def test_the_objects_are_checked_as_the_wrap_checks_them(ext, scene):
                         {"template": "the result is written as a shape key"})
     finally:
         bpy.ops.object.mode_set(mode='OBJECT')
+
+
+def test_a_marker_of_several_vertices_is_said_as_the_wrap_says_it(ext, scene):
+    """A target marker group of several vertices stands for the vertex nearest
+    their centroid; the wrap said so, the transfer said nothing."""
+    cat, dog = scene
+    group = dog.vertex_groups[ext.bridge.markers.marker_group_names(dog)[0]]
+    F = ext.bridge.mesh.read_mesh(dog).F
+    first = int(ext.bridge.markers.marker_vertices(dog, [group.name])[group.name][0][0])
+    around = np.unique(F[np.any(F == first, axis=1)])
+    group.add([int(v) for v in around if v != first], 1.0, 'REPLACE')
+    service = ext.services.transfer_scene
+    job = service.prepare(cat, dog, service.options_from_settings(dog.dmorph_transfer))
+    assert (f"markers of several vertices use the vertex nearest their centroid: {group.name}"
+            in job.warnings), job.warnings
