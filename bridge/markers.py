@@ -176,8 +176,9 @@ def pair_markers(template, target, V_template=None, V_target=None):
         for row, name in enumerate(names):
             idx, w = members[name]
             if len(idx) == 0:
-                raise MarkerError(f"'{ob.name}': marker group '{name}' holds no vertex "
-                                  "(assign one vertex to it, or remove the marker)")
+                raise MarkerError(f"'{ob.name}': marker group '{name}' holds no vertex of "
+                                  "weight above 0 (assign one vertex to it, or remove the "
+                                  "marker)")
             if len(idx) > 1:
                 if V is None:
                     V = read_vertices(ob)

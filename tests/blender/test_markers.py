@@ -227,6 +227,12 @@ def test_unpaired_and_empty_markers_are_flagged(ext, pair):
     with pytest.raises(ext.bridge.markers.MarkerError,
                        match="'Template': marker group 'marker.left' holds no vertex"):
         ext.bridge.markers.pair_markers(template, target)
+    # A vertex of weight 0 is no member (Blender shows it in the group all the same).
+    template.vertex_groups["marker.left"].add([3], 0.0, 'REPLACE')
+    with pytest.raises(ext.bridge.markers.MarkerError,
+                       match="'Template': marker group 'marker.left' holds no vertex of weight "
+                             "above 0"):
+        ext.bridge.markers.pair_markers(template, target)
 
 
 def test_a_group_of_several_vertices_stands_for_its_centroid(ext, pair):
