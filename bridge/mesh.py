@@ -32,6 +32,8 @@ __all__ = [
     "unseen_changes",
     "not_kept",
     "matrix_world",
+    "space_of",
+    "triangles_in_space_of",
     "vertices_in_space_of",
     "ensure_object_mode_data",
 ]
@@ -354,6 +356,38 @@ def matrix_world(ob):
     return np.array(ob.matrix_world, dtype=np.float64)
 
 
+def space_of(source_ob, target_ob):
+    """The map of local coordinates of ``source_ob`` into the local frame of
+    ``target_ob``, and whether it mirrors.
+
+    Returns
+    -------
+    to_target : callable
+        ``(n, 3) array -> (n, 3) float64 array``; non-finite input stays
+        non-finite (callers check and name the object).
+    mirrors : bool
+        The map turns the source inside out (a negative scale on one of the
+        two objects): Blender draws a mirrored object with its winding
+        reversed, so its triangles wound the other way round are what the
+        user sees there (:func:`triangles_in_space_of`).
+    """
+    M = np.linalg.inv(matrix_world(target_ob)) @ matrix_world(source_ob)
+
+    def to_target(V):
+        with np.errstate(invalid="ignore", over="ignore"):
+            return np.asarray(V, dtype=np.float64) @ M[:3, :3].T + M[:3, 3]
+
+    return to_target, bool(np.linalg.det(M[:3, :3]) < 0)
+
+
+def triangles_in_space_of(source_ob, target_ob, F):
+    """The triangles ``F`` (m, 3) of ``source_ob`` as they face in the local
+    frame of ``target_ob``: wound the other way round when the map between
+    the two mirrors (:func:`space_of`), so their normals point where Blender
+    draws them."""
+    return F[:, ::-1] if space_of(source_ob, target_ob)[1] else F
+
+
 def vertices_in_space_of(source_ob, target_ob):
     """The vertices of ``source_ob`` expressed in the local frame of ``target_ob``.
 
@@ -365,11 +399,7 @@ def vertices_in_space_of(source_ob, target_ob):
     -------
     (n, 3) float64 array
     """
-    V = read_vertices(source_ob)
-    M = np.linalg.inv(matrix_world(target_ob)) @ matrix_world(source_ob)
-    # Non-finite input stays non-finite; callers check and name the object.
-    with np.errstate(invalid="ignore", over="ignore"):
-        return V @ M[:3, :3].T + M[:3, 3]
+    return space_of(source_ob, target_ob)[0](read_vertices(source_ob))
 
 
 def decimated(V, F, ratio=0.5):

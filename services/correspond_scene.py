@@ -37,7 +37,8 @@ import numpy as np
 
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import matrix_world, read_mesh, unseen_changes, vertices_in_space_of
+from ..bridge.mesh import (read_mesh, triangles_in_space_of, unseen_changes,
+                           vertices_in_space_of)
 from ..core.errors import InputError
 from .correspond import (CorrespondOptions, PaperWeights, Side, check_sides, flipped,
                          unified_vertices)
@@ -116,12 +117,9 @@ def prepare(template, target, options, checked=None):
                     {"template": "the result is written as a shape key"},
                     keys_written=("template",))
     tmesh = read_mesh(template)
-    F_target = read_mesh(target).F
-    relative = np.linalg.inv(matrix_world(template)) @ matrix_world(target)
-    if np.linalg.det(relative[:3, :3]) < 0:
-        # A mirroring transform turns the target inside out in the template's
-        # frame; Blender draws it as its winding says, and so the wrap takes it.
-        F_target = F_target[:, ::-1]
+    # A mirroring transform turns the target inside out in the template's
+    # frame; Blender draws it as its winding says, and so the wrap takes it.
+    F_target = triangles_in_space_of(target, template, read_mesh(target).F)
     sides = (Side(template.name, f"'{template.name}'", tmesh.V, tmesh.F),
              Side(target.name, f"'{target.name}'", vertices_in_space_of(target, template),
                   F_target))

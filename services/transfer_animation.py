@@ -21,7 +21,7 @@ import bpy
 import numpy as np
 
 from ..bridge import pointcache, shape_keys
-from ..bridge.mesh import evaluated_vertices, matrix_world, read_mesh
+from ..bridge.mesh import evaluated_vertices, read_mesh, space_of, triangles_in_space_of
 from .correspond import BackgroundRun, CorrespondenceCancelled, Side
 from .transfer import prepare as prepare_arrays
 from .transfer import run as run_arrays
@@ -106,7 +106,7 @@ def prepare(source, target, frame_start, frame_end, path, options, markers_path=
     scene = bpy.context.scene
     frames = np.arange(frame_start, frame_end + 1)
     V_rest = shape_keys.read_rest(source)
-    M = np.linalg.inv(matrix_world(target)) @ matrix_world(source)
+    to_target, _ = space_of(source, target)
     was = scene.frame_current
     try:
         poses = []
@@ -119,12 +119,12 @@ def prepare(source, target, frame_start, frame_end, path, options, markers_path=
             poses.append(V)
     finally:
         scene.frame_set(was)
-    poses = np.stack(poses) @ M[:3, :3].T + M[:3, 3]
+    poses = to_target(np.stack(poses))
     V_target = shape_keys.read_rest(target)
     warnings = []
     pairs, label = marker_pairs(source, target, V_rest, V_target, markers_path, warnings)
-    job = prepare_arrays(Side(source.name, f"'{source.name}'", V_rest @ M[:3, :3].T + M[:3, 3],
-                              read_mesh(source).F),
+    job = prepare_arrays(Side(source.name, f"'{source.name}'", to_target(V_rest),
+                              triangles_in_space_of(source, target, read_mesh(source).F)),
                          Side(target.name, f"'{target.name}'", V_target, read_mesh(target).F),
                          pairs, poses, [f"frame {f}" for f in frames.tolist()], options,
                          markers_label=label, warnings=warnings)

@@ -36,7 +36,9 @@ user's, and the run refuses (naming it) rather than overwrite it. The
 target's Basis and its other keys are never written.
 
 Frames: the source is read in the target's local frame (object transforms
-count as the user sees them), so the keys are in the target's own space.
+count as the user sees them; a mirroring one, a negative scale on either
+object, reverses the source's winding there, as Blender draws it), so the
+keys are in the target's own space.
 """
 
 import hashlib
@@ -48,7 +50,7 @@ import numpy as np
 from ..bridge import drivers as bm_drivers
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import matrix_world, read_mesh
+from ..bridge.mesh import read_mesh, space_of, triangles_in_space_of
 from ..bridge.vertex_groups import read_weights
 from ..core.correspond import read_markers
 from ..core.errors import InputError
@@ -335,18 +337,15 @@ def prepare(source, target, options, markers_path=""):
     plans = _plans(source, target, keys, options, warnings)
     _refuse_clashes(target, plans)
 
-    # The source (rest and poses) in the target's local frame.
-    M = np.linalg.inv(matrix_world(target)) @ matrix_world(source)
-
-    def to_target(V):
-        return V @ M[:3, :3].T + M[:3, 3]
-
+    # The source (rest and poses) in the target's local frame, its triangles
+    # facing as Blender draws them there (a mirroring transform reverses them).
+    to_target, _ = space_of(source, target)
     V_rest = shape_keys.read_key(source, basis.name)
     poses = np.stack([to_target(shape_keys.read_key(source, k)) for k in keys])
     V_target = shape_keys.read_rest(target)
     pairs, label = marker_pairs(source, target, V_rest, V_target, markers_path, warnings)
     job = prepare_arrays(Side(source.name, f"'{source.name}'", to_target(V_rest),
-                              read_mesh(source).F),
+                              triangles_in_space_of(source, target, read_mesh(source).F)),
                          Side(target.name, f"'{target.name}'", V_target, read_mesh(target).F),
                          pairs, poses, keys, options, markers_label=label, warnings=warnings)
     weights = None

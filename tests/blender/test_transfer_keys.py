@@ -409,3 +409,43 @@ def test_a_marker_of_several_vertices_is_said_as_the_wrap_says_it(ext, scene):
     job = service.prepare(cat, dog, service.options_from_settings(dog.dmorph_transfer))
     assert (f"markers of several vertices use the vertex nearest their centroid: {group.name}"
             in job.warnings), job.warnings
+
+
+def mirror_in_place(ext, ob):
+    """Mirror the mesh and every key of ``ob`` across y, rewound, and give the
+    object the scale (1, -1, 1): the world sees it as before."""
+    keys = ext.bridge.shape_keys
+    for name in keys.key_names(ob):
+        keys.write_key(ob, name, keys.read_key(ob, name) * [1, -1, 1],
+                       basis=name == keys.basis_name(ob))
+    ext.bridge.mesh.write_vertices(ob.data, ext.bridge.mesh.read_vertices(ob) * [1, -1, 1])
+    ob.data.flip_normals()
+    ob.scale = (1.0, -1.0, 1.0)
+    bpy.context.view_layer.update()
+
+
+@pytest.mark.parametrize("mirrored", ["Cat", "Dog"])
+def test_a_mirrored_source_or_target_is_taken_as_blender_draws_it(ext, scene, mirrored,
+                                                                  tmp_path):
+    """A negative scale on either object (its mesh mirrored back, so it looks
+    as before): the source in the target's frame is wound inside out, and the
+    transfer refused, telling the user to recalculate the normals of a mesh
+    that Blender draws right. As the wrap does, it now takes the winding as
+    Blender draws it: the keys are the unmirrored run's (mirrored back on the
+    dog's own data)."""
+    cat, dog = scene
+    assert transfer() == {'FINISHED'}
+    made = ("Nod", "Blink", "Fix")
+    expected = {name: key_co(dog, name) for name in made}
+    ext.bridge.shape_keys.remove_keys(dog, lambda name: name in made)
+    mirror_in_place(ext, bpy.data.objects[mirrored])
+    assert transfer() == {'FINISHED'}
+    flip = [1, -1, 1] if mirrored == "Dog" else [1, 1, 1]
+    diag = np.linalg.norm(np.ptp(expected["Nod"], axis=0))
+    for name in made:
+        assert np.abs(key_co(dog, name) * flip - expected[name]).max() < 1e-6 * diag, name
+
+    service = ext.services.transfer_animation
+    job = service.prepare(cat, dog, 1, 2, str(tmp_path / "dog.pc2"), ext.services.transfer_scene
+                          .options_from_settings(dog.dmorph_transfer))
+    assert np.array_equal(job.job.source.F, ext.bridge.mesh.read_mesh(cat).F[:, ::-1])
