@@ -27,7 +27,7 @@ frame f of the range, what the core solves at the sliders' exact values:
 
 Sliders are summed, as the rig's shape keys are; there is no joint solve of
 several sliders. Other shape keys of the object (the models, the user's own)
-do not enter. A slider whose rig keys the user has muted is at rest in the
+do not enter (a warning names those that move it). A slider whose rig keys the user has muted is at rest in the
 rig, and is left out of the bake (:func:`switched_off`). The positions are
 written to a PC2 file, a Mesh Cache modifier (first in the stack,
 overwriting the positions, one sample a frame) plays it, and the rig's own
@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..bridge import animated, pointcache
+from ..bridge import animated, compat, pointcache
 from ..bridge.mesh import not_kept
 from ..properties.template import ensure_slider_prop, slider_key_names
 from .mesh_pair import check_keys_kept
@@ -149,6 +149,21 @@ def switched_off(ob):
     return off
 
 
+def _other_keys_in_effect(ob):
+    """The shape keys not of the rig that move ``ob`` now or may over the
+    range (a value off 0, an F-curve or a driver on it), unmuted: the bake
+    holds the sliders alone, and its cache overwrites what those keys add."""
+    keys = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
+    if keys is None or not keys.use_relative:
+        return []
+    animated = {fc.data_path for fc in compat.action_fcurves(keys)}
+    if keys.animation_data is not None:
+        animated |= {fc.data_path for fc in keys.animation_data.drivers}
+    return [kb.name for kb in keys.key_blocks
+            if kb != keys.reference_key and not kb.mute and not is_rig_key(kb.name)
+            and (kb.value != 0.0 or f'key_blocks["{kb.name}"].value' in animated)]
+
+
 def exact_positions(ob, frames, backend=None, progress=None):
     """The exact morph of the rig at each frame (see the module docstring).
 
@@ -179,6 +194,11 @@ def exact_positions(ob, frames, backend=None, progress=None):
     off = switched_off(ob)
     warnings = [f"'{ob.name}': slider '{name}' is left out of the bake: its rig keys are muted"
                 for name in sorted(off)]
+    others = _other_keys_in_effect(ob)
+    if others:
+        warnings.append(f"'{ob.name}': its shape keys {', '.join(others[:6])} (not the rig's) "
+                        "move it now or are animated: the bake holds the sliders alone, and "
+                        "its cache overwrites what those keys add")
     X = np.repeat(V[None], len(frames), axis=0)
     progress = reporter(progress)
     with solving(ob):

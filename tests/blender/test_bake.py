@@ -228,3 +228,22 @@ def test_a_template_sharing_its_mesh_is_refused(ext, linear_dog, tmp_path):
     assert not cache.exists() and not ob.modifiers
     assert not any(kb.mute for kb in ob.data.shape_keys.key_blocks)
     assert np.array_equal(evaluated_vertices(twin, 9), plays)
+
+
+def test_a_key_of_the_users_in_effect_is_named(ext, linear_dog, tmp_path):
+    """The dog's own key "Ears up" at 1 while the rig plays: the cache
+    overwrites it, so the baked file plays without it (0.29 off at frame 9),
+    which a warning now says; a key at 0, unanimated, moves nothing and is
+    not named."""
+    ob = linear_dog
+    key_values(ob, {"dm_Cat": ((1, 0.0), (9, 1.0))})
+    ob.data.shape_keys.key_blocks["Ears up"].value = 1.0
+    bake = ext.services.bake
+    result = bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 1, 9)
+    assert any("'Dog': its shape keys Ears up (not the rig's) move it now or are animated"
+               in w for w in result.warnings), result.warnings
+    assert not any("Cat (not" in w or ", Cat" in w for w in result.warnings)
+    bake.clear_bake(ob)
+    ob.data.shape_keys.key_blocks["Ears up"].value = 0.0
+    result = bake.bake_point_cache(ob, str(tmp_path / "a.pc2"), 1, 9)
+    assert not any("not the rig's" in w for w in result.warnings), result.warnings
