@@ -33,6 +33,9 @@ BLEND_PREFIX = "blend."
 RAMP_PREFIX = "ramp."
 # Shape keys accept slider limits in [-10, 10].
 LIMIT = 10.0
+# On the template's Key ID: {rig key name: 1} for the keys a point-cache bake
+# muted (services.bake), renamed with its slider.
+BAKE_MUTED = "dmorph_bake_muted"
 
 
 def slider_prop_name(name):
@@ -126,9 +129,13 @@ def _rename_slider(slider, context):
     if keys is None:
         return
     old_key, new_key = rig_key_name(old_name), rig_key_name(slider.name)
+    muted = keys[BAKE_MUTED] if BAKE_MUTED in keys.keys() else None
     for key in slider_key_names(old_name, [kb.name for kb in keys.key_blocks]):
         # Renaming a key block also re-paths the drivers on it.
         keys.key_blocks[key].name = new_key + key[len(old_key):]
+        if muted is not None and key in muted.keys():
+            del muted[key]
+            muted[new_key + key[len(old_key):]] = 1
     if keys.animation_data is not None:
         for fc in keys.animation_data.drivers:
             for var in fc.driver.variables:

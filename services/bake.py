@@ -46,16 +46,13 @@ import numpy as np
 
 from ..bridge import animated, compat, pointcache
 from ..bridge.mesh import not_kept
-from ..properties.template import ensure_slider_prop, slider_key_names
+from ..properties.template import BAKE_MUTED, ensure_slider_prop, slider_key_names
 from .mesh_pair import check_keys_kept
 from .progress import part_of, reporter
 from .rig import SOLVE_SHARE, RigError, SliderSolver, is_rig_key, is_sampled, solving
 
 __all__ = ["BAKE_MUTED", "BakeResult", "slider_values", "switched_off", "exact_positions",
            "bake_point_cache", "clear_bake"]
-
-# The rig keys a bake muted, on the Key ID: {name: 1} (clear_bake unmutes only those).
-BAKE_MUTED = "dmorph_bake_muted"
 
 
 @dataclass

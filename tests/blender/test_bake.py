@@ -195,8 +195,9 @@ def test_a_muted_rig_key_is_left_out_and_stays_muted(ext, linear_dog, tmp_path):
     assert any("slider 'Cat' is left out of the bake" in w for w in result.warnings)
     again, _ = assert_bake_plays_the_rig(ext, ob, tmp_path)     # a re-bake knows its own mutes
     assert again.muted == [] and not any("'Ears'" in w for w in again.warnings)
+    ob.dmorph.sliders["Ears"].name = "Lugs"                # renamed while baked
     assert bake.clear_bake(ob)
-    assert blocks["dmorph:Cat"].mute and not blocks["dmorph:Ears"].mute
+    assert blocks["dmorph:Cat"].mute and not blocks["dmorph:Lugs"].mute
     assert bake.BAKE_MUTED not in ob.data.shape_keys.keys()
 
 
