@@ -19,13 +19,14 @@ import bpy
 
 from ..bridge import markers as bm_markers
 from ..bridge.markers import MARKER_PREFIX, MarkerError
+from ..bridge.mesh import not_kept
 from ..core.atomic import open_replacing
 from ..core.correspond import check_markers, read_markers
 from ..core.mesh import MeshError
 
-__all__ = ["pair_objects", "other_objects", "target_or_none", "active_marker", "marker_named",
-           "add_pair", "rename_pair", "remove_pair", "select_pair", "export_pairs",
-           "import_pairs"]
+__all__ = ["pair_objects", "other_objects", "target_or_none", "check_kept", "active_marker",
+           "marker_named", "add_pair", "rename_pair", "remove_pair", "select_pair",
+           "export_pairs", "import_pairs"]
 
 
 def pair_objects(context, target_name=""):
@@ -68,6 +69,26 @@ def pair_objects(context, target_name=""):
     return template, target
 
 
+def check_kept(*objects):
+    """Refuse objects whose marker groups would not be saved: the object
+    (the group names) or its mesh (the weights) linked from a library or a
+    library override, which Blender reads again from the library when the
+    file opens.
+
+    Raises
+    ------
+    MarkerError
+        Naming the object, the data and why.
+    """
+    for ob in objects:
+        for what, id_data in (("object", ob), ("mesh", ob.data)):
+            reason = not_kept(id_data)
+            if reason:
+                raise MarkerError(f"'{ob.name}': its {what} is {reason}, where marker groups "
+                                  "are not saved: make it local first (Object > Relations > "
+                                  "Make Local, with its object data)")
+
+
 def active_marker(ob):
     """The active vertex group of ``ob`` when it is a marker, else ""."""
     group = ob.vertex_groups.active
@@ -86,6 +107,7 @@ def add_pair(template, target, template_vertex, target_vertex, name=""):
         The group name.
     template_vertex, target_vertex : int
     """
+    check_kept(template, target)
     if template_vertex < 0:
         template_vertex = bm_markers.active_vertex(template)
     if target_vertex < 0:
@@ -146,6 +168,7 @@ def import_pairs(template, target, path, replace=False):
     -------
     (added names, skipped count)
     """
+    check_kept(template, target)
     try:
         pairs = read_markers(path)
         pairs = check_markers(pairs, len(template.data.vertices), len(target.data.vertices),
@@ -235,6 +258,7 @@ def rename_pair(template, target, old, new_name):
     owners = [ob for ob in (template, target) if ob.vertex_groups.get(old) is not None]
     if not owners:
         raise MarkerError(f"neither '{template.name}' nor '{target.name}' has '{old}'")
+    check_kept(*owners)
     for ob in owners:
         if old != new and ob.vertex_groups.get(new) is not None:
             raise MarkerError(f"'{ob.name}' already has a vertex group '{new}'")
@@ -252,6 +276,8 @@ def remove_pair(context, template, name, target_name=""):
         The objects it was removed from.
     """
     target = _paired_or_alone(context, template, target_name)
+    check_kept(*(ob for ob in (template, target)
+                 if ob is not None and ob.vertex_groups.get(name) is not None))
     removed = [ob.name for ob in (template, target)
                if ob is not None and bm_markers.remove_marker(ob, name)]
     if not removed:

@@ -115,3 +115,30 @@ def test_the_rig_and_the_bake_refuse_a_linked_template(ext, tmp_path):
         ext.services.bake.bake_point_cache(dog, str(cache), 1, 3)
     assert not cache.exists() and not dog.modifiers and keys_of(dog) == keys_before
     assert not any(kb.mute for kb in dog.data.shape_keys.key_blocks)
+
+
+def test_the_marker_operators_refuse_linked_objects(ext, cat_and_dog, tmp_path):
+    """Markers are vertex groups: on a linked object they were written, the
+    wrap used them, and a save lost them. Adding, importing, renaming and
+    removing refuse, naming the object; nothing is written."""
+    objects = load(cat_and_dog, linked=["Dog"], appended=["Cat"])
+    cat, dog = objects["Cat"], objects["Dog"]
+    markers = ext.services.markers
+    groups = {ob.name: [g.name for g in ob.vertex_groups] for ob in (cat, dog)}
+    refused = r"'Dog': its object is linked from the library .*, where marker groups are not saved"
+    with pytest.raises(ext.bridge.markers.MarkerError, match=refused):
+        markers.add_pair(cat, dog, 5, 7, "new")
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text("5 7\n")
+    with pytest.raises(ext.bridge.markers.MarkerError, match=refused):
+        markers.import_pairs(cat, dog, str(pairs), replace=True)
+    with pytest.raises(ext.bridge.markers.MarkerError, match=refused):
+        markers.rename_pair(cat, dog, "marker.000", "first")
+    with bpy.context.temp_override(object=cat, active_object=cat, selected_objects=[cat, dog]):
+        with pytest.raises(ext.bridge.markers.MarkerError, match=refused):
+            markers.remove_pair(bpy.context, cat, "marker.000", "Dog")
+    assert {ob.name: [g.name for g in ob.vertex_groups] for ob in (cat, dog)} == groups
+    # A marker only the local cat has is its own to remove.
+    ext.bridge.markers.add_marker(cat, "marker.mine", 3)
+    with bpy.context.temp_override(object=cat, active_object=cat, selected_objects=[cat, dog]):
+        assert markers.remove_pair(bpy.context, cat, "marker.mine", "Dog") == ["Cat"]
