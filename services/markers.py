@@ -19,7 +19,7 @@ import bpy
 
 from ..bridge import markers as bm_markers
 from ..bridge.markers import MARKER_PREFIX, MarkerError
-from ..bridge.mesh import not_kept
+from ..bridge.mesh import ensure_object_mode_data, not_kept
 from ..core.atomic import open_replacing
 from ..core.correspond import check_markers, read_markers
 from ..core.mesh import MeshError
@@ -169,6 +169,8 @@ def import_pairs(template, target, path, replace=False):
     (added names, skipped count)
     """
     check_kept(template, target)
+    for ob in (template, target):
+        ensure_object_mode_data(ob)   # the vertex counts add_pair will see
     try:
         pairs = read_markers(path)
         pairs = check_markers(pairs, len(template.data.vertices), len(target.data.vertices),
@@ -179,7 +181,7 @@ def import_pairs(template, target, path, replace=False):
     with open(path, encoding="utf-8", errors="replace") as fh:
         for line in fh:
             match = _NAMED.match(line)
-            if match:
+            if match and bm_markers.group_name(match.group(1)) != MARKER_PREFIX:
                 a, b = (int(x) for x in re.findall(r"\d+", line.split("#", 1)[0])[:2])
                 names[(a, b)] = bm_markers.group_name(match.group(1))
     if replace:

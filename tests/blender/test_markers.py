@@ -153,6 +153,24 @@ def test_select_jumps_to_the_pair_in_edit_mode(ext, pair):
     bpy.ops.object.mode_set(mode='OBJECT')
 
 
+def test_an_import_that_replaces_never_stops_half_way(ext, pair, tmp_path):
+    """A pair named "marker." (nothing after the prefix) made add_pair refuse
+    after the replacing import had removed every marker: the objects were
+    left with half the pairs. Such a name now gets a free one."""
+    template, target = pair
+    path = tmp_path / "pairs.txt"
+    path.write_text("1 2  # marker.a\n5 35  # marker.\n20 0  # marker.b\n")
+    for ob in pair:
+        ext.bridge.markers.add_marker(ob, "marker.old", 3)
+    with in_context(template, target):
+        assert bpy.ops.dmorph.markers_import(filepath=str(path), replace=True) == {'FINISHED'}
+    for ob in pair:
+        assert ext.bridge.markers.marker_group_names(ob) == ["marker.a", "marker.001",
+                                                             "marker.b"]
+    assert ext.bridge.markers.pair_markers(template, target).pairs.tolist() == \
+        [[1, 2], [5, 35], [20, 0]]
+
+
 def test_export_import_round_trip(ext, pair, tmp_path):
     template, target = pair
     path = tmp_path / "pairs.txt"
