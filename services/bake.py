@@ -47,7 +47,7 @@ import numpy as np
 from ..bridge import animated, compat, pointcache
 from ..bridge.mesh import not_kept
 from ..properties.template import BAKE_MUTED, ensure_slider_prop, slider_key_names
-from .mesh_pair import check_keys_kept
+from .mesh_pair import check_keys_writable
 from .progress import part_of, reporter
 from .rig import SOLVE_SHARE, RigError, SliderSolver, is_rig_key, is_sampled, solving
 
@@ -236,7 +236,7 @@ def _check_writable(ob):
     if ob.library is not None:
         raise RigError(f"the template '{ob.name}' is {not_kept(ob)}, where the bake's modifier "
                        "is not saved: make it local first")
-    check_keys_kept(ob, "template", RigError)
+    check_keys_writable(ob, "template", RigError)
     others = [o.name for o in bpy.data.objects if o.data == ob.data and o != ob]
     if others:
         raise RigError(f"the template '{ob.name}' shares its mesh '{ob.data.name}' with "

@@ -48,7 +48,7 @@ from ..core.collide import refine_shapes
 from ..core.deformation import matrices_to_models
 from ..core.mesh import bounding_box_diagonal
 from ..properties.template import ensure_slider_prop, rig_key_name, sample_key_name
-from .mesh_pair import check_keys_kept
+from .mesh_pair import check_keys_writable
 from .parts import PartsError, part_group_names, read_parts
 from .progress import reporter
 from .template import RigError, is_rig_key, read_template
@@ -485,7 +485,7 @@ def build_rig(ob, backend=None, progress=None):
         raise RigError(f"'{ob.name}' is in Edit Mode: leave it before building the rig")
     progress = reporter(progress)
     solver = SliderSolver(ob, backend)
-    check_keys_kept(ob, "template", RigError)
+    check_keys_writable(ob, "template", RigError)
     with solving(ob):
         planned, samples = _planned_keys(solver, progress)
     for name, keys in planned.items():

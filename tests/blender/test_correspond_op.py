@@ -266,6 +266,10 @@ def _error_case(ext, scene, case):
         return cat, dog, "'Cat' is in Edit Mode"
     if case == "same mesh":
         return cat, cat, "is the template itself"
+    if case == "absolute keys":
+        # Relative off: the wrap's key joined the cat's key sequence.
+        cat.data.shape_keys.use_relative = False
+        return cat, dog, "the template 'Cat': its shape keys are absolute"
     if case == "target called Basis":
         # The cat with no keys yet: the wrap's Basis would take the name of
         # the key to write, and the dog became the cat's rest shape.
@@ -297,7 +301,7 @@ def shift_markers(ext, ob):
 
 @pytest.mark.parametrize("case", ["two pairs", "empty group", "not a mesh", "nan target",
                                   "empty target", "loose piece", "edit mode", "same mesh",
-                                  "target called Basis",
+                                  "target called Basis", "absolute keys",
                                   "inside-out target", "shifted markers"])
 def test_errors_name_the_object_and_change_nothing(ext, scene, case):
     template, target, message = _error_case(ext, scene, case)

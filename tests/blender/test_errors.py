@@ -188,3 +188,13 @@ def test_template_vertices_are_never_written(ext):
     ext.services.rig.build_rig(ob)
     ext.services.rig.clear_rig(ob)
     assert ext.bridge.mesh.read_vertices(ob).tobytes() == before
+
+
+def test_absolute_shape_keys(ext):
+    """Relative off: the keys play as one sequence by the Key's Evaluation
+    Time, never by their values, so the rig's keys and drivers were written,
+    Build Rig reported success, and no slider moved the mesh."""
+    ob = template_with_rig(ext)
+    ob.data.shape_keys.use_relative = False
+    fails_cleanly(ext, ob, r"the template 'Horse': its shape keys are absolute \(Relative is "
+                           r"off in its Shape Keys panel\)")

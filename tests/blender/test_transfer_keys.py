@@ -154,6 +154,17 @@ def test_a_source_key_named_like_the_basis_the_target_will_get_is_refused(ext, s
     assert key_co(dog, "Basis").tobytes() == co.astype(np.float32).tobytes()
 
 
+def test_a_target_with_absolute_keys_is_refused(ext, scene):
+    """Relative off on the dog: the transferred keys joined its key sequence,
+    where their values play nothing."""
+    cat, dog = scene
+    dog.data.shape_keys.use_relative = False
+    before = snapshot(dog)
+    with pytest.raises(RuntimeError, match="the target 'Dog': its shape keys are absolute"):
+        transfer()
+    assert snapshot(dog) == before
+
+
 def test_a_rerun_updates_its_keys_and_never_a_users_key(ext, scene):
     cat, dog = scene
     assert transfer() == {'FINISHED'}
