@@ -31,6 +31,7 @@ __all__ = [
     "decimated",
     "unseen_changes",
     "not_kept",
+    "object_by_uid",
     "matrix_world",
     "space_of",
     "triangles_in_space_of",
@@ -349,6 +350,13 @@ def not_kept(id_data):
     if id_data.override_library is not None:
         return "a library override"
     return ""
+
+
+def object_by_uid(uid):
+    """The object whose ``session_uid`` is ``uid``, or None: found by identity,
+    so a rename does not lose it and another object that took its name is
+    not it."""
+    return next((ob for ob in bpy.data.objects if ob.session_uid == uid), None)
 
 
 def matrix_world(ob):

@@ -67,8 +67,8 @@ class DMORPH_OT_transfer_shape_keys(TransferOperator, bpy.types.Operator):
 
         written = transfer_scene.write(job, result)
         return self.done(context, transfer_scene.summary(written, job.source_name,
-                                                         job.target_name),
-                         written["warnings"], ob=bpy.data.objects[job.target_name])
+                                                         written["target"]),
+                         written["warnings"], ob=bpy.data.objects[written["target"]])
 
 
 class DMORPH_OT_transfer_animation(TransferOperator, bpy.types.Operator):
@@ -104,10 +104,10 @@ class DMORPH_OT_transfer_animation(TransferOperator, bpy.types.Operator):
 
     def _finish(self, context, job, result):
         written = self._service().write(job, result)
-        return self.done(context, f"'{job.source_name}' -> '{job.target_name}': "
+        return self.done(context, f"'{job.source_name}' -> '{written['target']}': "
                                   f"{written['frames']} frames to {written['path']} in "
                                   f"{written['seconds']:.1f} s", written["warnings"],
-                         ob=bpy.data.objects[job.target_name])
+                         ob=bpy.data.objects[written["target"]])
 
 
 classes = (DMORPH_OT_transfer_shape_keys, DMORPH_OT_transfer_animation)

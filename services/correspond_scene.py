@@ -37,7 +37,7 @@ import numpy as np
 
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import (read_mesh, triangles_in_space_of, unseen_changes,
+from ..bridge.mesh import (object_by_uid, read_mesh, triangles_in_space_of, unseen_changes,
                            vertices_in_space_of)
 from ..core.errors import InputError
 from .correspond import (CorrespondOptions, PaperWeights, Side, check_sides, flipped,
@@ -183,7 +183,7 @@ def template_object(job):
     if job.template_uid is None:
         found = bpy.data.objects.get(job.template.name)
     else:
-        found = next((ob for ob in bpy.data.objects if ob.session_uid == job.template_uid), None)
+        found = object_by_uid(job.template_uid)
     if found is None or found.type != 'MESH':
         raise CorrespondError(f"the template '{job.template.name}' is gone")
     return found

@@ -25,7 +25,7 @@ from ..bridge.mesh import evaluated_vertices, read_mesh, space_of, triangles_in_
 from .correspond import BackgroundRun, CorrespondenceCancelled, Side
 from .transfer import prepare as prepare_arrays
 from .transfer import run as run_arrays
-from .transfer_scene import TransferSceneError, check_objects, marker_pairs
+from .transfer_scene import TransferSceneError, check_objects, job_objects, marker_pairs
 
 __all__ = ["MODIFIER_NAME", "AnimationTransfer", "prepare", "run", "BackgroundAnimation",
            "write", "CorrespondenceCancelled"]
@@ -47,6 +47,9 @@ class AnimationTransfer:
         The PC2 file to write (absolute); ``modifier_path`` is what the
         modifier holds (``//`` kept relative to the .blend).
     warnings : list of str
+    source_uid, target_uid : int or None
+        The objects' identity (``session_uid``), as in
+        :class:`services.transfer_scene.SceneTransfer`.
     """
 
     job: object
@@ -56,6 +59,8 @@ class AnimationTransfer:
     path: str
     modifier_path: str
     warnings: list
+    source_uid: int = None
+    target_uid: int = None
 
 
 def _cache_path(path, target):
@@ -129,7 +134,7 @@ def prepare(source, target, frame_start, frame_end, path, options, markers_path=
                          pairs, poses, [f"frame {f}" for f in frames.tolist()], options,
                          markers_label=label, warnings=warnings)
     return AnimationTransfer(job, source.name, target.name, frames, absolute, path,
-                             job.warnings)
+                             job.warnings, source.session_uid, target.session_uid)
 
 
 def run(animation, progress=None, cancel=None):
@@ -150,9 +155,9 @@ def write(animation, result):
     Returns
     -------
     dict
-        ``path``, ``frames``, ``seconds``, ``warnings``.
+        ``path``, ``frames``, ``target`` (its name now), ``seconds``, ``warnings``.
     """
-    target = bpy.data.objects.get(animation.target_name)
+    target = job_objects(animation)[1]
     if target is None or target.type != 'MESH':
         raise TransferSceneError(f"the target '{animation.target_name}' is gone")
     if len(target.data.vertices) != len(animation.job.target.V):
@@ -162,6 +167,6 @@ def write(animation, result):
     pointcache.add_mesh_cache(target, animation.modifier_path, int(animation.frames[0]),
                               name=MODIFIER_NAME)
     target.data.update()
-    return {"path": animation.path, "frames": len(animation.frames),
+    return {"path": animation.path, "frames": len(animation.frames), "target": target.name,
             "seconds": float(result.report.get("run_seconds", 0.0)),
             "warnings": list(animation.warnings) + list(result.report.get("warnings", []))}

@@ -50,7 +50,7 @@ import numpy as np
 from ..bridge import drivers as bm_drivers
 from ..bridge import markers as bm_markers
 from ..bridge import shape_keys
-from ..bridge.mesh import read_mesh, space_of, triangles_in_space_of
+from ..bridge.mesh import object_by_uid, read_mesh, space_of, triangles_in_space_of
 from ..bridge.vertex_groups import read_weights
 from ..core.correspond import read_markers
 from ..core.errors import InputError
@@ -63,7 +63,7 @@ from .transfer import run as run_arrays
 
 __all__ = ["RECORD_PROPERTY", "TransferSceneError", "KeyPlan", "SceneTransfer",
            "options_from_settings", "pick_source", "made_keys", "check_objects", "marker_pairs",
-           "prepare", "run",
+           "prepare", "job_objects", "run",
            "BackgroundTransfer", "write", "summary", "CorrespondenceCancelled"]
 
 RECORD_PROPERTY = "dmorph_transfer"
@@ -115,6 +115,10 @@ class SceneTransfer:
         Custom properties of the source object its drivers read, to put on
         the target where it has none.
     warnings : list of str
+    source_uid, target_uid : int or None
+        The objects' ``session_uid``: :func:`write` finds them by identity,
+        so a rename during a modal run does not send the keys to another
+        object that took the target's name.
     """
 
     job: object
@@ -124,6 +128,8 @@ class SceneTransfer:
     weights: np.ndarray = None
     copied_properties: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    source_uid: int = None
+    target_uid: int = None
 
 
 def options_from_settings(settings):
@@ -358,7 +364,19 @@ def prepare(source, target, options, markers_path=""):
             group = read_weights(target, options.mirror_group)
         weights = mirror_weights(V_target, options, group)
     return SceneTransfer(job, source.name, target.name, plans, weights,
-                         _source_properties(source, plans), job.warnings)
+                         _source_properties(source, plans), job.warnings,
+                         source.session_uid, target.session_uid)
+
+
+def job_objects(job):
+    """The source and target objects of a prepared job (a :class:`SceneTransfer`
+    or an animation's): by identity when the job holds it, else by name;
+    None for one that is gone."""
+    found = []
+    for name, uid in ((job.source_name, job.source_uid), (job.target_name, job.target_uid)):
+        ob = bpy.data.objects.get(name) if uid is None else object_by_uid(uid)
+        found.append(ob)
+    return tuple(found)
 
 
 def run(scene_job, progress=None, cancel=None):
@@ -389,9 +407,10 @@ def _positions(scene_job, result):
     return out
 
 
-def _remap(source, target):
-    """Driver targets: the source's object, mesh and Key become the target's."""
-    own = {('OBJECT', source.name): ('OBJECT', target.name),
+def _remap(scene_job, source, target):
+    """Driver targets: the source's object (by the name its drivers were read
+    with), mesh and Key become the target's."""
+    own = {('OBJECT', scene_job.source_name): ('OBJECT', target.name),
            ('MESH', source.data.name): ('MESH', target.data.name),
            ('KEY', source.data.shape_keys.name): ('KEY', target.data.shape_keys.name)}
     return lambda id_type, name: own.get((id_type, name), (id_type, name))
@@ -408,10 +427,9 @@ def write(scene_job, result):
     -------
     dict
         ``keys`` (names written), ``created``, ``updated``, ``drivers``,
-        ``seconds`` of the run and ``warnings``.
+        ``seconds`` of the run, ``warnings`` and ``target`` (its name now).
     """
-    source = bpy.data.objects.get(scene_job.source_name)
-    target = bpy.data.objects.get(scene_job.target_name)
+    source, target = job_objects(scene_job)
     check_objects(source, target)
     n = len(scene_job.job.target.V)
     if len(target.data.vertices) != n:
@@ -442,7 +460,8 @@ def write(scene_job, result):
             "updated": [k for k in names if k in existing], "drivers": drivers,
             "seconds": float(result.report.get("run_seconds", 0.0)),
             "unpaired": int(result.report.get("unpaired", 0)),
-            "warnings": list(scene_job.warnings) + list(result.report.get("warnings", []))}
+            "warnings": list(scene_job.warnings) + list(result.report.get("warnings", [])),
+            "target": target.name}
 
 
 def _write_keys(scene_job, source, target, positions):
@@ -452,7 +471,7 @@ def _write_keys(scene_job, source, target, positions):
         shape_keys.write_key(target, name, V, relative_key=basis)
     key_id = target.data.shape_keys
     blocks = key_id.key_blocks
-    remap = _remap(source, target)
+    remap = _remap(scene_job, source, target)
     for prop, value in scene_job.copied_properties.items():
         if prop not in target.keys():
             target[prop] = value
@@ -472,7 +491,7 @@ def _write_keys(scene_job, source, target, positions):
             for described in plan.drivers:
                 bm_drivers.write_driver(key_id, prefix, described, remap)
                 drivers += 1
-            record[name] = {"source": scene_job.source_name, "key": plan.source_key,
+            record[name] = {"source": source.name, "key": plan.source_key,
                             "digest": _digest(target, name)}
     key_id[RECORD_PROPERTY] = record
     target.data.update()

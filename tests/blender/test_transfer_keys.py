@@ -460,3 +460,32 @@ def test_a_mirrored_source_or_target_is_taken_as_blender_draws_it(ext, scene, mi
     job = service.prepare(cat, dog, 1, 2, str(tmp_path / "dog.pc2"), ext.services.transfer_scene
                           .options_from_settings(dog.dmorph_transfer))
     assert np.array_equal(job.job.source.F, ext.bridge.mesh.read_mesh(cat).F[:, ::-1])
+
+
+def test_the_keys_follow_the_target_through_a_rename(ext, scene, tmp_path):
+    """Renamed during the run, and a copy of it given its old name, the target
+    still gets the keys (found by identity, as the wrap finds its template);
+    they went to the copy, and the target got nothing."""
+    cat, dog = scene
+    service = ext.services.transfer_scene
+    job = service.prepare(cat, dog, service.options_from_settings(dog.dmorph_transfer))
+    animation = ext.services.transfer_animation.prepare(
+        cat, dog, 1, 2, str(tmp_path / "dog.pc2"), service.options_from_settings(dog.dmorph_transfer))
+    dog.name = "Renamed"
+    cat.name = "Puss"
+    impostor = dog.copy()
+    impostor.data = dog.data.copy()
+    impostor.name = "Dog"
+    bpy.context.scene.collection.objects.link(impostor)
+    before = snapshot(impostor)
+    written = service.write(job, service.run(job))
+    assert written["target"] == "Renamed"
+    assert [kb.name for kb in dog.data.shape_keys.key_blocks] == ["Basis", "Own", "Nod", "Blink",
+                                                                   "Fix"]
+    assert snapshot(impostor) == before
+    # The self-references of the drivers read the target, by the source's old name too.
+    nod = dog.data.shape_keys.animation_data.drivers.find('key_blocks["Nod"].value')
+    assert nod.driver.variables[0].targets[0].id == dog
+    cached = ext.services.transfer_animation.write(animation, ext.services.transfer_animation
+                                                   .run(animation))
+    assert cached["target"] == "Renamed" and not impostor.modifiers and dog.modifiers
