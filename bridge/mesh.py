@@ -321,8 +321,8 @@ def unseen_changes(ob):
     """
     found = [f"modifier '{mod.name}'" for mod in ob.modifiers
              if mod.show_viewport and mod.type not in _SHAPE_KEEPING_MODIFIERS]
-    keys = ob.data.shape_keys
-    if keys is not None and ob.type == 'MESH':
+    keys = ob.data.shape_keys if ob.type == 'MESH' else None
+    if keys is not None:
         if not keys.use_relative:
             found.append("absolute shape keys")
         else:
