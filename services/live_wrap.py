@@ -12,9 +12,11 @@ warm start (``start=``: the alignment, the target's closest-point search,
 the system's matrices and the factorisation are kept; one iteration of
 the last closest-point level runs, from the last solve, and the last fold
 repair is carried over; the closest points are tracked from one update to
-the next, :mod:`core.closest_tracking`). A change of the correspondence
-settings wraps again too, cold when the core sees it (a warm start keeps
-the old settings' matrices). The first wrap of a pair, or one after a mesh
+the next, :mod:`core.closest_tracking`). Correspondence settings that
+differ from the last wrap's also make :func:`refresh` wrap again, at the
+next update it runs on, cold when the core sees them (a warm start keeps
+the old settings' matrices; a setting changed from Python updates nothing
+by itself, so it waits for the next marker change). The first wrap of a pair, or one after a mesh
 changed, is cold, and prepares that tracking. The result is written as the Wrap button
 writes it (same key, same stored report), so the key is the same whichever
 made it; the status line says what the warm start saved.
