@@ -58,7 +58,7 @@ def add_slider(ob, name="", model_key="", model_object=None, kind='MORPH', mode=
 
 def remove_slider(ob, index):
     """Remove a slider, its value property, its keyframes and its rig keys
-    (the linear key and the in-betweens).
+    (the linear key and the in-betweens). Not in Edit Mode (InputError).
 
     Returns
     -------
@@ -68,6 +68,10 @@ def remove_slider(ob, index):
     settings = ob.dmorph
     if not 0 <= index < len(settings.sliders):
         raise InputError(f"'{ob.name}' has no slider number {index}")
+    if ob.mode == 'EDIT':
+        # Leaving Edit Mode writes the edited mesh's keys back: removed ones return.
+        raise InputError(f"'{ob.name}' is in Edit Mode: leave it to remove a slider (its rig "
+                         "keys would come back when Edit Mode is left)")
     slider = settings.sliders[index]
     name, prop = slider.name, slider.prop_name
     if prop:

@@ -349,6 +349,27 @@ def test_build_from_edit_mode_keeps_the_rig(ext, rigged):
     assert relative_error(evaluated_vertices(ob), M, remove_translation=True) < 1e-6
 
 
+def test_remove_slider_in_edit_mode_is_refused(ext, rigged):
+    """Removed under Edit Mode, the slider's rig key came back when Edit Mode
+    was left (the edited mesh's keys are written back), with no slider, value
+    or driver left to play it."""
+    ob, _ = rigged
+    _, keys, rig, sliders = modules(ext)
+    sliders.add_slider(ob, model_key="Bent")
+    assert bpy.ops.dmorph.rig_build() == {'FINISHED'}
+    names = keys.key_names(ob)
+    bpy.context.view_layer.objects.active = ob
+    bpy.ops.object.mode_set(mode='EDIT')
+    with pytest.raises(RuntimeError, match="'Template' is in Edit Mode: leave it to remove a "
+                                           "slider"):
+        bpy.ops.dmorph.slider_remove()
+    bpy.ops.object.mode_set(mode='OBJECT')
+    assert keys.key_names(ob) == names and [s.name for s in ob.dmorph.sliders] == ["Bent"]
+    assert "dm_Bent" in ob.keys()
+    assert bpy.ops.dmorph.slider_remove() == {'FINISHED'}
+    assert "dmorph:Bent" not in keys.key_names(ob) and not ob.dmorph.sliders
+
+
 def test_names_stay_unique_and_limits_follow(ext, rigged):
     ob, _ = rigged
     _, keys, rig, sliders = modules(ext)
