@@ -45,7 +45,8 @@ conjugate-gradient calls recorded, and those are replayed alone on the
 run's own matrices (their answers must equal the run's: the "replay"
 column); the set-up of its operators is timed in that run; and the
 process's own share (interpreter, imports, reading, checks, writing) is
-the whole ``./dmorph correspond`` less the in-process wrap. Their sum beside
+the whole ``./dmorph correspond`` less the wrap's seconds its report gives,
+of the same run. Their sum beside
 a tenth of trimesh's time says whether a schedule can reach 10x at all.
 
 Targets given another topology by Blender's Decimate modifier (ratio 0.5,
@@ -351,8 +352,11 @@ def run_cli(case, schedule_name, repeats):
     """Seconds (best of ``repeats``) of the whole ``./dmorph correspond``
     process on the case written as OBJ files and a marker file, as a user
     runs it: interpreter start, imports, reading, the wrap, writing. Also
-    the largest distance between its output and the in-process result (the
-    same wrap: a share of the diagonal, ~1e-16 when all is well)."""
+    the process's own share (best of ``repeats``): its seconds less the
+    wrap's as its report gives them, both of one run, so the wrap's own
+    swing from run to run (10-15 % here) does not land in it. And its
+    output, to set against the in-process result (the same wrap: ~1e-16 of
+    the diagonal apart when all is well)."""
     import tempfile
 
     from deformation_morph.core.meshfile import read_mesh, write_mesh
@@ -364,14 +368,17 @@ def run_cli(case, schedule_name, repeats):
         np.savetxt(tmp / "markers.txt", case["markers"], fmt="%d")
         command = [str(REPO / "dmorph"), "correspond", str(tmp / "template.obj"),
                    str(tmp / "target.obj"), "--markers", str(tmp / "markers.txt"),
-                   "--out", str(tmp / "out.obj"), *CLI_OPTIONS[schedule_name]]
-        best = float("inf")
+                   "--out", str(tmp / "out.obj"), "--report", str(tmp / "report.json"),
+                   *CLI_OPTIONS[schedule_name]]
+        best, own = float("inf"), float("inf")
         for _ in range(max(1, repeats)):
             t = time.perf_counter()
             subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
-            best = min(best, time.perf_counter() - t)
+            seconds = time.perf_counter() - t
+            wrap = json.loads((tmp / "report.json").read_text())["seconds"]
+            best, own = min(best, seconds), min(own, seconds - wrap)
         X = read_mesh(tmp / "out.obj").V
-    return best, X
+    return best, own, X
 
 
 def linear_algebra_floor(case, schedule_name, repeats):
@@ -657,7 +664,8 @@ def main(argv=None):
             if not args.no_rss:
                 row.update(child_rss(case, method, args.trimesh_repeat))
             if method in CLI_OPTIONS and not args.no_end_to_end:
-                row["cli_seconds"], X = run_cli(case, method, args.repeats)
+                row["cli_seconds"], row["cli_own_seconds"], X = run_cli(case, method,
+                                                                        args.repeats)
                 row["cli_gap"] = float(np.abs(X - X_ours).max()
                                        / np.linalg.norm(np.ptp(case["target"][0], axis=0)))
             if "cli_seconds" in row and name in TRIMESH_CASES and not no_trimesh \
@@ -667,7 +675,8 @@ def main(argv=None):
             by_method[method] = row
             print_row(row, one_factor)
             if "cli_seconds" in row:
-                print(f"{'':17} ./dmorph correspond, whole process: {row['cli_seconds']:.2f} s; "
+                print(f"{'':17} ./dmorph correspond, whole process: {row['cli_seconds']:.2f} s "
+                      f"(beside its wrap: {row['cli_own_seconds']:.2f} s); "
                       f"its output against the in-process wrap: {row['cli_gap']:.1e} of the "
                       "diagonal", flush=True)
         if "trimesh" in by_method:
@@ -722,15 +731,15 @@ def main(argv=None):
             print(head)
             print("-" * len(head))
             for name, ours, theirs in floors:
-                start = ours["cli_seconds"] - ours["seconds"]
+                start = ours["cli_own_seconds"]
                 floor = start + ours["setup_seconds"] + ours["algebra_seconds"]
                 print(f"{name:17} {ours['schedule']:7} {start:8.2f} {ours['setup_seconds']:6.2f} "
                       f"{ours['algebra_seconds']:7.2f} {ours['algebra_solves']:6d} "
                       f"{ours['algebra_factorisations']:3d} {ours['algebra_replay_gap']:7.0e} "
                       f"{floor:6.2f} "
                       f"{theirs['seconds'] / 10:6.2f} {theirs['seconds'] / floor:6.1f}x")
-            print("start+io: the whole process less the in-process wrap (interpreter, imports, "
-                  "reading, checks, writing); set-up: the wrap's operators built once (eq. 9); "
+            print("start+io: the whole process less its wrap's seconds as its report gives "
+                  "them (interpreter, imports, reading, checks, writing); set-up: the wrap's operators built once (eq. 9); "
                   "algebra: its factorisations, solves and conjugate-gradient sweeps replayed "
                   "alone on the run's own matrices (replay: the largest relative difference of "
                   "its answers from the run's); floor x: trimesh seconds / the floor, the most "
