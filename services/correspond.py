@@ -213,6 +213,10 @@ class WrapJob:
     mesh_warnings : list of str
         Those about the meshes alone (:func:`check_sides`), which a later
         job of the same meshes can take over.
+    template_pieces : (n,) int array or None
+        The connected piece of every template vertex
+        (:func:`core.mesh.vertex_components`), which a later job of the same
+        meshes can take over too (the live wrap: 13 ms of a SCAPE refresh).
     marker_names : list of str
         The markers' names, where they have them (marker groups).
     key_name : str or None
@@ -232,6 +236,7 @@ class WrapJob:
     key_name: str = None
     template_uid: int = None
     mesh_warnings: list = None
+    template_pieces: np.ndarray = None
 
 
 def marker_similarity(template, target, pairs, markers_label="markers"):
@@ -249,11 +254,11 @@ def marker_similarity(template, target, pairs, markers_label="markers"):
                                         name=markers_label, sides=(template.label, target.label))
 
 
-def _check_pieces(template, target, pairs, similarity):
+def _check_pieces(template, target, pairs, similarity, labels):
     """Every connected piece of the template needs a marker or, placed by the
-    markers' similarity, to overlap the target (else nothing holds it)."""
+    markers' similarity, to overlap the target (else nothing holds it).
+    ``labels`` (n,): the piece of every template vertex."""
     V, F, V_target = template.V, template.F, target.V
-    _, labels = vertex_components(F, len(V))
     used = used_vertices(F, len(V))
     pieces = np.unique(labels[used])
     if len(pieces) <= 1:
@@ -347,7 +352,7 @@ def check_sides(template, target, flip_target=False, flip_advice=FLIP):
 
 
 def prepare(template, target, markers, options, markers_label="markers", advice="",
-            warnings=None, marker_names=(), key_name=None):
+            warnings=None, marker_names=(), key_name=None, template_pieces=None):
     """Check a wrap's inputs and make its job.
 
     Parameters
@@ -366,6 +371,9 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
         carried into the job. Otherwise the meshes are checked here.
     marker_names, key_name
         Carried into the job.
+    template_pieces : (n,) int array, optional
+        The template's pieces, from an earlier job of the same template
+        (:attr:`WrapJob.template_pieces`); found here otherwise.
 
     Returns
     -------
@@ -386,14 +394,17 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
     if options.flip_target:  # an array of the job's own: the caller's mesh is not touched
         target = flipped(target)
     pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
+    if template_pieces is None:
+        template_pieces = vertex_components(template.F, len(template.V))[1]
     if options.align:
         if len(pairs) < 3:
             raise InputError(f"{markers_label}: {len(pairs)} marker pairs; aligning the template "
                              "needs at least 3" + (f" ({advice})" if advice else ""))
         _check_pieces(template, target, pairs,
-                      marker_similarity(template, target, pairs, markers_label))
+                      marker_similarity(template, target, pairs, markers_label),
+                      template_pieces)
     return WrapJob(template, target, pairs, options, warnings, list(marker_names), key_name,
-                   mesh_warnings=mesh_warnings)
+                   mesh_warnings=mesh_warnings, template_pieces=template_pieces)
 
 
 def run(job, progress=None, cancel=None, start=None, track=False):

@@ -123,8 +123,9 @@ def prepare(template, target, options, checked=None):
     sides = (Side(template.name, f"'{template.name}'", tmesh.V, tmesh.F),
              Side(target.name, f"'{target.name}'", vertices_in_space_of(target, template),
                   F_target))
+    pieces = None
     if checked is not None and _same_meshes(checked, sides, options):
-        mesh_warnings = list(checked.mesh_warnings)
+        mesh_warnings, pieces = list(checked.mesh_warnings), checked.template_pieces
     else:
         mesh_warnings = check_sides(*sides, options.flip_target)
     warnings = list(mesh_warnings)
@@ -154,7 +155,8 @@ def prepare(template, target, options, checked=None):
                               "none): rename one of them")
     job = prepare_arrays(*sides, found.pairs, options,
                          markers_label=f"markers '{template.name}' -> '{target.name}'",
-                         warnings=warnings, marker_names=found.names, key_name=target.name)
+                         warnings=warnings, marker_names=found.names, key_name=target.name,
+                         template_pieces=pieces)
     job.template_uid = template.session_uid
     job.mesh_warnings = mesh_warnings
     return job

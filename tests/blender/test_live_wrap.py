@@ -132,19 +132,20 @@ def test_unchanged_meshes_are_not_checked_again_and_a_changed_one_is(ext, pair, 
     checked afresh: the dog wound inside out is refused, and nothing is
     written."""
     cat, dog, picked = pair
-    scene = ext.services.correspond_scene
-    checks = []
-    real = scene.check_sides
+    scene, wrap = ext.services.correspond_scene, ext.services.correspond
+    checks, pieces = [], []
+    real, real_pieces = scene.check_sides, wrap.vertex_components
     monkeypatch.setattr(scene, "check_sides", lambda *a: checks.append(a) or real(*a))
+    monkeypatch.setattr(wrap, "vertex_components", lambda *a: pieces.append(a) or real_pieces(*a))
     cat.dmorph_correspond.live = True
     settle()
-    assert len(checks) == 1
+    assert len(checks) == 1 and len(pieces) == 1
     first = key(ext, cat, "Dog")
     dog.vertex_groups["marker.01"].add([int(picked[26])], 1.0, 'REPLACE')
     dog.vertex_groups["marker.01"].remove([int(picked[1])])
     settle()
     assert "warm start" in cat.dmorph_correspond.status
-    assert len(checks) == 1
+    assert len(checks) == 1 and len(pieces) == 1  # the template's pieces are taken over too
     moved = key(ext, cat, "Dog")
     assert not np.array_equal(moved, first)
     bm = bmesh.new()
