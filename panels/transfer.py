@@ -40,7 +40,7 @@ class VIEW3D_PT_dmorph_transfer(TemplateSubPanel, bpy.types.Panel):
                          icon='SHAPEKEY_DATA')
         layout.prop(settings, "keys")
         layout.prop(settings, "markers_file")
-        prop_column(layout, settings, "quality", "frame")
+        prop_column(layout, settings, "quality", "frame", "min_matched")
         col = layout.column(align=True)
         col.prop(settings, "mirror")
         if settings.mirror == 'PLANE':

@@ -44,6 +44,12 @@ class DMORPH_PG_transfer(PropertyGroup):
                                       "meshes posed in different frames")],
         default='WORLD',
         description="The frame the source's deformations are applied in on the target")
+    min_matched: FloatProperty(
+        name="Min Matched", default=0.85, min=0.0, max=1.0, precision=2, subtype='FACTOR',
+        description="Refuse a transfer whose wrap matched less than this share of the "
+                    "source's vertices to the target (the transfers measured matched "
+                    "0.986-1.0; markers shifted by one pair 0.39); lower it for a target "
+                    "that covers only part of the source")
     mirror: EnumProperty(
         name="Mirror Split",
         items=[('NONE', "None", "One key per source key"),

@@ -280,7 +280,7 @@ def run(job, progress=None, cancel=None):
     matched = pairs.report["wrap"]["matched"]
     if matched < options.min_matched:
         raise unmatched_error(job.source.label, job.target.label, matched, options.min_matched,
-                              role="source", asked="--min-matched", flip=None)
+                              role="source", asked="--min-matched / Min Matched", flip=None)
     setup = core.TransferSetup(job.source.V, job.source.F, job.target.V, job.target.F, pairs,
                                frame=options.frame, **names)
     solve_start = time.perf_counter()

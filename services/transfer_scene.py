@@ -139,7 +139,8 @@ def options_from_settings(settings):
     return TransferOptions(
         keys=keys, quality=settings.quality.lower(), frame=settings.frame.lower(),
         mirror=settings.mirror.lower(), mirror_axis=settings.mirror_axis.lower(),
-        seam=float(settings.seam), mirror_group=settings.mirror_group)
+        seam=float(settings.seam), mirror_group=settings.mirror_group,
+        min_matched=float(settings.min_matched))
 
 
 def pick_source(context, target, source_name=""):

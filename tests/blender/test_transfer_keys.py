@@ -261,6 +261,20 @@ def test_cancelled_and_failed_runs_write_nothing(ext, scene):
     assert snapshot(dog) == before
 
 
+def test_min_matched_is_the_panels_to_set(ext, scene):
+    """The panel's Min Matched reaches the transfer: asked for more than the
+    wrap matched, it refuses, names the setting, and writes nothing; at the
+    default the same transfer goes through."""
+    cat, dog = scene
+    before = snapshot(dog)
+    assert dog.dmorph_transfer.min_matched == pytest.approx(0.85)
+    with pytest.raises(RuntimeError, match="Min Matched"):
+        transfer(min_matched=1.0)
+    assert snapshot(dog) == before
+    assert transfer(min_matched=0.85) == {'FINISHED'}
+    assert snapshot(dog) != before
+
+
 def test_the_modal_run_escape_writes_nothing_and_a_full_run_writes(ext, scene):
     import time
 
