@@ -935,6 +935,7 @@ class _Problem:
         aligned = apply_similarity(V_template, similarity)
         count, piece_of = vertex_components(F_target, len(V_target))
         self.target_pieces = (count, piece_of)  # (count, the piece of every target vertex)
+        self.target_used = used_vertices(F_target, len(V_target))  # (p,) bool: in a triangle
         surface = V_target[self._extent(aligned, marked)]
         diag = bounding_box_diagonal(surface)
         if diag <= 0:
@@ -1022,7 +1023,7 @@ class _Problem:
         floor under the dog: a failed wrap's "matched" 0.47 -> 0.75).
         """
         count, piece_of = self.target_pieces
-        used = used_vertices(self.F_target, len(self.V_target))
+        used = self.target_used
         if count == 1 or not used.any():
             return used
         low = np.full((count, 3), np.inf)
@@ -1351,9 +1352,10 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         The answers are those of a run without. A warm start always tracks.
     warm_iterations, warm_sweeps : int
         ICP iterations per level and conjugate-gradient sweeps per solve of
-        a warm start (a cold run's are the schedule's and ``cg_sweeps``).
+        a warm start (a cold run's: the schedule's iterations, solved
+        exactly with ``refactor_iterations``, else with ``cg_sweeps``).
         The solve it starts from has converged with the old markers: one
-        iteration of two sweeps lands where the level's four of five do
+        iteration of two sweeps lands where the level's four exact ones do
         (``benchmarks/bench_live_wrap.py``: the same gap to the cold wrap
         and a true error at or below it, on SCAPE and the made cat). Started
         from the repaired fit instead, one iteration drifted the made cat's
@@ -1372,10 +1374,11 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
         ``marker_max`` (marker residuals, target units; ``marker_mean_rel``,
         ``marker_max_rel`` as shares of the diagonal), ``coverage_mean_rel``,
         ``coverage_max_rel`` (target vertices to the wrapped surface, shares of
-        the diagonal; pieces left out, below, not counted), ``flipped`` (share of triangles whose normal points
-        more than 90° away from the target surface normal at the closest
-        point to their centroid: folds; after ``untangle``; thin triangles
-        left out), ``thin_triangles`` (template triangles too thin for a frame,
+        the diagonal; pieces left out, below, not counted), ``flipped``
+        (share of triangles whose normal points more than 90° away from the
+        target surface normal at the closest point to their centroid: folds;
+        after ``untangle``; thin triangles left out), ``thin_triangles``
+        (template triangles too thin for a frame,
         see :class:`_Problem`), ``seconds`` and ``solves``,
         ``pieces_left`` and ``pieces_left_vertices`` (pieces of the target
         with no marker that the fit reaches nowhere: they do not pull the
@@ -1659,7 +1662,7 @@ def correspond(V_template, F_template, V_target, F_target, markers, schedule=Non
     # triangle) only follows the alignment and says nothing about the fit.
     on_surface = used_vertices(F, n)
     d_used = dist[on_surface]
-    target_mask = used_vertices(F_target, len(T))
+    target_mask = problem.target_used
     target_used = T[target_mask]
     if "coverage" in trackers:
         coverage = trackers["coverage"].query(target_used, V=X)[2]

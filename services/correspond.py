@@ -215,8 +215,9 @@ class WrapJob:
         job of the same meshes can take over.
     template_pieces : (n,) int array or None
         The connected piece of every template vertex
-        (:func:`core.mesh.vertex_components`), which a later job of the same
-        meshes can take over too (the live wrap: 13 ms of a SCAPE refresh).
+        (:func:`core.mesh.vertex_components`; found for the piece check of
+        an aligned wrap), which a later job of the same meshes can take over
+        too (the live wrap: 13 ms of a SCAPE refresh).
     marker_names : list of str
         The markers' names, where they have them (marker groups).
     key_name : str or None
@@ -394,12 +395,12 @@ def prepare(template, target, markers, options, markers_label="markers", advice=
     if options.flip_target:  # an array of the job's own: the caller's mesh is not touched
         target = flipped(target)
     pairs = core.check_markers(markers, len(template.V), len(target.V), markers_label)
-    if template_pieces is None:
-        template_pieces = vertex_components(template.F, len(template.V))[1]
     if options.align:
         if len(pairs) < 3:
             raise InputError(f"{markers_label}: {len(pairs)} marker pairs; aligning the template "
                              "needs at least 3" + (f" ({advice})" if advice else ""))
+        if template_pieces is None:
+            template_pieces = vertex_components(template.F, len(template.V))[1]
         _check_pieces(template, target, pairs,
                       marker_similarity(template, target, pairs, markers_label),
                       template_pieces)

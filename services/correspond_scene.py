@@ -167,8 +167,7 @@ def _same_meshes(job, sides, options):
     if job.mesh_warnings is None or job.options.flip_target != options.flip_target:
         return False
     target = flipped(sides[1]) if options.flip_target else sides[1]
-    return all(a.V.shape == b.V.shape and a.F.shape == b.F.shape and np.array_equal(a.V, b.V)
-               and np.array_equal(a.F, b.F)
+    return all(np.array_equal(a.V, b.V) and np.array_equal(a.F, b.F)
                for a, b in ((job.template, sides[0]), (job.target, target)))
 
 
