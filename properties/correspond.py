@@ -28,6 +28,14 @@ def _is_mesh(settings, ob):
     return ob.type == 'MESH'
 
 
+def min_matched_property(description):
+    """The *Min Matched* setting of a workflow whose wrap is refused when it
+    matched too little (the wrap here, Transfer Shape Keys): a share in
+    [0, 1], 0.85 as the services' options have it."""
+    return FloatProperty(name="Min Matched", default=0.85, min=0.0, max=1.0, precision=2,
+                         subtype='FACTOR', description=description)
+
+
 class DMORPH_PG_correspond(PropertyGroup):
     """Correspondence settings of a template object, and its last status."""
 
@@ -89,12 +97,10 @@ class DMORPH_PG_correspond(PropertyGroup):
         description="Wind the target's faces the other way round for the wrap, which refuses "
                     "a target whose normals face otherwise than the template's (the target's "
                     "mesh is not changed)")
-    min_matched: FloatProperty(
-        name="Min Matched", default=0.85, min=0.0, max=1.0, precision=2, subtype='FACTOR',
-        description="Refuse a result in which less than this share of the template's vertices "
-                    "matched the target (every real wrap measured matched 0.97 or more, "
-                    "failed ones 0.75 or less); lower it for a target that covers only part "
-                    "of the template")
+    min_matched: min_matched_property(
+        "Refuse a result in which less than this share of the template's vertices matched "
+        "the target (every real wrap measured matched 0.97 or more, failed ones 0.75 or "
+        "less); lower it for a target that covers only part of the template")
     frame: EnumProperty(
         name="Place",
         items=[('TEMPLATE', "At Template", "Map the result back by the inverse of the markers' "

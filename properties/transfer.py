@@ -9,6 +9,8 @@ from bpy.props import EnumProperty, FloatProperty, PointerProperty, StringProper
 from ..bridge.compat import BLEND_RELATIVE_PATH
 from bpy.types import PropertyGroup
 
+from .correspond import min_matched_property
+
 
 def _is_mesh_with_keys(settings, ob):
     return ob.type == 'MESH' and ob.data.shape_keys is not None and ob != settings.id_data
@@ -44,12 +46,10 @@ class DMORPH_PG_transfer(PropertyGroup):
                                       "meshes posed in different frames")],
         default='WORLD',
         description="The frame the source's deformations are applied in on the target")
-    min_matched: FloatProperty(
-        name="Min Matched", default=0.85, min=0.0, max=1.0, precision=2, subtype='FACTOR',
-        description="Refuse a transfer whose wrap matched less than this share of the "
-                    "source's vertices to the target (the transfers measured matched "
-                    "0.986-1.0; markers shifted by one pair 0.39); lower it for a target "
-                    "that covers only part of the source")
+    min_matched: min_matched_property(
+        "Refuse a transfer whose wrap matched less than this share of the source's vertices "
+        "to the target (the transfers measured matched 0.986-1.0; markers shifted by one "
+        "pair 0.39); lower it for a target that covers only part of the source")
     mirror: EnumProperty(
         name="Mirror Split",
         items=[('NONE', "None", "One key per source key"),
