@@ -739,7 +739,8 @@ def main(argv=None):
                       f"{floor:6.2f} "
                       f"{theirs['seconds'] / 10:6.2f} {theirs['seconds'] / floor:6.1f}x")
             print("start+io: the whole process less its wrap's seconds as its report gives "
-                  "them (interpreter, imports, reading, checks, writing); set-up: the wrap's operators built once (eq. 9); "
+                  "them (interpreter, imports, reading, checks, writing); set-up: the wrap's "
+                  "operators built once (eq. 9); "
                   "algebra: its factorisations, solves and conjugate-gradient sweeps replayed "
                   "alone on the run's own matrices (replay: the largest relative difference of "
                   "its answers from the run's); floor x: trimesh seconds / the floor, the most "

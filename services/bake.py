@@ -27,8 +27,9 @@ frame f of the range, what the core solves at the sliders' exact values:
 
 Sliders are summed, as the rig's shape keys are; there is no joint solve of
 several sliders. Other shape keys of the object (the models, the user's own)
-do not enter (a warning names those that move it). A slider whose rig keys the user has muted is at rest in the
-rig, and is left out of the bake (:func:`switched_off`). The positions are
+do not enter (a warning names those that move it). A slider whose rig keys
+the user has muted is at rest in the rig, and is left out of the bake
+(:func:`switched_off`). The positions are
 written to a PC2 file, a Mesh Cache modifier (first in the stack,
 overwriting the positions, one sample a frame) plays it, and the rig's own
 keys are muted, so the file renders the baked animation in any Blender,
@@ -153,12 +154,13 @@ def _other_keys_in_effect(ob):
     keys = ob.data.shape_keys if ob is not None and ob.type == 'MESH' else None
     if keys is None or not keys.use_relative:
         return []
-    animated = {fc.data_path for fc in compat.action_fcurves(keys)}
+    # Not "animated": that is the bridge module this one reads sliders with.
+    driven = {fc.data_path for fc in compat.action_fcurves(keys)}
     if keys.animation_data is not None:
-        animated |= {fc.data_path for fc in keys.animation_data.drivers}
+        driven |= {fc.data_path for fc in keys.animation_data.drivers}
     return [kb.name for kb in keys.key_blocks
             if kb != keys.reference_key and not kb.mute and not is_rig_key(kb.name)
-            and (kb.value != 0.0 or f'key_blocks["{kb.name}"].value' in animated)]
+            and (kb.value != 0.0 or f'key_blocks["{kb.name}"].value' in driven)]
 
 
 def exact_positions(ob, frames, backend=None, progress=None):

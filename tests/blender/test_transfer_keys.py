@@ -484,7 +484,8 @@ def test_the_keys_follow_the_target_through_a_rename(ext, scene, tmp_path):
     service = ext.services.transfer_scene
     job = service.prepare(cat, dog, service.options_from_settings(dog.dmorph_transfer))
     animation = ext.services.transfer_animation.prepare(
-        cat, dog, 1, 2, str(tmp_path / "dog.pc2"), service.options_from_settings(dog.dmorph_transfer))
+        cat, dog, 1, 2, str(tmp_path / "dog.pc2"),
+        service.options_from_settings(dog.dmorph_transfer))
     dog.name = "Renamed"
     cat.name = "Puss"
     impostor = dog.copy()
